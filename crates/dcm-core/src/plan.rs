@@ -1,0 +1,489 @@
+//! The `Plan`: what every planner in dcm returns, and what simulation, the daemon, Python and
+//! MCAP consume.
+//!
+//! A plan is a time-indexed sequence of knots (object state, and per end-effector position,
+//! contact state, force and impedance), the phase timings, the structure of the motion, and per
+//! segment how it was obtained. [`Plan::at`] evaluates it at any time by interpolation. The JSON
+//! form (serde) round-trips exactly.
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Vec2;
+use crate::model::{Pose, Side, Structure, Twist};
+
+/// Version of the plan's JSON form; bumped on incompatible changes.
+pub const PLAN_FORMAT_VERSION: u32 = 1;
+
+/// A hybrid plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    /// [`PLAN_FORMAT_VERSION`] of the writer.
+    pub format_version: u32,
+    /// The task's full name (scenario/variant).
+    pub task: String,
+    /// [`crate::Object::fingerprint`] of the object the plan was made for.
+    pub object: String,
+    /// The end-effectors, in the order of every per-end-effector list below.
+    pub end_effectors: Vec<Side>,
+    /// Knots, strictly increasing in time.
+    pub knots: Vec<Knot>,
+    /// Phases in order; they tile the plan's time span.
+    pub phases: Vec<PhaseTiming>,
+    /// The structure of the motion the plan follows.
+    pub structure: Structure,
+    /// The segments the plan was assembled from, in order.
+    pub segments: Vec<Segment>,
+}
+
+/// The plan at one instant.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Knot {
+    /// Time from the plan's start (s).
+    pub t: f64,
+    /// Object pose.
+    pub pose: Pose,
+    /// Object velocity.
+    pub velocity: Twist,
+    /// Per end-effector, in [`Plan::end_effectors`] order.
+    pub end_effectors: Vec<EndEffectorKnot>,
+}
+
+/// One end-effector at one knot.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EndEffectorKnot {
+    /// World position (m).
+    pub position: Vec2,
+    /// Whether it is in contact with the object.
+    pub in_contact: bool,
+    /// Polar contact angle β (rad, object frame) when in contact.
+    pub contact_angle: Option<f64>,
+    /// Force applied to the object, world frame (N); zero in free motion.
+    pub force: Vec2,
+    /// Impedance stiffness (N/m), for plans that set it.
+    pub stiffness: Option<f64>,
+    /// Impedance damping (N·s/m), for plans that set it.
+    pub damping: Option<f64>,
+}
+
+/// One phase: when it starts, how long it lasts, who is in contact.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseTiming {
+    /// Start time (s).
+    pub start: f64,
+    /// Duration (s).
+    pub duration: f64,
+    /// Per end-effector, in [`Plan::end_effectors`] order.
+    pub in_contact: Vec<bool>,
+}
+
+/// A piece of the plan solved as one problem (a HOLM primitive, or the whole path).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Segment {
+    /// What was solved, e.g. `Cnt&Sw2Cnt` or `whole-path`.
+    pub primitive: String,
+    /// Start time (s).
+    pub start: f64,
+    /// End time (s).
+    pub end: f64,
+    /// How the segment was obtained.
+    pub origin: SegmentOrigin,
+}
+
+/// How a segment was obtained.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum SegmentOrigin {
+    /// Solved by the trajectory optimisation.
+    Solved {
+        /// Solver statistics.
+        stats: SolverStats,
+    },
+    /// The solver failed; the outer level's interpolated trajectory stands in.
+    Fallback {
+        /// Why, in words (the solver's status and message).
+        reason: String,
+        /// Statistics of the failed solve, if it ran.
+        stats: Option<SolverStats>,
+    },
+}
+
+/// What the solver reported for a segment.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverStats {
+    /// Final status, e.g. `Converged`.
+    pub status: String,
+    /// SQP iterations.
+    pub iterations: u32,
+    /// Wall-clock solve time (ms).
+    pub solve_ms: f64,
+    /// Final objective.
+    pub objective: f64,
+    /// Final constraint violation (max norm).
+    pub constraint_violation: f64,
+    /// Number of decision variables.
+    pub variables: u32,
+}
+
+/// The plan evaluated at a time between knots.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanSample {
+    /// The time.
+    pub t: f64,
+    /// Object pose (cubic Hermite between knots, from poses and velocities).
+    pub pose: Pose,
+    /// Object velocity (linear between knots).
+    pub velocity: Twist,
+    /// Per end-effector: world position (linear).
+    pub positions: Vec<Vec2>,
+    /// Per end-effector: force (linear within a contact phase, zero out of contact).
+    pub forces: Vec<Vec2>,
+    /// Per end-effector: contact state of the phase containing `t`.
+    pub in_contact: Vec<bool>,
+}
+
+/// Why a plan is not usable.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// The JSON could not be parsed into a plan.
+    #[error("plan JSON: {0}")]
+    Json(String),
+    /// Written by an incompatible version.
+    #[error("plan format version {found} is not supported (this build reads {PLAN_FORMAT_VERSION})")]
+    Version {
+        /// The version found.
+        found: u32,
+    },
+    /// The plan has no knots.
+    #[error("the plan is empty (no knots)")]
+    Empty,
+    /// A number is NaN or infinite.
+    #[error("{0} is not a finite number")]
+    NotFinite(String),
+    /// Times do not increase.
+    #[error("knot times must increase strictly (knot {0})")]
+    TimeOrder(usize),
+    /// A per-end-effector list has the wrong length.
+    #[error("{0} has the wrong number of end-effector entries")]
+    EndEffectorCount(String),
+    /// Phases or segments are inconsistent with the knots or the structure.
+    #[error("{0}")]
+    Inconsistent(String),
+    /// Asked for a time outside the plan.
+    #[error("t = {t} s is outside the plan's span [{start}, {end}] s")]
+    OutOfRange {
+        /// Requested time.
+        t: f64,
+        /// Plan start.
+        start: f64,
+        /// Plan end.
+        end: f64,
+    },
+}
+
+impl Plan {
+    /// Parses and validates a plan from JSON.
+    pub fn from_json(text: &str) -> Result<Self, PlanError> {
+        let plan: Plan = serde_json::from_str(text).map_err(|e| PlanError::Json(e.to_string()))?;
+        plan.validate()?;
+        Ok(plan)
+    }
+
+    /// The plan as pretty-printed JSON.
+    pub fn to_json(&self) -> String {
+        // Serialising plain data with finite floats cannot fail; non-finite numbers become null
+        // and are refused again by `from_json`.
+        serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+    }
+
+    /// Start and end time.
+    pub fn span(&self) -> Option<(f64, f64)> {
+        Some((self.knots.first()?.t, self.knots.last()?.t))
+    }
+
+    /// Checks that the plan is complete and consistent: non-empty, finite, times increasing,
+    /// one entry per end-effector everywhere, phases matching the structure.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        if self.format_version != PLAN_FORMAT_VERSION {
+            return Err(PlanError::Version { found: self.format_version });
+        }
+        if self.knots.is_empty() {
+            return Err(PlanError::Empty);
+        }
+        let k = self.end_effectors.len();
+        let finite = |what: String, v: f64| if v.is_finite() { Ok(()) } else { Err(PlanError::NotFinite(what)) };
+        for (i, knot) in self.knots.iter().enumerate() {
+            finite(format!("knots[{i}].t"), knot.t)?;
+            if i > 0 && knot.t <= self.knots[i - 1].t {
+                return Err(PlanError::TimeOrder(i));
+            }
+            for (name, v) in [("pose", knot.pose.to_array()), ("velocity", knot.velocity.to_array())] {
+                for (j, x) in v.iter().enumerate() {
+                    finite(format!("knots[{i}].{name}[{j}]"), *x)?;
+                }
+            }
+            if knot.end_effectors.len() != k {
+                return Err(PlanError::EndEffectorCount(format!("knots[{i}]")));
+            }
+            for (j, e) in knot.end_effectors.iter().enumerate() {
+                let at = format!("knots[{i}].end_effectors[{j}]");
+                for (name, v) in [("position", e.position), ("force", e.force)] {
+                    finite(format!("{at}.{name}.x"), v.x)?;
+                    finite(format!("{at}.{name}.z"), v.z)?;
+                }
+                for (name, v) in [("contact_angle", e.contact_angle), ("stiffness", e.stiffness), ("damping", e.damping)] {
+                    if let Some(v) = v {
+                        finite(format!("{at}.{name}"), v)?;
+                    }
+                }
+            }
+        }
+        for (i, p) in self.phases.iter().enumerate() {
+            finite(format!("phases[{i}].start"), p.start)?;
+            finite(format!("phases[{i}].duration"), p.duration)?;
+            if p.in_contact.len() != k {
+                return Err(PlanError::EndEffectorCount(format!("phases[{i}]")));
+            }
+        }
+        if self.structure.rows.len() != k
+            || self.structure.rows.iter().zip(&self.end_effectors).any(|(r, s)| r.end_effector != *s)
+        {
+            return Err(PlanError::Inconsistent("structure rows do not match the plan's end-effectors".into()));
+        }
+        if self.structure.phase_count() != self.phases.len() {
+            return Err(PlanError::Inconsistent(format!(
+                "structure has {} phases, the plan {}",
+                self.structure.phase_count(),
+                self.phases.len()
+            )));
+        }
+        for (i, s) in self.segments.iter().enumerate() {
+            finite(format!("segments[{i}].start"), s.start)?;
+            finite(format!("segments[{i}].end"), s.end)?;
+            if s.end < s.start {
+                return Err(PlanError::Inconsistent(format!("segments[{i}] ends before it starts")));
+            }
+        }
+        Ok(())
+    }
+
+    /// The plan at time `t` (within its span).
+    pub fn at(&self, t: f64) -> Result<PlanSample, PlanError> {
+        let (start, end) = self.span().ok_or(PlanError::Empty)?;
+        if !(t >= start && t <= end) {
+            return Err(PlanError::OutOfRange { t, start, end });
+        }
+        // Interval [i, i+1] holding t (the last interval for t = end).
+        let i = self.knots.partition_point(|k| k.t <= t).saturating_sub(1).min(self.knots.len().saturating_sub(2));
+        let a = &self.knots[i];
+        let Some(b) = self.knots.get(i + 1) else {
+            return Ok(self.sample_of(a));
+        };
+        let h = b.t - a.t;
+        let s = (t - a.t) / h;
+        let lerp = |x: f64, y: f64| x + (y - x) * s;
+        // Cubic Hermite basis on [0, 1].
+        let (h00, h10, h01, h11) = (
+            2.0 * s * s * s - 3.0 * s * s + 1.0,
+            s * s * s - 2.0 * s * s + s,
+            -2.0 * s * s * s + 3.0 * s * s,
+            s * s * s - s * s,
+        );
+        let (pa, pb, va, vb) = (a.pose.to_array(), b.pose.to_array(), a.velocity.to_array(), b.velocity.to_array());
+        let pose: [f64; 3] = std::array::from_fn(|j| h00 * pa[j] + h10 * h * va[j] + h01 * pb[j] + h11 * h * vb[j]);
+        let velocity: [f64; 3] = std::array::from_fn(|j| lerp(va[j], vb[j]));
+        let in_contact = self.contact_at(t, a);
+        let positions = a
+            .end_effectors
+            .iter()
+            .zip(&b.end_effectors)
+            .map(|(ea, eb)| Vec2::new(lerp(ea.position.x, eb.position.x), lerp(ea.position.z, eb.position.z)))
+            .collect();
+        let forces = a
+            .end_effectors
+            .iter()
+            .zip(&b.end_effectors)
+            .zip(&in_contact)
+            .map(|((ea, eb), c)| {
+                if *c { Vec2::new(lerp(ea.force.x, eb.force.x), lerp(ea.force.z, eb.force.z)) } else { Vec2::default() }
+            })
+            .collect();
+        Ok(PlanSample { t, pose: Pose::from_array(pose), velocity: Twist::from_array(velocity), positions, forces, in_contact })
+    }
+
+    /// The contact state at `t`: from the phase holding `t` when phases are given, otherwise
+    /// from the knot at or before it.
+    fn contact_at(&self, t: f64, before: &Knot) -> Vec<bool> {
+        self.phases
+            .iter()
+            .rev()
+            .find(|p| p.start <= t)
+            .map(|p| p.in_contact.clone())
+            .unwrap_or_else(|| before.end_effectors.iter().map(|e| e.in_contact).collect())
+    }
+
+    fn sample_of(&self, k: &Knot) -> PlanSample {
+        PlanSample {
+            t: k.t,
+            pose: k.pose,
+            velocity: k.velocity,
+            positions: k.end_effectors.iter().map(|e| e.position).collect(),
+            forces: k.end_effectors.iter().map(|e| if e.in_contact { e.force } else { Vec2::default() }).collect(),
+            in_contact: k.end_effectors.iter().map(|e| e.in_contact).collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::StructureRow;
+    use proptest::prelude::*;
+
+    /// A plan of two phases (both hands in contact, then the left one free) with irregular
+    /// numbers, the kind a solver writes.
+    fn sample_plan(seed: f64) -> Plan {
+        let n = 9;
+        let knots = (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.37 + seed * 1e-3;
+                let w = (t * 1.7 + seed).sin();
+                Knot {
+                    t,
+                    pose: Pose::new(0.1 * t + w / 3.0, 0.05 * t * t, std::f64::consts::FRAC_PI_3 * w),
+                    velocity: Twist::new(0.1 + w * 1e-7, 0.1 * t, (t + seed).cos() / 7.0),
+                    end_effectors: vec![
+                        EndEffectorKnot {
+                            position: Vec2::new(-0.2 + w * 0.01, 0.3),
+                            in_contact: i < 5,
+                            contact_angle: if i < 5 { Some(std::f64::consts::PI + 1e-9 * seed) } else { None },
+                            force: if i < 5 { Vec2::new(1.0 / 3.0, 9.81 * w) } else { Vec2::default() },
+                            stiffness: Some(400.0 + w),
+                            damping: Some(2.0 * 400f64.sqrt()),
+                        },
+                        EndEffectorKnot {
+                            position: Vec2::new(0.2, 0.3 - w * 0.01),
+                            in_contact: true,
+                            contact_angle: Some(0.1 * seed),
+                            force: Vec2::new(-1.0 / 3.0, 2.0 + w),
+                            stiffness: None,
+                            damping: None,
+                        },
+                    ],
+                }
+            })
+            .collect();
+        let split = 4.0 * 0.37 + seed * 1e-3;
+        Plan {
+            format_version: PLAN_FORMAT_VERSION,
+            task: "box_translate_rotate".into(),
+            object: "rectangle 0.36 × 0.64 m; m = 1 kg".into(),
+            end_effectors: vec![Side::Left, Side::Right],
+            phases: vec![
+                PhaseTiming { start: seed * 1e-3, duration: split - seed * 1e-3, in_contact: vec![true, true] },
+                PhaseTiming { start: split, duration: 8.0 * 0.37 - split, in_contact: vec![false, true] },
+            ],
+            structure: Structure {
+                rows: vec![
+                    StructureRow { end_effector: Side::Left, in_contact: vec![true, false] },
+                    StructureRow { end_effector: Side::Right, in_contact: vec![true, true] },
+                ],
+            },
+            segments: vec![
+                Segment {
+                    primitive: "Cnt&Cnt2Sw".into(),
+                    start: 0.0,
+                    end: 8.0 * 0.37,
+                    origin: SegmentOrigin::Solved {
+                        stats: SolverStats {
+                            status: "Converged".into(),
+                            iterations: 17,
+                            solve_ms: 3.141_592_653_589_793 * seed,
+                            objective: 1e-17 * seed,
+                            constraint_violation: 2.2e-12,
+                            variables: 188,
+                        },
+                    },
+                },
+                Segment {
+                    primitive: "Cnt&Sw2Cnt".into(),
+                    start: 8.0 * 0.37,
+                    end: 8.0 * 0.37,
+                    origin: SegmentOrigin::Fallback { reason: "MaxIterations after 200 iterations".into(), stats: None },
+                },
+            ],
+            knots,
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn json_round_trip_is_exact(seed in -1e3f64..1e3) {
+            let plan = sample_plan(seed);
+            plan.validate().expect("valid");
+            let back = Plan::from_json(&plan.to_json()).expect("parses");
+            prop_assert_eq!(back, plan);
+        }
+    }
+
+    #[test]
+    fn interpolation_hits_knots_and_stays_between() {
+        let plan = sample_plan(0.5);
+        for k in &plan.knots {
+            let s = plan.at(k.t).expect("in span");
+            assert!((s.pose.x - k.pose.x).abs() < 1e-12 && (s.pose.phi - k.pose.phi).abs() < 1e-12);
+            assert!((s.velocity.z - k.velocity.z).abs() < 1e-12);
+        }
+        let (a, b) = (&plan.knots[2], &plan.knots[3]);
+        let mid = plan.at(0.5 * (a.t + b.t)).expect("in span");
+        let lo = a.end_effectors[1].position.z.min(b.end_effectors[1].position.z);
+        let hi = a.end_effectors[1].position.z.max(b.end_effectors[1].position.z);
+        assert!(mid.positions[1].z >= lo && mid.positions[1].z <= hi);
+        // In the second phase the left hand is free: no force.
+        let late = plan.at(plan.phases[1].start + 0.01).expect("in span");
+        assert_eq!(late.in_contact, vec![false, true]);
+        assert_eq!(late.forces[0], Vec2::default());
+        assert!(matches!(plan.at(-1.0), Err(PlanError::OutOfRange { .. })));
+        assert!(matches!(plan.at(f64::NAN), Err(PlanError::OutOfRange { .. })));
+    }
+
+    #[test]
+    fn hermite_reproduces_a_cubic_trajectory() {
+        // x(t) = t³ − t: Hermite interpolation from exact positions and velocities is exact.
+        let mut plan = sample_plan(0.0);
+        for k in &mut plan.knots {
+            k.pose.x = k.t.powi(3) - k.t;
+            k.velocity.x = 3.0 * k.t * k.t - 1.0;
+        }
+        for i in 0..100 {
+            let t = 2.9 * i as f64 / 100.0;
+            let s = plan.at(t).expect("in span");
+            assert!((s.pose.x - (t.powi(3) - t)).abs() < 1e-12, "t = {t}");
+        }
+    }
+
+    #[test]
+    fn refuses_broken_plans() {
+        let mut empty = sample_plan(1.0);
+        empty.knots.clear();
+        assert_eq!(Plan::from_json(&empty.to_json()), Err(PlanError::Empty));
+        let nan = sample_plan(1.0).to_json().replacen("\"t\": 0.001", "\"t\": NaN", 1);
+        assert!(matches!(Plan::from_json(&nan), Err(PlanError::Json(_))));
+        let mut order = sample_plan(1.0);
+        order.knots[3].t = order.knots[2].t;
+        assert_eq!(order.validate(), Err(PlanError::TimeOrder(3)));
+        let mut count = sample_plan(1.0);
+        count.knots[2].end_effectors.pop();
+        assert_eq!(count.validate(), Err(PlanError::EndEffectorCount("knots[2]".into())));
+        let mut inf = sample_plan(1.0);
+        inf.knots[1].end_effectors[0].force.x = f64::INFINITY;
+        assert!(matches!(inf.validate(), Err(PlanError::NotFinite(f)) if f == "knots[1].end_effectors[0].force.x"));
+        let unknown = sample_plan(1.0).to_json().replacen("\"task\"", "\"tsak\"", 1);
+        assert!(matches!(Plan::from_json(&unknown), Err(PlanError::Json(m)) if m.contains("tsak")));
+    }
+}
