@@ -308,7 +308,9 @@ impl Task {
                 ),
             ));
         }
-        if !inside(self.goal.pose) {
+        // For impact tasks the workspace bounds the end-effector only: the object's goal is where
+        // it comes to rest after being halted (or pushed), which may be beyond the arm's reach.
+        if self.impact.is_none() && !inside(self.goal.pose) {
             return Err(FieldError::new(
                 "goal.pose",
                 format!("the goal ({}, {}) is outside the workspace {describe_ws}", self.goal.pose.x, self.goal.pose.z),
@@ -391,10 +393,9 @@ impl Task {
                 return Err(FieldError::new("agent.max_acceleration", "impact-aware tasks need a bound on it"));
             }
             if let ImpactObjective::HaltAndPush { target } = imp.objective {
+                // The object is pushed away and slides on: its target may lie beyond the reach
+                // of the end-effector's workspace.
                 bounded("impact.push_target", target, MAX_WORKSPACE)?;
-                if target < ws.x[0] || target > ws.x[1] {
-                    return Err(FieldError::new("impact.push_target", format!("{target} m is outside the workspace {describe_ws}")));
-                }
             }
         }
         Ok(())

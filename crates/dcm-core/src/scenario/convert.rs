@@ -30,9 +30,17 @@ pub(crate) fn task_from_table(table: toml::Table, base_dir: &Path, variant: Opti
 fn schema_fault(e: serde_path_to_error::Error<toml::de::Error>) -> Fault {
     let path = e.path().to_string();
     let message = e.inner().message().trim().to_string();
+    // serde_path_to_error's path ends at the unknown key itself, but at the enclosing table
+    // for a missing one.
     let named = |prefix: &str| {
         message.strip_prefix(prefix).and_then(|rest| rest.split('`').nth(1)).map(|key| {
-            if path == "." { key.to_string() } else { format!("{path}.{key}") }
+            if path == "." {
+                key.to_string()
+            } else if path == key || path.ends_with(&format!(".{key}")) {
+                path.clone()
+            } else {
+                format!("{path}.{key}")
+            }
         })
     };
     let (kind, field) = if message.starts_with("unknown field") {

@@ -207,13 +207,13 @@ impl Scenario {
         };
         let partner = match &t.partner {
             Some(p) if p.switches.is_empty() => "partner".to_string(),
-            Some(p) => format!("partner ({} switches)", p.switches.len()),
+            Some(p) => format!("partner ({})", count(p.switches.len(), "switch", "switches")),
             None => "no partner".to_string(),
         };
         let kind = if t.impact.is_some() { "impact-aware, " } else { "" };
         let variants = match self.tasks.len() - 1 {
             0 => String::new(),
-            n => format!(", {n} variants"),
+            n => format!(", {}", count(n, "variant", "variants")),
         };
         format!(
             "{}: {}{}, {} kg; {hands}; {:.2} m, {rot:+.0}°; {partner}{variants}",
@@ -224,6 +224,10 @@ impl Scenario {
             d
         )
     }
+}
+
+fn count(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
 }
 
 fn valid_variant_name(s: &str) -> bool {

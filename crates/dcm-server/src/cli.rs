@@ -1,0 +1,87 @@
+//! Command-line interface (clap).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use dcm_core::Scenario;
+
+/// dcm — planning for dyadic collaborative manipulation.
+#[derive(Debug, Parser)]
+#[command(name = "dcm", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Scenario files: check them.
+    Scenario {
+        #[command(subcommand)]
+        command: ScenarioCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum ScenarioCommand {
+    /// Load and validate scenario files; one summary line per file, errors on stderr, non-zero
+    /// exit if any file is invalid. A directory stands for the `.toml` files in it.
+    Check {
+        /// Scenario files or directories of them.
+        #[arg(required = true, value_name = "FILE")]
+        files: Vec<PathBuf>,
+    },
+}
+
+/// Parses the command line and runs the command.
+pub fn run() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Scenario { command: ScenarioCommand::Check { files } } => scenario_check(&files),
+    }
+}
+
+fn scenario_check(inputs: &[PathBuf]) -> ExitCode {
+    let mut files = Vec::new();
+    for input in inputs {
+        match expand(input) {
+            Ok(mut found) => files.append(&mut found),
+            Err(message) => {
+                eprintln!("error: {message}");
+                return ExitCode::FAILURE;
+            }
+        }
+    }
+    let mut failed = 0usize;
+    for file in &files {
+        match Scenario::load(file) {
+            Ok(scenario) => println!("ok      {}  {}", file.display(), scenario.summary()),
+            Err(e) => {
+                failed += 1;
+                println!("INVALID {}", file.display());
+                eprintln!("error: {e}");
+            }
+        }
+    }
+    let total = files.len();
+    println!("{} of {total} scenario files valid", total - failed);
+    if failed == 0 { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+}
+
+/// A file as itself; a directory as its `.toml` files, sorted.
+fn expand(path: &Path) -> Result<Vec<PathBuf>, String> {
+    if !path.is_dir() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let entries = std::fs::read_dir(path).map_err(|e| format!("{}: cannot read directory: {e}", path.display()))?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(format!("{}: no .toml files in this directory", path.display()));
+    }
+    Ok(files)
+}
