@@ -84,8 +84,18 @@ mod tests {
         use num_dual::{Dual64, first_derivative};
         // d φ̈ / d f_x for a contact at (0, 0.5) relative to the centre: −0.5 / J.
         let f = |fx: Dual64| {
-            let c = AppliedForce { point: Vec2::new(Dual64::from(0.0), Dual64::from(0.5)), force: Vec2::new(fx, Dual64::from(1.0)) };
-            object_acceleration(1.0, 0.25, 9.81, Vec2::new(Dual64::from(0.0), Dual64::from(0.0)), &[c], [Dual64::from(0.0); 3])[2]
+            let c = AppliedForce {
+                point: Vec2::new(Dual64::from(0.0), Dual64::from(0.5)),
+                force: Vec2::new(fx, Dual64::from(1.0)),
+            };
+            object_acceleration(
+                1.0,
+                0.25,
+                9.81,
+                Vec2::new(Dual64::from(0.0), Dual64::from(0.0)),
+                &[c],
+                [Dual64::from(0.0); 3],
+            )[2]
         };
         let (_, d) = first_derivative(f, 2.0);
         assert!((d - (-0.5 / 0.25)).abs() < 1e-12);

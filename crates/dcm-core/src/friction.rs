@@ -25,7 +25,10 @@ impl FrictionCone {
         let s = self.mu * c;
         // Rotation by ±θ with cos θ = c, sin θ = s.
         let turn = |sign: f64| {
-            Vec2::new(inward.x * c - inward.z * (s * sign), inward.x * (s * sign) + inward.z * c)
+            Vec2::new(
+                inward.x * c - inward.z * (s * sign),
+                inward.x * (s * sign) + inward.z * c,
+            )
         };
         [turn(1.0), turn(-1.0)]
     }

@@ -24,8 +24,8 @@ pub use dynamics::{AppliedForce, ObjectAcceleration, object_acceleration};
 pub use friction::FrictionCone;
 pub use geometry::{BoundaryPoint, PolarSpline, Shape, ShapeError, ShapeKind, Vec2};
 pub use model::{
-    Agent, EndEffector, Goal, Gravity, ImpactObjective, ImpactTask, Object, Partner,
-    PartnerParams, Pose, Side, State, Structure, StructureRow, Task, TimeBounds, Twist, Workspace, ContactAngle, FieldError,
+    Agent, ContactAngle, EndEffector, FieldError, Goal, Gravity, ImpactObjective, ImpactTask, Object, Partner,
+    PartnerParams, Pose, Side, State, Structure, StructureRow, Task, TimeBounds, Twist, Workspace,
 };
 pub use plan::{Plan, PlanError, PlanSample};
 pub use scalar::Scalar;

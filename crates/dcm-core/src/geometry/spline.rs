@@ -83,7 +83,13 @@ impl PolarSpline {
         }
         let knots = angles[..n].to_vec();
         let h: Vec<f64> = (0..n)
-            .map(|k| if k + 1 < n { knots[k + 1] - knots[k] } else { knots[0] + TAU - knots[k] })
+            .map(|k| {
+                if k + 1 < n {
+                    knots[k + 1] - knots[k]
+                } else {
+                    knots[0] + TAU - knots[k]
+                }
+            })
             .collect();
         let slope: Vec<f64> = (0..n).map(|k| (radii[(k + 1) % n] - radii[k]) / h[k]).collect();
         // Second derivatives M_k from the cyclic tridiagonal continuity system
@@ -160,7 +166,16 @@ impl PolarSpline {
         // Counter-clockwise boundary: the outward normal is the tangent turned by −90°.
         let normal = Vec2::new(tangent.z, -tangent.x);
         let d_normal = Vec2::new(d_tangent.z, -d_tangent.x);
-        BoundaryPoint { radius: r, d_radius: dr, point, d_point, tangent, d_tangent, normal, d_normal }
+        BoundaryPoint {
+            radius: r,
+            d_radius: dr,
+            point,
+            d_point,
+            tangent,
+            d_tangent,
+            normal,
+            d_normal,
+        }
     }
 
     /// The boundary sampled at `n` evenly spaced angles (for plots and checks).
@@ -182,7 +197,11 @@ impl PolarSpline {
         let n = self.knots.len();
         (0..n).flat_map(move |k| {
             let a = self.knots[k];
-            let b = if k + 1 < n { self.knots[k + 1] } else { self.knots[0] + TAU };
+            let b = if k + 1 < n {
+                self.knots[k + 1]
+            } else {
+                self.knots[0] + TAU
+            };
             (0..8).map(move |j| self.radius(a + (b - a) * j as f64 / 8.0))
         })
     }
@@ -233,8 +252,13 @@ mod tests {
 
     /// An uneven, wobbly star-shaped boundary for the property tests.
     fn wobbly() -> PolarSpline {
-        let angles: Vec<f64> = (0..23).map(|k| TAU * (k as f64 + 0.3 * (k as f64).sin()) / 23.0).collect();
-        let radii: Vec<f64> = angles.iter().map(|a| 0.4 + 0.1 * (3.0 * a).cos() + 0.03 * (5.0 * a).sin()).collect();
+        let angles: Vec<f64> = (0..23)
+            .map(|k| TAU * (k as f64 + 0.3 * (k as f64).sin()) / 23.0)
+            .collect();
+        let radii: Vec<f64> = angles
+            .iter()
+            .map(|a| 0.4 + 0.1 * (3.0 * a).cos() + 0.03 * (5.0 * a).sin())
+            .collect();
         PolarSpline::fit(&angles, &radii).expect("valid samples")
     }
 
@@ -318,7 +342,10 @@ mod tests {
 
     #[test]
     fn refuses_bad_samples() {
-        assert_eq!(PolarSpline::fit(&[0.0, 1.0], &[1.0, 1.0]), Err(SplineFitError::TooFewSamples(2)));
+        assert_eq!(
+            PolarSpline::fit(&[0.0, 1.0], &[1.0, 1.0]),
+            Err(SplineFitError::TooFewSamples(2))
+        );
         assert_eq!(
             PolarSpline::fit(&[0.0, 1.0, 1.0], &[1.0, 1.0, 1.0]),
             Err(SplineFitError::NotIncreasing(2))

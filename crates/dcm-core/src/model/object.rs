@@ -18,7 +18,12 @@ impl Object {
     /// An object whose inertia is computed from its shape and mass unless `inertia` is given.
     pub fn new(shape: Shape, mass: f64, friction: f64, inertia: Option<f64>) -> Self {
         let inertia = inertia.unwrap_or(mass * shape.unit_inertia());
-        Self { shape, mass, inertia, friction }
+        Self {
+            shape,
+            mass,
+            inertia,
+            friction,
+        }
     }
 
     /// The friction cone at the agent's contacts.
@@ -29,6 +34,12 @@ impl Object {
     /// A text that identifies the object's physics, so a plan can be matched to the object it
     /// was made for.
     pub fn fingerprint(&self) -> String {
-        format!("{}; m = {} kg; J = {:.6e} kg·m²; μ = {}", self.shape.describe(), self.mass, self.inertia, self.friction)
+        format!(
+            "{}; m = {} kg; J = {:.6e} kg·m²; μ = {}",
+            self.shape.describe(),
+            self.mass,
+            self.inertia,
+            self.friction
+        )
     }
 }

@@ -79,7 +79,12 @@ pub struct TimeBounds {
 impl Default for TimeBounds {
     /// The reference defaults of SPEC §3: 3.5 s in contact, 6.5 s in free motion.
     fn default() -> Self {
-        Self { max_total: 60.0, max_contact_phase: 3.5, max_free_phase: 6.5, min_phase: 0.05 }
+        Self {
+            max_total: 60.0,
+            max_contact_phase: 3.5,
+            max_free_phase: 6.5,
+            min_phase: 0.05,
+        }
     }
 }
 
@@ -155,12 +160,19 @@ pub struct FieldError {
 impl FieldError {
     /// A new error.
     pub fn new(field: impl Into<String>, problem: impl Into<String>) -> Self {
-        Self { field: field.into(), problem: problem.into() }
+        Self {
+            field: field.into(),
+            problem: problem.into(),
+        }
     }
 }
 
 fn finite(field: &str, v: f64) -> Result<f64, FieldError> {
-    if v.is_finite() { Ok(v) } else { Err(FieldError::new(field, format!("must be a finite number, got {v}"))) }
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(FieldError::new(field, format!("must be a finite number, got {v}")))
+    }
 }
 
 /// `0 < v ≤ max`.
@@ -170,7 +182,10 @@ fn positive(field: &str, v: f64, max: f64) -> Result<f64, FieldError> {
         return Err(FieldError::new(field, format!("must be positive, got {v}")));
     }
     if v > max {
-        return Err(FieldError::new(field, format!("{v} is beyond the accepted maximum {max}")));
+        return Err(FieldError::new(
+            field,
+            format!("{v} is beyond the accepted maximum {max}"),
+        ));
     }
     Ok(v)
 }
@@ -182,7 +197,10 @@ fn non_negative(field: &str, v: f64, max: f64) -> Result<f64, FieldError> {
         return Err(FieldError::new(field, format!("must not be negative, got {v}")));
     }
     if v > max {
-        return Err(FieldError::new(field, format!("{v} is beyond the accepted maximum {max}")));
+        return Err(FieldError::new(
+            field,
+            format!("{v} is beyond the accepted maximum {max}"),
+        ));
     }
     Ok(v)
 }
@@ -190,7 +208,10 @@ fn non_negative(field: &str, v: f64, max: f64) -> Result<f64, FieldError> {
 fn bounded(field: &str, v: f64, max_abs: f64) -> Result<f64, FieldError> {
     finite(field, v)?;
     if v.abs() > max_abs {
-        return Err(FieldError::new(field, format!("|{v}| is beyond the accepted maximum {max_abs}")));
+        return Err(FieldError::new(
+            field,
+            format!("|{v}| is beyond the accepted maximum {max_abs}"),
+        ));
     }
     Ok(v)
 }
@@ -227,7 +248,10 @@ fn check_switch_times<'a>(field: &str, times: impl Iterator<Item = &'a f64>, max
         let f = format!("{field}[{i}].at");
         non_negative(&f, at, max_total)?;
         if at <= previous {
-            return Err(FieldError::new(f, format!("switch times must increase strictly ({at} after {previous})")));
+            return Err(FieldError::new(
+                f,
+                format!("switch times must increase strictly ({at} after {previous})"),
+            ));
         }
         previous = at;
     }
@@ -242,7 +266,11 @@ impl Task {
 
     /// The goal pose in force at time `t`.
     pub fn goal_at(&self, t: f64) -> Pose {
-        self.goal_switches.iter().rev().find(|(at, _)| *at <= t).map_or(self.goal.pose, |(_, p)| *p)
+        self.goal_switches
+            .iter()
+            .rev()
+            .find(|(at, _)| *at <= t)
+            .map_or(self.goal.pose, |(_, p)| *p)
     }
 
     /// Scenario name with the variant, e.g. `hardware_box_90/robot_leads`.
@@ -267,7 +295,12 @@ impl Task {
         match agent.end_effectors.as_slice() {
             [_] => {}
             [a, b] if a.side == Side::Left && b.side == Side::Right => {}
-            [_, _] => return Err(FieldError::new("agent.end_effectors", "two end-effectors must be [\"left\", \"right\"]")),
+            [_, _] => {
+                return Err(FieldError::new(
+                    "agent.end_effectors",
+                    "two end-effectors must be [\"left\", \"right\"]",
+                ));
+            }
             many => {
                 return Err(FieldError::new(
                     "agent.end_effectors",
@@ -287,7 +320,10 @@ impl Task {
             bounded(&format!("{f}[0]"), range[0], MAX_WORKSPACE)?;
             bounded(&format!("{f}[1]"), range[1], MAX_WORKSPACE)?;
             if range[0] >= range[1] {
-                return Err(FieldError::new(f, format!("needs min < max, got [{}, {}]", range[0], range[1])));
+                return Err(FieldError::new(
+                    f,
+                    format!("needs min < max, got [{}, {}]", range[0], range[1]),
+                ));
             }
         }
         non_negative("agent.free_margin", agent.free_margin, 1.0)?;
@@ -313,7 +349,10 @@ impl Task {
         if self.impact.is_none() && !inside(self.goal.pose) {
             return Err(FieldError::new(
                 "goal.pose",
-                format!("the goal ({}, {}) is outside the workspace {describe_ws}", self.goal.pose.x, self.goal.pose.z),
+                format!(
+                    "the goal ({}, {}) is outside the workspace {describe_ws}",
+                    self.goal.pose.x, self.goal.pose.z
+                ),
             ));
         }
         for (i, c) in self.start_contacts.iter().enumerate() {
@@ -333,13 +372,19 @@ impl Task {
         positive("time.max_free_phase", t.max_free_phase, MAX_TIME)?;
         positive("time.min_phase", t.min_phase, MAX_TIME)?;
         if t.min_phase >= t.max_contact_phase.min(t.max_free_phase) {
-            return Err(FieldError::new("time.min_phase", "must be below both maximum phase durations"));
+            return Err(FieldError::new(
+                "time.min_phase",
+                "must be below both maximum phase durations",
+            ));
         }
 
         if !(2..=MAX_KNOTS_PER_PHASE).contains(&self.knots_per_phase) {
             return Err(FieldError::new(
                 "knots_per_phase",
-                format!("must be between 2 and {MAX_KNOTS_PER_PHASE}, got {}", self.knots_per_phase),
+                format!(
+                    "must be between 2 and {MAX_KNOTS_PER_PHASE}, got {}",
+                    self.knots_per_phase
+                ),
             ));
         }
 
@@ -347,13 +392,19 @@ impl Task {
             let sides = agent.sides();
             for side in &sides {
                 if s.row(*side).is_none() {
-                    return Err(FieldError::new(format!("structure.{side}"), "missing: every end-effector needs a row"));
+                    return Err(FieldError::new(
+                        format!("structure.{side}"),
+                        "missing: every end-effector needs a row",
+                    ));
                 }
             }
             for row in &s.rows {
                 let f = format!("structure.{}", row.end_effector);
                 if !sides.contains(&row.end_effector) {
-                    return Err(FieldError::new(f, format!("the agent has no {} end-effector", row.end_effector)));
+                    return Err(FieldError::new(
+                        f,
+                        format!("the agent has no {} end-effector", row.end_effector),
+                    ));
                 }
                 if row.in_contact.is_empty() || row.in_contact.len() > MAX_PHASES {
                     return Err(FieldError::new(
@@ -362,7 +413,10 @@ impl Task {
                     ));
                 }
                 if row.in_contact.len() != s.phase_count() {
-                    return Err(FieldError::new(f, "every row of the structure must have the same number of phases"));
+                    return Err(FieldError::new(
+                        f,
+                        "every row of the structure must have the same number of phases",
+                    ));
                 }
             }
         }
@@ -378,7 +432,10 @@ impl Task {
         for (i, (_, pose)) in self.goal_switches.iter().enumerate() {
             check_pose(&format!("switches[{i}].goal"), *pose)?;
             if !inside(*pose) {
-                return Err(FieldError::new(format!("switches[{i}].goal"), format!("outside the workspace {describe_ws}")));
+                return Err(FieldError::new(
+                    format!("switches[{i}].goal"),
+                    format!("outside the workspace {describe_ws}"),
+                ));
             }
         }
 
@@ -387,10 +444,16 @@ impl Task {
             positive("impact.alpha_bounds[0]", lo, 1e3)?;
             positive("impact.alpha_bounds[1]", hi, 1e3)?;
             if lo >= hi {
-                return Err(FieldError::new("impact.alpha_bounds", format!("needs min < max, got [{lo}, {hi}]")));
+                return Err(FieldError::new(
+                    "impact.alpha_bounds",
+                    format!("needs min < max, got [{lo}, {hi}]"),
+                ));
             }
             if agent.end_effectors.iter().any(|e| e.max_acceleration.is_none()) {
-                return Err(FieldError::new("agent.max_acceleration", "impact-aware tasks need a bound on it"));
+                return Err(FieldError::new(
+                    "agent.max_acceleration",
+                    "impact-aware tasks need a bound on it",
+                ));
             }
             if let ImpactObjective::HaltAndPush { target } = imp.objective {
                 // The object is pushed away and slides on: its target may lie beyond the reach

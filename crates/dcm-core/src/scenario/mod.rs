@@ -43,10 +43,17 @@ pub(crate) struct Fault {
 
 impl Fault {
     pub(crate) fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { field: Some(field.into()), kind: ScenarioErrorKind::Invalid, message: message.into() }
+        Self {
+            field: Some(field.into()),
+            kind: ScenarioErrorKind::Invalid,
+            message: message.into(),
+        }
     }
 }
 
+// A scenario error carries file, line, variant and field by value; loading is a cold path and
+// the error is meant to be read, so it is not boxed.
+#[allow(clippy::result_large_err)]
 impl Scenario {
     /// Reads and validates a scenario file. URDF files it references are resolved relative to
     /// the file's directory.
@@ -62,7 +69,10 @@ impl Scenario {
         };
         let meta = std::fs::metadata(path).map_err(|e| io_error(format!("cannot read: {e}")))?;
         if meta.len() > MAX_SCENARIO_BYTES as u64 {
-            return Err(io_error(format!("{} bytes is larger than the {MAX_SCENARIO_BYTES} bytes accepted", meta.len())));
+            return Err(io_error(format!(
+                "{} bytes is larger than the {MAX_SCENARIO_BYTES} bytes accepted",
+                meta.len()
+            )));
         }
         let text = std::fs::read_to_string(path).map_err(|e| io_error(format!("cannot read: {e}")))?;
         let dir = path.parent().unwrap_or(Path::new("."));
@@ -94,7 +104,10 @@ impl Scenario {
                 Fault {
                     field: None,
                     kind: ScenarioErrorKind::Io,
-                    message: format!("{} bytes is larger than the {MAX_SCENARIO_BYTES} bytes accepted", text.len()),
+                    message: format!(
+                        "{} bytes is larger than the {MAX_SCENARIO_BYTES} bytes accepted",
+                        text.len()
+                    ),
                 },
             ));
         }
@@ -125,7 +138,13 @@ impl Scenario {
             }
         };
         if variants.len() > MAX_VARIANTS {
-            return Err(error(None, Fault::invalid("variants", format!("at most {MAX_VARIANTS} variants, got {}", variants.len()))));
+            return Err(error(
+                None,
+                Fault::invalid(
+                    "variants",
+                    format!("at most {MAX_VARIANTS} variants, got {}", variants.len()),
+                ),
+            ));
         }
         let base = convert::task_from_table(document.clone(), base_dir, None).map_err(|f| error(None, f))?;
         let mut tasks = vec![base];
@@ -135,7 +154,11 @@ impl Scenario {
             let toml::Value::Table(mut overrides) = item else {
                 return Err(error(
                     None,
-                    Fault { field: Some(field), kind: ScenarioErrorKind::WrongType, message: "must be a table".into() },
+                    Fault {
+                        field: Some(field),
+                        kind: ScenarioErrorKind::WrongType,
+                        message: "must be a table".into(),
+                    },
                 ));
             };
             let name = match overrides.remove("name") {
@@ -171,11 +194,15 @@ impl Scenario {
                 }
             };
             if !names.insert(name.clone()) {
-                return Err(error(None, Fault::invalid(format!("{field}.name"), format!("`{name}` is used twice"))));
+                return Err(error(
+                    None,
+                    Fault::invalid(format!("{field}.name"), format!("`{name}` is used twice")),
+                ));
             }
             let mut merged = document.clone();
             merge(&mut merged, overrides);
-            let task = convert::task_from_table(merged, base_dir, Some(name.clone())).map_err(|f| error(Some((i, &name)), f))?;
+            let task = convert::task_from_table(merged, base_dir, Some(name.clone()))
+                .map_err(|f| error(Some((i, &name)), f))?;
             tasks.push(task);
         }
         Ok(Self {
@@ -231,7 +258,10 @@ fn count(n: usize, one: &str, many: &str) -> String {
 }
 
 fn valid_variant_name(s: &str) -> bool {
-    !s.is_empty() && s.len() <= 64 && s.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
+    !s.is_empty()
+        && s.len() <= 64
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
 }
 
 /// Deep merge: tables merge key by key, anything else (numbers, strings, arrays) is replaced.
