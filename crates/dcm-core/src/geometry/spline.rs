@@ -267,6 +267,16 @@ mod tests {
         (f(beta + h) - f(beta - h)).scale(1.0 / (2.0 * h))
     }
 
+    /// Central differences of the normal's derivative lose accuracy within a step of a knot,
+    /// where the third derivative of r jumps; the tests compare away from knots.
+    fn away_from_knots(s: &PolarSpline, beta: f64) -> bool {
+        let w = (beta - s.knots()[0]).rem_euclid(TAU) + s.knots()[0];
+        s.knots().iter().all(|k| {
+            let d = (w - k).abs();
+            d.min(TAU - d) > 1e-5
+        })
+    }
+
     fn close(a: Vec2, b: Vec2, tol: f64) -> bool {
         (a - b).norm() <= tol * (1.0 + b.norm())
     }
@@ -315,6 +325,7 @@ mod tests {
         #[test]
         fn derivatives_match_central_differences(beta in -7.0f64..14.0) {
             let s = wobbly();
+            prop_assume!(away_from_knots(&s, beta));
             let b = s.boundary(beta);
             let tol = 1e-6;
             let fd_r = (s.radius(beta + 1e-6) - s.radius(beta - 1e-6)) / 2e-6;
@@ -337,6 +348,62 @@ mod tests {
             let angle = |p: Vec2| p.z.atan2(p.x);
             prop_assert!(out.norm() > s.radius(angle(out)));
             prop_assert!(inn.norm() < s.radius(angle(inn)));
+        }
+    }
+
+    /// Random star-shaped splines: 5 to 30 knots at uneven angles, radii 0.2 to 0.6 m.
+    fn random_spline() -> impl Strategy<Value = PolarSpline> {
+        (5usize..30).prop_flat_map(|n| {
+            (
+                proptest::collection::vec(0.2f64..1.0, n),
+                proptest::collection::vec(0.2f64..0.6, n),
+            )
+                .prop_map(|(gaps, radii)| {
+                    let total: f64 = gaps.iter().sum();
+                    let mut angle = 0.0;
+                    let angles: Vec<f64> = gaps
+                        .iter()
+                        .map(|g| {
+                            let a = angle;
+                            angle += TAU * g / total;
+                            a
+                        })
+                        .collect();
+                    PolarSpline::fit(&angles, &radii).expect("valid samples")
+                })
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn derivatives_match_central_differences_on_random_splines(s in random_spline(), beta in -7.0f64..14.0) {
+            prop_assume!(away_from_knots(&s, beta));
+            let b = s.boundary(beta);
+            prop_assert!(close(b.d_point, central(|x| s.point(x), beta), 1e-6));
+            prop_assert!(close(b.d_tangent, central(|x| s.boundary(x).tangent, beta), 1e-6));
+            prop_assert!(close(b.d_normal, central(|x| s.boundary(x).normal, beta), 1e-6));
+        }
+
+        #[test]
+        fn rounded_box_derivatives_match_central_differences(beta in 0.0f64..TAU) {
+            let shape = crate::geometry::Shape::rectangle(0.36, 0.64, None).expect("box");
+            let s = shape.spline();
+            prop_assume!(away_from_knots(s, beta));
+            let b = s.boundary(beta);
+            prop_assert!(close(b.d_point, central(|x| s.point(x), beta), 1e-6));
+            prop_assert!(close(b.d_normal, central(|x| s.boundary(x).normal, beta), 1e-6));
+            prop_assert!((b.normal.norm() - 1.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn second_order_dual_numbers_give_the_second_derivative() {
+        use num_dual::{Dual2_64, second_derivative};
+        let s = wobbly();
+        for beta in [0.3, 2.0, 4.4] {
+            let (_, d1, d2) = second_derivative(|b: Dual2_64| s.radius(b), beta);
+            let [_, dr, ddr] = s.radius_derivatives(beta);
+            assert!((d1 - dr).abs() < 1e-12 && (d2 - ddr).abs() < 1e-10);
         }
     }
 

@@ -13,7 +13,7 @@ mod structure;
 mod task;
 
 pub use agent::{Agent, EndEffector, Side, Workspace};
-pub use object::Object;
+pub use object::{Object, ReferenceObject};
 pub use partner::{Partner, PartnerParams};
 pub use pose::{Pose, State, Twist};
 pub use structure::{Structure, StructureRow};

@@ -43,3 +43,58 @@ impl Object {
         )
     }
 }
+
+/// The reference objects of SPEC §1: 1 kg each, μ = 0.5, inertia from shape and mass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ReferenceObject {
+    /// Circle, r = 0.265 m.
+    Circle,
+    /// Square, 0.5 × 0.5 m.
+    Square,
+    /// The "parallelogram box", 0.36 × 0.64 m.
+    Box,
+}
+
+impl ReferenceObject {
+    /// All three, in the order of SPEC §1.
+    pub const ALL: [ReferenceObject; 3] = [ReferenceObject::Circle, ReferenceObject::Square, ReferenceObject::Box];
+
+    /// A short name: `circle`, `square`, `box`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ReferenceObject::Circle => "circle",
+            ReferenceObject::Square => "square",
+            ReferenceObject::Box => "box",
+        }
+    }
+
+    /// The object.
+    pub fn object(self) -> Object {
+        // Constant, valid dimensions: these constructors cannot fail.
+        let shape = match self {
+            ReferenceObject::Circle => Shape::circle(0.265),
+            ReferenceObject::Square => Shape::rectangle(0.5, 0.5, None),
+            ReferenceObject::Box => Shape::rectangle(0.36, 0.64, None),
+        }
+        .expect("reference dimensions are valid");
+        Object::new(shape, 1.0, 0.5, None)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reference_objects_have_the_spec_mass_properties() {
+        let c = ReferenceObject::Circle.object();
+        assert!((c.inertia - 0.265f64.powi(2) / 2.0).abs() < 1e-15);
+        let s = ReferenceObject::Square.object();
+        assert!((s.inertia - 0.5 / 12.0).abs() < 1e-15);
+        let b = ReferenceObject::Box.object();
+        assert!((b.inertia - (0.36f64.powi(2) + 0.64f64.powi(2)) / 12.0).abs() < 1e-15);
+        for o in [c, s, b] {
+            assert_eq!((o.mass, o.friction), (1.0, 0.5));
+        }
+    }
+}
