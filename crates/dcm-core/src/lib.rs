@@ -16,6 +16,7 @@ pub mod dynamics;
 pub mod friction;
 pub mod geometry;
 pub mod model;
+pub mod nlp;
 pub mod plan;
 pub mod scalar;
 pub mod scenario;

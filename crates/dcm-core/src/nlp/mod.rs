@@ -1,0 +1,68 @@
+//! The NLP layer and the SQP solver under every trajectory optimisation in dcm.
+//!
+//! - [`ProblemBuilder`] assembles a problem from variable sets, constraint blocks and cost
+//!   terms; each block is a [`Residual`] on a few local variables, written once for every
+//!   [`crate::Scalar`], so its exact first and second derivatives come from dual numbers.
+//! - [`Sqp`] solves it: exact Hessian of the Lagrangian (convexified per block where needed),
+//!   one Clarabel QP per iteration (built once, updated in place), ℓ1 merit line search with a
+//!   second-order correction, elastic mode for inconsistent linearisations.
+//! - [`Settings`] (with a builder) and [`SolveResult`] (status, solution, multipliers, KKT
+//!   residuals, per-iteration statistics) are separate types, as in Clarabel.
+//!
+//! ```
+//! use dcm_core::nlp::{ProblemBuilder, Settings, Sqp, Status};
+//! use dcm_core::residual;
+//!
+//! // minimise (x − 1)² + (y − 2)²  subject to  x + y ≤ 1
+//! residual!(Distance, |v| [(v[0] - 1.0).powi(2) + (v[1] - 2.0).powi(2)]);
+//! residual!(linear Sum, |v| [v[0] + v[1]]);
+//! let mut b = ProblemBuilder::new();
+//! let xy = b.add_free_variables("xy", 2, 0.0);
+//! b.add_cost("distance", &xy.indices(), Distance);
+//! b.add_constraint("sum", &xy.indices(), &[f64::NEG_INFINITY], &[1.0], Sum);
+//! let problem = b.build().unwrap();
+//! let result = Sqp::new(&problem, Settings::default()).solve();
+//! assert_eq!(result.status, Status::Converged);
+//! assert!((result.x[0] - 0.0).abs() < 1e-8 && (result.x[1] - 1.0).abs() < 1e-8);
+//! ```
+
+pub mod hock_schittkowski;
+mod problem;
+mod qp;
+mod settings;
+mod sqp;
+#[cfg(test)]
+mod tests;
+
+pub use problem::{NonFinite, Problem, ProblemBuilder, ProblemError, Residual, VarRange};
+pub use settings::{Convexification, Settings, SettingsBuilder, SettingsError};
+pub use sqp::{IterationStats, KktResiduals, SolveResult, Sqp, Status};
+
+/// Defines a unit struct implementing [`Residual`] from an array of expressions in the local
+/// variables: `residual!(Name, |x| [expr, …])`, or `residual!(linear Name, |x| [...])` for an
+/// affine residual (its Hessian is skipped). Write `f64` constants on the right of operators
+/// (`x[0] * 2.0`, `-x[0] + 1.0`).
+#[macro_export]
+macro_rules! residual {
+    (linear $name:ident, |$x:ident| [$($e:expr),+ $(,)?]) => {
+        $crate::residual!(@define $name, true, |$x| [$($e),+]);
+    };
+    ($name:ident, |$x:ident| [$($e:expr),+ $(,)?]) => {
+        $crate::residual!(@define $name, false, |$x| [$($e),+]);
+    };
+    (@define $name:ident, $linear:expr, |$x:ident| [$($e:expr),+]) => {
+        #[derive(Clone, Copy, Debug)]
+        #[allow(missing_docs)]
+        pub struct $name;
+        impl $crate::nlp::Residual for $name {
+            #[allow(unused_variables, clippy::all)]
+            fn eval<T: $crate::Scalar>(&self, $x: &[T], out: &mut [T]) {
+                let values = [$($e),+];
+                out.copy_from_slice(&values);
+            }
+            fn is_linear(&self) -> bool {
+                $linear
+            }
+        }
+    };
+}

@@ -1,0 +1,654 @@
+//! The NLP description: variable sets, constraint blocks and cost terms, each a small residual
+//! on a few variables, assembled into one sparse problem (in the manner of ifopt).
+//!
+//! ```text
+//! minimise   Σ_cost-terms f_t(x_t)
+//! subject to c_lower ≤ c(x) ≤ c_upper      (rows of the constraint blocks; equal bounds = equality)
+//!            x_lower ≤ x ≤ x_upper
+//! ```
+//!
+//! A block implements [`Residual`] once, generically over [`Scalar`]; first derivatives come
+//! from one pass per local variable with dual numbers, second derivatives from one pass per
+//! pair of local variables with hyper-dual numbers. Sparsity patterns (the Jacobian's rows ×
+//! local variables, the Hessian's upper triangle of each block's local variables) are fixed
+//! when the problem is built.
+
+use std::collections::BTreeMap;
+
+use num_dual::{Dual64, HyperDual64};
+
+use crate::scalar::Scalar;
+
+/// A residual on a few local variables: `out = r(x)`, written once for every scalar type.
+pub trait Residual: Send + Sync {
+    /// Evaluates the residual. `x` holds the block's local variables in the order they were
+    /// given; `out` has one slot per row and arrives zeroed.
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]);
+
+    /// Whether the residual is affine in `x` (its Hessian is zero and is never evaluated).
+    fn is_linear(&self) -> bool {
+        false
+    }
+}
+
+/// Where a variable set sits in the problem's vector of unknowns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct VarRange {
+    /// Index of the set's first variable.
+    pub start: usize,
+    /// Number of variables.
+    pub len: usize,
+}
+
+impl VarRange {
+    /// Global index of the set's `i`-th variable.
+    pub fn at(&self, i: usize) -> usize {
+        debug_assert!(i < self.len);
+        self.start + i
+    }
+
+    /// Global indices of all the set's variables.
+    pub fn indices(&self) -> Vec<usize> {
+        (self.start..self.start + self.len).collect()
+    }
+}
+
+/// Why a problem could not be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ProblemError {
+    /// A bound or initial value is NaN, or a lower bound exceeds its upper bound.
+    #[error("{what} `{name}`, entry {index}: {problem}")]
+    BadBound {
+        /// "variable set" or "constraint".
+        what: &'static str,
+        /// Name of the set or block.
+        name: String,
+        /// Entry within it.
+        index: usize,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A block refers to a variable that does not exist, or to one twice.
+    #[error("block `{name}`: {problem}")]
+    BadBlock {
+        /// The block.
+        name: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// No variables.
+    #[error("the problem has no variables")]
+    Empty,
+}
+
+/// One block, object-safe: the problem holds them boxed.
+pub(crate) trait Block: Send + Sync {
+    fn name(&self) -> &str;
+    fn rows(&self) -> usize;
+    fn vars(&self) -> &[usize];
+    fn is_linear(&self) -> bool;
+    /// Values at local `x`.
+    fn value(&self, x: &[f64], out: &mut [f64]);
+    /// Values and the dense row-major `rows × vars` Jacobian.
+    fn jacobian(&self, x: &[f64], out: &mut [f64], jac: &mut [f64]);
+    /// `Σ_i w_i ∇²r_i`, dense `vars × vars` row-major (both triangles).
+    fn weighted_hessian(&self, x: &[f64], weights: &[f64], hess: &mut [f64]);
+}
+
+struct BlockOf<R> {
+    name: String,
+    rows: usize,
+    vars: Vec<usize>,
+    residual: R,
+}
+
+impl<R: Residual> Block for BlockOf<R> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn rows(&self) -> usize {
+        self.rows
+    }
+    fn vars(&self) -> &[usize] {
+        &self.vars
+    }
+    fn is_linear(&self) -> bool {
+        self.residual.is_linear()
+    }
+    fn value(&self, x: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        self.residual.eval(x, out);
+    }
+    fn jacobian(&self, x: &[f64], out: &mut [f64], jac: &mut [f64]) {
+        let n = x.len();
+        let mut xd: Vec<Dual64> = x.iter().map(|&v| Dual64::from(v)).collect();
+        let mut od = vec![Dual64::from(0.0); self.rows];
+        for j in 0..n {
+            xd[j].eps = 1.0;
+            od.iter_mut().for_each(|o| *o = Dual64::from(0.0));
+            self.residual.eval(&xd, &mut od);
+            for (i, o) in od.iter().enumerate() {
+                jac[i * n + j] = o.eps;
+            }
+            xd[j].eps = 0.0;
+        }
+        if n == 0 {
+            self.value(x, out);
+        } else {
+            for (o, d) in out.iter_mut().zip(&od) {
+                *o = d.re;
+            }
+        }
+    }
+    fn weighted_hessian(&self, x: &[f64], weights: &[f64], hess: &mut [f64]) {
+        let n = x.len();
+        hess.iter_mut().for_each(|h| *h = 0.0);
+        if self.residual.is_linear() {
+            return;
+        }
+        let mut xh: Vec<HyperDual64> = x.iter().map(|&v| HyperDual64::from(v)).collect();
+        let mut oh = vec![HyperDual64::from(0.0); self.rows];
+        for j in 0..n {
+            xh[j].eps1 = 1.0;
+            for k in j..n {
+                xh[k].eps2 = 1.0;
+                oh.iter_mut().for_each(|o| *o = HyperDual64::from(0.0));
+                self.residual.eval(&xh, &mut oh);
+                let v: f64 = oh.iter().zip(weights).map(|(o, w)| o.eps1eps2 * w).sum();
+                hess[j * n + k] = v;
+                hess[k * n + j] = v;
+                xh[k].eps2 = 0.0;
+            }
+            xh[j].eps1 = 0.0;
+        }
+    }
+}
+
+/// Assembles a [`Problem`] from variable sets, constraint blocks and cost terms.
+#[derive(Default)]
+pub struct ProblemBuilder {
+    sets: Vec<(String, VarRange)>,
+    x_lower: Vec<f64>,
+    x_upper: Vec<f64>,
+    x_initial: Vec<f64>,
+    constraints: Vec<(Box<dyn Block>, Vec<f64>, Vec<f64>)>,
+    costs: Vec<Box<dyn Block>>,
+}
+
+impl ProblemBuilder {
+    /// An empty problem.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds a set of variables with bounds (±∞ for none) and initial values.
+    pub fn add_variables(&mut self, name: &str, lower: &[f64], upper: &[f64], initial: &[f64]) -> VarRange {
+        let len = lower.len().min(upper.len()).min(initial.len());
+        let range = VarRange {
+            start: self.x_lower.len(),
+            len,
+        };
+        self.x_lower.extend_from_slice(&lower[..len]);
+        self.x_upper.extend_from_slice(&upper[..len]);
+        self.x_initial.extend_from_slice(&initial[..len]);
+        self.sets.push((name.to_string(), range));
+        range
+    }
+
+    /// Adds `n` free variables, all starting at `initial`.
+    pub fn add_free_variables(&mut self, name: &str, n: usize, initial: f64) -> VarRange {
+        self.add_variables(
+            name,
+            &vec![f64::NEG_INFINITY; n],
+            &vec![f64::INFINITY; n],
+            &vec![initial; n],
+        )
+    }
+
+    /// Adds a constraint block `lower ≤ r(x[vars]) ≤ upper` of `lower.len()` rows.
+    pub fn add_constraint<R: Residual + 'static>(
+        &mut self,
+        name: &str,
+        vars: &[usize],
+        lower: &[f64],
+        upper: &[f64],
+        residual: R,
+    ) {
+        let block = BlockOf {
+            name: name.to_string(),
+            rows: lower.len(),
+            vars: vars.to_vec(),
+            residual,
+        };
+        self.constraints.push((Box::new(block), lower.to_vec(), upper.to_vec()));
+    }
+
+    /// Adds equality rows `r(x[vars]) = target`.
+    pub fn add_equality<R: Residual + 'static>(&mut self, name: &str, vars: &[usize], target: &[f64], residual: R) {
+        self.add_constraint(name, vars, target, target, residual);
+    }
+
+    /// Adds a cost term: the residual's single row is added to the objective.
+    pub fn add_cost<R: Residual + 'static>(&mut self, name: &str, vars: &[usize], residual: R) {
+        self.costs.push(Box::new(BlockOf {
+            name: name.to_string(),
+            rows: 1,
+            vars: vars.to_vec(),
+            residual,
+        }));
+    }
+
+    /// Checks everything and computes the sparsity patterns.
+    pub fn build(self) -> Result<Problem, ProblemError> {
+        let n = self.x_lower.len();
+        if n == 0 {
+            return Err(ProblemError::Empty);
+        }
+        for (name, r) in &self.sets {
+            for i in 0..r.len {
+                let (lo, hi, x0) = (self.x_lower[r.at(i)], self.x_upper[r.at(i)], self.x_initial[r.at(i)]);
+                let bad = |problem: String| ProblemError::BadBound {
+                    what: "variable set",
+                    name: name.clone(),
+                    index: i,
+                    problem,
+                };
+                if lo.is_nan() || hi.is_nan() || lo > hi || lo == f64::INFINITY || hi == f64::NEG_INFINITY {
+                    return Err(bad(format!("bounds [{lo}, {hi}] are not an interval")));
+                }
+                if !x0.is_finite() {
+                    return Err(bad(format!("initial value {x0} is not finite")));
+                }
+            }
+        }
+        let check_vars = |b: &dyn Block| -> Result<(), ProblemError> {
+            let mut seen = std::collections::BTreeSet::new();
+            for &v in b.vars() {
+                if v >= n {
+                    return Err(ProblemError::BadBlock {
+                        name: b.name().into(),
+                        problem: format!("variable {v} does not exist ({n} variables)"),
+                    });
+                }
+                if !seen.insert(v) {
+                    return Err(ProblemError::BadBlock {
+                        name: b.name().into(),
+                        problem: format!("variable {v} given twice"),
+                    });
+                }
+            }
+            Ok(())
+        };
+        for (b, lo, hi) in &self.constraints {
+            check_vars(b.as_ref())?;
+            if lo.len() != hi.len() {
+                return Err(ProblemError::BadBlock {
+                    name: b.name().into(),
+                    problem: "lower and upper bounds differ in length".into(),
+                });
+            }
+            for (i, (l, u)) in lo.iter().zip(hi).enumerate() {
+                if l.is_nan() || u.is_nan() || l > u || *l == f64::INFINITY || *u == f64::NEG_INFINITY {
+                    return Err(ProblemError::BadBound {
+                        what: "constraint",
+                        name: b.name().into(),
+                        index: i,
+                        problem: format!("bounds [{l}, {u}] are not an interval"),
+                    });
+                }
+            }
+        }
+        for b in &self.costs {
+            check_vars(b.as_ref())?;
+        }
+
+        // Rows, bounds and the Jacobian pattern (row-major per block, dense over its variables).
+        let mut row_offset = Vec::with_capacity(self.constraints.len());
+        let mut jac_offset = Vec::with_capacity(self.constraints.len());
+        let (mut c_lower, mut c_upper) = (Vec::new(), Vec::new());
+        let (mut jac_rows, mut jac_cols) = (Vec::new(), Vec::new());
+        for (b, lo, hi) in &self.constraints {
+            row_offset.push(c_lower.len());
+            jac_offset.push(jac_rows.len());
+            for i in 0..b.rows() {
+                for &v in b.vars() {
+                    jac_rows.push(c_lower.len() + i);
+                    jac_cols.push(v);
+                }
+            }
+            c_lower.extend_from_slice(lo);
+            c_upper.extend_from_slice(hi);
+        }
+
+        // Hessian pattern: upper triangle (row ≤ col) of each nonlinear block's variables, plus
+        // the whole diagonal (for regularisation), merged; each block keeps where its local
+        // pairs land.
+        let mut entries: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+        for j in 0..n {
+            entries.insert((j, j), 0);
+        }
+        let all_blocks = self
+            .constraints
+            .iter()
+            .map(|(b, _, _)| b.as_ref())
+            .chain(self.costs.iter().map(|b| b.as_ref()));
+        for b in all_blocks.clone() {
+            if b.is_linear() {
+                continue;
+            }
+            for &a in b.vars() {
+                for &c in b.vars() {
+                    if a <= c {
+                        entries.insert((a, c), 0);
+                    }
+                }
+            }
+        }
+        // Column-major order for CSC: sort by (col, row).
+        let mut keys: Vec<(usize, usize)> = entries.keys().copied().collect();
+        keys.sort_by_key(|&(r, c)| (c, r));
+        for (k, key) in keys.iter().enumerate() {
+            entries.insert(*key, k);
+        }
+        let hess_map = |b: &dyn Block| -> Vec<usize> {
+            let v = b.vars();
+            let mut map = Vec::with_capacity(v.len() * v.len());
+            for &a in v {
+                for &c in v {
+                    map.push(entries[&(a.min(c), a.max(c))]);
+                }
+            }
+            map
+        };
+        let constraint_hess_map = self
+            .constraints
+            .iter()
+            .map(|(b, _, _)| {
+                if b.is_linear() {
+                    Vec::new()
+                } else {
+                    hess_map(b.as_ref())
+                }
+            })
+            .collect();
+        let cost_hess_map = self
+            .costs
+            .iter()
+            .map(|b| {
+                if b.is_linear() {
+                    Vec::new()
+                } else {
+                    hess_map(b.as_ref())
+                }
+            })
+            .collect();
+        let (hess_rows, hess_cols): (Vec<usize>, Vec<usize>) = keys.iter().copied().unzip();
+
+        Ok(Problem {
+            n,
+            sets: self.sets,
+            x_lower: self.x_lower,
+            x_upper: self.x_upper,
+            x_initial: self.x_initial,
+            c_lower,
+            c_upper,
+            constraints: self.constraints.into_iter().map(|(b, _, _)| b).collect(),
+            costs: self.costs,
+            row_offset,
+            jac_offset,
+            jac_rows,
+            jac_cols,
+            hess_rows,
+            hess_cols,
+            constraint_hess_map,
+            cost_hess_map,
+        })
+    }
+}
+
+/// A built NLP with fixed sparsity.
+pub struct Problem {
+    n: usize,
+    sets: Vec<(String, VarRange)>,
+    pub(crate) x_lower: Vec<f64>,
+    pub(crate) x_upper: Vec<f64>,
+    pub(crate) x_initial: Vec<f64>,
+    pub(crate) c_lower: Vec<f64>,
+    pub(crate) c_upper: Vec<f64>,
+    constraints: Vec<Box<dyn Block>>,
+    costs: Vec<Box<dyn Block>>,
+    row_offset: Vec<usize>,
+    jac_offset: Vec<usize>,
+    pub(crate) jac_rows: Vec<usize>,
+    pub(crate) jac_cols: Vec<usize>,
+    pub(crate) hess_rows: Vec<usize>,
+    pub(crate) hess_cols: Vec<usize>,
+    constraint_hess_map: Vec<Vec<usize>>,
+    cost_hess_map: Vec<Vec<usize>>,
+}
+
+/// A non-finite number produced by a block.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("block `{block}` returned a non-finite {what}")]
+pub struct NonFinite {
+    /// The block's name.
+    pub block: String,
+    /// "value", "derivative" or "second derivative".
+    pub what: &'static str,
+}
+
+fn gather(x: &[f64], vars: &[usize], local: &mut Vec<f64>) {
+    local.clear();
+    local.extend(vars.iter().map(|&v| x[v]));
+}
+
+impl Problem {
+    /// Number of variables.
+    pub fn num_variables(&self) -> usize {
+        self.n
+    }
+
+    /// Number of constraint rows.
+    pub fn num_constraints(&self) -> usize {
+        self.c_lower.len()
+    }
+
+    /// Number of structural nonzeros of the constraint Jacobian.
+    pub fn jacobian_nonzeros(&self) -> usize {
+        self.jac_rows.len()
+    }
+
+    /// Number of structural nonzeros of the Hessian's upper triangle.
+    pub fn hessian_nonzeros(&self) -> usize {
+        self.hess_rows.len()
+    }
+
+    /// The variable sets, by name.
+    pub fn variable_sets(&self) -> &[(String, VarRange)] {
+        &self.sets
+    }
+
+    /// Initial point given when the variables were added.
+    pub fn initial_point(&self) -> &[f64] {
+        &self.x_initial
+    }
+
+    /// Variable bounds.
+    pub fn variable_bounds(&self) -> (&[f64], &[f64]) {
+        (&self.x_lower, &self.x_upper)
+    }
+
+    /// Constraint bounds.
+    pub fn constraint_bounds(&self) -> (&[f64], &[f64]) {
+        (&self.c_lower, &self.c_upper)
+    }
+
+    /// Objective value.
+    pub fn objective(&self, x: &[f64]) -> Result<f64, NonFinite> {
+        let mut local = Vec::new();
+        let mut out = [0.0];
+        let mut total = 0.0;
+        for b in &self.costs {
+            gather(x, b.vars(), &mut local);
+            b.value(&local, &mut out);
+            if !out[0].is_finite() {
+                return Err(NonFinite {
+                    block: b.name().into(),
+                    what: "value",
+                });
+            }
+            total += out[0];
+        }
+        Ok(total)
+    }
+
+    /// Objective value and dense gradient.
+    pub fn objective_gradient(&self, x: &[f64], gradient: &mut [f64]) -> Result<f64, NonFinite> {
+        gradient.iter_mut().for_each(|g| *g = 0.0);
+        let mut local = Vec::new();
+        let mut out = [0.0];
+        let mut jac = Vec::new();
+        let mut total = 0.0;
+        for b in &self.costs {
+            gather(x, b.vars(), &mut local);
+            jac.resize(local.len(), 0.0);
+            b.jacobian(&local, &mut out, &mut jac);
+            if !out[0].is_finite() {
+                return Err(NonFinite {
+                    block: b.name().into(),
+                    what: "value",
+                });
+            }
+            if jac.iter().any(|v| !v.is_finite()) {
+                return Err(NonFinite {
+                    block: b.name().into(),
+                    what: "derivative",
+                });
+            }
+            total += out[0];
+            for (k, &v) in b.vars().iter().enumerate() {
+                gradient[v] += jac[k];
+            }
+        }
+        Ok(total)
+    }
+
+    /// Constraint values.
+    pub fn constraints(&self, x: &[f64], values: &mut [f64]) -> Result<(), NonFinite> {
+        let mut local = Vec::new();
+        for (b, &row) in self.constraints.iter().zip(&self.row_offset) {
+            gather(x, b.vars(), &mut local);
+            let out = &mut values[row..row + b.rows()];
+            b.value(&local, out);
+            if out.iter().any(|v| !v.is_finite()) {
+                return Err(NonFinite {
+                    block: b.name().into(),
+                    what: "value",
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Constraint values and the Jacobian's nonzeros in pattern order.
+    pub fn constraint_jacobian(&self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), NonFinite> {
+        let mut local = Vec::new();
+        for ((b, &row), &at) in self.constraints.iter().zip(&self.row_offset).zip(&self.jac_offset) {
+            gather(x, b.vars(), &mut local);
+            let len = b.rows() * local.len();
+            let out = &mut values[row..row + b.rows()];
+            let jac = &mut jacobian[at..at + len];
+            b.jacobian(&local, out, jac);
+            if out.iter().any(|v| !v.is_finite()) {
+                return Err(NonFinite {
+                    block: b.name().into(),
+                    what: "value",
+                });
+            }
+            if jac.iter().any(|v| !v.is_finite()) {
+                return Err(NonFinite {
+                    block: b.name().into(),
+                    what: "derivative",
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Visits each nonlinear block's local Hessian of the Lagrangian `σ·∇²f + Σ λ_i ∇²c_i`: the
+    /// closure receives the dense local matrix (row-major, `k × k`) and where each entry lands in
+    /// the Hessian pattern. Linear blocks are skipped.
+    pub(crate) fn for_each_hessian_block(
+        &self,
+        x: &[f64],
+        objective_weight: f64,
+        multipliers: &[f64],
+        mut visit: impl FnMut(&mut [f64], &[usize]),
+    ) -> Result<(), NonFinite> {
+        let mut local = Vec::new();
+        let mut hess = Vec::new();
+        let weight = [objective_weight];
+        for (b, map) in self.costs.iter().zip(&self.cost_hess_map) {
+            if b.is_linear() {
+                continue;
+            }
+            gather(x, b.vars(), &mut local);
+            hess.resize(local.len() * local.len(), 0.0);
+            b.weighted_hessian(&local, &weight, &mut hess);
+            if hess.iter().any(|v| !v.is_finite()) {
+                return Err(NonFinite {
+                    block: b.name().into(),
+                    what: "second derivative",
+                });
+            }
+            visit(&mut hess, map);
+        }
+        for ((b, map), &row) in self
+            .constraints
+            .iter()
+            .zip(&self.constraint_hess_map)
+            .zip(&self.row_offset)
+        {
+            let w = &multipliers[row..row + b.rows()];
+            if b.is_linear() || w.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            gather(x, b.vars(), &mut local);
+            hess.resize(local.len() * local.len(), 0.0);
+            b.weighted_hessian(&local, w, &mut hess);
+            if hess.iter().any(|v| !v.is_finite()) {
+                return Err(NonFinite {
+                    block: b.name().into(),
+                    what: "second derivative",
+                });
+            }
+            visit(&mut hess, map);
+        }
+        Ok(())
+    }
+
+    /// The exact Hessian of the Lagrangian's upper triangle, in pattern order.
+    pub fn lagrangian_hessian(
+        &self,
+        x: &[f64],
+        objective_weight: f64,
+        multipliers: &[f64],
+        hessian: &mut [f64],
+    ) -> Result<(), NonFinite> {
+        hessian.iter_mut().for_each(|h| *h = 0.0);
+        self.for_each_hessian_block(x, objective_weight, multipliers, |local, map| {
+            scatter_upper(local, map, hessian)
+        })
+    }
+}
+
+/// Adds a block's dense local Hessian (`k × k`, symmetric) into the global upper-triangle
+/// values: both `(a, c)` and `(c, a)` map to the same global entry, so only `a ≤ c` is added.
+pub(crate) fn scatter_upper(local: &[f64], map: &[usize], hessian: &mut [f64]) {
+    let k = map.len().isqrt();
+    for a in 0..k {
+        for c in a..k {
+            hessian[map[a * k + c]] += local[a * k + c];
+        }
+    }
+}

@@ -1,0 +1,235 @@
+//! Tests of the NLP layer and the SQP solver: the Hock–Schittkowski collection, derivatives
+//! against finite differences, and the failure statuses.
+
+use proptest::prelude::*;
+
+use super::hock_schittkowski::collection;
+use super::*;
+use crate::residual;
+
+fn solve(problem: &Problem) -> SolveResult {
+    Sqp::new(problem, Settings::default()).solve()
+}
+
+#[test]
+fn hock_schittkowski_problems_converge_to_the_published_optimum() {
+    let mut failures = Vec::new();
+    for t in collection() {
+        let r = solve(&t.problem);
+        let tolerance = 1e-6 * t.reference_objective.abs().max(1.0);
+        let error = (r.objective - t.reference_objective).abs();
+        println!(
+            "{:<22} {:<14} {:>3} iterations  f = {:<+.10e} (published {:+.10e})  KKT {:.1e}  {:.2} ms",
+            t.name,
+            r.status.name(),
+            r.iteration_count(),
+            r.objective,
+            t.reference_objective,
+            r.kkt.max(),
+            r.solve_ms
+        );
+        if r.status != Status::Converged || error > tolerance || r.kkt.max() > 1e-8 {
+            failures.push(format!(
+                "{}: {:?} ({}), f error {error:.2e}, KKT {:.2e}",
+                t.name,
+                r.status,
+                r.message,
+                r.kkt.max()
+            ));
+        }
+        if let Some(x) = &t.reference_x {
+            let dx = r.x.iter().zip(x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            if dx > 1e-4 {
+                failures.push(format!("{}: x differs from the published point by {dx:.2e}", t.name));
+            }
+        }
+    }
+    assert!(collection().len() >= 16);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn qp_solver_is_built_once_and_updated_in_place() {
+    let t = collection().into_iter().find(|t| t.name == "HS71").expect("HS71");
+    let mut sqp = Sqp::new(&t.problem, Settings::default());
+    let first = sqp.solve();
+    assert_eq!(first.status, Status::Converged);
+    assert!(first.iteration_count() > 2);
+    assert_eq!(first.qp_builds, 1, "one Clarabel solver for all iterations");
+    let again = sqp.solve();
+    assert_eq!(again.qp_builds, 0, "a second solve reuses the solver");
+    assert_eq!(again.status, Status::Converged);
+}
+
+#[test]
+fn warm_start_from_the_solution_converges_at_once() {
+    let t = collection().into_iter().find(|t| t.name == "HS43").expect("HS43");
+    let mut sqp = Sqp::new(&t.problem, Settings::default());
+    let cold = sqp.solve();
+    let warm = sqp.solve_from(&cold.x, Some((&cold.constraint_multipliers, &cold.bound_multipliers)));
+    assert_eq!(warm.status, Status::Converged);
+    assert!(warm.iteration_count() <= 1, "{} iterations", warm.iteration_count());
+}
+
+residual!(Quadratic, |x| [x[0].powi(2) + x[1].powi(2)]);
+residual!(Disk, |x| [x[0].powi(2) + x[1].powi(2)]);
+residual!(linear SumXY, |x| [x[0] + x[1]]);
+residual!(linear MinusX, |x| [-x[0]]);
+residual!(linear Difference, |x| [x[0] - x[1]]);
+
+#[test]
+fn an_infeasible_problem_ends_infeasible() {
+    // x² + y² ≤ 1 and x + y ≥ 3 cannot both hold.
+    let mut b = ProblemBuilder::new();
+    let v = b.add_free_variables("xy", 2, 0.0).indices();
+    b.add_cost("quadratic", &v, Quadratic);
+    b.add_constraint("disk", &v, &[f64::NEG_INFINITY], &[1.0], Disk);
+    b.add_constraint("line", &v, &[3.0], &[f64::INFINITY], SumXY);
+    let p = b.build().expect("problem");
+    let r = solve(&p);
+    assert_eq!(r.status, Status::Infeasible, "{}", r.message);
+    assert!(r.iteration_count() < Settings::default().max_iterations);
+    // The least-violation point is on the diagonal, at the disk's edge.
+    assert!(
+        (r.x[0] - r.x[1]).abs() < 1e-4 && (r.x[0] - 0.5f64.sqrt()).abs() < 1e-3,
+        "{:?}",
+        r.x
+    );
+}
+
+#[test]
+fn an_unbounded_problem_ends_unbounded() {
+    // minimise −x subject to x − y = 0: x = y → ∞.
+    let mut b = ProblemBuilder::new();
+    let v = b.add_free_variables("xy", 2, 0.0).indices();
+    b.add_cost("minus_x", &v[..1], MinusX);
+    b.add_equality("diagonal", &v, &[0.0], Difference);
+    let p = b.build().expect("problem");
+    let r = solve(&p);
+    assert_eq!(r.status, Status::Unbounded, "{}", r.message);
+}
+
+struct NanBlock;
+impl Residual for NanBlock {
+    fn eval<T: crate::Scalar>(&self, x: &[T], out: &mut [T]) {
+        // sqrt of a negative number: NaN for every x.
+        out[0] = (-(x[0] * x[0]) - 1.0).sqrt();
+    }
+}
+
+#[test]
+fn a_nan_from_a_block_is_reported_with_its_name() {
+    let mut b = ProblemBuilder::new();
+    let v = b.add_free_variables("x", 1, 0.5).indices();
+    b.add_cost("quadratic", &[v[0]], QuadraticOne);
+    b.add_equality("broken_block", &v, &[0.0], NanBlock);
+    let p = b.build().expect("problem");
+    let r = solve(&p);
+    assert_eq!(r.status, Status::NumericalError);
+    assert!(r.message.contains("broken_block"), "{}", r.message);
+}
+residual!(QuadraticOne, |x| [x[0].powi(2)]);
+
+#[test]
+fn bad_problems_are_refused_when_built() {
+    let mut b = ProblemBuilder::new();
+    b.add_variables("x", &[1.0], &[0.0], &[0.5]);
+    assert!(matches!(b.build(), Err(ProblemError::BadBound { .. })));
+    let mut b = ProblemBuilder::new();
+    let v = b.add_free_variables("x", 1, 0.0).indices();
+    b.add_cost("twice", &[v[0], v[0]], Quadratic);
+    assert!(matches!(b.build(), Err(ProblemError::BadBlock { .. })));
+    let mut b = ProblemBuilder::new();
+    b.add_free_variables("x", 1, 0.0);
+    b.add_cost("missing", &[3], QuadraticOne);
+    assert!(matches!(b.build(), Err(ProblemError::BadBlock { .. })));
+    let mut b = ProblemBuilder::new();
+    b.add_free_variables("x", 1, f64::NAN);
+    assert!(matches!(b.build(), Err(ProblemError::BadBound { .. })));
+    assert!(Settings::builder().tolerance(-1.0).build().is_err());
+    assert!(Settings::builder().tolerance(1e-9).max_iterations(50).build().is_ok());
+}
+
+/// Every block of the collection: AD Jacobian and weighted Hessian against central finite
+/// differences at random points.
+fn check_block_derivatives(p: &Problem, x: &[f64], weights: &[f64]) -> Result<(), String> {
+    let n = p.num_variables();
+    let m = p.num_constraints();
+    let h = 1e-6;
+    // Gradient of the objective.
+    let mut g = vec![0.0; n];
+    p.objective_gradient(x, &mut g).map_err(|e| e.to_string())?;
+    for j in 0..n {
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+        xp[j] += h;
+        xm[j] -= h;
+        let fd =
+            (p.objective(&xp).map_err(|e| e.to_string())? - p.objective(&xm).map_err(|e| e.to_string())?) / (2.0 * h);
+        if (fd - g[j]).abs() > 1e-5 * (1.0 + g[j].abs()) {
+            return Err(format!("gradient[{j}]: AD {} vs FD {fd}", g[j]));
+        }
+    }
+    // Jacobian.
+    let mut c = vec![0.0; m];
+    let mut jac = vec![0.0; p.jacobian_nonzeros()];
+    p.constraint_jacobian(x, &mut c, &mut jac).map_err(|e| e.to_string())?;
+    for (k, (&r, &col)) in p.jac_rows.iter().zip(&p.jac_cols).enumerate() {
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+        xp[col] += h;
+        xm[col] -= h;
+        let (mut cp, mut cm) = (vec![0.0; m], vec![0.0; m]);
+        p.constraints(&xp, &mut cp).map_err(|e| e.to_string())?;
+        p.constraints(&xm, &mut cm).map_err(|e| e.to_string())?;
+        let fd = (cp[r] - cm[r]) / (2.0 * h);
+        if (fd - jac[k]).abs() > 1e-5 * (1.0 + jac[k].abs()) {
+            return Err(format!("jacobian[{r},{col}]: AD {} vs FD {fd}", jac[k]));
+        }
+    }
+    // Hessian of the Lagrangian f + wᵀc: finite differences of the AD gradient of the Lagrangian.
+    let lagrangian_gradient = |x: &[f64]| -> Vec<f64> {
+        let mut g = vec![0.0; n];
+        p.objective_gradient(x, &mut g).expect("finite");
+        let mut c = vec![0.0; m];
+        let mut jac = vec![0.0; p.jacobian_nonzeros()];
+        p.constraint_jacobian(x, &mut c, &mut jac).expect("finite");
+        for (k, (&r, &col)) in p.jac_rows.iter().zip(&p.jac_cols).enumerate() {
+            g[col] += weights[r] * jac[k];
+        }
+        g
+    };
+    let mut hess = vec![0.0; p.hessian_nonzeros()];
+    p.lagrangian_hessian(x, 1.0, weights, &mut hess)
+        .map_err(|e| e.to_string())?;
+    for (k, (&r, &col)) in p.hess_rows.iter().zip(&p.hess_cols).enumerate() {
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+        xp[col] += h;
+        xm[col] -= h;
+        let fd = (lagrangian_gradient(&xp)[r] - lagrangian_gradient(&xm)[r]) / (2.0 * h);
+        if (fd - hess[k]).abs() > 1e-5 * (1.0 + hess[k].abs()) {
+            return Err(format!("hessian[{r},{col}]: AD {} vs FD {fd}", hess[k]));
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    #[test]
+    fn block_derivatives_match_finite_differences(
+        seed in proptest::collection::vec(-1.0f64..1.0, 7),
+        weights in proptest::collection::vec(-2.0f64..2.0, 4),
+    ) {
+        for t in collection() {
+            let p = &t.problem;
+            // Around the start point, within the bounds.
+            let (xl, xu) = p.variable_bounds();
+            let x: Vec<f64> = p.initial_point().iter().enumerate()
+                .map(|(j, x0)| (x0 + seed[j % seed.len()]).clamp(xl[j], xu[j]))
+                .collect();
+            let w: Vec<f64> = (0..p.num_constraints()).map(|i| weights[i % weights.len()]).collect();
+            if let Err(e) = check_block_derivatives(p, &x, &w) {
+                prop_assert!(false, "{}: {}", t.name, e);
+            }
+        }
+    }
+}
