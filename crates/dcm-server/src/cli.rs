@@ -21,6 +21,24 @@ enum Command {
         #[command(subcommand)]
         command: ScenarioCommand,
     },
+    /// Benchmarks: medians and ratios.
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// The SQP solver on the Hock–Schittkowski collection and a constrained Rosenbrock.
+    Nlp {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Solves per problem for the medians.
+        #[arg(long, default_value_t = 25, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        repeats: u32,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -41,7 +59,26 @@ pub fn run() -> ExitCode {
         Command::Scenario {
             command: ScenarioCommand::Check { files },
         } => scenario_check(&files),
+        Command::Bench {
+            command: BenchCommand::Nlp { json, repeats },
+        } => bench_nlp(json, repeats as usize),
     }
+}
+
+fn bench_nlp(json: bool, repeats: usize) -> ExitCode {
+    let report = crate::bench::nlp(repeats);
+    if json {
+        match serde_json::to_string_pretty(&report) {
+            Ok(text) => println!("{text}"),
+            Err(e) => {
+                eprintln!("error: cannot write the report as JSON: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+    } else {
+        print!("{}", crate::bench::nlp_table(&report));
+    }
+    ExitCode::SUCCESS
 }
 
 fn scenario_check(inputs: &[PathBuf]) -> ExitCode {

@@ -164,6 +164,9 @@ impl<R: Residual> Block for BlockOf<R> {
     }
 }
 
+/// A constraint block with its per-row lower and upper bounds.
+type BoundedBlock = (Box<dyn Block>, Vec<f64>, Vec<f64>);
+
 /// Assembles a [`Problem`] from variable sets, constraint blocks and cost terms.
 #[derive(Default)]
 pub struct ProblemBuilder {
@@ -171,7 +174,7 @@ pub struct ProblemBuilder {
     x_lower: Vec<f64>,
     x_upper: Vec<f64>,
     x_initial: Vec<f64>,
-    constraints: Vec<(Box<dyn Block>, Vec<f64>, Vec<f64>)>,
+    constraints: Vec<BoundedBlock>,
     costs: Vec<Box<dyn Block>>,
 }
 

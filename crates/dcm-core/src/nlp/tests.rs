@@ -233,3 +233,50 @@ proptest! {
         }
     }
 }
+
+residual!(Rosenbrock, |x| [
+    (-x[0] + 1.0).powi(2) + (x[1] - x[0].powi(2)).powi(2) * 100.0
+]);
+
+#[test]
+fn unconstrained_rosenbrock_converges() {
+    let mut b = ProblemBuilder::new();
+    let v = b
+        .add_variables("xy", &[f64::NEG_INFINITY; 2], &[f64::INFINITY; 2], &[-1.2, 1.0])
+        .indices();
+    b.add_cost("rosenbrock", &v, Rosenbrock);
+    let p = b.build().expect("problem");
+    let r = solve(&p);
+    assert_eq!(r.status, Status::Converged, "{}", r.message);
+    assert!((r.x[0] - 1.0).abs() < 1e-6 && (r.x[1] - 1.0).abs() < 1e-6, "{:?}", r.x);
+}
+
+#[test]
+fn limits_end_the_solve_with_their_status() {
+    let t = collection().into_iter().find(|t| t.name == "HS71").expect("HS71");
+    let settings = Settings::builder().max_iterations(2).build().expect("settings");
+    let r = Sqp::new(&t.problem, settings).solve();
+    assert_eq!(r.status, Status::MaxIterations, "{}", r.message);
+    assert_eq!(r.iteration_count(), 2);
+    let settings = Settings::builder().max_time(1e-9).build().expect("settings");
+    let r = Sqp::new(&t.problem, settings).solve();
+    assert_eq!(r.status, Status::TimeLimit, "{}", r.message);
+}
+
+#[test]
+fn iteration_statistics_are_recorded() {
+    let t = collection().into_iter().find(|t| t.name == "HS100").expect("HS100");
+    let r = solve(&t.problem);
+    assert!(!r.iterations.is_empty());
+    for it in &r.iterations {
+        assert!(it.qp_iterations > 0 && it.qp_ms > 0.0 && it.step_length > 0.0 && it.step_length <= 1.0);
+        assert!(it.objective.is_finite() && it.constraint_violation >= 0.0);
+    }
+    // The residuals fall by orders of magnitude from the first iteration to the solution.
+    assert!(
+        r.kkt.max() < 1e-6 * r.iterations[0].kkt.max(),
+        "{:?} → {:?}",
+        r.iterations[0].kkt,
+        r.kkt
+    );
+}
