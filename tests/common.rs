@@ -7,19 +7,12 @@ use std::process::{Command, Output};
 
 /// The repository root.
 pub fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .canonicalize()
-        .expect("repository root")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().expect("repository root")
 }
 
 /// Runs the `dcm` binary built for this test run.
 pub fn dcm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dcm"))
-        .args(args)
-        .current_dir(repo_root())
-        .output()
-        .expect("run dcm")
+    Command::new(env!("CARGO_BIN_EXE_dcm")).args(args).current_dir(repo_root()).output().expect("run dcm")
 }
 
 /// The `.toml` files in a folder of the repository, sorted.

@@ -60,10 +60,7 @@ fn catalogue_values_are_those_of_the_spec() {
     let knots: Vec<usize> = box_task.tasks.iter().map(|t| t.knots_per_phase).collect();
     assert_eq!(&knots[..3], &[4, 2, 8]);
     assert_eq!(
-        box_task
-            .variant("changes_4")
-            .and_then(|t| t.structure.as_ref())
-            .map(|s| s.contact_changes()),
+        box_task.variant("changes_4").and_then(|t| t.structure.as_ref()).map(|s| s.contact_changes()),
         Some(vec![8, 8])
     );
 
@@ -94,11 +91,7 @@ fn catalogue_values_are_those_of_the_spec() {
 fn dcm_scenario_check_accepts_the_catalogue() {
     let out = dcm(&["scenario", "check", "examples/scenarios"]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "stdout:\n{stdout}\nstderr:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "stdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(stdout.lines().filter(|l| l.starts_with("ok ")).count(), 15);
     assert!(stdout.contains("15 of 15 scenario files valid"));
 }
@@ -107,8 +100,5 @@ fn dcm_scenario_check_accepts_the_catalogue() {
 fn dcm_version_prints_the_crate_version() {
     let out = dcm(&["--version"]);
     assert!(out.status.success());
-    assert_eq!(
-        String::from_utf8_lossy(&out.stdout).trim(),
-        format!("dcm {}", env!("CARGO_PKG_VERSION"))
-    );
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), format!("dcm {}", env!("CARGO_PKG_VERSION")));
 }

@@ -24,12 +24,7 @@ impl FrictionCone {
         let c = 1.0 / (1.0 + self.mu * self.mu).sqrt();
         let s = self.mu * c;
         // Rotation by ±θ with cos θ = c, sin θ = s.
-        let turn = |sign: f64| {
-            Vec2::new(
-                inward.x * c - inward.z * (s * sign),
-                inward.x * (s * sign) + inward.z * c,
-            )
-        };
+        let turn = |sign: f64| Vec2::new(inward.x * c - inward.z * (s * sign), inward.x * (s * sign) + inward.z * c);
         [turn(1.0), turn(-1.0)]
     }
 

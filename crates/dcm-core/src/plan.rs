@@ -210,20 +210,14 @@ impl Plan {
     /// one entry per end-effector everywhere, phases matching the structure.
     pub fn validate(&self) -> Result<(), PlanError> {
         if self.format_version != PLAN_FORMAT_VERSION {
-            return Err(PlanError::Version {
-                found: self.format_version,
-            });
+            return Err(PlanError::Version { found: self.format_version });
         }
         if self.knots.is_empty() {
             return Err(PlanError::Empty);
         }
         let k = self.end_effectors.len();
         let finite = |what: String, v: f64| {
-            if v.is_finite() {
-                Ok(())
-            } else {
-                Err(PlanError::NotFinite(what))
-            }
+            if v.is_finite() { Ok(()) } else { Err(PlanError::NotFinite(what)) }
         };
         for (i, knot) in self.knots.iter().enumerate() {
             finite(format!("knots[{i}].t"), knot.t)?;
@@ -244,11 +238,9 @@ impl Plan {
                     finite(format!("{at}.{name}.x"), v.x)?;
                     finite(format!("{at}.{name}.z"), v.z)?;
                 }
-                for (name, v) in [
-                    ("contact_angle", e.contact_angle),
-                    ("stiffness", e.stiffness),
-                    ("damping", e.damping),
-                ] {
+                for (name, v) in
+                    [("contact_angle", e.contact_angle), ("stiffness", e.stiffness), ("damping", e.damping)]
+                {
                     if let Some(v) = v {
                         finite(format!("{at}.{name}"), v)?;
                     }
@@ -263,16 +255,9 @@ impl Plan {
             }
         }
         if self.structure.rows.len() != k
-            || self
-                .structure
-                .rows
-                .iter()
-                .zip(&self.end_effectors)
-                .any(|(r, s)| r.end_effector != *s)
+            || self.structure.rows.iter().zip(&self.end_effectors).any(|(r, s)| r.end_effector != *s)
         {
-            return Err(PlanError::Inconsistent(
-                "structure rows do not match the plan's end-effectors".into(),
-            ));
+            return Err(PlanError::Inconsistent("structure rows do not match the plan's end-effectors".into()));
         }
         if self.structure.phase_count() != self.phases.len() {
             return Err(PlanError::Inconsistent(format!(
@@ -298,11 +283,7 @@ impl Plan {
             return Err(PlanError::OutOfRange { t, start, end });
         }
         // Interval [i, i+1] holding t (the last interval for t = end).
-        let i = self
-            .knots
-            .partition_point(|k| k.t <= t)
-            .saturating_sub(1)
-            .min(self.knots.len().saturating_sub(2));
+        let i = self.knots.partition_point(|k| k.t <= t).saturating_sub(1).min(self.knots.len().saturating_sub(2));
         let a = &self.knots[i];
         let Some(b) = self.knots.get(i + 1) else {
             return Ok(self.sample_of(a));
@@ -317,12 +298,7 @@ impl Plan {
             -2.0 * s * s * s + 3.0 * s * s,
             s * s * s - s * s,
         );
-        let (pa, pb, va, vb) = (
-            a.pose.to_array(),
-            b.pose.to_array(),
-            a.velocity.to_array(),
-            b.velocity.to_array(),
-        );
+        let (pa, pb, va, vb) = (a.pose.to_array(), b.pose.to_array(), a.velocity.to_array(), b.velocity.to_array());
         let pose: [f64; 3] = std::array::from_fn(|j| h00 * pa[j] + h10 * h * va[j] + h01 * pb[j] + h11 * h * vb[j]);
         let velocity: [f64; 3] = std::array::from_fn(|j| lerp(va[j], vb[j]));
         let in_contact = self.contact_at(t, a);
@@ -338,11 +314,7 @@ impl Plan {
             .zip(&b.end_effectors)
             .zip(&in_contact)
             .map(|((ea, eb), c)| {
-                if *c {
-                    Vec2::new(lerp(ea.force.x, eb.force.x), lerp(ea.force.z, eb.force.z))
-                } else {
-                    Vec2::default()
-                }
+                if *c { Vec2::new(lerp(ea.force.x, eb.force.x), lerp(ea.force.z, eb.force.z)) } else { Vec2::default() }
             })
             .collect();
         Ok(PlanSample {
@@ -372,11 +344,7 @@ impl Plan {
             pose: k.pose,
             velocity: k.velocity,
             positions: k.end_effectors.iter().map(|e| e.position).collect(),
-            forces: k
-                .end_effectors
-                .iter()
-                .map(|e| if e.in_contact { e.force } else { Vec2::default() })
-                .collect(),
+            forces: k.end_effectors.iter().map(|e| if e.in_contact { e.force } else { Vec2::default() }).collect(),
             in_contact: k.end_effectors.iter().map(|e| e.in_contact).collect(),
         }
     }
@@ -404,16 +372,8 @@ mod tests {
                         EndEffectorKnot {
                             position: Vec2::new(-0.2 + w * 0.01, 0.3),
                             in_contact: i < 5,
-                            contact_angle: if i < 5 {
-                                Some(std::f64::consts::PI + 1e-9 * seed)
-                            } else {
-                                None
-                            },
-                            force: if i < 5 {
-                                Vec2::new(1.0 / 3.0, 9.81 * w)
-                            } else {
-                                Vec2::default()
-                            },
+                            contact_angle: if i < 5 { Some(std::f64::consts::PI + 1e-9 * seed) } else { None },
+                            force: if i < 5 { Vec2::new(1.0 / 3.0, 9.81 * w) } else { Vec2::default() },
                             stiffness: Some(400.0 + w),
                             damping: Some(2.0 * 400f64.sqrt()),
                         },
@@ -436,27 +396,13 @@ mod tests {
             object: "rectangle 0.36 × 0.64 m; m = 1 kg".into(),
             end_effectors: vec![Side::Left, Side::Right],
             phases: vec![
-                PhaseTiming {
-                    start: seed * 1e-3,
-                    duration: split - seed * 1e-3,
-                    in_contact: vec![true, true],
-                },
-                PhaseTiming {
-                    start: split,
-                    duration: 8.0 * 0.37 - split,
-                    in_contact: vec![false, true],
-                },
+                PhaseTiming { start: seed * 1e-3, duration: split - seed * 1e-3, in_contact: vec![true, true] },
+                PhaseTiming { start: split, duration: 8.0 * 0.37 - split, in_contact: vec![false, true] },
             ],
             structure: Structure {
                 rows: vec![
-                    StructureRow {
-                        end_effector: Side::Left,
-                        in_contact: vec![true, false],
-                    },
-                    StructureRow {
-                        end_effector: Side::Right,
-                        in_contact: vec![true, true],
-                    },
+                    StructureRow { end_effector: Side::Left, in_contact: vec![true, false] },
+                    StructureRow { end_effector: Side::Right, in_contact: vec![true, true] },
                 ],
             },
             segments: vec![

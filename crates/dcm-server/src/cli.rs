@@ -56,12 +56,8 @@ enum ScenarioCommand {
 pub fn run() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Scenario {
-            command: ScenarioCommand::Check { files },
-        } => scenario_check(&files),
-        Command::Bench {
-            command: BenchCommand::Nlp { json, repeats },
-        } => bench_nlp(json, repeats as usize),
+        Command::Scenario { command: ScenarioCommand::Check { files } } => scenario_check(&files),
+        Command::Bench { command: BenchCommand::Nlp { json, repeats } } => bench_nlp(json, repeats as usize),
     }
 }
 
@@ -105,11 +101,7 @@ fn scenario_check(inputs: &[PathBuf]) -> ExitCode {
     }
     let total = files.len();
     println!("{} of {total} scenario files valid", total - failed);
-    if failed == 0 {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    }
+    if failed == 0 { ExitCode::SUCCESS } else { ExitCode::FAILURE }
 }
 
 /// A file as itself; a directory as its `.toml` files, sorted.

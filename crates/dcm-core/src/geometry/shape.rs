@@ -198,20 +198,11 @@ impl Shape {
         check_dimension("width", width)?;
         check_dimension("height", height)?;
         let (hw, hh) = (width / 2.0, height / 2.0);
-        let vertices = [
-            Vec2::new(hw, -hh),
-            Vec2::new(hw, hh),
-            Vec2::new(-hw, hh),
-            Vec2::new(-hw, -hh),
-        ];
+        let vertices = [Vec2::new(hw, -hh), Vec2::new(hw, hh), Vec2::new(-hw, hh), Vec2::new(-hw, -hh)];
         let corner = resolve_corner_radius(corner_radius, width.min(height))?;
         let spline = rounded_spline(&vertices, corner)?;
         Ok(Self {
-            kind: ShapeKind::Rectangle {
-                width,
-                height,
-                corner_radius: corner,
-            },
+            kind: ShapeKind::Rectangle { width, height, corner_radius: corner },
             solid: None,
             spline,
             area: width * height,
@@ -232,14 +223,7 @@ impl Shape {
             .fold(f64::INFINITY, f64::min);
         let corner = resolve_corner_radius(corner_radius, shortest)?;
         let spline = rounded_spline(&outline, corner)?;
-        Self::from_outline(
-            ShapeKind::Polygon {
-                vertices: outline.clone(),
-                corner_radius: corner,
-            },
-            outline,
-            spline,
-        )
+        Self::from_outline(ShapeKind::Polygon { vertices: outline.clone(), corner_radius: corner }, outline, spline)
     }
 
     /// Boundary samples the spline passes through exactly (no rounding): a simple outline,
@@ -248,13 +232,7 @@ impl Shape {
         let outline = validated_outline(points)?;
         let (angles, radii) = polar_samples(&outline)?;
         let spline = PolarSpline::fit(&angles, &radii)?;
-        Self::from_outline(
-            ShapeKind::Samples {
-                points: outline.clone(),
-            },
-            outline,
-            spline,
-        )
+        Self::from_outline(ShapeKind::Samples { points: outline.clone() }, outline, spline)
     }
 
     /// The cross-section of a URDF solid perpendicular to `axis`. Mass properties are those of
@@ -280,11 +258,7 @@ impl Shape {
         let (area, unit_inertia) = polygon_mass_properties(&outline);
         let points: Vec<Vector> = outline.iter().map(|p| Vector::new(p.x, p.z)).collect();
         let convex = is_convex(&outline);
-        let exact = if convex {
-            SharedShape::convex_polyline(points.clone())
-        } else {
-            None
-        };
+        let exact = if convex { SharedShape::convex_polyline(points.clone()) } else { None };
         let (exact, nonconvex_outline) = match exact {
             Some(s) => (s, None),
             None => {
@@ -293,15 +267,7 @@ impl Shape {
                 (SharedShape::polyline(points, Some(indices)), Some(outline))
             }
         };
-        Ok(Self {
-            kind,
-            solid: None,
-            spline,
-            area,
-            unit_inertia,
-            exact,
-            nonconvex_outline,
-        })
+        Ok(Self { kind, solid: None, spline, area, unit_inertia, exact, nonconvex_outline })
     }
 
     /// What the shape was made from.
@@ -368,11 +334,7 @@ impl Shape {
             ShapeKind::Samples { points } => format!("{} boundary samples", points.len()),
         };
         match &self.solid {
-            Some(s) => format!(
-                "{base} (section of a URDF {}, depth {} m)",
-                s.geometry.name(),
-                s.depth()
-            ),
+            Some(s) => format!("{base} (section of a URDF {}, depth {} m)", s.geometry.name(), s.depth()),
             None => base,
         }
     }
@@ -383,11 +345,7 @@ fn check_dimension(what: &'static str, value: f64) -> Result<(), ShapeError> {
         return Err(ShapeError::NotFinite(what));
     }
     if value <= 0.0 || value > MAX_EXTENT {
-        return Err(ShapeError::BadDimension {
-            what,
-            value,
-            max: MAX_EXTENT,
-        });
+        return Err(ShapeError::BadDimension { what, value, max: MAX_EXTENT });
     }
     Ok(())
 }
@@ -532,10 +490,7 @@ fn point_in_polygon(points: &[Vec2], p: Vec2) -> bool {
 /// Polar samples of an outline around the origin, sorted by angle in [0, 2π), nearly
 /// coincident angles merged.
 fn polar_samples(points: &[Vec2]) -> Result<(Vec<f64>, Vec<f64>), ShapeError> {
-    let mut polar: Vec<(f64, f64)> = points
-        .iter()
-        .map(|p| (p.z.atan2(p.x).rem_euclid(TAU), p.norm()))
-        .collect();
+    let mut polar: Vec<(f64, f64)> = points.iter().map(|p| (p.z.atan2(p.x).rem_euclid(TAU), p.norm())).collect();
     polar.sort_by(|a, b| a.0.total_cmp(&b.0));
     polar.dedup_by(|b, a| (b.0 - a.0).abs() < 1e-10);
     if polar.len() > 1 && polar[0].0 + TAU - polar[polar.len() - 1].0 < 1e-10 {
@@ -586,12 +541,7 @@ fn rounded_spline(vertices: &[Vec2], corner_radius: f64) -> Result<PolarSpline, 
     // round monotonically.
     let mut previous = samples[0].z.atan2(samples[0].x);
     let mut total = 0.0;
-    for (k, p) in samples
-        .iter()
-        .enumerate()
-        .skip(1)
-        .chain(std::iter::once((0, &samples[0])))
-    {
+    for (k, p) in samples.iter().enumerate().skip(1).chain(std::iter::once((0, &samples[0]))) {
         let a = p.z.atan2(p.x);
         let turn = (a - previous + PI).rem_euclid(TAU) - PI;
         if turn < -1e-12 {
@@ -620,9 +570,7 @@ mod tests {
     fn circle_spline_radius_error_is_below_1e_4_of_radius() {
         for r in [0.265, 0.05, 2.0] {
             let c = Shape::circle(r).expect("circle");
-            let worst = (0..3600)
-                .map(|i| (c.spline().radius(TAU * i as f64 / 3600.0) - r).abs())
-                .fold(0.0, f64::max);
+            let worst = (0..3600).map(|i| (c.spline().radius(TAU * i as f64 / 3600.0) - r).abs()).fold(0.0, f64::max);
             assert!(worst < 1e-4 * r, "r = {r}: worst error {worst}");
         }
         // A circle given as boundary samples, off-centre and unevenly spaced.
@@ -634,9 +582,7 @@ mod tests {
             })
             .collect();
         let c = Shape::from_samples(&pts).expect("samples");
-        let worst = (0..3600)
-            .map(|i| (c.spline().radius(TAU * i as f64 / 3600.0) - r).abs())
-            .fold(0.0, f64::max);
+        let worst = (0..3600).map(|i| (c.spline().radius(TAU * i as f64 / 3600.0) - r).abs()).fold(0.0, f64::max);
         assert!(worst < 1e-4 * r, "sampled circle: worst error {worst}");
     }
 
@@ -649,12 +595,7 @@ mod tests {
         assert!(rel_eq(r.unit_inertia(), (0.36 * 0.36 + 0.64 * 0.64) / 12.0));
         // The same rectangle as a polygon, off-centre and clockwise.
         let p = Shape::polygon(
-            &[
-                Vec2::new(3.0, 1.0),
-                Vec2::new(3.0, 1.64),
-                Vec2::new(3.36, 1.64),
-                Vec2::new(3.36, 1.0),
-            ],
+            &[Vec2::new(3.0, 1.0), Vec2::new(3.0, 1.64), Vec2::new(3.36, 1.64), Vec2::new(3.36, 1.0)],
             None,
         )
         .expect("polygon");
@@ -670,9 +611,7 @@ mod tests {
     fn rectangle_boundary_is_within_1mm_away_from_the_rounded_corners() {
         let (w, h) = (0.36, 0.64);
         let shape = Shape::rectangle(w, h, None).expect("rectangle");
-        let ShapeKind::Rectangle { corner_radius, .. } = *shape.kind() else {
-            unreachable!()
-        };
+        let ShapeKind::Rectangle { corner_radius, .. } = *shape.kind() else { unreachable!() };
         assert_eq!(corner_radius, DEFAULT_CORNER_RADIUS);
         let (mut worst_edge, mut worst_corner) = (0.0f64, 0.0f64);
         for i in 0..20_000 {
@@ -692,10 +631,7 @@ mod tests {
         );
         assert!(worst_edge < 1e-3, "edge deviation {worst_edge}");
         // The fillet itself deviates by at most (√2 − 1)·radius at the corner's diagonal.
-        assert!(
-            worst_corner <= (2f64.sqrt() - 1.0) * corner_radius + 1e-3,
-            "corner deviation {worst_corner}"
-        );
+        assert!(worst_corner <= (2f64.sqrt() - 1.0) * corner_radius + 1e-3, "corner deviation {worst_corner}");
     }
 
     #[test]
@@ -734,16 +670,8 @@ mod tests {
 
     #[test]
     fn refuses_bad_polygons() {
-        let bowtie = [
-            Vec2::new(0.0, 0.0),
-            Vec2::new(1.0, 1.0),
-            Vec2::new(1.0, 0.0),
-            Vec2::new(0.0, 1.0),
-        ];
-        assert!(matches!(
-            Shape::polygon(&bowtie, None),
-            Err(ShapeError::SelfIntersecting(..))
-        ));
+        let bowtie = [Vec2::new(0.0, 0.0), Vec2::new(1.0, 1.0), Vec2::new(1.0, 0.0), Vec2::new(0.0, 1.0)];
+        assert!(matches!(Shape::polygon(&bowtie, None), Err(ShapeError::SelfIntersecting(..))));
         assert!(matches!(Shape::polygon(&[], None), Err(ShapeError::PointCount(0))));
         let line = [Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(2.0, 0.0)];
         assert!(Shape::polygon(&line, None).is_err());
@@ -762,9 +690,6 @@ mod tests {
         ];
         assert!(matches!(Shape::polygon(&comb, None), Err(ShapeError::NotStarShaped(_))));
         assert!(matches!(Shape::circle(-1.0), Err(ShapeError::BadDimension { .. })));
-        assert!(matches!(
-            Shape::rectangle(1.0, 1e6, None),
-            Err(ShapeError::BadDimension { .. })
-        ));
+        assert!(matches!(Shape::rectangle(1.0, 1e6, None), Err(ShapeError::BadDimension { .. })));
     }
 }

@@ -82,15 +82,8 @@ impl PolarSpline {
             return Err(SplineFitError::NotIncreasing(n - 1));
         }
         let knots = angles[..n].to_vec();
-        let h: Vec<f64> = (0..n)
-            .map(|k| {
-                if k + 1 < n {
-                    knots[k + 1] - knots[k]
-                } else {
-                    knots[0] + TAU - knots[k]
-                }
-            })
-            .collect();
+        let h: Vec<f64> =
+            (0..n).map(|k| if k + 1 < n { knots[k + 1] - knots[k] } else { knots[0] + TAU - knots[k] }).collect();
         let slope: Vec<f64> = (0..n).map(|k| (radii[(k + 1) % n] - radii[k]) / h[k]).collect();
         // Second derivatives M_k from the cyclic tridiagonal continuity system
         // h_{k-1}·M_{k-1} + 2(h_{k-1}+h_k)·M_k + h_k·M_{k+1} = 6(δ_k − δ_{k−1}).
@@ -102,12 +95,7 @@ impl PolarSpline {
         let coefficients = (0..n)
             .map(|k| {
                 let (mk, mk1) = (m[k], m[(k + 1) % n]);
-                [
-                    radii[k],
-                    slope[k] - h[k] * (2.0 * mk + mk1) / 6.0,
-                    mk / 2.0,
-                    (mk1 - mk) / (6.0 * h[k]),
-                ]
+                [radii[k], slope[k] - h[k] * (2.0 * mk + mk1) / 6.0, mk / 2.0, (mk1 - mk) / (6.0 * h[k])]
             })
             .collect();
         Ok(Self { knots, coefficients })
@@ -166,16 +154,7 @@ impl PolarSpline {
         // Counter-clockwise boundary: the outward normal is the tangent turned by −90°.
         let normal = Vec2::new(tangent.z, -tangent.x);
         let d_normal = Vec2::new(d_tangent.z, -d_tangent.x);
-        BoundaryPoint {
-            radius: r,
-            d_radius: dr,
-            point,
-            d_point,
-            tangent,
-            d_tangent,
-            normal,
-            d_normal,
-        }
+        BoundaryPoint { radius: r, d_radius: dr, point, d_point, tangent, d_tangent, normal, d_normal }
     }
 
     /// The boundary sampled at `n` evenly spaced angles (for plots and checks).
@@ -197,11 +176,7 @@ impl PolarSpline {
         let n = self.knots.len();
         (0..n).flat_map(move |k| {
             let a = self.knots[k];
-            let b = if k + 1 < n {
-                self.knots[k + 1]
-            } else {
-                self.knots[0] + TAU
-            };
+            let b = if k + 1 < n { self.knots[k + 1] } else { self.knots[0] + TAU };
             (0..8).map(move |j| self.radius(a + (b - a) * j as f64 / 8.0))
         })
     }
@@ -252,13 +227,8 @@ mod tests {
 
     /// An uneven, wobbly star-shaped boundary for the property tests.
     fn wobbly() -> PolarSpline {
-        let angles: Vec<f64> = (0..23)
-            .map(|k| TAU * (k as f64 + 0.3 * (k as f64).sin()) / 23.0)
-            .collect();
-        let radii: Vec<f64> = angles
-            .iter()
-            .map(|a| 0.4 + 0.1 * (3.0 * a).cos() + 0.03 * (5.0 * a).sin())
-            .collect();
+        let angles: Vec<f64> = (0..23).map(|k| TAU * (k as f64 + 0.3 * (k as f64).sin()) / 23.0).collect();
+        let radii: Vec<f64> = angles.iter().map(|a| 0.4 + 0.1 * (3.0 * a).cos() + 0.03 * (5.0 * a).sin()).collect();
         PolarSpline::fit(&angles, &radii).expect("valid samples")
     }
 
@@ -354,11 +324,8 @@ mod tests {
     /// Random star-shaped splines: 5 to 30 knots at uneven angles, radii 0.2 to 0.6 m.
     fn random_spline() -> impl Strategy<Value = PolarSpline> {
         (5usize..30).prop_flat_map(|n| {
-            (
-                proptest::collection::vec(0.2f64..1.0, n),
-                proptest::collection::vec(0.2f64..0.6, n),
-            )
-                .prop_map(|(gaps, radii)| {
+            (proptest::collection::vec(0.2f64..1.0, n), proptest::collection::vec(0.2f64..0.6, n)).prop_map(
+                |(gaps, radii)| {
                     let total: f64 = gaps.iter().sum();
                     let mut angle = 0.0;
                     let angles: Vec<f64> = gaps
@@ -370,7 +337,8 @@ mod tests {
                         })
                         .collect();
                     PolarSpline::fit(&angles, &radii).expect("valid samples")
-                })
+                },
+            )
         })
     }
 
@@ -409,21 +377,9 @@ mod tests {
 
     #[test]
     fn refuses_bad_samples() {
-        assert_eq!(
-            PolarSpline::fit(&[0.0, 1.0], &[1.0, 1.0]),
-            Err(SplineFitError::TooFewSamples(2))
-        );
-        assert_eq!(
-            PolarSpline::fit(&[0.0, 1.0, 1.0], &[1.0, 1.0, 1.0]),
-            Err(SplineFitError::NotIncreasing(2))
-        );
-        assert_eq!(
-            PolarSpline::fit(&[0.0, 1.0, 2.0], &[1.0, -1.0, 1.0]),
-            Err(SplineFitError::NonPositiveRadius(1))
-        );
-        assert_eq!(
-            PolarSpline::fit(&[0.0, 1.0, f64::NAN], &[1.0, 1.0, 1.0]),
-            Err(SplineFitError::NotFinite(2))
-        );
+        assert_eq!(PolarSpline::fit(&[0.0, 1.0], &[1.0, 1.0]), Err(SplineFitError::TooFewSamples(2)));
+        assert_eq!(PolarSpline::fit(&[0.0, 1.0, 1.0], &[1.0, 1.0, 1.0]), Err(SplineFitError::NotIncreasing(2)));
+        assert_eq!(PolarSpline::fit(&[0.0, 1.0, 2.0], &[1.0, -1.0, 1.0]), Err(SplineFitError::NonPositiveRadius(1)));
+        assert_eq!(PolarSpline::fit(&[0.0, 1.0, f64::NAN], &[1.0, 1.0, 1.0]), Err(SplineFitError::NotFinite(2)));
     }
 }

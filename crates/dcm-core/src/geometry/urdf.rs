@@ -112,10 +112,7 @@ pub fn read_urdf_link(path: &Path, link: Option<&str>) -> Result<UrdfLink, UrdfE
         if v.is_finite() && v > 0.0 {
             Ok(v)
         } else {
-            Err(UrdfError::BadNumber(
-                name.clone(),
-                format!("{what} must be a positive number, got {v}"),
-            ))
+            Err(UrdfError::BadNumber(name.clone(), format!("{what} must be a positive number, got {v}")))
         }
     };
     let geometry = match &collision.geometry {
@@ -130,19 +127,13 @@ pub fn read_urdf_link(path: &Path, link: Option<&str>) -> Result<UrdfLink, UrdfE
             radius: positive("cylinder radius", *radius)?,
             length: positive("cylinder length", *length)?,
         },
-        urdf_rs::Geometry::Sphere { radius } => UrdfGeometry::Sphere {
-            radius: positive("sphere radius", *radius)?,
-        },
+        urdf_rs::Geometry::Sphere { radius } => UrdfGeometry::Sphere { radius: positive("sphere radius", *radius)? },
         urdf_rs::Geometry::Capsule { .. } => return Err(UrdfError::Unsupported(name, "capsule")),
         urdf_rs::Geometry::Mesh { .. } => return Err(UrdfError::Unsupported(name, "mesh")),
     };
     let inertial = &chosen.inertial;
     // urdf-rs fills a missing <inertial> with zeros: a zero mass means "not given".
-    let mass = if inertial.mass.value == 0.0 {
-        None
-    } else {
-        Some(positive("mass", inertial.mass.value)?)
-    };
+    let mass = if inertial.mass.value == 0.0 { None } else { Some(positive("mass", inertial.mass.value)?) };
     let i = &inertial.inertia;
     let inertia = if [i.ixx, i.iyy, i.izz].iter().all(|v| *v == 0.0) {
         None
@@ -150,16 +141,7 @@ pub fn read_urdf_link(path: &Path, link: Option<&str>) -> Result<UrdfLink, UrdfE
         if inertial.origin.rpy.iter().any(|a| *a != 0.0) {
             return Err(UrdfError::Rotated(name, "inertial"));
         }
-        Some([
-            positive("ixx", i.ixx)?,
-            positive("iyy", i.iyy)?,
-            positive("izz", i.izz)?,
-        ])
+        Some([positive("ixx", i.ixx)?, positive("iyy", i.iyy)?, positive("izz", i.izz)?])
     };
-    Ok(UrdfLink {
-        name,
-        geometry,
-        mass,
-        inertia,
-    })
+    Ok(UrdfLink { name, geometry, mass, inertia })
 }

@@ -18,12 +18,7 @@ impl Object {
     /// An object whose inertia is computed from its shape and mass unless `inertia` is given.
     pub fn new(shape: Shape, mass: f64, friction: f64, inertia: Option<f64>) -> Self {
         let inertia = inertia.unwrap_or(mass * shape.unit_inertia());
-        Self {
-            shape,
-            mass,
-            inertia,
-            friction,
-        }
+        Self { shape, mass, inertia, friction }
     }
 
     /// The friction cone at the agent's contacts.

@@ -41,11 +41,7 @@ pub struct Partner {
 impl Partner {
     /// The parameters in force at time `t`.
     pub fn params_at(&self, t: f64) -> &PartnerParams {
-        self.switches
-            .iter()
-            .rev()
-            .find(|(at, _)| *at <= t)
-            .map_or(&self.initial, |(_, p)| p)
+        self.switches.iter().rev().find(|(at, _)| *at <= t).map_or(&self.initial, |(_, p)| p)
     }
 }
 
@@ -76,14 +72,8 @@ mod tests {
             stiffness: [1.0; 3],
             damping: [0.0; 3],
         };
-        let later = PartnerParams {
-            stiffness: [5.0; 3],
-            ..base
-        };
-        let partner = Partner {
-            initial: base,
-            switches: vec![(2.0, later)],
-        };
+        let later = PartnerParams { stiffness: [5.0; 3], ..base };
+        let partner = Partner { initial: base, switches: vec![(2.0, later)] };
         assert_eq!(partner.params_at(1.99).stiffness, [1.0; 3]);
         assert_eq!(partner.params_at(2.0).stiffness, [5.0; 3]);
     }

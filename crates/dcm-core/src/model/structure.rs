@@ -32,10 +32,7 @@ impl Structure {
 
     /// How many times each end-effector's contact state changes, in row order.
     pub fn contact_changes(&self) -> Vec<usize> {
-        self.rows
-            .iter()
-            .map(|r| r.in_contact.windows(2).filter(|w| w[0] != w[1]).count())
-            .collect()
+        self.rows.iter().map(|r| r.in_contact.windows(2).filter(|w| w[0] != w[1]).count()).collect()
     }
 
     /// The row as a compact string, `C` in contact and `F` free: e.g. `CFC`.

@@ -79,12 +79,7 @@ pub struct TimeBounds {
 impl Default for TimeBounds {
     /// The reference defaults of SPEC §3: 3.5 s in contact, 6.5 s in free motion.
     fn default() -> Self {
-        Self {
-            max_total: 60.0,
-            max_contact_phase: 3.5,
-            max_free_phase: 6.5,
-            min_phase: 0.05,
-        }
+        Self { max_total: 60.0, max_contact_phase: 3.5, max_free_phase: 6.5, min_phase: 0.05 }
     }
 }
 
@@ -160,19 +155,12 @@ pub struct FieldError {
 impl FieldError {
     /// A new error.
     pub fn new(field: impl Into<String>, problem: impl Into<String>) -> Self {
-        Self {
-            field: field.into(),
-            problem: problem.into(),
-        }
+        Self { field: field.into(), problem: problem.into() }
     }
 }
 
 fn finite(field: &str, v: f64) -> Result<f64, FieldError> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(FieldError::new(field, format!("must be a finite number, got {v}")))
-    }
+    if v.is_finite() { Ok(v) } else { Err(FieldError::new(field, format!("must be a finite number, got {v}"))) }
 }
 
 /// `0 < v ≤ max`.
@@ -182,10 +170,7 @@ fn positive(field: &str, v: f64, max: f64) -> Result<f64, FieldError> {
         return Err(FieldError::new(field, format!("must be positive, got {v}")));
     }
     if v > max {
-        return Err(FieldError::new(
-            field,
-            format!("{v} is beyond the accepted maximum {max}"),
-        ));
+        return Err(FieldError::new(field, format!("{v} is beyond the accepted maximum {max}")));
     }
     Ok(v)
 }
@@ -197,10 +182,7 @@ fn non_negative(field: &str, v: f64, max: f64) -> Result<f64, FieldError> {
         return Err(FieldError::new(field, format!("must not be negative, got {v}")));
     }
     if v > max {
-        return Err(FieldError::new(
-            field,
-            format!("{v} is beyond the accepted maximum {max}"),
-        ));
+        return Err(FieldError::new(field, format!("{v} is beyond the accepted maximum {max}")));
     }
     Ok(v)
 }
@@ -208,10 +190,7 @@ fn non_negative(field: &str, v: f64, max: f64) -> Result<f64, FieldError> {
 fn bounded(field: &str, v: f64, max_abs: f64) -> Result<f64, FieldError> {
     finite(field, v)?;
     if v.abs() > max_abs {
-        return Err(FieldError::new(
-            field,
-            format!("|{v}| is beyond the accepted maximum {max_abs}"),
-        ));
+        return Err(FieldError::new(field, format!("|{v}| is beyond the accepted maximum {max_abs}")));
     }
     Ok(v)
 }
@@ -248,10 +227,7 @@ fn check_switch_times<'a>(field: &str, times: impl Iterator<Item = &'a f64>, max
         let f = format!("{field}[{i}].at");
         non_negative(&f, at, max_total)?;
         if at <= previous {
-            return Err(FieldError::new(
-                f,
-                format!("switch times must increase strictly ({at} after {previous})"),
-            ));
+            return Err(FieldError::new(f, format!("switch times must increase strictly ({at} after {previous})")));
         }
         previous = at;
     }
@@ -266,11 +242,7 @@ impl Task {
 
     /// The goal pose in force at time `t`.
     pub fn goal_at(&self, t: f64) -> Pose {
-        self.goal_switches
-            .iter()
-            .rev()
-            .find(|(at, _)| *at <= t)
-            .map_or(self.goal.pose, |(_, p)| *p)
+        self.goal_switches.iter().rev().find(|(at, _)| *at <= t).map_or(self.goal.pose, |(_, p)| *p)
     }
 
     /// Scenario name with the variant, e.g. `hardware_box_90/robot_leads`.
@@ -296,10 +268,7 @@ impl Task {
             [_] => {}
             [a, b] if a.side == Side::Left && b.side == Side::Right => {}
             [_, _] => {
-                return Err(FieldError::new(
-                    "agent.end_effectors",
-                    "two end-effectors must be [\"left\", \"right\"]",
-                ));
+                return Err(FieldError::new("agent.end_effectors", "two end-effectors must be [\"left\", \"right\"]"));
             }
             many => {
                 return Err(FieldError::new(
@@ -320,10 +289,7 @@ impl Task {
             bounded(&format!("{f}[0]"), range[0], MAX_WORKSPACE)?;
             bounded(&format!("{f}[1]"), range[1], MAX_WORKSPACE)?;
             if range[0] >= range[1] {
-                return Err(FieldError::new(
-                    f,
-                    format!("needs min < max, got [{}, {}]", range[0], range[1]),
-                ));
+                return Err(FieldError::new(f, format!("needs min < max, got [{}, {}]", range[0], range[1])));
             }
         }
         non_negative("agent.free_margin", agent.free_margin, 1.0)?;
@@ -349,10 +315,7 @@ impl Task {
         if self.impact.is_none() && !inside(self.goal.pose) {
             return Err(FieldError::new(
                 "goal.pose",
-                format!(
-                    "the goal ({}, {}) is outside the workspace {describe_ws}",
-                    self.goal.pose.x, self.goal.pose.z
-                ),
+                format!("the goal ({}, {}) is outside the workspace {describe_ws}", self.goal.pose.x, self.goal.pose.z),
             ));
         }
         for (i, c) in self.start_contacts.iter().enumerate() {
@@ -372,19 +335,13 @@ impl Task {
         positive("time.max_free_phase", t.max_free_phase, MAX_TIME)?;
         positive("time.min_phase", t.min_phase, MAX_TIME)?;
         if t.min_phase >= t.max_contact_phase.min(t.max_free_phase) {
-            return Err(FieldError::new(
-                "time.min_phase",
-                "must be below both maximum phase durations",
-            ));
+            return Err(FieldError::new("time.min_phase", "must be below both maximum phase durations"));
         }
 
         if !(2..=MAX_KNOTS_PER_PHASE).contains(&self.knots_per_phase) {
             return Err(FieldError::new(
                 "knots_per_phase",
-                format!(
-                    "must be between 2 and {MAX_KNOTS_PER_PHASE}, got {}",
-                    self.knots_per_phase
-                ),
+                format!("must be between 2 and {MAX_KNOTS_PER_PHASE}, got {}", self.knots_per_phase),
             ));
         }
 
@@ -401,10 +358,7 @@ impl Task {
             for row in &s.rows {
                 let f = format!("structure.{}", row.end_effector);
                 if !sides.contains(&row.end_effector) {
-                    return Err(FieldError::new(
-                        f,
-                        format!("the agent has no {} end-effector", row.end_effector),
-                    ));
+                    return Err(FieldError::new(f, format!("the agent has no {} end-effector", row.end_effector)));
                 }
                 if row.in_contact.is_empty() || row.in_contact.len() > MAX_PHASES {
                     return Err(FieldError::new(
@@ -413,10 +367,7 @@ impl Task {
                     ));
                 }
                 if row.in_contact.len() != s.phase_count() {
-                    return Err(FieldError::new(
-                        f,
-                        "every row of the structure must have the same number of phases",
-                    ));
+                    return Err(FieldError::new(f, "every row of the structure must have the same number of phases"));
                 }
             }
         }
@@ -444,16 +395,10 @@ impl Task {
             positive("impact.alpha_bounds[0]", lo, 1e3)?;
             positive("impact.alpha_bounds[1]", hi, 1e3)?;
             if lo >= hi {
-                return Err(FieldError::new(
-                    "impact.alpha_bounds",
-                    format!("needs min < max, got [{lo}, {hi}]"),
-                ));
+                return Err(FieldError::new("impact.alpha_bounds", format!("needs min < max, got [{lo}, {hi}]")));
             }
             if agent.end_effectors.iter().any(|e| e.max_acceleration.is_none()) {
-                return Err(FieldError::new(
-                    "agent.max_acceleration",
-                    "impact-aware tasks need a bound on it",
-                ));
+                return Err(FieldError::new("agent.max_acceleration", "impact-aware tasks need a bound on it"));
             }
             if let ImpactObjective::HaltAndPush { target } = imp.objective {
                 // The object is pushed away and slides on: its target may lie beyond the reach

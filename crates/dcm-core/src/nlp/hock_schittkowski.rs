@@ -41,17 +41,12 @@ residual!(Hs7Cost, |x| [(x[0].powi(2) + 1.0).ln() - x[1]]);
 residual!(Hs7Con, |x| [(x[0].powi(2) + 1.0).powi(2) + x[1].powi(2) - 4.0]);
 // HS10
 residual!(linear Hs10Cost, |x| [x[0] - x[1]]);
-residual!(Hs10Con, |x| [
-    x[0].powi(2) * -3.0 + x[0] * x[1] * 2.0 - x[1].powi(2) + 1.0
-]);
+residual!(Hs10Con, |x| [x[0].powi(2) * -3.0 + x[0] * x[1] * 2.0 - x[1].powi(2) + 1.0]);
 // HS11
 residual!(Hs11Cost, |x| [(x[0] - 5.0).powi(2) + x[1].powi(2) - 25.0]);
 residual!(Hs11Con, |x| [-x[0].powi(2) + x[1]]);
 // HS12
-residual!(Hs12Cost, |x| [x[0].powi(2) * 0.5 + x[1].powi(2)
-    - x[0] * x[1]
-    - x[0] * 7.0
-    - x[1] * 7.0]);
+residual!(Hs12Cost, |x| [x[0].powi(2) * 0.5 + x[1].powi(2) - x[0] * x[1] - x[0] * 7.0 - x[1] * 7.0]);
 residual!(Hs12Con, |x| [-x[0].powi(2) * 4.0 - x[1].powi(2) + 25.0]);
 // HS14
 residual!(Hs14Cost, |x| [(x[0] - 2.0).powi(2) + (x[1] - 1.0).powi(2)]);
@@ -61,9 +56,7 @@ residual!(Hs14Ineq, |x| [-x[0].powi(2) * 0.25 - x[1].powi(2) + 1.0]);
 residual!(Hs21Cost, |x| [x[0].powi(2) * 0.01 + x[1].powi(2) - 100.0]);
 residual!(linear Hs21Con, |x| [x[0] * 10.0 - x[1] - 10.0]);
 // HS27
-residual!(Hs27Cost, |x| [
-    (x[0] - 1.0).powi(2) * 0.01 + (x[1] - x[0].powi(2)).powi(2)
-]);
+residual!(Hs27Cost, |x| [(x[0] - 1.0).powi(2) * 0.01 + (x[1] - x[0].powi(2)).powi(2)]);
 residual!(Hs27Con, |x| [x[0] + x[1].powi(2) + 1.0]);
 // HS28
 residual!(Hs28Cost, |x| [(x[0] + x[1]).powi(2) + (x[1] + x[2]).powi(2)]);
@@ -79,29 +72,16 @@ residual!(Hs35Cost, |x| [-x[0] * 8.0 - x[1] * 6.0 - x[2] * 4.0
 residual!(linear Hs35Con, |x| [-x[0] - x[1] - x[2] * 2.0 + 3.0]);
 // HS39
 residual!(linear Hs39Cost, |x| [-x[0]]);
-residual!(Hs39Con, |x| [
-    x[1] - x[0].powi(3) - x[2].powi(2),
-    x[0].powi(2) - x[1] - x[3].powi(2)
-]);
+residual!(Hs39Con, |x| [x[1] - x[0].powi(3) - x[2].powi(2), x[0].powi(2) - x[1] - x[3].powi(2)]);
 // HS40
 residual!(Hs40Cost, |x| [-(x[0] * x[1] * x[2] * x[3])]);
-residual!(Hs40Con, |x| [
-    x[0].powi(3) + x[1].powi(2) - 1.0,
-    x[0].powi(2) * x[3] - x[2],
-    x[3].powi(2) - x[1]
-]);
+residual!(Hs40Con, |x| [x[0].powi(3) + x[1].powi(2) - 1.0, x[0].powi(2) * x[3] - x[2], x[3].powi(2) - x[1]]);
 // HS42
-residual!(Hs42Cost, |x| [(x[0] - 1.0).powi(2)
-    + (x[1] - 2.0).powi(2)
-    + (x[2] - 3.0).powi(2)
-    + (x[3] - 4.0).powi(2)]);
+residual!(Hs42Cost, |x| [(x[0] - 1.0).powi(2) + (x[1] - 2.0).powi(2) + (x[2] - 3.0).powi(2) + (x[3] - 4.0).powi(2)]);
 residual!(linear Hs42Lin, |x| [x[0]]);
 residual!(Hs42Circle, |x| [x[0].powi(2) + x[1].powi(2)]);
 // HS43 (Rosen–Suzuki)
-residual!(Hs43Cost, |x| [x[0].powi(2)
-    + x[1].powi(2)
-    + x[2].powi(2) * 2.0
-    + x[3].powi(2)
+residual!(Hs43Cost, |x| [x[0].powi(2) + x[1].powi(2) + x[2].powi(2) * 2.0 + x[3].powi(2)
     - x[0] * 5.0
     - x[1] * 5.0
     - x[2] * 21.0
@@ -112,28 +92,17 @@ residual!(Hs43Con, |x| [
     -x[0].powi(2) * 2.0 - x[1].powi(2) - x[2].powi(2) - x[0] * 2.0 + x[1] + x[3] + 5.0,
 ]);
 // HS48
-residual!(Hs48Cost, |x| [(x[0] - 1.0).powi(2)
-    + (x[1] - x[2]).powi(2)
-    + (x[3] - x[4]).powi(2)]);
+residual!(Hs48Cost, |x| [(x[0] - 1.0).powi(2) + (x[1] - x[2]).powi(2) + (x[3] - x[4]).powi(2)]);
 residual!(linear Hs48Con, |x| [x[0] + x[1] + x[2] + x[3] + x[4], x[2] - (x[3] + x[4]) * 2.0]);
 // HS65
-residual!(Hs65Cost, |x| [(x[0] - x[1]).powi(2)
-    + (x[0] + x[1] - 10.0).powi(2) * (1.0 / 9.0)
-    + (x[2] - 5.0).powi(2)]);
+residual!(Hs65Cost, |x| [(x[0] - x[1]).powi(2) + (x[0] + x[1] - 10.0).powi(2) * (1.0 / 9.0) + (x[2] - 5.0).powi(2)]);
 residual!(Hs65Con, |x| [-x[0].powi(2) - x[1].powi(2) - x[2].powi(2) + 48.0]);
 // HS71
 residual!(Hs71Cost, |x| [x[0] * x[3] * (x[0] + x[1] + x[2]) + x[2]]);
 residual!(Hs71Product, |x| [x[0] * x[1] * x[2] * x[3]]);
-residual!(Hs71Sphere, |x| [x[0].powi(2)
-    + x[1].powi(2)
-    + x[2].powi(2)
-    + x[3].powi(2)]);
+residual!(Hs71Sphere, |x| [x[0].powi(2) + x[1].powi(2) + x[2].powi(2) + x[3].powi(2)]);
 // HS76
-residual!(Hs76Cost, |x| [x[0].powi(2)
-    + x[1].powi(2) * 0.5
-    + x[2].powi(2)
-    + x[3].powi(2) * 0.5
-    - x[0] * x[2]
+residual!(Hs76Cost, |x| [x[0].powi(2) + x[1].powi(2) * 0.5 + x[2].powi(2) + x[3].powi(2) * 0.5 - x[0] * x[2]
     + x[2] * x[3]
     - x[0]
     - x[1] * 3.0
@@ -169,9 +138,7 @@ residual!(Hs100Con, |x| [
     x[0].powi(2) * -4.0 - x[1].powi(2) + x[0] * x[1] * 3.0 - x[2].powi(2) * 2.0 - x[5] * 5.0 + x[6] * 11.0,
 ]);
 // Rosenbrock constrained to a disk.
-residual!(RosenbrockCost, |x| [
-    (-x[0] + 1.0).powi(2) + (x[1] - x[0].powi(2)).powi(2) * 100.0
-]);
+residual!(RosenbrockCost, |x| [(-x[0] + 1.0).powi(2) + (x[1] - x[0].powi(2)).powi(2) * 100.0]);
 residual!(RosenbrockDisk, |x| [x[0].powi(2) + x[1].powi(2)]);
 
 /// The collection, each problem at its standard start point.
@@ -179,12 +146,7 @@ pub fn collection() -> Vec<TestProblem> {
     let sqrt7 = 7f64.sqrt();
     let mut all = Vec::new();
     let mut add = |name, problem, reference_objective, reference_x: Option<Vec<f64>>| {
-        all.push(TestProblem {
-            name,
-            problem,
-            reference_objective,
-            reference_x,
-        });
+        all.push(TestProblem { name, problem, reference_objective, reference_x });
     };
     let (l2, u2) = free(2);
     add(
@@ -296,12 +258,7 @@ pub fn collection() -> Vec<TestProblem> {
             b.add_equality("hs40/curves", x, &[0.0, 0.0, 0.0], Hs40Con);
         }),
         -0.25,
-        Some(vec![
-            2f64.powf(-1.0 / 3.0),
-            2f64.powf(-0.5),
-            2f64.powf(-11.0 / 12.0),
-            2f64.powf(-0.25),
-        ]),
+        Some(vec![2f64.powf(-1.0 / 3.0), 2f64.powf(-0.5), 2f64.powf(-11.0 / 12.0), 2f64.powf(-0.25)]),
     );
     add(
         "HS42",
@@ -377,9 +334,7 @@ pub fn collection() -> Vec<TestProblem> {
             b.add_constraint("hs100/constraints", x, &[0.0; 4], &[INF; 4], Hs100Con);
         }),
         680.6300573,
-        Some(vec![
-            2.330499, 1.951372, -0.4775414, 4.365726, -0.6244870, 1.038131, 1.594227,
-        ]),
+        Some(vec![2.330499, 1.951372, -0.4775414, 4.365726, -0.6244870, 1.038131, 1.594227]),
     );
     // The Rosenbrock function on the disk x² + y² ≤ 2 (minimum f(1, 1) = 0, on the disk's
     // edge), from the classic Rosenbrock start (−1.2, 1), which lies outside the disk.

@@ -187,10 +187,7 @@ impl ProblemBuilder {
     /// Adds a set of variables with bounds (±∞ for none) and initial values.
     pub fn add_variables(&mut self, name: &str, lower: &[f64], upper: &[f64], initial: &[f64]) -> VarRange {
         let len = lower.len().min(upper.len()).min(initial.len());
-        let range = VarRange {
-            start: self.x_lower.len(),
-            len,
-        };
+        let range = VarRange { start: self.x_lower.len(), len };
         self.x_lower.extend_from_slice(&lower[..len]);
         self.x_upper.extend_from_slice(&upper[..len]);
         self.x_initial.extend_from_slice(&initial[..len]);
@@ -200,12 +197,7 @@ impl ProblemBuilder {
 
     /// Adds `n` free variables, all starting at `initial`.
     pub fn add_free_variables(&mut self, name: &str, n: usize, initial: f64) -> VarRange {
-        self.add_variables(
-            name,
-            &vec![f64::NEG_INFINITY; n],
-            &vec![f64::INFINITY; n],
-            &vec![initial; n],
-        )
+        self.add_variables(name, &vec![f64::NEG_INFINITY; n], &vec![f64::INFINITY; n], &vec![initial; n])
     }
 
     /// Adds a constraint block `lower ≤ r(x[vars]) ≤ upper` of `lower.len()` rows.
@@ -217,12 +209,7 @@ impl ProblemBuilder {
         upper: &[f64],
         residual: R,
     ) {
-        let block = BlockOf {
-            name: name.to_string(),
-            rows: lower.len(),
-            vars: vars.to_vec(),
-            residual,
-        };
+        let block = BlockOf { name: name.to_string(), rows: lower.len(), vars: vars.to_vec(), residual };
         self.constraints.push((Box::new(block), lower.to_vec(), upper.to_vec()));
     }
 
@@ -233,12 +220,7 @@ impl ProblemBuilder {
 
     /// Adds a cost term: the residual's single row is added to the objective.
     pub fn add_cost<R: Residual + 'static>(&mut self, name: &str, vars: &[usize], residual: R) {
-        self.costs.push(Box::new(BlockOf {
-            name: name.to_string(),
-            rows: 1,
-            vars: vars.to_vec(),
-            residual,
-        }));
+        self.costs.push(Box::new(BlockOf { name: name.to_string(), rows: 1, vars: vars.to_vec(), residual }));
     }
 
     /// Checks everything and computes the sparsity patterns.
@@ -330,11 +312,8 @@ impl ProblemBuilder {
         for j in 0..n {
             entries.insert((j, j), 0);
         }
-        let all_blocks = self
-            .constraints
-            .iter()
-            .map(|(b, _, _)| b.as_ref())
-            .chain(self.costs.iter().map(|b| b.as_ref()));
+        let all_blocks =
+            self.constraints.iter().map(|(b, _, _)| b.as_ref()).chain(self.costs.iter().map(|b| b.as_ref()));
         for b in all_blocks.clone() {
             if b.is_linear() {
                 continue;
@@ -366,25 +345,10 @@ impl ProblemBuilder {
         let constraint_hess_map = self
             .constraints
             .iter()
-            .map(|(b, _, _)| {
-                if b.is_linear() {
-                    Vec::new()
-                } else {
-                    hess_map(b.as_ref())
-                }
-            })
+            .map(|(b, _, _)| if b.is_linear() { Vec::new() } else { hess_map(b.as_ref()) })
             .collect();
-        let cost_hess_map = self
-            .costs
-            .iter()
-            .map(|b| {
-                if b.is_linear() {
-                    Vec::new()
-                } else {
-                    hess_map(b.as_ref())
-                }
-            })
-            .collect();
+        let cost_hess_map =
+            self.costs.iter().map(|b| if b.is_linear() { Vec::new() } else { hess_map(b.as_ref()) }).collect();
         let (hess_rows, hess_cols): (Vec<usize>, Vec<usize>) = keys.iter().copied().unzip();
 
         Ok(Problem {
@@ -495,10 +459,7 @@ impl Problem {
             gather(x, b.vars(), &mut local);
             b.value(&local, &mut out);
             if !out[0].is_finite() {
-                return Err(NonFinite {
-                    block: b.name().into(),
-                    what: "value",
-                });
+                return Err(NonFinite { block: b.name().into(), what: "value" });
             }
             total += out[0];
         }
@@ -517,16 +478,10 @@ impl Problem {
             jac.resize(local.len(), 0.0);
             b.jacobian(&local, &mut out, &mut jac);
             if !out[0].is_finite() {
-                return Err(NonFinite {
-                    block: b.name().into(),
-                    what: "value",
-                });
+                return Err(NonFinite { block: b.name().into(), what: "value" });
             }
             if jac.iter().any(|v| !v.is_finite()) {
-                return Err(NonFinite {
-                    block: b.name().into(),
-                    what: "derivative",
-                });
+                return Err(NonFinite { block: b.name().into(), what: "derivative" });
             }
             total += out[0];
             for (k, &v) in b.vars().iter().enumerate() {
@@ -544,10 +499,7 @@ impl Problem {
             let out = &mut values[row..row + b.rows()];
             b.value(&local, out);
             if out.iter().any(|v| !v.is_finite()) {
-                return Err(NonFinite {
-                    block: b.name().into(),
-                    what: "value",
-                });
+                return Err(NonFinite { block: b.name().into(), what: "value" });
             }
         }
         Ok(())
@@ -563,16 +515,10 @@ impl Problem {
             let jac = &mut jacobian[at..at + len];
             b.jacobian(&local, out, jac);
             if out.iter().any(|v| !v.is_finite()) {
-                return Err(NonFinite {
-                    block: b.name().into(),
-                    what: "value",
-                });
+                return Err(NonFinite { block: b.name().into(), what: "value" });
             }
             if jac.iter().any(|v| !v.is_finite()) {
-                return Err(NonFinite {
-                    block: b.name().into(),
-                    what: "derivative",
-                });
+                return Err(NonFinite { block: b.name().into(), what: "derivative" });
             }
         }
         Ok(())
@@ -599,19 +545,11 @@ impl Problem {
             hess.resize(local.len() * local.len(), 0.0);
             b.weighted_hessian(&local, &weight, &mut hess);
             if hess.iter().any(|v| !v.is_finite()) {
-                return Err(NonFinite {
-                    block: b.name().into(),
-                    what: "second derivative",
-                });
+                return Err(NonFinite { block: b.name().into(), what: "second derivative" });
             }
             visit(&mut hess, map);
         }
-        for ((b, map), &row) in self
-            .constraints
-            .iter()
-            .zip(&self.constraint_hess_map)
-            .zip(&self.row_offset)
-        {
+        for ((b, map), &row) in self.constraints.iter().zip(&self.constraint_hess_map).zip(&self.row_offset) {
             let w = &multipliers[row..row + b.rows()];
             if b.is_linear() || w.iter().all(|v| *v == 0.0) {
                 continue;
@@ -620,10 +558,7 @@ impl Problem {
             hess.resize(local.len() * local.len(), 0.0);
             b.weighted_hessian(&local, w, &mut hess);
             if hess.iter().any(|v| !v.is_finite()) {
-                return Err(NonFinite {
-                    block: b.name().into(),
-                    what: "second derivative",
-                });
+                return Err(NonFinite { block: b.name().into(), what: "second derivative" });
             }
             visit(&mut hess, map);
         }
@@ -639,9 +574,7 @@ impl Problem {
         hessian: &mut [f64],
     ) -> Result<(), NonFinite> {
         hessian.iter_mut().for_each(|h| *h = 0.0);
-        self.for_each_hessian_block(x, objective_weight, multipliers, |local, map| {
-            scatter_upper(local, map, hessian)
-        })
+        self.for_each_hessian_block(x, objective_weight, multipliers, |local, map| scatter_upper(local, map, hessian))
     }
 }
 

@@ -29,6 +29,8 @@ enum Source {
 pub(crate) struct Layout {
     pub n: usize,
     pub eq_rows: Vec<usize>,
+    /// Variables with equal bounds: one equality row each instead of two inequalities.
+    pub fixed_vars: Vec<usize>,
     pub up_rows: Vec<usize>,
     pub lo_rows: Vec<usize>,
     pub ub_vars: Vec<usize>,
@@ -56,30 +58,24 @@ impl Layout {
                 }
             }
         }
-        let ub_vars = (0..xu.len()).filter(|&j| xu[j].is_finite()).collect();
-        let lb_vars = (0..xl.len()).filter(|&j| xl[j].is_finite()).collect();
-        let slacks = if elastic {
-            2 * eq_rows.len() + up_rows.len() + lo_rows.len()
-        } else {
-            0
-        };
-        Self {
-            n: problem.num_variables(),
-            eq_rows,
-            up_rows,
-            lo_rows,
-            ub_vars,
-            lb_vars,
-            slacks,
-        }
+        let fixed_vars = (0..xu.len()).filter(|&j| xl[j] == xu[j]).collect();
+        let ub_vars = (0..xu.len()).filter(|&j| xu[j].is_finite() && xl[j] != xu[j]).collect();
+        let lb_vars = (0..xl.len()).filter(|&j| xl[j].is_finite() && xl[j] != xu[j]).collect();
+        let slacks = if elastic { 2 * eq_rows.len() + up_rows.len() + lo_rows.len() } else { 0 };
+        Self { n: problem.num_variables(), eq_rows, fixed_vars, up_rows, lo_rows, ub_vars, lb_vars, slacks }
     }
 
     pub fn columns(&self) -> usize {
         self.n + self.slacks
     }
 
+    /// Rows in the zero cone: equality constraints, then fixed variables.
+    pub fn equalities(&self) -> usize {
+        self.eq_rows.len() + self.fixed_vars.len()
+    }
+
     pub fn rows(&self) -> usize {
-        self.eq_rows.len()
+        self.equalities()
             + self.up_rows.len()
             + self.lo_rows.len()
             + self.ub_vars.len()
@@ -148,6 +144,10 @@ impl StepQp {
             }
             row += 1;
         }
+        for &j in &layout.fixed_vars {
+            t.push((row, j, Source::Constant(1.0)));
+            row += 1;
+        }
         for &i in &layout.up_rows {
             t.extend(by_row[i].iter().map(|&(c, k)| (row, c, Source::Jacobian(k, 1.0))));
             if elastic {
@@ -186,18 +186,12 @@ impl StepQp {
         for c in 0..cols {
             colptr[c + 1] += colptr[c];
         }
-        let p = CscMatrix::new(
-            cols,
-            cols,
-            colptr,
-            problem.hess_rows.clone(),
-            vec![0.0; problem.hess_rows.len()],
-        );
+        let p = CscMatrix::new(cols, cols, colptr, problem.hess_rows.clone(), vec![0.0; problem.hess_rows.len()]);
         let mut cones = Vec::new();
-        if !layout.eq_rows.is_empty() {
-            cones.push(SupportedConeT::ZeroConeT(layout.eq_rows.len()));
+        if layout.equalities() > 0 {
+            cones.push(SupportedConeT::ZeroConeT(layout.equalities()));
         }
-        let nonneg = layout.rows() - layout.eq_rows.len();
+        let nonneg = layout.rows() - layout.equalities();
         if nonneg > 0 {
             cones.push(SupportedConeT::NonnegativeConeT(nonneg));
         }
@@ -259,6 +253,10 @@ impl StepQp {
             self.b[row] = lo[i] - c[i];
             row += 1;
         }
+        for &j in &l.fixed_vars {
+            self.b[row] = xl[j] - x[j];
+            row += 1;
+        }
         for &i in &l.up_rows {
             self.b[row] = hi[i] - c[i];
             row += 1;
@@ -299,12 +297,7 @@ impl StepQp {
         let solver = self.solver.as_mut().ok_or("QP solver missing")?;
         solver.solve();
         let s = &solver.solution;
-        Ok(QpOutcome {
-            status: s.status,
-            x: s.x.clone(),
-            z: s.z.clone(),
-            iterations: s.iterations,
-        })
+        Ok(QpOutcome { status: s.status, x: s.x.clone(), z: s.z.clone(), iterations: s.iterations })
     }
 
     /// Splits the QP duals into constraint multipliers λ (per constraint row) and bound
@@ -316,6 +309,10 @@ impl StepQp {
         let mut row = 0;
         for &i in &l.eq_rows {
             lambda[i] = z[row];
+            row += 1;
+        }
+        for &j in &l.fixed_vars {
+            zeta[j] = z[row];
             row += 1;
         }
         for &i in &l.up_rows {

@@ -118,10 +118,7 @@ impl SettingsBuilder {
             if v > 0.0 && !v.is_nan() {
                 Ok(())
             } else {
-                Err(SettingsError {
-                    name,
-                    problem: format!("must be positive, got {v}"),
-                })
+                Err(SettingsError { name, problem: format!("must be positive, got {v}") })
             }
         };
         positive("tolerance", s.tolerance)?;
@@ -133,10 +130,7 @@ impl SettingsBuilder {
         positive("max_penalty", s.max_penalty)?;
         positive("qp_tolerance", s.qp_tolerance)?;
         if !(s.armijo > 0.0 && s.armijo < 0.5) {
-            return Err(SettingsError {
-                name: "armijo",
-                problem: format!("must be in (0, 0.5), got {}", s.armijo),
-            });
+            return Err(SettingsError { name: "armijo", problem: format!("must be in (0, 0.5), got {}", s.armijo) });
         }
         if s.acceptable_tolerance < s.tolerance {
             return Err(SettingsError {
@@ -145,10 +139,7 @@ impl SettingsBuilder {
             });
         }
         if s.max_iterations == 0 {
-            return Err(SettingsError {
-                name: "max_iterations",
-                problem: "must be at least 1".into(),
-            });
+            return Err(SettingsError { name: "max_iterations", problem: "must be at least 1".into() });
         }
         Ok(s)
     }

@@ -181,13 +181,7 @@ impl<'p> Sqp<'p> {
             .filter(|(_, (r, c))| r == c)
             .map(|(k, _)| k)
             .collect();
-        Self {
-            problem,
-            settings,
-            qp: None,
-            elastic_qp: None,
-            diagonal,
-        }
+        Self { problem, settings, qp: None, elastic_qp: None, diagonal }
     }
 
     /// The settings.
@@ -213,21 +207,13 @@ impl<'p> Sqp<'p> {
             x,
             constraint_multipliers: vec![0.0; m],
             bound_multipliers: vec![0.0; n],
-            kkt: KktResiduals {
-                primal: f64::NAN,
-                dual: f64::NAN,
-                complementarity: f64::NAN,
-            },
+            kkt: KktResiduals { primal: f64::NAN, dual: f64::NAN, complementarity: f64::NAN },
             iterations: Vec::new(),
             solve_ms: elapsed_ms(start),
             qp_builds: 0,
         };
         if x0.len() != n || x0.iter().any(|v| !v.is_finite()) {
-            return fail(
-                Status::NumericalError,
-                format!("the start point needs {n} finite values"),
-                vec![0.0; n],
-            );
+            return fail(Status::NumericalError, format!("the start point needs {n} finite values"), vec![0.0; n]);
         }
         let (mut lambda, mut zeta) = match multipliers {
             Some((l, z)) if l.len() == m && z.len() == n && l.iter().chain(z).all(|v| v.is_finite()) => {
@@ -480,17 +466,7 @@ impl<'p> Sqp<'p> {
                     Some(e) => format!("{e} at every trial point of the line search (iteration {k})"),
                     None => format!("the line search found no decrease of the merit function (iteration {k})"),
                 };
-                return self.finish(
-                    Status::NumericalError,
-                    why,
-                    point,
-                    lambda,
-                    zeta,
-                    kkt,
-                    stats,
-                    start,
-                    builds_before,
-                );
+                return self.finish(Status::NumericalError, why, point, lambda, zeta, kkt, stats, start, builds_before);
             };
             it.step_length = if it.second_order_correction { 1.0 } else { alpha };
 
@@ -517,20 +493,10 @@ impl<'p> Sqp<'p> {
                     builds_before,
                 );
             }
-            point = Point {
-                x: x_new,
-                f: f_new,
-                g,
-                c: c_new,
-                jac,
-            };
+            point = Point { x: x_new, f: f_new, g, c: c_new, jac };
             lambda = lambda_qp;
             zeta = zeta_qp;
-            regularization = if regularization > 1e-12 {
-                regularization / 10.0
-            } else {
-                0.0
-            };
+            regularization = if regularization > 1e-12 { regularization / 10.0 } else { 0.0 };
         }
         if status == Status::MaxIterations || status == Status::TimeLimit {
             kkt = self.kkt(&point, &lambda, &zeta);
@@ -584,12 +550,8 @@ impl<'p> Sqp<'p> {
 
     fn ensure_qps(&mut self) -> Result<(), String> {
         if self.qp.is_none() {
-            self.qp = Some(StepQp::new(
-                self.problem,
-                false,
-                self.settings.qp_tolerance,
-                self.settings.qp_max_iterations,
-            )?);
+            self.qp =
+                Some(StepQp::new(self.problem, false, self.settings.qp_tolerance, self.settings.qp_max_iterations)?);
         }
         Ok(())
     }
@@ -647,12 +609,7 @@ impl<'p> Sqp<'p> {
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
         if self.elastic_qp.is_none() {
-            self.elastic_qp = Some(StepQp::new(
-                p,
-                true,
-                self.settings.qp_tolerance,
-                self.settings.qp_max_iterations,
-            )?);
+            self.elastic_qp = Some(StepQp::new(p, true, self.settings.qp_tolerance, self.settings.qp_max_iterations)?);
         }
         let hess = self.qp.as_ref().expect("QP built").hessian_values().to_vec();
         let eqp = self.elastic_qp.as_mut().expect("elastic QP built");
@@ -755,9 +712,7 @@ impl<'p> Sqp<'p> {
         }
         let dual = grad.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let (lo, hi) = p.constraint_bounds();
-        let primal = (0..m)
-            .map(|i| (lo[i] - point.c[i]).max(point.c[i] - hi[i]).max(0.0))
-            .fold(0.0, f64::max);
+        let primal = (0..m).map(|i| (lo[i] - point.c[i]).max(point.c[i] - hi[i]).max(0.0)).fold(0.0, f64::max);
         let mut comp = 0.0f64;
         for i in 0..m {
             if lo[i] == hi[i] {
@@ -772,11 +727,7 @@ impl<'p> Sqp<'p> {
         let s_max: f64 = 100.0;
         let mean = (lambda.iter().chain(zeta).map(|v| v.abs()).sum::<f64>()) / ((m + n) as f64);
         let scale = s_max.max(mean) / s_max;
-        KktResiduals {
-            primal,
-            dual: dual / scale,
-            complementarity: comp / scale,
-        }
+        KktResiduals { primal, dual: dual / scale, complementarity: comp / scale }
     }
 }
 
@@ -794,10 +745,7 @@ fn complementarity(mu: f64, v: f64, lo: f64, hi: f64) -> f64 {
 
 fn l1_violation(p: &Problem, c: &[f64]) -> f64 {
     let (lo, hi) = p.constraint_bounds();
-    c.iter()
-        .enumerate()
-        .map(|(i, v)| (lo[i] - v).max(v - hi[i]).max(0.0))
-        .sum()
+    c.iter().enumerate().map(|(i, v)| (lo[i] - v).max(v - hi[i]).max(0.0)).sum()
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -805,11 +753,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 fn step(x: &[f64], d: &[f64], alpha: f64, xl: &[f64], xu: &[f64]) -> Vec<f64> {
-    x.iter()
-        .zip(d)
-        .enumerate()
-        .map(|(j, (xi, di))| (xi + alpha * di).clamp(xl[j], xu[j]))
-        .collect()
+    x.iter().zip(d).enumerate().map(|(j, (xi, di))| (xi + alpha * di).clamp(xl[j], xu[j])).collect()
 }
 
 /// Replaces the eigenvalues of a symmetric `k × k` block by their absolute value, floored at

@@ -90,11 +90,7 @@ fn an_infeasible_problem_ends_infeasible() {
     assert_eq!(r.status, Status::Infeasible, "{}", r.message);
     assert!(r.iteration_count() < Settings::default().max_iterations);
     // The least-violation point is on the diagonal, at the disk's edge.
-    assert!(
-        (r.x[0] - r.x[1]).abs() < 1e-4 && (r.x[0] - 0.5f64.sqrt()).abs() < 1e-3,
-        "{:?}",
-        r.x
-    );
+    assert!((r.x[0] - r.x[1]).abs() < 1e-4 && (r.x[0] - 0.5f64.sqrt()).abs() < 1e-3, "{:?}", r.x);
 }
 
 #[test]
@@ -198,8 +194,7 @@ fn check_block_derivatives(p: &Problem, x: &[f64], weights: &[f64]) -> Result<()
         g
     };
     let mut hess = vec![0.0; p.hessian_nonzeros()];
-    p.lagrangian_hessian(x, 1.0, weights, &mut hess)
-        .map_err(|e| e.to_string())?;
+    p.lagrangian_hessian(x, 1.0, weights, &mut hess).map_err(|e| e.to_string())?;
     for (k, (&r, &col)) in p.hess_rows.iter().zip(&p.hess_cols).enumerate() {
         let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
         xp[col] += h;
@@ -234,16 +229,12 @@ proptest! {
     }
 }
 
-residual!(Rosenbrock, |x| [
-    (-x[0] + 1.0).powi(2) + (x[1] - x[0].powi(2)).powi(2) * 100.0
-]);
+residual!(Rosenbrock, |x| [(-x[0] + 1.0).powi(2) + (x[1] - x[0].powi(2)).powi(2) * 100.0]);
 
 #[test]
 fn unconstrained_rosenbrock_converges() {
     let mut b = ProblemBuilder::new();
-    let v = b
-        .add_variables("xy", &[f64::NEG_INFINITY; 2], &[f64::INFINITY; 2], &[-1.2, 1.0])
-        .indices();
+    let v = b.add_variables("xy", &[f64::NEG_INFINITY; 2], &[f64::INFINITY; 2], &[-1.2, 1.0]).indices();
     b.add_cost("rosenbrock", &v, Rosenbrock);
     let p = b.build().expect("problem");
     let r = solve(&p);
@@ -273,10 +264,21 @@ fn iteration_statistics_are_recorded() {
         assert!(it.objective.is_finite() && it.constraint_violation >= 0.0);
     }
     // The residuals fall by orders of magnitude from the first iteration to the solution.
-    assert!(
-        r.kkt.max() < 1e-6 * r.iterations[0].kkt.max(),
-        "{:?} → {:?}",
-        r.iterations[0].kkt,
-        r.kkt
-    );
+    assert!(r.kkt.max() < 1e-6 * r.iterations[0].kkt.max(), "{:?} → {:?}", r.iterations[0].kkt, r.kkt);
+}
+
+residual!(Distance12, |x| [(x[0] - 1.0).powi(2) + (x[1] - 2.0).powi(2)]);
+
+#[test]
+fn variables_with_equal_bounds_stay_fixed() {
+    let mut b = ProblemBuilder::new();
+    let v = b.add_variables("xy", &[f64::NEG_INFINITY, 0.5], &[f64::INFINITY, 0.5], &[3.0, 0.5]).indices();
+    b.add_cost("distance", &v, Distance12);
+    let p = b.build().expect("problem");
+    let r = solve(&p);
+    assert_eq!(r.status, Status::Converged, "{}", r.message);
+    assert_eq!(r.x[1], 0.5);
+    assert!((r.x[0] - 1.0).abs() < 1e-9);
+    // ∂f/∂y = 2(y − 2) = −3 is balanced by the bound multiplier.
+    assert!((r.bound_multipliers[1] - 3.0).abs() < 1e-6, "{:?}", r.bound_multipliers);
 }

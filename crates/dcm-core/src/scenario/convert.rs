@@ -33,18 +33,15 @@ fn schema_fault(e: serde_path_to_error::Error<toml::de::Error>) -> Fault {
     // serde_path_to_error's path ends at the unknown key itself, but at the enclosing table
     // for a missing one.
     let named = |prefix: &str| {
-        message
-            .strip_prefix(prefix)
-            .and_then(|rest| rest.split('`').nth(1))
-            .map(|key| {
-                if path == "." {
-                    key.to_string()
-                } else if path == key || path.ends_with(&format!(".{key}")) {
-                    path.clone()
-                } else {
-                    format!("{path}.{key}")
-                }
-            })
+        message.strip_prefix(prefix).and_then(|rest| rest.split('`').nth(1)).map(|key| {
+            if path == "." {
+                key.to_string()
+            } else if path == key || path.ends_with(&format!(".{key}")) {
+                path.clone()
+            } else {
+                format!("{path}.{key}")
+            }
+        })
     };
     let (kind, field) = if message.starts_with("unknown field") {
         (ScenarioErrorKind::UnknownField, named("unknown field"))
@@ -59,11 +56,7 @@ fn schema_fault(e: serde_path_to_error::Error<toml::de::Error>) -> Fault {
         ScenarioErrorKind::UnknownField => format!("{message} (see docs/scenarios.md)"),
         _ => message,
     };
-    Fault {
-        field: field.filter(|f| f != "."),
-        kind,
-        message,
-    }
+    Fault { field: field.filter(|f| f != "."), kind, message }
 }
 
 fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result<Task, Fault> {
@@ -80,19 +73,12 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
                     format!("`{name}`: end-effectors are \"left\" and \"right\""),
                 )
             })?;
-            Ok(EndEffector {
-                side,
-                max_force: raw.agent.max_force,
-                max_acceleration: raw.agent.max_acceleration,
-            })
+            Ok(EndEffector { side, max_force: raw.agent.max_force, max_acceleration: raw.agent.max_acceleration })
         })
         .collect::<Result<Vec<_>, Fault>>()?;
     let agent = Agent {
         end_effectors,
-        workspace: Workspace {
-            x: raw.agent.workspace.x,
-            z: raw.agent.workspace.z,
-        },
+        workspace: Workspace { x: raw.agent.workspace.x, z: raw.agent.workspace.z },
         free_margin: raw.agent.free_margin.unwrap_or(DEFAULT_FREE_MARGIN),
     };
     let start = State {
@@ -141,20 +127,14 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
     for (i, s) in raw.switches.unwrap_or_default().into_iter().enumerate() {
         let field = format!("switches[{i}]");
         if s.goal.is_none() && s.partner.is_none() {
-            return Err(Fault::invalid(
-                field,
-                "a switch changes `goal`, `partner` or both; this one changes nothing",
-            ));
+            return Err(Fault::invalid(field, "a switch changes `goal`, `partner` or both; this one changes nothing"));
         }
         if let Some(g) = &s.goal {
             goal_switches.push((s.at, pose(&format!("{field}.goal"), g)?));
         }
         if let Some(update) = s.partner {
             let Some(p) = partner.as_mut() else {
-                return Err(Fault::invalid(
-                    format!("{field}.partner"),
-                    "the scenario has no [partner] to switch",
-                ));
+                return Err(Fault::invalid(format!("{field}.partner"), "the scenario has no [partner] to switch"));
             };
             let previous = p.switches.last().map_or(p.initial, |(_, q)| *q);
             let next = PartnerParams {
@@ -179,10 +159,7 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
             objective: match (imp.objective, imp.push_target) {
                 (RawImpactObjective::Halt, None) => ImpactObjective::Halt,
                 (RawImpactObjective::Halt, Some(_)) => {
-                    return Err(Fault::invalid(
-                        "impact.push_target",
-                        "only used with objective = \"halt_and_push\"",
-                    ));
+                    return Err(Fault::invalid("impact.push_target", "only used with objective = \"halt_and_push\""));
                 }
                 (RawImpactObjective::HaltAndPush, Some(target)) => ImpactObjective::HaltAndPush { target },
                 (RawImpactObjective::HaltAndPush, None) => {
@@ -204,11 +181,7 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
         object,
         agent,
         partner,
-        gravity: if raw.gravity {
-            Gravity::VerticalPlane
-        } else {
-            Gravity::TableTop
-        },
+        gravity: if raw.gravity { Gravity::VerticalPlane } else { Gravity::TableTop },
         start,
         start_contacts,
         goal,
@@ -235,22 +208,14 @@ fn object(raw: RawObject, base_dir: &Path) -> Result<Object, Fault> {
     let mut urdf_inertia = None;
     let shape = match raw.shape {
         RawShape::Circle { radius } => Shape::circle(radius).map_err(|e| shape_fault("radius", e))?,
-        RawShape::Rectangle {
-            width,
-            height,
-            corner_radius,
-        } => Shape::rectangle(width, height, corner_radius).map_err(|e| shape_fault("width", e))?,
-        RawShape::Polygon {
-            vertices,
-            corner_radius,
-        } => Shape::polygon(&points(&vertices), corner_radius).map_err(|e| shape_fault("vertices", e))?,
+        RawShape::Rectangle { width, height, corner_radius } => {
+            Shape::rectangle(width, height, corner_radius).map_err(|e| shape_fault("width", e))?
+        }
+        RawShape::Polygon { vertices, corner_radius } => {
+            Shape::polygon(&points(&vertices), corner_radius).map_err(|e| shape_fault("vertices", e))?
+        }
         RawShape::Samples { points: p } => Shape::from_samples(&points(&p)).map_err(|e| shape_fault("points", e))?,
-        RawShape::Urdf {
-            file,
-            link,
-            axis,
-            corner_radius,
-        } => {
+        RawShape::Urdf { file, link, axis, corner_radius } => {
             let path = base_dir.join(&file);
             let urdf_fault = |e: UrdfError| Fault {
                 field: Some("object.shape.file".into()),
@@ -276,10 +241,7 @@ fn object(raw: RawObject, base_dir: &Path) -> Result<Object, Fault> {
     // Checked here as well as in `Task::validate` so that a bad mass is reported as such and
     // not as the bad inertia computed from it.
     if !mass.is_finite() || mass <= 0.0 {
-        return Err(Fault::invalid(
-            "object.mass",
-            format!("must be a positive finite number, got {mass}"),
-        ));
+        return Err(Fault::invalid("object.mass", format!("must be a positive finite number, got {mass}")));
     }
     let inertia = raw.inertia.or(if raw.mass.is_none() { urdf_inertia } else { None });
     Ok(Object::new(shape, mass, raw.friction, inertia))
@@ -289,10 +251,9 @@ fn angle(field: &str, raw: &RawPlanar) -> Result<f64, Fault> {
     match (raw.phi, raw.phi_deg) {
         (Some(rad), None) => Ok(rad),
         (None, Some(deg)) => Ok(deg.to_radians()),
-        (Some(_), Some(_)) => Err(Fault::invalid(
-            format!("{field}.phi_deg"),
-            "give either phi (rad) or phi_deg (degrees), not both",
-        )),
+        (Some(_), Some(_)) => {
+            Err(Fault::invalid(format!("{field}.phi_deg"), "give either phi (rad) or phi_deg (degrees), not both"))
+        }
         (None, None) => Err(Fault {
             field: Some(format!("{field}.phi")),
             kind: ScenarioErrorKind::MissingField,
@@ -331,10 +292,7 @@ fn contacts(
         .into_iter()
         .map(|(name, value)| {
             let side = Side::parse(&name).ok_or_else(|| {
-                Fault::invalid(
-                    format!("start.{key}.{name}"),
-                    "end-effectors are \"left\" and \"right\"",
-                )
+                Fault::invalid(format!("start.{key}.{name}"), "end-effectors are \"left\" and \"right\"")
             })?;
             if !value.is_finite() {
                 return Err(Fault::invalid(
@@ -342,10 +300,7 @@ fn contacts(
                     format!("must be a finite number, got {value}"),
                 ));
             }
-            Ok(ContactAngle {
-                side,
-                beta: value * scale,
-            })
+            Ok(ContactAngle { side, beta: value * scale })
         })
         .collect()
 }
@@ -368,10 +323,7 @@ fn structure(table: BTreeMap<String, Vec<i64>>) -> Result<Structure, Fault> {
                 )),
             })
             .collect::<Result<Vec<_>, _>>()?;
-        rows.push(StructureRow {
-            end_effector: side,
-            in_contact,
-        });
+        rows.push(StructureRow { end_effector: side, in_contact });
     }
     rows.sort_by_key(|r| r.end_effector);
     Ok(Structure { rows })

@@ -43,11 +43,7 @@ pub(crate) struct Fault {
 
 impl Fault {
     pub(crate) fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
-        Self {
-            field: Some(field.into()),
-            kind: ScenarioErrorKind::Invalid,
-            message: message.into(),
-        }
+        Self { field: Some(field.into()), kind: ScenarioErrorKind::Invalid, message: message.into() }
     }
 }
 
@@ -104,10 +100,7 @@ impl Scenario {
                 Fault {
                     field: None,
                     kind: ScenarioErrorKind::Io,
-                    message: format!(
-                        "{} bytes is larger than the {MAX_SCENARIO_BYTES} bytes accepted",
-                        text.len()
-                    ),
+                    message: format!("{} bytes is larger than the {MAX_SCENARIO_BYTES} bytes accepted", text.len()),
                 },
             ));
         }
@@ -140,10 +133,7 @@ impl Scenario {
         if variants.len() > MAX_VARIANTS {
             return Err(error(
                 None,
-                Fault::invalid(
-                    "variants",
-                    format!("at most {MAX_VARIANTS} variants, got {}", variants.len()),
-                ),
+                Fault::invalid("variants", format!("at most {MAX_VARIANTS} variants, got {}", variants.len())),
             ));
         }
         let base = convert::task_from_table(document.clone(), base_dir, None).map_err(|f| error(None, f))?;
@@ -154,11 +144,7 @@ impl Scenario {
             let toml::Value::Table(mut overrides) = item else {
                 return Err(error(
                     None,
-                    Fault {
-                        field: Some(field),
-                        kind: ScenarioErrorKind::WrongType,
-                        message: "must be a table".into(),
-                    },
+                    Fault { field: Some(field), kind: ScenarioErrorKind::WrongType, message: "must be a table".into() },
                 ));
             };
             let name = match overrides.remove("name") {
@@ -194,10 +180,7 @@ impl Scenario {
                 }
             };
             if !names.insert(name.clone()) {
-                return Err(error(
-                    None,
-                    Fault::invalid(format!("{field}.name"), format!("`{name}` is used twice")),
-                ));
+                return Err(error(None, Fault::invalid(format!("{field}.name"), format!("`{name}` is used twice"))));
             }
             let mut merged = document.clone();
             merge(&mut merged, overrides);
@@ -258,10 +241,7 @@ fn count(n: usize, one: &str, many: &str) -> String {
 }
 
 fn valid_variant_name(s: &str) -> bool {
-    !s.is_empty()
-        && s.len() <= 64
-        && s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
+    !s.is_empty() && s.len() <= 64 && s.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
 }
 
 /// Deep merge: tables merge key by key, anything else (numbers, strings, arrays) is replaced.

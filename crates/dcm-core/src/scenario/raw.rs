@@ -37,27 +37,11 @@ pub(crate) struct RawObject {
 #[derive(Debug, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub(crate) enum RawShape {
-    Circle {
-        radius: f64,
-    },
-    Rectangle {
-        width: f64,
-        height: f64,
-        corner_radius: Option<f64>,
-    },
-    Polygon {
-        vertices: Vec<[f64; 2]>,
-        corner_radius: Option<f64>,
-    },
-    Samples {
-        points: Vec<[f64; 2]>,
-    },
-    Urdf {
-        file: String,
-        link: Option<String>,
-        axis: SolidAxis,
-        corner_radius: Option<f64>,
-    },
+    Circle { radius: f64 },
+    Rectangle { width: f64, height: f64, corner_radius: Option<f64> },
+    Polygon { vertices: Vec<[f64; 2]>, corner_radius: Option<f64> },
+    Samples { points: Vec<[f64; 2]> },
+    Urdf { file: String, link: Option<String>, axis: SolidAxis, corner_radius: Option<f64> },
 }
 
 #[derive(Debug, Deserialize)]

@@ -51,13 +51,8 @@ pub(crate) fn line_column(text: &str, offset: usize) -> (usize, usize) {
 
 fn walk_table(text: &str, prefix: &str, table: &DeTable<'_>, out: &mut HashMap<String, (usize, usize)>) {
     for (key, value) in table.iter() {
-        let path = if prefix.is_empty() {
-            key.get_ref().to_string()
-        } else {
-            format!("{prefix}.{}", key.get_ref())
-        };
-        out.entry(path.clone())
-            .or_insert_with(|| line_column(text, key.span().start));
+        let path = if prefix.is_empty() { key.get_ref().to_string() } else { format!("{prefix}.{}", key.get_ref()) };
+        out.entry(path.clone()).or_insert_with(|| line_column(text, key.span().start));
         walk_value(text, &path, value.get_ref(), out);
     }
 }
@@ -68,8 +63,7 @@ fn walk_value(text: &str, path: &str, value: &DeValue<'_>, out: &mut HashMap<Str
         DeValue::Array(items) => {
             for (i, item) in items.iter().enumerate() {
                 let p = format!("{path}[{i}]");
-                out.entry(p.clone())
-                    .or_insert_with(|| line_column(text, item.span().start));
+                out.entry(p.clone()).or_insert_with(|| line_column(text, item.span().start));
                 walk_value(text, &p, item.get_ref(), out);
             }
         }
