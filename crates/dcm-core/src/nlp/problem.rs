@@ -29,6 +29,13 @@ pub trait Residual: Send + Sync {
     fn is_linear(&self) -> bool {
         false
     }
+
+    /// The pairs `(a, b)` of local variables whose second derivative may be non-zero (either
+    /// order; include `(a, a)` for diagonal terms). `None`: every pair. Declaring them keeps
+    /// the Hessian sparse and saves a hyper-dual pass for every pair left out.
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        None
+    }
 }
 
 /// Where a variable set sits in the problem's vector of unknowns.
@@ -91,7 +98,12 @@ pub(crate) trait Block: Send + Sync {
     fn value(&self, x: &[f64], out: &mut [f64]);
     /// Values and the dense row-major `rows × vars` Jacobian.
     fn jacobian(&self, x: &[f64], out: &mut [f64], jac: &mut [f64]);
-    /// `Σ_i w_i ∇²r_i`, dense `vars × vars` row-major (both triangles).
+    /// Local indices of the variables that appear in the Hessian, sorted.
+    fn hessian_vars(&self) -> &[usize];
+    /// The declared pairs (positions in `hessian_vars`, `a ≤ b`), or `None` for all pairs.
+    fn hessian_pairs(&self) -> Option<&[(usize, usize)]>;
+    /// `Σ_i w_i ∇²r_i` over `hessian_vars`, dense `h × h` row-major (both triangles); entries
+    /// outside the declared pairs are zero.
     fn weighted_hessian(&self, x: &[f64], weights: &[f64], hess: &mut [f64]);
 }
 
@@ -100,6 +112,32 @@ struct BlockOf<R> {
     rows: usize,
     vars: Vec<usize>,
     residual: R,
+    hessian_vars: Vec<usize>,
+    hessian_pairs: Option<Vec<(usize, usize)>>,
+}
+
+impl<R: Residual> BlockOf<R> {
+    fn new(name: &str, rows: usize, vars: &[usize], residual: R) -> Self {
+        let (hessian_vars, hessian_pairs) = match residual.hessian_pairs() {
+            _ if residual.is_linear() => (Vec::new(), Some(Vec::new())),
+            None => ((0..vars.len()).collect(), None),
+            Some(pairs) => {
+                let mut hv: Vec<usize> = pairs.iter().flat_map(|&(a, b)| [a, b]).filter(|&v| v < vars.len()).collect();
+                hv.sort_unstable();
+                hv.dedup();
+                let position = |v: usize| hv.binary_search(&v).unwrap_or(0);
+                let mut p: Vec<(usize, usize)> = pairs
+                    .iter()
+                    .filter(|&&(a, b)| a < vars.len() && b < vars.len())
+                    .map(|&(a, b)| (position(a.min(b)), position(a.max(b))))
+                    .collect();
+                p.sort_unstable();
+                p.dedup();
+                (hv, Some(p))
+            }
+        };
+        Self { name: name.to_string(), rows, vars: vars.to_vec(), residual, hessian_vars, hessian_pairs }
+    }
 }
 
 impl<R: Residual> Block for BlockOf<R> {
@@ -140,26 +178,45 @@ impl<R: Residual> Block for BlockOf<R> {
             }
         }
     }
+    fn hessian_vars(&self) -> &[usize] {
+        &self.hessian_vars
+    }
+    fn hessian_pairs(&self) -> Option<&[(usize, usize)]> {
+        self.hessian_pairs.as_deref()
+    }
     fn weighted_hessian(&self, x: &[f64], weights: &[f64], hess: &mut [f64]) {
-        let n = x.len();
-        hess.iter_mut().for_each(|h| *h = 0.0);
+        let hv = &self.hessian_vars;
+        let h = hv.len();
+        hess.iter_mut().for_each(|v| *v = 0.0);
         if self.residual.is_linear() {
             return;
         }
         let mut xh: Vec<HyperDual64> = x.iter().map(|&v| HyperDual64::from(v)).collect();
         let mut oh = vec![HyperDual64::from(0.0); self.rows];
-        for j in 0..n {
-            xh[j].eps1 = 1.0;
-            for k in j..n {
-                xh[k].eps2 = 1.0;
-                oh.iter_mut().for_each(|o| *o = HyperDual64::from(0.0));
-                self.residual.eval(&xh, &mut oh);
-                let v: f64 = oh.iter().zip(weights).map(|(o, w)| o.eps1eps2 * w).sum();
-                hess[j * n + k] = v;
-                hess[k * n + j] = v;
-                xh[k].eps2 = 0.0;
+        let mut pass = |a: usize, b: usize, xh: &mut Vec<HyperDual64>| {
+            xh[hv[a]].eps1 = 1.0;
+            xh[hv[b]].eps2 = 1.0;
+            oh.iter_mut().for_each(|o| *o = HyperDual64::from(0.0));
+            self.residual.eval(xh, &mut oh);
+            let v: f64 = oh.iter().zip(weights).map(|(o, w)| o.eps1eps2 * w).sum();
+            hess[a * h + b] = v;
+            hess[b * h + a] = v;
+            xh[hv[a]].eps1 = 0.0;
+            xh[hv[b]].eps2 = 0.0;
+        };
+        match &self.hessian_pairs {
+            Some(pairs) => {
+                for &(a, b) in pairs {
+                    pass(a, b, &mut xh);
+                }
             }
-            xh[j].eps1 = 0.0;
+            None => {
+                for a in 0..h {
+                    for b in a..h {
+                        pass(a, b, &mut xh);
+                    }
+                }
+            }
         }
     }
 }
@@ -209,7 +266,7 @@ impl ProblemBuilder {
         upper: &[f64],
         residual: R,
     ) {
-        let block = BlockOf { name: name.to_string(), rows: lower.len(), vars: vars.to_vec(), residual };
+        let block = BlockOf::new(name, lower.len(), vars, residual);
         self.constraints.push((Box::new(block), lower.to_vec(), upper.to_vec()));
     }
 
@@ -220,7 +277,7 @@ impl ProblemBuilder {
 
     /// Adds a cost term: the residual's single row is added to the objective.
     pub fn add_cost<R: Residual + 'static>(&mut self, name: &str, vars: &[usize], residual: R) {
-        self.costs.push(Box::new(BlockOf { name: name.to_string(), rows: 1, vars: vars.to_vec(), residual }));
+        self.costs.push(Box::new(BlockOf::new(name, 1, vars, residual)));
     }
 
     /// Checks everything and computes the sparsity patterns.
@@ -305,25 +362,29 @@ impl ProblemBuilder {
             c_upper.extend_from_slice(hi);
         }
 
-        // Hessian pattern: upper triangle (row ≤ col) of each nonlinear block's variables, plus
-        // the whole diagonal (for regularisation), merged; each block keeps where its local
-        // pairs land.
+        // Hessian pattern: the diagonal (for regularisation), then per nonlinear block the upper
+        // triangle over its Hessian variables (all pairs, or the declared ones plus their
+        // diagonal), merged; each block keeps where its local pairs land.
         let mut entries: BTreeMap<(usize, usize), usize> = BTreeMap::new();
         for j in 0..n {
             entries.insert((j, j), 0);
         }
+        let block_pairs = |b: &dyn Block| -> Vec<(usize, usize)> {
+            let hv = b.hessian_vars();
+            let global = |a: usize| b.vars()[hv[a]];
+            let mut pairs: Vec<(usize, usize)> = match b.hessian_pairs() {
+                Some(p) => p.iter().copied().chain((0..hv.len()).map(|a| (a, a))).collect(),
+                None => (0..hv.len()).flat_map(|a| (a..hv.len()).map(move |c| (a, c))).collect(),
+            };
+            pairs.sort_unstable();
+            pairs.dedup();
+            pairs.into_iter().map(|(a, c)| (global(a).min(global(c)), global(a).max(global(c)))).collect()
+        };
         let all_blocks =
             self.constraints.iter().map(|(b, _, _)| b.as_ref()).chain(self.costs.iter().map(|b| b.as_ref()));
         for b in all_blocks.clone() {
-            if b.is_linear() {
-                continue;
-            }
-            for &a in b.vars() {
-                for &c in b.vars() {
-                    if a <= c {
-                        entries.insert((a, c), 0);
-                    }
-                }
+            for key in block_pairs(b) {
+                entries.insert(key, 0);
             }
         }
         // Column-major order for CSC: sort by (col, row).
@@ -332,12 +393,22 @@ impl ProblemBuilder {
         for (k, key) in keys.iter().enumerate() {
             entries.insert(*key, k);
         }
+        // Per block: for each (a, c) of its dense h × h local Hessian, the pattern entry, or
+        // `usize::MAX` for pairs a sparse block leaves out (always zero).
         let hess_map = |b: &dyn Block| -> Vec<usize> {
-            let v = b.vars();
-            let mut map = Vec::with_capacity(v.len() * v.len());
-            for &a in v {
-                for &c in v {
-                    map.push(entries[&(a.min(c), a.max(c))]);
+            let hv = b.hessian_vars();
+            let h = hv.len();
+            let mut map = vec![usize::MAX; h * h];
+            let allowed = |a: usize, c: usize| match b.hessian_pairs() {
+                None => true,
+                Some(p) => a == c || p.binary_search(&(a.min(c), a.max(c))).is_ok(),
+            };
+            for a in 0..h {
+                for c in 0..h {
+                    if allowed(a, c) {
+                        let (ga, gc) = (b.vars()[hv[a]], b.vars()[hv[c]]);
+                        map[a * h + c] = entries[&(ga.min(gc), ga.max(gc))];
+                    }
                 }
             }
             map
@@ -525,14 +596,15 @@ impl Problem {
     }
 
     /// Visits each nonlinear block's local Hessian of the Lagrangian `σ·∇²f + Σ λ_i ∇²c_i`: the
-    /// closure receives the dense local matrix (row-major, `k × k`) and where each entry lands in
-    /// the Hessian pattern. Linear blocks are skipped.
+    /// closure receives the dense local matrix over the block's Hessian variables (row-major,
+    /// `h × h`), where each entry lands in the Hessian pattern (`usize::MAX`: outside a sparse
+    /// block's pattern) and whether the block is sparse. Linear blocks are skipped.
     pub(crate) fn for_each_hessian_block(
         &self,
         x: &[f64],
         objective_weight: f64,
         multipliers: &[f64],
-        mut visit: impl FnMut(&mut [f64], &[usize]),
+        mut visit: impl FnMut(&mut [f64], &[usize], bool),
     ) -> Result<(), NonFinite> {
         let mut local = Vec::new();
         let mut hess = Vec::new();
@@ -542,12 +614,12 @@ impl Problem {
                 continue;
             }
             gather(x, b.vars(), &mut local);
-            hess.resize(local.len() * local.len(), 0.0);
+            hess.resize(b.hessian_vars().len().pow(2), 0.0);
             b.weighted_hessian(&local, &weight, &mut hess);
             if hess.iter().any(|v| !v.is_finite()) {
                 return Err(NonFinite { block: b.name().into(), what: "second derivative" });
             }
-            visit(&mut hess, map);
+            visit(&mut hess, map, b.hessian_pairs().is_some());
         }
         for ((b, map), &row) in self.constraints.iter().zip(&self.constraint_hess_map).zip(&self.row_offset) {
             let w = &multipliers[row..row + b.rows()];
@@ -555,12 +627,12 @@ impl Problem {
                 continue;
             }
             gather(x, b.vars(), &mut local);
-            hess.resize(local.len() * local.len(), 0.0);
+            hess.resize(b.hessian_vars().len().pow(2), 0.0);
             b.weighted_hessian(&local, w, &mut hess);
             if hess.iter().any(|v| !v.is_finite()) {
                 return Err(NonFinite { block: b.name().into(), what: "second derivative" });
             }
-            visit(&mut hess, map);
+            visit(&mut hess, map, b.hessian_pairs().is_some());
         }
         Ok(())
     }
@@ -574,7 +646,9 @@ impl Problem {
         hessian: &mut [f64],
     ) -> Result<(), NonFinite> {
         hessian.iter_mut().for_each(|h| *h = 0.0);
-        self.for_each_hessian_block(x, objective_weight, multipliers, |local, map| scatter_upper(local, map, hessian))
+        self.for_each_hessian_block(x, objective_weight, multipliers, |local, map, _| {
+            scatter_upper(local, map, hessian)
+        })
     }
 }
 
@@ -584,7 +658,10 @@ pub(crate) fn scatter_upper(local: &[f64], map: &[usize], hessian: &mut [f64]) {
     let k = map.len().isqrt();
     for a in 0..k {
         for c in a..k {
-            hessian[map[a * k + c]] += local[a * k + c];
+            let at = map[a * k + c];
+            if at != usize::MAX {
+                hessian[at] += local[a * k + c];
+            }
         }
     }
 }

@@ -585,9 +585,9 @@ impl<'p> Sqp<'p> {
         let qp = self.qp.as_mut().expect("QP built by ensure_qps");
         let hess = qp.hessian_mut();
         hess.iter_mut().for_each(|h| *h = 0.0);
-        self.problem.for_each_hessian_block(x, 1.0, lambda, |local, map| {
+        self.problem.for_each_hessian_block(x, 1.0, lambda, |local, map, sparse| {
             if convexification == Convexification::BlockEigenvalues {
-                convexify(local, floor);
+                convexify(local, floor, sparse);
             }
             scatter_upper(local, map, hess);
         })?;
@@ -756,9 +756,11 @@ fn step(x: &[f64], d: &[f64], alpha: f64, xl: &[f64], xu: &[f64]) -> Vec<f64> {
     x.iter().zip(d).enumerate().map(|(j, (xi, di))| (xi + alpha * di).clamp(xl[j], xu[j])).collect()
 }
 
-/// Replaces the eigenvalues of a symmetric `k × k` block by their absolute value, floored at
-/// `floor`; leaves the block untouched when it is already positive definite above the floor.
-fn convexify(local: &mut [f64], floor: f64) {
+/// Makes a symmetric `k × k` block positive definite; leaves it untouched when it already is
+/// (eigenvalues at or above `floor`). A dense block gets its eigenvalues replaced by their
+/// absolute value (floored); a sparse block, whose pattern must be kept, is shifted on its
+/// diagonal until it is diagonally dominant.
+fn convexify(local: &mut [f64], floor: f64, sparse: bool) {
     let k = local.len().isqrt();
     if k == 1 {
         if local[0] < floor {
@@ -769,6 +771,13 @@ fn convexify(local: &mut [f64], floor: f64) {
     let matrix = DMatrix::from_row_slice(k, k, local);
     let eigen = SymmetricEigen::new(matrix);
     if eigen.eigenvalues.iter().all(|&e| e >= floor) {
+        return;
+    }
+    if sparse {
+        for a in 0..k {
+            let off: f64 = (0..k).filter(|&c| c != a).map(|c| local[a * k + c].abs()).sum();
+            local[a * k + a] = local[a * k + a].max(off + floor);
+        }
         return;
     }
     let clipped = eigen.eigenvalues.map(|e| e.abs().max(floor));
