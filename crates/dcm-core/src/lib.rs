@@ -20,6 +20,7 @@ pub mod nlp;
 pub mod plan;
 pub mod scalar;
 pub mod scenario;
+pub mod transcription;
 
 pub use dynamics::{AppliedForce, ObjectAcceleration, object_acceleration};
 pub use friction::FrictionCone;

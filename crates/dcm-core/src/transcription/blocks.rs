@@ -1,0 +1,260 @@
+//! The small blocks the phase-based transcription is assembled from. Each is a residual on a
+//! few local variables, written once for every scalar type; their layout of local variables is
+//! documented on each.
+
+use std::sync::Arc;
+
+use crate::friction::FrictionCone;
+use crate::geometry::{PolarSpline, Vec2};
+use crate::model::PartnerParams;
+use crate::nlp::Residual;
+use crate::scalar::Scalar;
+
+/// Trapezoidal integration of the object over one interval of a phase of duration `T` split
+/// into `knots` intervals. Local variables: `[T, y_i(3), ẏ_i(3), ÿ_i(3), y_j(3), ẏ_j(3), ÿ_j(3)]`.
+/// Rows: `y_j − y_i − h/2 (ẏ_i + ẏ_j)` and `ẏ_j − ẏ_i − h/2 (ÿ_i + ÿ_j)`, `h = T / knots`.
+pub(crate) struct ObjectIntegration {
+    pub knots: f64,
+}
+
+impl Residual for ObjectIntegration {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        let half_h = x[0] * (0.5 / self.knots);
+        for d in 0..3 {
+            let (yi, vi, ai) = (x[1 + d], x[4 + d], x[7 + d]);
+            let (yj, vj, aj) = (x[10 + d], x[13 + d], x[16 + d]);
+            out[d] = yj - yi - half_h * (vi + vj);
+            out[3 + d] = vj - vi - half_h * (ai + aj);
+        }
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        // Only the step h = T/N multiplies variables: T × velocities and accelerations.
+        Some((0..3).flat_map(|d| [4 + d, 7 + d, 13 + d, 16 + d]).map(|v| (0, v)).collect())
+    }
+}
+
+/// Trapezoidal integration of a free end-effector's polar coordinates over one interval.
+/// Local variables: `[T, β_i, ρ_i, β̇_i, ρ̇_i, β_j, ρ_j, β̇_j, ρ̇_j]`.
+pub(crate) struct FreeIntegration {
+    pub knots: f64,
+}
+
+impl Residual for FreeIntegration {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        let half_h = x[0] * (0.5 / self.knots);
+        for d in 0..2 {
+            out[d] = x[5 + d] - x[1 + d] - half_h * (x[3 + d] + x[7 + d]);
+        }
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        Some(vec![(0, 3), (0, 4), (0, 7), (0, 8)])
+    }
+}
+
+/// Partner-aware object dynamics at one knot (SPEC §1), with the contact forces in the vertex
+/// form of the friction cone at the contact's polar angle.
+///
+/// Local variables: `[φ, ÿ_x, ÿ_z, ÿ_φ]`, then, with a partner, `[x, z, ẏ_x, ẏ_z, ẏ_φ]`, then per
+/// contact `[β, a₁, a₂]`. Rows (N, N, N·m):
+/// `M ÿ_x − Σf_x − λ_x`, `M (ÿ_z + g) − Σf_z − λ_z`, `J ÿ_φ − Σ (c − y) × f − λ_τ`.
+pub(crate) struct Dynamics {
+    pub spline: Arc<PolarSpline>,
+    pub cone: FrictionCone,
+    pub mass: f64,
+    pub inertia: f64,
+    pub gravity: f64,
+    pub partner: Option<PartnerParams>,
+    pub contacts: usize,
+}
+
+impl Dynamics {
+    /// Index of the first contact's `β` in the local variables.
+    pub fn contact_offset(&self) -> usize {
+        if self.partner.is_some() { 9 } else { 4 }
+    }
+}
+
+impl Residual for Dynamics {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        let phi = x[0];
+        let (s, c) = phi.sin_cos();
+        let zero = T::from(0.0);
+        let (mut fx, mut fz, mut torque) = (zero, zero, zero);
+        let base = self.contact_offset();
+        for k in 0..self.contacts {
+            let (beta, a1, a2) = (x[base + 3 * k], x[base + 3 * k + 1], x[base + 3 * k + 2]);
+            let b = self.spline.boundary(beta);
+            let f = self.cone.force(b.normal, [a1, a2]);
+            // The torque about the centre of mass is the same in the object and world frames.
+            torque += b.point.cross(f);
+            fx += f.x * c - f.z * s;
+            fz += f.x * s + f.z * c;
+        }
+        if let Some(p) = &self.partner {
+            let w = p.wrench([x[4], x[5], phi], [x[6], x[7], x[8]]);
+            fx += w[0];
+            fz += w[1];
+            torque += w[2];
+        }
+        out[0] = x[1] * self.mass - fx;
+        out[1] = (x[2] + self.gravity) * self.mass - fz;
+        out[2] = x[3] * self.inertia - torque;
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        // Accelerations and the partner's terms are linear; each contact couples φ, its angle
+        // and its coefficients (which enter linearly).
+        let mut pairs = vec![(0, 0)];
+        let base = self.contact_offset();
+        for k in 0..self.contacts {
+            let (beta, a1, a2) = (base + 3 * k, base + 3 * k + 1, base + 3 * k + 2);
+            pairs.extend([(0, beta), (0, a1), (0, a2), (beta, beta), (beta, a1), (beta, a2)]);
+        }
+        Some(pairs)
+    }
+}
+
+/// World position of an end-effector inside the workspace box. Local variables
+/// `[x, z, φ, β]` in contact (the point is on the surface) or `[x, z, φ, β, ρ]` in free motion.
+pub(crate) struct WorkspacePosition {
+    pub spline: Arc<PolarSpline>,
+    pub free: bool,
+}
+
+/// The end-effector's position in the object frame.
+pub(crate) fn local_point<T: Scalar>(spline: &PolarSpline, beta: T, rho: Option<T>) -> Vec2<T> {
+    match rho {
+        Some(rho) => Vec2::polar(beta).scale(rho),
+        None => spline.point(beta),
+    }
+}
+
+impl Residual for WorkspacePosition {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        let q = local_point(&self.spline, x[3], self.free.then(|| x[4]));
+        let w = q.rotated(x[2]);
+        out[0] = x[0] + w.x;
+        out[1] = x[1] + w.z;
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        let mut pairs = vec![(2, 2), (2, 3), (3, 3)];
+        if self.free {
+            pairs.extend([(2, 4), (3, 4)]);
+        }
+        Some(pairs)
+    }
+}
+
+/// Clearance of a free end-effector from the surface along its ray: `ρ − r(β)`. Local
+/// variables `[β, ρ]`.
+pub(crate) struct Clearance {
+    pub spline: Arc<PolarSpline>,
+}
+
+impl Residual for Clearance {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        out[0] = x[1] - self.spline.radius(x[0]);
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        Some(vec![(0, 0)])
+    }
+}
+
+/// A free end-effector at a make or break knot is at its contact point: local variables
+/// `[β_free, ρ_free, β_contact]`, rows `β_free − β_contact` and `ρ_free − r(β_contact)`.
+pub(crate) struct Junction {
+    pub spline: Arc<PolarSpline>,
+}
+
+impl Residual for Junction {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        out[0] = x[0] - x[2];
+        out[1] = x[1] - self.spline.radius(x[2]);
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        Some(vec![(2, 2)])
+    }
+}
+
+/// Total duration `Σ T_p` (a linear row).
+pub(crate) struct TotalTime;
+
+impl Residual for TotalTime {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        out[0] = x.iter().fold(T::from(0.0), |a, t| a + *t);
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
+/// Distance of the final state to the goal: `w_p ‖Δxz‖² + w_φ Δφ² + w_v ‖Δẏ‖²` over local
+/// variables `[y(3), ẏ(3)]`.
+pub(crate) struct GoalCost {
+    pub goal: [f64; 6],
+    pub position_weight: f64,
+    pub angle_weight: f64,
+    pub velocity_weight: f64,
+}
+
+impl Residual for GoalCost {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        let d = |i: usize| x[i] - self.goal[i];
+        out[0] = (d(0).powi(2) + d(1).powi(2)) * self.position_weight
+            + d(2).powi(2) * self.angle_weight
+            + (d(3).powi(2) + d(4).powi(2) + d(5).powi(2)) * self.velocity_weight;
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        Some((0..6).map(|i| (i, i)).collect())
+    }
+}
+
+/// The final state equals the goal: rows `y − y*`, `ẏ − ẏ*` over `[y(3), ẏ(3)]` (linear).
+pub(crate) struct GoalConstraint {
+    pub goal: [f64; 6],
+}
+
+impl Residual for GoalConstraint {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        for i in 0..6 {
+            out[i] = x[i] - self.goal[i];
+        }
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
+/// A sum of weighted squares of differences between consecutive values: the path length
+/// regulariser. Local variables `[u_i(k), u_j(k)]`, cost `Σ w_d (u_j,d − u_i,d)²`.
+pub(crate) struct PathCost {
+    pub weights: Vec<f64>,
+}
+
+impl Residual for PathCost {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        let k = self.weights.len();
+        let mut total = T::from(0.0);
+        for d in 0..k {
+            total += (x[k + d] - x[d]).powi(2) * self.weights[d];
+        }
+        out[0] = total;
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        let k = self.weights.len();
+        Some((0..k).flat_map(|d| [(d, d), (d, k + d), (k + d, k + d)]).collect())
+    }
+}
+
+/// Force regularisation `w (a₁² + a₂²)` over `[a₁, a₂]`.
+pub(crate) struct ForceCost {
+    pub weight: f64,
+}
+
+impl Residual for ForceCost {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        out[0] = (x[0].powi(2) + x[1].powi(2)) * self.weight;
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        Some(vec![(0, 0), (1, 1)])
+    }
+}

@@ -1,0 +1,788 @@
+//! Phase-based hybrid trajectory optimisation (SPEC §2–3), assembled from the small blocks in
+//! `blocks.rs` on the NLP layer.
+//!
+//! A [`Segment`] is one problem for a fixed structure of the motion: a HOLM primitive (two
+//! phases) or a whole path (any number of phases). Each phase has `N` intervals and its own
+//! duration variable; knots at phase boundaries are shared, so `P` phases have `P·N + 1` knots.
+//! Per knot the object has pose, velocity and acceleration. An end-effector in contact has the
+//! two coefficients of the friction cone's vertex form per knot and one polar contact angle β
+//! per contact run (it sticks). A free end-effector has polar coordinates (β, ρ) and their
+//! rates per knot, integrated trapezoidally, kept clear of the surface, and joined to the
+//! contact points where it breaks and makes contact.
+
+mod blocks;
+mod checker;
+mod primitive;
+#[cfg(test)]
+mod tests;
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+pub use checker::{CheckReport, CheckTolerances, check_plan};
+pub use primitive::{ArmPhases, Primitive};
+
+use crate::friction::FrictionCone;
+use crate::geometry::{PolarSpline, Vec2};
+use crate::model::{Goal, Object, PartnerParams, Pose, Side, State, Structure, Task, TimeBounds, Twist, Workspace};
+use crate::nlp::{Problem, ProblemBuilder, ProblemError, Settings, SolveResult, Sqp};
+use crate::plan::{
+    EndEffectorKnot, Knot, PLAN_FORMAT_VERSION, PhaseTiming, Plan, Segment as PlanSegment, SegmentOrigin, SolverStats,
+};
+use blocks::*;
+
+/// How an end-effector is at the start of a segment.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum EndEffectorStart {
+    /// Holding the object at polar angle `beta`.
+    Contact {
+        /// Contact angle (rad, object frame).
+        beta: f64,
+    },
+    /// Free, at polar coordinates `(beta, rho)` in the object frame.
+    Free {
+        /// Polar angle (rad).
+        beta: f64,
+        /// Distance from the centre of mass (m).
+        rho: f64,
+    },
+}
+
+/// Where a segment starts: the object's state and each end-effector's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SegmentStart {
+    /// Object state.
+    pub state: State,
+    /// Per end-effector, in the segment's order.
+    pub end_effectors: Vec<EndEffectorStart>,
+}
+
+/// Weights of the cost terms.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CostWeights {
+    /// Final position error, per m².
+    pub goal_position: f64,
+    /// Final angle error, per rad².
+    pub goal_angle: f64,
+    /// Final velocity error.
+    pub goal_velocity: f64,
+    /// Force regularisation, per N² of each cone coefficient at each knot.
+    pub force: f64,
+    /// Object path length (squared steps between knots).
+    pub object_path: f64,
+    /// Free end-effector path length (squared steps between knots).
+    pub free_path: f64,
+}
+
+impl Default for CostWeights {
+    fn default() -> Self {
+        Self {
+            goal_position: 100.0,
+            goal_angle: 10.0,
+            goal_velocity: 1.0,
+            force: 1e-4,
+            object_path: 1e-2,
+            free_path: 1e-2,
+        }
+    }
+}
+
+/// Options of the transcription.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TranscriptionOptions {
+    /// Intervals per phase, N.
+    pub knots_per_phase: usize,
+    /// Cost weights.
+    pub weights: CostWeights,
+    /// Whether the force is zero at the knots where a contact is made or broken
+    /// (pre-contact: on the surface, f = 0).
+    pub zero_force_at_switch: bool,
+}
+
+impl Default for TranscriptionOptions {
+    fn default() -> Self {
+        Self { knots_per_phase: 6, weights: CostWeights::default(), zero_force_at_switch: true }
+    }
+}
+
+/// The initial guess.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Seed {
+    /// No motion: the object stays at its start, forces zero, free end-effectors stay where they
+    /// start (the reference work's "zero initial guess").
+    Rest,
+    /// The object moves along a straight line in pose space from the start to the goal.
+    Interpolated,
+    /// A full vector of decision variables (a warm start from a previous solution).
+    Vector(Vec<f64>),
+}
+
+/// Why a segment could not be set up.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TranscriptionError {
+    /// The structure does not fit the end-effectors or the start.
+    #[error("structure: {0}")]
+    Structure(String),
+    /// The start does not fit the structure.
+    #[error("start: {0}")]
+    Start(String),
+    /// The NLP could not be built.
+    #[error("problem: {0}")]
+    Problem(#[from] ProblemError),
+    /// A seed of the wrong size.
+    #[error("seed has {found} values, the problem {expected}")]
+    SeedSize {
+        /// Values given.
+        found: usize,
+        /// Variables.
+        expected: usize,
+    },
+}
+
+/// The physical and task data a segment needs.
+#[derive(Clone, Debug)]
+pub struct SegmentSpec {
+    /// Name of the task it belongs to.
+    pub task: String,
+    /// The object.
+    pub object: Object,
+    /// Gravity along −z (m/s²).
+    pub gravity: f64,
+    /// The partner's parameters during the segment.
+    pub partner: Option<PartnerParams>,
+    /// End-effector workspace.
+    pub workspace: Workspace,
+    /// Free end-effectors' clearance from the surface (m).
+    pub free_margin: f64,
+    /// Upper bound on each cone coefficient (N).
+    pub max_force: f64,
+    /// End-effectors, in order.
+    pub sides: Vec<Side>,
+    /// The structure of the motion, rows in the order of `sides`.
+    pub structure: Structure,
+    /// Time bounds.
+    pub time: TimeBounds,
+    /// Start.
+    pub start: SegmentStart,
+    /// Goal.
+    pub goal: Goal,
+}
+
+impl SegmentSpec {
+    /// The whole task with its own structure of the motion, start contacts and goal.
+    pub fn from_task(task: &Task, structure: &Structure) -> Result<Self, TranscriptionError> {
+        let sides = task.agent.sides();
+        let end_effectors = sides
+            .iter()
+            .map(|side| match task.start_contacts.iter().find(|c| c.side == *side) {
+                Some(c) => Ok(EndEffectorStart::Contact { beta: c.beta }),
+                None => Err(TranscriptionError::Start(format!(
+                    "the {side} end-effector has no start contact (start.contacts); a free start needs a position"
+                ))),
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            task: task.full_name(),
+            object: task.object.clone(),
+            gravity: task.gravity.acceleration(),
+            partner: task.partner_at(0.0).copied(),
+            workspace: task.agent.workspace,
+            free_margin: task.agent.free_margin,
+            max_force: task.agent.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min),
+            sides,
+            structure: structure.clone(),
+            time: task.time,
+            start: SegmentStart { state: task.start, end_effectors },
+            goal: task.goal,
+        })
+    }
+}
+
+/// Where each quantity sits in the vector of decision variables.
+#[derive(Clone, Debug)]
+pub struct Layout {
+    /// Phases.
+    pub phases: usize,
+    /// Intervals per phase.
+    pub intervals: usize,
+    /// Per phase: duration variable.
+    pub durations: Vec<usize>,
+    /// Per knot: pose `[x, z, φ]`.
+    pub pose: Vec<[usize; 3]>,
+    /// Per knot: velocity.
+    pub velocity: Vec<[usize; 3]>,
+    /// Per knot: acceleration.
+    pub acceleration: Vec<[usize; 3]>,
+    /// Per end-effector: its runs of equal contact state.
+    pub runs: Vec<Vec<Run>>,
+}
+
+/// A maximal run of consecutive phases in which an end-effector's contact state is the same.
+#[derive(Clone, Debug)]
+pub enum Run {
+    /// In contact at one angle.
+    Contact {
+        /// First and last phase.
+        phases: (usize, usize),
+        /// First and last knot.
+        knots: (usize, usize),
+        /// The contact angle variable.
+        beta: usize,
+        /// Per knot of the run: the two cone coefficients.
+        forces: Vec<[usize; 2]>,
+    },
+    /// Free.
+    Free {
+        /// First and last phase.
+        phases: (usize, usize),
+        /// First and last knot.
+        knots: (usize, usize),
+        /// Per knot: `[β, ρ, β̇, ρ̇]`.
+        polar: Vec<[usize; 4]>,
+    },
+}
+
+impl Layout {
+    /// Knots.
+    pub fn knots(&self) -> usize {
+        self.pose.len()
+    }
+
+    /// Phase of interval `i` (between knots `i` and `i + 1`).
+    pub fn phase_of_interval(&self, i: usize) -> usize {
+        (i / self.intervals).min(self.phases - 1)
+    }
+
+    /// The contact run of end-effector `e` holding knot `k`: its β variable and coefficients.
+    pub fn contact_at(&self, e: usize, k: usize) -> Option<(usize, [usize; 2])> {
+        self.runs[e].iter().find_map(|r| match r {
+            Run::Contact { knots, beta, forces, .. } if k >= knots.0 && k <= knots.1 => {
+                Some((*beta, forces[k - knots.0]))
+            }
+            _ => None,
+        })
+    }
+
+    /// The free run of end-effector `e` holding knot `k`: its polar variables there.
+    pub fn free_at(&self, e: usize, k: usize) -> Option<[usize; 4]> {
+        self.runs[e].iter().find_map(|r| match r {
+            Run::Free { knots, polar, .. } if k >= knots.0 && k <= knots.1 => Some(polar[k - knots.0]),
+            _ => None,
+        })
+    }
+}
+
+/// A segment: its NLP, ready to solve, and how to read a solution back into a [`Plan`].
+pub struct Segment {
+    spec: SegmentSpec,
+    options: TranscriptionOptions,
+    spline: Arc<PolarSpline>,
+    problem: Problem,
+    layout: Layout,
+}
+
+/// A solved (or failed) segment.
+pub struct SegmentSolution {
+    /// What the solver reported.
+    pub result: SolveResult,
+    /// The plan — only when the solve succeeded (`Converged` or `Acceptable`).
+    pub plan: Option<Plan>,
+    /// Where the segment ends, for chaining (only on success).
+    pub end: Option<SegmentStart>,
+}
+
+fn runs_of(row: &[bool]) -> Vec<(bool, usize, usize)> {
+    let mut runs: Vec<(bool, usize, usize)> = Vec::new();
+    for (p, &c) in row.iter().enumerate() {
+        match runs.last_mut() {
+            Some(last) if last.0 == c => last.2 = p,
+            _ => runs.push((c, p, p)),
+        }
+    }
+    runs
+}
+
+impl Segment {
+    /// Builds the NLP of a segment.
+    pub fn new(spec: SegmentSpec, options: TranscriptionOptions) -> Result<Self, TranscriptionError> {
+        let k = spec.sides.len();
+        let phases = spec.structure.phase_count();
+        if k == 0 || spec.structure.rows.len() != k {
+            return Err(TranscriptionError::Structure(format!(
+                "{} rows for {k} end-effectors",
+                spec.structure.rows.len()
+            )));
+        }
+        for (row, side) in spec.structure.rows.iter().zip(&spec.sides) {
+            if row.end_effector != *side {
+                return Err(TranscriptionError::Structure(format!(
+                    "rows must follow the end-effectors' order ({side} expected)"
+                )));
+            }
+            if row.in_contact.len() != phases {
+                return Err(TranscriptionError::Structure("rows of different lengths".into()));
+            }
+        }
+        if phases == 0 {
+            return Err(TranscriptionError::Structure("no phases".into()));
+        }
+        if spec.start.end_effectors.len() != k {
+            return Err(TranscriptionError::Start(format!(
+                "{} end-effector states for {k} end-effectors",
+                spec.start.end_effectors.len()
+            )));
+        }
+        if options.knots_per_phase < 1 || options.knots_per_phase > crate::model::MAX_KNOTS_PER_PHASE {
+            return Err(TranscriptionError::Structure(format!(
+                "knots per phase {} out of range",
+                options.knots_per_phase
+            )));
+        }
+        let n = options.knots_per_phase;
+        let knots = phases * n + 1;
+        let spline = Arc::new(spec.object.shape.spline().clone());
+        let cone = FrictionCone::new(spec.object.friction);
+        let mut b = ProblemBuilder::new();
+        let inf = f64::INFINITY;
+
+        // Phase durations.
+        let (mut lo_t, mut hi_t) = (Vec::new(), Vec::new());
+        for p in 0..phases {
+            let all_contact = spec.structure.rows.iter().all(|r| r.in_contact[p]);
+            let max = if all_contact { spec.time.max_contact_phase } else { spec.time.max_free_phase };
+            lo_t.push(spec.time.min_phase);
+            hi_t.push(max);
+        }
+        let t0: Vec<f64> = lo_t.iter().zip(&hi_t).map(|(l, h)| 1.0f64.clamp(*l, *h)).collect();
+        let durations = b.add_variables("durations", &lo_t, &hi_t, &t0).indices();
+
+        // Object: pose, velocity, acceleration per knot; the start fixed.
+        let start = spec.start.state;
+        let (sp, sv) = (start.pose.to_array(), start.velocity.to_array());
+        let mut object_set = |name: &str, fixed: Option<[f64; 3]>, init: [f64; 3]| -> Vec<[usize; 3]> {
+            let mut lo = vec![-inf; 3 * knots];
+            let mut hi = vec![inf; 3 * knots];
+            if let Some(f) = fixed {
+                lo[..3].copy_from_slice(&f);
+                hi[..3].copy_from_slice(&f);
+            }
+            let initial: Vec<f64> = (0..3 * knots).map(|i| init[i % 3]).collect();
+            let r = b.add_variables(name, &lo, &hi, &initial);
+            (0..knots).map(|i| [r.at(3 * i), r.at(3 * i + 1), r.at(3 * i + 2)]).collect()
+        };
+        let pose = object_set("pose", Some(sp), sp);
+        let velocity = object_set("velocity", Some(sv), sv);
+        let acceleration = object_set("acceleration", None, [0.0; 3]);
+
+        // End-effector runs.
+        let r_bar = spline.max_radius();
+        let mut runs: Vec<Vec<Run>> = Vec::with_capacity(k);
+        for (e, row) in spec.structure.rows.iter().enumerate() {
+            let mut ee_runs = Vec::new();
+            let last_beta = match spec.start.end_effectors[e] {
+                EndEffectorStart::Contact { beta } | EndEffectorStart::Free { beta, .. } => beta,
+            };
+            let groups = runs_of(&row.in_contact);
+            for (g, &(contact, p0, p1)) in groups.iter().enumerate() {
+                let (k0, k1) = (p0 * n, (p1 + 1) * n);
+                let name = format!("{}/run{g}", spec.sides[e]);
+                if contact {
+                    let (lo, hi) = match (p0, spec.start.end_effectors[e]) {
+                        (0, EndEffectorStart::Contact { beta }) => (beta, beta),
+                        (0, EndEffectorStart::Free { .. }) => {
+                            return Err(TranscriptionError::Start(format!(
+                                "the {} end-effector starts free but the structure has it in contact in the first phase",
+                                spec.sides[e]
+                            )));
+                        }
+                        _ => (-inf, inf),
+                    };
+                    let beta = b.add_variables(&format!("{name}/beta"), &[lo], &[hi], &[last_beta]).at(0);
+                    let count = k1 - k0 + 1;
+                    let mut f_hi = vec![spec.max_force; 2 * count];
+                    if options.zero_force_at_switch {
+                        if g > 0 {
+                            f_hi[0] = 0.0;
+                            f_hi[1] = 0.0;
+                        }
+                        if g + 1 < groups.len() {
+                            f_hi[2 * count - 2] = 0.0;
+                            f_hi[2 * count - 1] = 0.0;
+                        }
+                    }
+                    let r =
+                        b.add_variables(&format!("{name}/forces"), &vec![0.0; 2 * count], &f_hi, &vec![0.0; 2 * count]);
+                    let forces = (0..count).map(|i| [r.at(2 * i), r.at(2 * i + 1)]).collect();
+                    ee_runs.push(Run::Contact { phases: (p0, p1), knots: (k0, k1), beta, forces });
+                } else {
+                    let count = k1 - k0 + 1;
+                    let (b0, rho0) = match spec.start.end_effectors[e] {
+                        EndEffectorStart::Free { beta, rho } if p0 == 0 => (beta, rho),
+                        _ => (last_beta, spline.radius(last_beta) + 2.0 * spec.free_margin),
+                    };
+                    let mut lo = Vec::with_capacity(4 * count);
+                    let mut hi = Vec::with_capacity(4 * count);
+                    let mut init = Vec::with_capacity(4 * count);
+                    for i in 0..count {
+                        let fixed =
+                            i == 0 && p0 == 0 && matches!(spec.start.end_effectors[e], EndEffectorStart::Free { .. });
+                        if fixed {
+                            lo.extend([b0, rho0, -inf, -inf]);
+                            hi.extend([b0, rho0, inf, inf]);
+                        } else {
+                            lo.extend([-inf, 0.0, -inf, -inf]);
+                            hi.extend([inf, 10.0 * r_bar + 1.0, inf, inf]);
+                        }
+                        init.extend([b0, rho0, 0.0, 0.0]);
+                    }
+                    let r = b.add_variables(&format!("{name}/polar"), &lo, &hi, &init);
+                    let polar =
+                        (0..count).map(|i| [r.at(4 * i), r.at(4 * i + 1), r.at(4 * i + 2), r.at(4 * i + 3)]).collect();
+                    ee_runs.push(Run::Free { phases: (p0, p1), knots: (k0, k1), polar });
+                }
+            }
+            runs.push(ee_runs);
+        }
+        let layout = Layout { phases, intervals: n, durations: durations.clone(), pose, velocity, acceleration, runs };
+
+        // Object integration per interval.
+        for i in 0..knots - 1 {
+            let p = layout.phase_of_interval(i);
+            let mut vars = vec![durations[p]];
+            for kk in [i, i + 1] {
+                vars.extend(layout.pose[kk]);
+                vars.extend(layout.velocity[kk]);
+                vars.extend(layout.acceleration[kk]);
+            }
+            b.add_equality(&format!("integration/{i}"), &vars, &[0.0; 6], ObjectIntegration { knots: n as f64 });
+        }
+        // Dynamics per knot.
+        for kk in 0..knots {
+            let mut vars = vec![layout.pose[kk][2]];
+            vars.extend(layout.acceleration[kk]);
+            if spec.partner.is_some() {
+                vars.extend([layout.pose[kk][0], layout.pose[kk][1]]);
+                vars.extend(layout.velocity[kk]);
+            }
+            let mut contacts = 0;
+            for e in 0..k {
+                if let Some((beta, [a1, a2])) = layout.contact_at(e, kk) {
+                    vars.extend([beta, a1, a2]);
+                    contacts += 1;
+                }
+            }
+            let block = Dynamics {
+                spline: spline.clone(),
+                cone,
+                mass: spec.object.mass,
+                inertia: spec.object.inertia,
+                gravity: spec.gravity,
+                partner: spec.partner,
+                contacts,
+            };
+            b.add_equality(&format!("dynamics/{kk}"), &vars, &[0.0; 3], block);
+        }
+        // End-effectors.
+        let ws = spec.workspace;
+        for e in 0..k {
+            let runs_e = layout.runs[e].clone();
+            for (g, run) in runs_e.iter().enumerate() {
+                let Run::Free { knots: (k0, k1), polar, .. } = run else { continue };
+                for i in *k0..*k1 {
+                    let p = layout.phase_of_interval(i);
+                    let (a, c) = (polar[i - k0], polar[i + 1 - k0]);
+                    let mut vars = vec![durations[p]];
+                    vars.extend(a);
+                    vars.extend(c);
+                    b.add_equality(
+                        &format!("{}/free_integration/{i}", spec.sides[e]),
+                        &vars,
+                        &[0.0; 2],
+                        FreeIntegration { knots: n as f64 },
+                    );
+                    b.add_cost(
+                        &format!("{}/free_path/{i}", spec.sides[e]),
+                        &[a[0], a[1], c[0], c[1]],
+                        PathCost {
+                            weights: vec![options.weights.free_path * r_bar * r_bar, options.weights.free_path],
+                        },
+                    );
+                }
+                let previous = g.checked_sub(1).and_then(|h| match &runs_e[h] {
+                    Run::Contact { beta, .. } => Some(*beta),
+                    Run::Free { .. } => None,
+                });
+                let next = match runs_e.get(g + 1) {
+                    Some(Run::Contact { beta, .. }) => Some(*beta),
+                    _ => None,
+                };
+                for (i, q) in polar.iter().enumerate() {
+                    let knot = k0 + i;
+                    let junction = if i == 0 {
+                        previous
+                    } else if knot == *k1 {
+                        next
+                    } else {
+                        None
+                    };
+                    let fixed_start = knot == 0;
+                    if let Some(beta_c) = junction {
+                        b.add_equality(
+                            &format!("{}/junction/{knot}", spec.sides[e]),
+                            &[q[0], q[1], beta_c],
+                            &[0.0; 2],
+                            Junction { spline: spline.clone() },
+                        );
+                    } else if !fixed_start {
+                        b.add_constraint(
+                            &format!("{}/clearance/{knot}", spec.sides[e]),
+                            &[q[0], q[1]],
+                            &[spec.free_margin],
+                            &[inf],
+                            Clearance { spline: spline.clone() },
+                        );
+                    }
+                }
+            }
+            for kk in 0..knots {
+                let [x, z, phi] = layout.pose[kk];
+                let (vars, free) = match (layout.contact_at(e, kk), layout.free_at(e, kk)) {
+                    (Some((beta, _)), _) => (vec![x, z, phi, beta], false),
+                    (None, Some(q)) => (vec![x, z, phi, q[0], q[1]], true),
+                    (None, None) => continue,
+                };
+                b.add_constraint(
+                    &format!("{}/workspace/{kk}", spec.sides[e]),
+                    &vars,
+                    &[ws.x[0], ws.z[0]],
+                    &[ws.x[1], ws.z[1]],
+                    WorkspacePosition { spline: spline.clone(), free },
+                );
+                if let Some((_, a)) = layout.contact_at(e, kk) {
+                    b.add_cost(
+                        &format!("{}/force/{kk}", spec.sides[e]),
+                        &a,
+                        ForceCost { weight: options.weights.force },
+                    );
+                }
+            }
+        }
+        // Time, path, goal.
+        b.add_constraint("total_time", &durations, &[-inf], &[spec.time.max_total], TotalTime);
+        let w = options.weights;
+        for i in 0..knots - 1 {
+            let mut vars = layout.pose[i].to_vec();
+            vars.extend(layout.pose[i + 1]);
+            b.add_cost(
+                &format!("object_path/{i}"),
+                &vars,
+                PathCost { weights: vec![w.object_path, w.object_path, w.object_path * r_bar * r_bar] },
+            );
+        }
+        let last = knots - 1;
+        let mut final_vars = layout.pose[last].to_vec();
+        final_vars.extend(layout.velocity[last]);
+        let g = spec.goal;
+        let goal = [g.pose.x, g.pose.z, g.pose.phi, g.velocity.x, g.velocity.z, g.velocity.phi];
+        if g.as_constraint {
+            b.add_equality("goal", &final_vars, &[0.0; 6], GoalConstraint { goal });
+        } else {
+            b.add_cost(
+                "goal",
+                &final_vars,
+                GoalCost {
+                    goal,
+                    position_weight: w.goal_position,
+                    angle_weight: w.goal_angle,
+                    velocity_weight: w.goal_velocity,
+                },
+            );
+        }
+        let problem = b.build()?;
+        Ok(Self { spec, options, spline, problem, layout })
+    }
+
+    /// The NLP.
+    pub fn problem(&self) -> &Problem {
+        &self.problem
+    }
+
+    /// Where each quantity sits in the decision vector.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// The transcription's options.
+    pub fn options(&self) -> &TranscriptionOptions {
+        &self.options
+    }
+
+    /// The segment's data.
+    pub fn spec(&self) -> &SegmentSpec {
+        &self.spec
+    }
+
+    /// Number of decision variables.
+    pub fn variables(&self) -> usize {
+        self.problem.num_variables()
+    }
+
+    /// The HOLM name of the segment's structure, e.g. `Cnt&Sw2Cnt`, or `whole-path`.
+    pub fn name(&self) -> String {
+        Primitive::from_structure(&self.spec.structure).map_or_else(|| "whole-path".to_string(), |p| p.name())
+    }
+
+    /// The initial guess for a seed.
+    pub fn seed(&self, seed: &Seed) -> Result<Vec<f64>, TranscriptionError> {
+        let mut x = self.problem.initial_point().to_vec();
+        match seed {
+            Seed::Rest => {}
+            Seed::Vector(v) => {
+                if v.len() != x.len() {
+                    return Err(TranscriptionError::SeedSize { found: v.len(), expected: x.len() });
+                }
+                x.copy_from_slice(v);
+            }
+            Seed::Interpolated => {
+                let l = &self.layout;
+                let knots = l.knots();
+                let total: f64 = l.durations.iter().map(|&d| x[d]).sum();
+                let (a, b) = (self.spec.start.state.pose.to_array(), self.spec.goal.pose.to_array());
+                for kk in 1..knots {
+                    let s = kk as f64 / (knots - 1) as f64;
+                    for d in 0..3 {
+                        x[l.pose[kk][d]] = a[d] + s * (b[d] - a[d]);
+                        if kk < knots - 1 {
+                            x[l.velocity[kk][d]] = (b[d] - a[d]) / total;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(x)
+    }
+
+    /// Solves from a seed with the given settings.
+    pub fn solve(&self, seed: &Seed, settings: &Settings) -> Result<SegmentSolution, TranscriptionError> {
+        let x0 = self.seed(seed)?;
+        let result = Sqp::new(&self.problem, settings.clone()).solve_from(&x0, None);
+        Ok(self.solution(result))
+    }
+
+    /// Reads a solver result back: a plan and an end state when it succeeded.
+    pub fn solution(&self, result: SolveResult) -> SegmentSolution {
+        if !result.status.is_success() {
+            return SegmentSolution { result, plan: None, end: None };
+        }
+        let plan = self.plan(&result);
+        let end = Some(self.end_state(&result.x));
+        SegmentSolution { plan: Some(plan), end, result }
+    }
+
+    /// Knot times of a solution vector.
+    pub fn knot_times(&self, x: &[f64]) -> Vec<f64> {
+        let l = &self.layout;
+        let mut t = vec![0.0; l.knots()];
+        for i in 1..l.knots() {
+            let p = l.phase_of_interval(i - 1);
+            t[i] = t[i - 1] + x[l.durations[p]] / l.intervals as f64;
+        }
+        t
+    }
+
+    fn end_state(&self, x: &[f64]) -> SegmentStart {
+        let l = &self.layout;
+        let last = l.knots() - 1;
+        let get = |v: [usize; 3]| [x[v[0]], x[v[1]], x[v[2]]];
+        let state =
+            State { pose: Pose::from_array(get(l.pose[last])), velocity: Twist::from_array(get(l.velocity[last])) };
+        let end_effectors = (0..self.spec.sides.len())
+            .map(|e| match (l.contact_at(e, last), l.free_at(e, last)) {
+                (Some((beta, _)), _) => EndEffectorStart::Contact { beta: x[beta] },
+                (None, Some(q)) => EndEffectorStart::Free { beta: x[q[0]], rho: x[q[1]] },
+                (None, None) => EndEffectorStart::Free { beta: 0.0, rho: 0.0 },
+            })
+            .collect();
+        SegmentStart { state, end_effectors }
+    }
+
+    fn plan(&self, result: &SolveResult) -> Plan {
+        let x = &result.x;
+        let l = &self.layout;
+        let times = self.knot_times(x);
+        let cone = self.spec.object.friction_cone();
+        let get = |v: [usize; 3]| [x[v[0]], x[v[1]], x[v[2]]];
+        let knots = (0..l.knots())
+            .map(|kk| {
+                let pose = Pose::from_array(get(l.pose[kk]));
+                let velocity = Twist::from_array(get(l.velocity[kk]));
+                let centre = Vec2::new(pose.x, pose.z);
+                let end_effectors = (0..self.spec.sides.len())
+                    .map(|e| match (l.contact_at(e, kk), l.free_at(e, kk)) {
+                        (Some((beta, [a1, a2])), _) => {
+                            let b = self.spline.boundary(x[beta]);
+                            let f = cone.force(b.normal, [x[a1], x[a2]]).rotated(pose.phi);
+                            EndEffectorKnot {
+                                position: centre + b.point.rotated(pose.phi),
+                                in_contact: true,
+                                contact_angle: Some(x[beta]),
+                                force: f,
+                                stiffness: None,
+                                damping: None,
+                            }
+                        }
+                        (None, Some(q)) => EndEffectorKnot {
+                            position: centre + Vec2::polar(x[q[0]]).scale(x[q[1]]).rotated(pose.phi),
+                            in_contact: false,
+                            contact_angle: None,
+                            force: Vec2::default(),
+                            stiffness: None,
+                            damping: None,
+                        },
+                        (None, None) => EndEffectorKnot {
+                            position: centre,
+                            in_contact: false,
+                            contact_angle: None,
+                            force: Vec2::default(),
+                            stiffness: None,
+                            damping: None,
+                        },
+                    })
+                    .collect();
+                Knot { t: times[kk], pose, velocity, end_effectors }
+            })
+            .collect::<Vec<_>>();
+        let phases = (0..l.phases)
+            .map(|p| PhaseTiming {
+                start: times[p * l.intervals],
+                duration: x[l.durations[p]],
+                in_contact: self.spec.structure.rows.iter().map(|r| r.in_contact[p]).collect(),
+            })
+            .collect();
+        let end = times[times.len() - 1];
+        let stats = SolverStats {
+            status: result.status.name().to_string(),
+            iterations: result.iteration_count() as u32,
+            solve_ms: result.solve_ms,
+            objective: result.objective,
+            constraint_violation: result.kkt.primal,
+            variables: self.problem.num_variables() as u32,
+        };
+        Plan {
+            format_version: PLAN_FORMAT_VERSION,
+            task: self.spec.task.clone(),
+            object: self.spec.object.fingerprint(),
+            end_effectors: self.spec.sides.clone(),
+            knots,
+            phases,
+            structure: self.spec.structure.clone(),
+            segments: vec![PlanSegment {
+                primitive: self.name(),
+                start: 0.0,
+                end,
+                origin: SegmentOrigin::Solved { stats },
+            }],
+        }
+    }
+}

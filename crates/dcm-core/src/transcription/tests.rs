@@ -1,0 +1,143 @@
+//! Tests of the transcription: its blocks' derivatives, plans that pass the independent checker,
+//! and the checker catching what is wrong.
+
+use super::*;
+use crate::model::{Gravity, ReferenceObject};
+use crate::nlp::Status;
+
+pub(crate) fn partner(goal: Pose) -> PartnerParams {
+    PartnerParams { goal, goal_velocity: Twist::default(), stiffness: [20.0, 20.0, 2.0], damping: [10.0, 10.0, 1.0] }
+}
+
+/// A segment of `primitive` with a supporting partner whose goal is the segment's goal.
+pub(crate) fn spec_for(primitive: Primitive, object: ReferenceObject, goal: Pose) -> SegmentSpec {
+    let object = object.object();
+    let structure = primitive.structure();
+    let sides: Vec<Side> = structure.rows.iter().map(|r| r.end_effector).collect();
+    let r = object.shape.spline();
+    let start_ee = |side: Side, contact_first: bool| {
+        let beta = if side == Side::Left { std::f64::consts::PI } else { 0.0 };
+        if contact_first {
+            EndEffectorStart::Contact { beta }
+        } else {
+            EndEffectorStart::Free { beta, rho: r.radius(beta) + 0.05 }
+        }
+    };
+    let end_effectors = structure.rows.iter().map(|row| start_ee(row.end_effector, row.in_contact[0])).collect();
+    SegmentSpec {
+        task: format!("test/{}", primitive.name()),
+        object,
+        gravity: Gravity::VerticalPlane.acceleration(),
+        partner: Some(partner(goal)),
+        workspace: Workspace { x: [-2.0, 2.0], z: [-2.0, 2.0] },
+        free_margin: 0.01,
+        max_force: 50.0,
+        sides,
+        structure,
+        time: TimeBounds::default(),
+        start: SegmentStart { state: State::default(), end_effectors },
+        goal: Goal { pose: goal, velocity: Twist::default(), as_constraint: false },
+    }
+}
+
+fn solve(primitive: &str, goal: Pose, iterations: usize) -> (SegmentSpec, SegmentSolution, usize) {
+    let spec = spec_for(Primitive::parse(primitive).expect("primitive"), ReferenceObject::Box, goal);
+    let segment = Segment::new(spec.clone(), TranscriptionOptions::default()).expect("segment");
+    let settings = Settings::builder().max_iterations(iterations).build().expect("settings");
+    let solution = segment.solve(&Seed::Rest, &settings).expect("solve");
+    (spec, solution, segment.variables())
+}
+
+#[test]
+fn bimanual_holds_converge_and_their_plans_pass_the_checker() {
+    for primitive in ["Cnt&Cnt", "Cnt&Sw2Cnt"] {
+        let (spec, solution, variables) = solve(primitive, Pose::default(), 400);
+        let r = &solution.result;
+        println!(
+            "{primitive}: {variables} variables, {:?} in {} iterations, {:.1} ms",
+            r.status,
+            r.iteration_count(),
+            r.solve_ms
+        );
+        assert_eq!(r.status, Status::Converged, "{primitive}: {}", r.message);
+        let plan = solution.plan.as_ref().expect("a converged solve has a plan");
+        let report = check_plan(plan, &spec);
+        assert!(report.passes(1e-6), "{primitive}: {report:?}");
+        // Round trip through JSON keeps the plan, and the checker's verdict.
+        let back = Plan::from_json(&plan.to_json()).expect("JSON");
+        assert!(check_plan(&back, &spec).passes(1e-6));
+        // The end state chains into the next segment.
+        let end = solution.end.as_ref().expect("end state");
+        assert_eq!(end.end_effectors.len(), 2);
+        assert!(matches!(end.end_effectors[1], EndEffectorStart::Contact { .. }));
+    }
+}
+
+#[test]
+fn a_solve_that_does_not_converge_gives_no_plan() {
+    let (_, solution, _) = solve("Cnt&Cnt", Pose::new(0.2, 0.1, 0.4), 3);
+    assert_eq!(solution.result.status, Status::MaxIterations);
+    assert!(solution.plan.is_none() && solution.end.is_none());
+}
+
+#[test]
+fn the_checker_catches_what_is_wrong_with_a_plan() {
+    let (spec, solution, _) = solve("Cnt&Cnt", Pose::default(), 400);
+    let plan = solution.plan.expect("plan");
+    assert!(check_plan(&plan, &spec).passes(1e-6));
+    // A force pulling on the object.
+    let mut pulling = plan.clone();
+    let k = pulling.knots.len() / 2;
+    pulling.knots[k].end_effectors[0].force = Vec2::new(-5.0, 0.0);
+    assert!(check_plan(&pulling, &spec).friction > 1.0);
+    // A hand that slides along the surface during contact.
+    let mut sliding = plan.clone();
+    let knot = &mut sliding.knots[k];
+    let q = spec.object.shape.spline().point(std::f64::consts::PI + 0.3);
+    knot.end_effectors[0].position = Vec2::new(knot.pose.x, knot.pose.z) + q.rotated(knot.pose.phi);
+    let report = check_plan(&sliding, &spec);
+    assert!(report.sticking > 0.29 && report.dynamics > 1e-3, "{report:?}");
+    // A pose that jumps.
+    let mut jump = plan.clone();
+    jump.knots[k].pose.x += 0.01;
+    assert!(check_plan(&jump, &spec).dynamics > 1e-3);
+    // A plan for another object.
+    let mut other = plan.clone();
+    other.object = ReferenceObject::Circle.object().fingerprint();
+    assert!(check_plan(&other, &spec).refused.is_some());
+    // Outside the workspace.
+    let mut narrow = spec.clone();
+    narrow.workspace = Workspace { x: [-0.1, 0.1], z: [-2.0, 2.0] };
+    assert!(check_plan(&plan, &narrow).workspace > 0.05);
+}
+
+#[test]
+fn primitives_have_the_expected_shapes() {
+    // Variables: 9 per knot (pose, velocity, acceleration), 2 durations, and per arm 2 cone
+    // coefficients per contact knot plus one angle per contact run, or 4 polar values per free
+    // knot.
+    let knots = 2 * 6 + 1;
+    let object = 9 * knots + 2;
+    let cases = [("Cnt2Cnt", object + 2 * knots + 1), ("Cnt&Cnt", object + 2 * (2 * knots + 1))];
+    for (name, expected) in cases {
+        let spec = spec_for(Primitive::parse(name).expect("primitive"), ReferenceObject::Circle, Pose::default());
+        let segment = Segment::new(spec, TranscriptionOptions::default()).expect("segment");
+        assert_eq!(segment.variables(), expected, "{name}");
+        assert_eq!(segment.name(), name);
+    }
+    // Cnt2Sw: a contact run over knots 0..=6 and a free run over 6..=12.
+    let spec = spec_for(Primitive::parse("Cnt2Sw").expect("primitive"), ReferenceObject::Circle, Pose::default());
+    let segment = Segment::new(spec, TranscriptionOptions::default()).expect("segment");
+    assert_eq!(segment.variables(), object + (2 * 7 + 1) + 4 * 7);
+    assert!(segment.layout().contact_at(0, 6).is_some() && segment.layout().free_at(0, 6).is_some());
+    assert!(segment.layout().contact_at(0, 7).is_none());
+}
+
+#[test]
+fn a_structure_that_does_not_fit_the_start_is_refused() {
+    let mut spec = spec_for(Primitive::parse("Cnt&Cnt").expect("primitive"), ReferenceObject::Box, Pose::default());
+    spec.start.end_effectors[0] = EndEffectorStart::Free { beta: 3.0, rho: 0.5 };
+    assert!(matches!(Segment::new(spec.clone(), TranscriptionOptions::default()), Err(TranscriptionError::Start(_))));
+    spec.start.end_effectors.pop();
+    assert!(matches!(Segment::new(spec, TranscriptionOptions::default()), Err(TranscriptionError::Start(_))));
+}
