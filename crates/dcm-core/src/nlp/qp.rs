@@ -10,6 +10,7 @@
 //! ```
 
 use clarabel::algebra::CscMatrix;
+use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
@@ -90,7 +91,17 @@ pub(crate) struct StepQp {
     a: CscMatrix<f64>,
     a_sources: Vec<Source>,
     p: CscMatrix<f64>,
-    /// For each Hessian nonzero (pattern order), its index in `p`'s values.
+    /// The Hessian of the Lagrangian in the problem's pattern order, as the SQP wrote it.
+    hess: Vec<f64>,
+    /// For each Hessian nonzero, its index in `p`'s values.
+    hess_to_p: Vec<usize>,
+    /// For the augmentation ρ·J_Eᵀ J_E: per term, the `p` index and the two Jacobian nonzeros
+    /// (or `usize::MAX` for a fixed variable's unit row).
+    jtj: Vec<(usize, usize, usize)>,
+    /// The augmentation in the data last composed.
+    rho: f64,
+    /// For each variable, the index of its diagonal entry in `p`.
+    p_diagonal: Vec<usize>,
     pub q: Vec<f64>,
     pub b: Vec<f64>,
     cones: Vec<SupportedConeT<f64>>,
@@ -124,7 +135,13 @@ fn csc_from_triplets<S: Copy>(rows: usize, cols: usize, mut t: Vec<(usize, usize
 }
 
 impl StepQp {
-    pub fn new(problem: &Problem, elastic: bool, tolerance: f64, max_iterations: u32) -> Result<Self, String> {
+    pub fn new(
+        problem: &Problem,
+        elastic: bool,
+        augmented: bool,
+        tolerance: f64,
+        max_iterations: u32,
+    ) -> Result<Self, String> {
         let layout = Layout::new(problem, elastic);
         let (n, cols) = (layout.n, layout.columns());
         // Jacobian nonzeros by constraint row.
@@ -177,16 +194,46 @@ impl StepQp {
             row += 1;
         }
         let (a, a_sources) = csc_from_triplets(layout.rows(), cols, t);
-        // P: the Hessian pattern (already upper triangular, column-major order) padded with
+        // P: the Hessian pattern, joined (when `augmented`) by the pattern of J_Eᵀ J_E over the
+        // equality rows and the fixed variables, upper triangular, column-major, padded with
         // empty slack columns.
+        let mut keys: std::collections::BTreeMap<(usize, usize), usize> = std::collections::BTreeMap::new();
+        for (&r, &c) in problem.hess_rows.iter().zip(&problem.hess_cols) {
+            keys.insert((c, r), 0);
+        }
+        let mut jtj_pairs: Vec<((usize, usize), usize, usize)> = Vec::new();
+        if augmented {
+            for &i in &layout.eq_rows {
+                for &(c1, k1) in &by_row[i] {
+                    for &(c2, k2) in &by_row[i] {
+                        if c1 <= c2 {
+                            keys.insert((c2, c1), 0);
+                            jtj_pairs.push(((c2, c1), k1, k2));
+                        }
+                    }
+                }
+            }
+            for &j in &layout.fixed_vars {
+                keys.insert((j, j), 0);
+                jtj_pairs.push(((j, j), usize::MAX, usize::MAX));
+            }
+        }
+        let ordered: Vec<(usize, usize)> = keys.keys().copied().collect();
+        for (k, key) in ordered.iter().enumerate() {
+            keys.insert(*key, k);
+        }
         let mut colptr = vec![0usize; cols + 1];
-        for &c in &problem.hess_cols {
+        for &(c, _) in &ordered {
             colptr[c + 1] += 1;
         }
         for c in 0..cols {
             colptr[c + 1] += colptr[c];
         }
-        let p = CscMatrix::new(cols, cols, colptr, problem.hess_rows.clone(), vec![0.0; problem.hess_rows.len()]);
+        let rowval: Vec<usize> = ordered.iter().map(|&(_, r)| r).collect();
+        let p = CscMatrix::new(cols, cols, colptr, rowval, vec![0.0; ordered.len()]);
+        let hess_to_p = problem.hess_rows.iter().zip(&problem.hess_cols).map(|(&r, &c)| keys[&(c, r)]).collect();
+        let jtj = jtj_pairs.into_iter().map(|(key, k1, k2)| (keys[&key], k1, k2)).collect();
+        let p_diagonal = (0..layout.n).map(|j| keys[&(j, j)]).collect();
         let mut cones = Vec::new();
         if layout.equalities() > 0 {
             cones.push(SupportedConeT::ZeroConeT(layout.equalities()));
@@ -212,6 +259,11 @@ impl StepQp {
             layout,
             a,
             a_sources,
+            hess: vec![0.0; problem.hess_rows.len()],
+            hess_to_p,
+            jtj,
+            rho: 0.0,
+            p_diagonal,
             p,
             cones,
             settings,
@@ -230,14 +282,46 @@ impl StepQp {
         }
     }
 
-    /// The Hessian values in pattern order (length = Hessian nonzeros).
+    /// The Hessian values in the problem's pattern order (length = Hessian nonzeros).
     pub fn hessian_mut(&mut self) -> &mut [f64] {
-        &mut self.p.nzval
+        &mut self.hess
     }
 
     /// The Hessian values as last written.
     pub fn hessian_values(&self) -> &[f64] {
-        &self.p.nzval
+        &self.hess
+    }
+
+    /// Composes the QP's P from the Hessian and, with `rho > 0`, the augmentation ρ·J_Eᵀ J_E.
+    /// On the QP's feasible set J_E d = b_E the augmentation adds only a constant, so the step
+    /// is that of the un-augmented QP; it makes P positive definite when the Hessian is
+    /// positive definite on the null space of the equalities (Finsler's lemma).
+    pub fn compose(&mut self, rho: f64, delta: f64, jacobian: &[f64]) {
+        self.p.nzval.iter_mut().for_each(|v| *v = 0.0);
+        for (h, &at) in self.hess.iter().zip(&self.hess_to_p) {
+            self.p.nzval[at] += h;
+        }
+        for &at in &self.p_diagonal {
+            self.p.nzval[at] += delta;
+        }
+        self.rho = if self.jtj.is_empty() { 0.0 } else { rho };
+        if self.rho > 0.0 {
+            for &(at, k1, k2) in &self.jtj {
+                let v = if k1 == usize::MAX { 1.0 } else { jacobian[k1] * jacobian[k2] };
+                self.p.nzval[at] += self.rho * v;
+            }
+        }
+    }
+
+    /// Whether the P last composed is positive definite: an LDLᵀ factorisation (QDLDL, AMD
+    /// ordering, no regularisation) succeeds with only positive pivots.
+    pub fn is_positive_definite(&self) -> bool {
+        let settings = QDLDLSettingsBuilder::<f64>::default().regularize_enable(false).build();
+        let Ok(settings) = settings else { return false };
+        match QDLDLFactorisation::new(&self.p, Some(settings)) {
+            Ok(f) => f.positive_inertia() == self.p.n && f.D.iter().all(|d| *d > 0.0 && d.is_finite()),
+            Err(_) => false,
+        }
     }
 
     /// Fills q and b for the point with objective gradient `g`, constraint values `c`
@@ -307,12 +391,13 @@ impl StepQp {
         let mut lambda = vec![0.0; m];
         let mut zeta = vec![0.0; l.n];
         let mut row = 0;
+        // With the augmentation the QP's duals differ from the multipliers by ρ·(J_E d) = ρ·b_E.
         for &i in &l.eq_rows {
-            lambda[i] = z[row];
+            lambda[i] = z[row] + self.rho * self.b[row];
             row += 1;
         }
         for &j in &l.fixed_vars {
-            zeta[j] = z[row];
+            zeta[j] = z[row] + self.rho * self.b[row];
             row += 1;
         }
         for &i in &l.up_rows {

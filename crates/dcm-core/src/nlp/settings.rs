@@ -3,6 +3,13 @@
 /// How the Hessian of the Lagrangian is made positive semidefinite for the convex QP.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Convexification {
+    /// The exact Hessian of the Lagrangian. Clarabel needs a convex QP, so P is the exact
+    /// Hessian plus ρ·J_Eᵀ J_E over the equality constraints — constant on the QP's feasible
+    /// set, so the step is the exact-Hessian step — with ρ raised (×100, from the last
+    /// iteration's value) and then a shift δ·I (from 1e-4, ×10) until Clarabel solves it with
+    /// non-negative curvature along the step. An iteration where that fails falls back to
+    /// `BlockEigenvalues`.
+    Exact,
     /// Per block: eigenvalues of each block's local Hessian are replaced by their absolute
     /// value, floored at `min_curvature`. A block whose local Hessian is already positive
     /// definite (above the floor) is left exactly as it is.
@@ -51,7 +58,7 @@ impl Default for Settings {
             acceptable_tolerance: 1e-6,
             max_iterations: 200,
             max_time: f64::INFINITY,
-            convexification: Convexification::BlockEigenvalues,
+            convexification: Convexification::Exact,
             min_curvature: 1e-8,
             armijo: 1e-4,
             min_step: 1e-10,

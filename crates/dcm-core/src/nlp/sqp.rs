@@ -102,6 +102,12 @@ pub struct IterationStats {
     pub derivatives_ms: f64,
     /// Wall time evaluating values in the line search (ms).
     pub line_search_ms: f64,
+    /// δ added to the exact Hessian's diagonal for the step.
+    pub regularization: f64,
+    /// ρ of the augmentation ρ·J_Eᵀ J_E for the step.
+    pub augmentation: f64,
+    /// Whether the step used the per-block convexified Hessian.
+    pub convexified: bool,
 }
 
 /// The result of a solve. A solve that did not converge says so in `status`; `x` is then the
@@ -245,6 +251,8 @@ impl<'p> Sqp<'p> {
         let mut message = format!("iteration limit ({}) reached", self.settings.max_iterations);
         let mut kkt = self.kkt(&point, &lambda, &zeta);
         let mut stalls = 0usize;
+        let mut exact_delta = 0.0f64;
+        let mut augmentation = 1.0f64;
         for k in 0..self.settings.max_iterations {
             kkt = self.kkt(&point, &lambda, &zeta);
             if kkt.max() <= self.settings.tolerance {
@@ -275,11 +283,21 @@ impl<'p> Sqp<'p> {
                 qp_iterations: 0,
                 derivatives_ms: 0.0,
                 line_search_ms: 0.0,
+                regularization: 0.0,
+                augmentation: 0.0,
+                convexified: self.settings.convexification == Convexification::BlockEigenvalues,
             };
 
-            // Hessian of the Lagrangian, convexified, into both QPs' P.
+            // Hessian of the Lagrangian into the QP. `Exact`: the exact Hessian, augmented by
+            // ρ·J_Eᵀ J_E (which leaves the step unchanged) and, if that is not enough, shifted by
+            // δ·I, with ρ and δ raised until Clarabel solves the QP with positive curvature along
+            // the step; per-block convexification when neither helps. `BlockEigenvalues`: the
+            // convexified Hessian at once.
+            let mut exact = self.settings.convexification == Convexification::Exact;
+            let mut unbounded_probe: Option<super::qp::QpOutcome> = None;
+            let mut probed = false;
             let t = Instant::now();
-            if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization) {
+            if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization, exact) {
                 return self.finish(
                     Status::NumericalError,
                     format!("{e} at iteration {k}"),
@@ -292,19 +310,71 @@ impl<'p> Sqp<'p> {
                     builds_before,
                 );
             }
-            it.derivatives_ms += elapsed_ms(t);
-
-            // The step's QP.
             let qp = self.qp.as_mut().expect("QP built by ensure_qps");
             qp.set_jacobian(&point.jac);
-            qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
-            let t = Instant::now();
-            let outcome = match qp.solve() {
-                Ok(o) => o,
-                Err(e) => {
+            if exact {
+                // The smallest shift δ (from the last iteration's, ÷4) for which some
+                // augmentation ρ ≤ 1e6 makes P positive definite (checked by factorisation),
+                // and the smallest such ρ (from the last iteration's, ÷10).
+                let rho_start = augmentation;
+                let (mut rho, mut delta) = (rho_start, exact_delta);
+                loop {
+                    qp.compose(rho, delta, &point.jac);
+                    if qp.is_positive_definite() {
+                        break;
+                    }
+                    if rho < 1e6 {
+                        rho *= 10.0;
+                    } else if delta == 0.0 && !probed {
+                        // Before shifting: is the QP unbounded as it stands? Then the problem
+                        // may be, and the shift would only hide it.
+                        qp.compose(rho_start, 0.0, &point.jac);
+                        qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
+                        let t = Instant::now();
+                        let probe = qp.solve();
+                        it.qp_ms += elapsed_ms(t);
+                        match probe {
+                            Ok(o)
+                                if matches!(
+                                    o.status,
+                                    SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible
+                                ) =>
+                            {
+                                unbounded_probe = Some(o);
+                                break;
+                            }
+                            Ok(o) => it.qp_iterations += o.iterations,
+                            Err(_) => {}
+                        }
+                        rho = rho_start;
+                        delta = 1e-4;
+                        probed = true;
+                    } else if delta < 1e4 {
+                        rho = rho_start;
+                        delta = if delta == 0.0 { 1e-4 } else { delta * 10.0 };
+                    } else {
+                        exact = false;
+                        break;
+                    }
+                }
+                if exact {
+                    it.regularization = delta;
+                    it.augmentation = rho;
+                    augmentation = (rho / 10.0).max(1e-2);
+                    exact_delta = if delta > 1e-12 { delta / 4.0 } else { 0.0 };
+                } else {
+                    // No shift and augmentation up to the limits made P convex: this iteration
+                    // uses the per-block convexified Hessian.
+                    it.convexified = true;
+                    augmentation = 1.0;
+                    exact_delta = 0.0;
+                }
+            }
+            if !exact {
+                if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization, false) {
                     return self.finish(
                         Status::NumericalError,
-                        e,
+                        format!("{e} at iteration {k}"),
                         point,
                         lambda,
                         zeta,
@@ -314,9 +384,38 @@ impl<'p> Sqp<'p> {
                         builds_before,
                     );
                 }
+                let qp = self.qp.as_mut().expect("QP built by ensure_qps");
+                qp.compose(0.0, 0.0, &point.jac);
+            }
+            it.derivatives_ms += elapsed_ms(t);
+            let qp = self.qp.as_mut().expect("QP built by ensure_qps");
+            let outcome = match unbounded_probe {
+                Some(o) => o,
+                None => {
+                    qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
+                    let t = Instant::now();
+                    let outcome = match qp.solve() {
+                        Ok(o) => o,
+                        Err(e) => {
+                            return self.finish(
+                                Status::NumericalError,
+                                e,
+                                point,
+                                lambda,
+                                zeta,
+                                kkt,
+                                stats,
+                                start,
+                                builds_before,
+                            );
+                        }
+                    };
+                    it.qp_ms += elapsed_ms(t);
+                    it.qp_iterations += outcome.iterations;
+                    outcome
+                }
             };
-            it.qp_ms += elapsed_ms(t);
-            it.qp_iterations += outcome.iterations;
+            let qp = self.qp.as_mut().expect("QP built by ensure_qps");
             let violation = l1_violation(p, &point.c);
             let (d, lambda_qp, zeta_qp, linear_violation) = match outcome.status {
                 SolverStatus::Solved | SolverStatus::AlmostSolved => {
@@ -325,7 +424,7 @@ impl<'p> Sqp<'p> {
                 }
                 SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                     it.elastic = true;
-                    match self.elastic_step(&point, &mut penalty, violation, &mut it) {
+                    match self.elastic_step(&point, &lambda, &mut penalty, violation, &mut it) {
                         Ok(Some(step)) => step,
                         Ok(None) => {
                             stats.push(it);
@@ -550,8 +649,13 @@ impl<'p> Sqp<'p> {
 
     fn ensure_qps(&mut self) -> Result<(), String> {
         if self.qp.is_none() {
-            self.qp =
-                Some(StepQp::new(self.problem, false, self.settings.qp_tolerance, self.settings.qp_max_iterations)?);
+            self.qp = Some(StepQp::new(
+                self.problem,
+                false,
+                self.settings.convexification == Convexification::Exact,
+                self.settings.qp_tolerance,
+                self.settings.qp_max_iterations,
+            )?);
         }
         Ok(())
     }
@@ -579,14 +683,20 @@ impl<'p> Sqp<'p> {
     }
 
     /// Writes the convexified Hessian of the Lagrangian plus `regularization·I` into the QP.
-    fn assemble_hessian(&mut self, x: &[f64], lambda: &[f64], regularization: f64) -> Result<(), NonFinite> {
-        let convexification = self.settings.convexification;
+    fn assemble_hessian(
+        &mut self,
+        x: &[f64],
+        lambda: &[f64],
+        regularization: f64,
+        exact: bool,
+    ) -> Result<(), NonFinite> {
+        let convexify_blocks = !exact && self.settings.convexification != Convexification::None;
         let floor = self.settings.min_curvature;
         let qp = self.qp.as_mut().expect("QP built by ensure_qps");
         let hess = qp.hessian_mut();
         hess.iter_mut().for_each(|h| *h = 0.0);
         self.problem.for_each_hessian_block(x, 1.0, lambda, |local, map, sparse| {
-            if convexification == Convexification::BlockEigenvalues {
+            if convexify_blocks {
                 convexify(local, floor, sparse);
             }
             scatter_upper(local, map, hess);
@@ -602,6 +712,7 @@ impl<'p> Sqp<'p> {
     fn elastic_step(
         &mut self,
         point: &Point,
+        lambda: &[f64],
         penalty: &mut f64,
         violation: f64,
         it: &mut IterationStats,
@@ -609,19 +720,39 @@ impl<'p> Sqp<'p> {
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
         if self.elastic_qp.is_none() {
-            self.elastic_qp = Some(StepQp::new(p, true, self.settings.qp_tolerance, self.settings.qp_max_iterations)?);
+            self.elastic_qp =
+                Some(StepQp::new(p, true, false, self.settings.qp_tolerance, self.settings.qp_max_iterations)?);
+        }
+        // The elastic QP has no augmentation to rely on: it always gets the convexified Hessian.
+        if self.settings.convexification == Convexification::Exact {
+            self.assemble_hessian(&point.x, lambda, 0.0, false).map_err(|e| e.to_string())?;
         }
         let hess = self.qp.as_ref().expect("QP built").hessian_values().to_vec();
         let eqp = self.elastic_qp.as_mut().expect("elastic QP built");
         eqp.hessian_mut().copy_from_slice(&hess);
         eqp.set_jacobian(&point.jac);
+        eqp.compose(0.0, 0.0, &point.jac);
         let mut weight = (*penalty).max(1.0) * 10.0;
+        let mut shift = 0.0;
         loop {
             eqp.set_point(p, &point.g, &point.c, &point.x, weight);
             let t = Instant::now();
             let outcome = eqp.solve()?;
             it.qp_ms += elapsed_ms(t);
             it.qp_iterations += outcome.iterations;
+            if matches!(outcome.status, SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible)
+                && shift < 1.0
+            {
+                // Directions without curvature: bound the step with a proximal term.
+                shift = if shift == 0.0 { 1e-6 } else { shift * 100.0 };
+                let mut shifted = hess.clone();
+                for &k in &self.diagonal {
+                    shifted[k] += shift;
+                }
+                eqp.hessian_mut().copy_from_slice(&shifted);
+                eqp.compose(0.0, 0.0, &point.jac);
+                continue;
+            }
             if !matches!(outcome.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
                 return Err(format!("the elastic QP failed ({:?})", outcome.status));
             }
