@@ -26,6 +26,13 @@ enum Source {
     Constant(f64),
 }
 
+/// What a term of the augmentation belongs to.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Member {
+    Row(usize),
+    Variable(usize),
+}
+
 /// Row kinds of the QP, in order.
 pub(crate) struct Layout {
     pub n: usize,
@@ -95,11 +102,16 @@ pub(crate) struct StepQp {
     hess: Vec<f64>,
     /// For each Hessian nonzero, its index in `p`'s values.
     hess_to_p: Vec<usize>,
-    /// For the augmentation ρ·J_Eᵀ J_E: per term, the `p` index and the two Jacobian nonzeros
-    /// (or `usize::MAX` for a fixed variable's unit row).
-    jtj: Vec<(usize, usize, usize)>,
+    /// For the augmentation ρ·JᵀJ: per term, the `p` index, the two Jacobian nonzeros (or
+    /// `usize::MAX` for a variable's unit row) and which row or variable it belongs to.
+    jtj: Vec<(usize, usize, usize, Member)>,
     /// The augmentation in the data last composed.
     rho: f64,
+    /// Rows and variables in the augmentation last composed.
+    augmented_rows: Vec<bool>,
+    augmented_vars: Vec<bool>,
+    /// Jacobian nonzeros by constraint row: (column, nonzero index).
+    by_row: Vec<Vec<(usize, usize)>>,
     /// For each variable, the index of its diagonal entry in `p`.
     p_diagonal: Vec<usize>,
     pub q: Vec<f64>,
@@ -201,21 +213,25 @@ impl StepQp {
         for (&r, &c) in problem.hess_rows.iter().zip(&problem.hess_cols) {
             keys.insert((c, r), 0);
         }
-        let mut jtj_pairs: Vec<((usize, usize), usize, usize)> = Vec::new();
+        // Terms of the augmentation: per constraint row, every pair of its Jacobian nonzeros;
+        // per variable, its diagonal. Which rows and variables take part is decided per
+        // iteration (equalities and fixed variables always, active inequalities and bounds when
+        // the SQP says so).
+        let mut jtj_pairs: Vec<((usize, usize), usize, usize, Member)> = Vec::new();
         if augmented {
-            for &i in &layout.eq_rows {
-                for &(c1, k1) in &by_row[i] {
-                    for &(c2, k2) in &by_row[i] {
+            for (i, row) in by_row.iter().enumerate() {
+                for &(c1, k1) in row {
+                    for &(c2, k2) in row {
                         if c1 <= c2 {
                             keys.insert((c2, c1), 0);
-                            jtj_pairs.push(((c2, c1), k1, k2));
+                            jtj_pairs.push(((c2, c1), k1, k2, Member::Row(i)));
                         }
                     }
                 }
             }
-            for &j in &layout.fixed_vars {
+            for j in 0..layout.n {
                 keys.insert((j, j), 0);
-                jtj_pairs.push(((j, j), usize::MAX, usize::MAX));
+                jtj_pairs.push(((j, j), usize::MAX, usize::MAX, Member::Variable(j)));
             }
         }
         let ordered: Vec<(usize, usize)> = keys.keys().copied().collect();
@@ -232,7 +248,7 @@ impl StepQp {
         let rowval: Vec<usize> = ordered.iter().map(|&(_, r)| r).collect();
         let p = CscMatrix::new(cols, cols, colptr, rowval, vec![0.0; ordered.len()]);
         let hess_to_p = problem.hess_rows.iter().zip(&problem.hess_cols).map(|(&r, &c)| keys[&(c, r)]).collect();
-        let jtj = jtj_pairs.into_iter().map(|(key, k1, k2)| (keys[&key], k1, k2)).collect();
+        let jtj = jtj_pairs.into_iter().map(|(key, k1, k2, member)| (keys[&key], k1, k2, member)).collect();
         let p_diagonal = (0..layout.n).map(|j| keys[&(j, j)]).collect();
         let mut cones = Vec::new();
         if layout.equalities() > 0 {
@@ -263,6 +279,9 @@ impl StepQp {
             hess_to_p,
             jtj,
             rho: 0.0,
+            augmented_rows: vec![false; problem.num_constraints()],
+            augmented_vars: vec![false; problem.num_variables()],
+            by_row,
             p_diagonal,
             p,
             cones,
@@ -292,11 +311,13 @@ impl StepQp {
         &self.hess
     }
 
-    /// Composes the QP's P from the Hessian and, with `rho > 0`, the augmentation ρ·J_Eᵀ J_E.
-    /// On the QP's feasible set J_E d = b_E the augmentation adds only a constant, so the step
-    /// is that of the un-augmented QP; it makes P positive definite when the Hessian is
-    /// positive definite on the null space of the equalities (Finsler's lemma).
-    pub fn compose(&mut self, rho: f64, delta: f64, jacobian: &[f64]) {
+    /// Composes the QP's P from the Hessian, the shift δ·I and, with `rho > 0`, the
+    /// augmentation ρ·Σ J_iᵀ J_i over the rows `rows` marks (and ρ·e_jᵀ e_j over the variables
+    /// `vars` marks). On the part of the QP's feasible set where those rows and variables stay
+    /// at their bounds the augmentation is constant, so the step is that of the un-augmented
+    /// QP; it makes P positive definite when H + δ·I is positive definite on the null space of
+    /// those rows (Finsler's lemma).
+    pub fn compose(&mut self, rho: f64, delta: f64, jacobian: &[f64], rows: &[bool], vars: &[bool]) {
         self.p.nzval.iter_mut().for_each(|v| *v = 0.0);
         for (h, &at) in self.hess.iter().zip(&self.hess_to_p) {
             self.p.nzval[at] += h;
@@ -305,9 +326,15 @@ impl StepQp {
             self.p.nzval[at] += delta;
         }
         self.rho = if self.jtj.is_empty() { 0.0 } else { rho };
+        self.augmented_rows.iter_mut().zip(rows).for_each(|(a, r)| *a = *r && self.rho > 0.0);
+        self.augmented_vars.iter_mut().zip(vars).for_each(|(a, v)| *a = *v && self.rho > 0.0);
         if self.rho > 0.0 {
-            for &(at, k1, k2) in &self.jtj {
-                let v = if k1 == usize::MAX { 1.0 } else { jacobian[k1] * jacobian[k2] };
+            for &(at, k1, k2, member) in &self.jtj {
+                let v = match member {
+                    Member::Row(i) if self.augmented_rows[i] => jacobian[k1] * jacobian[k2],
+                    Member::Variable(j) if self.augmented_vars[j] => 1.0,
+                    _ => continue,
+                };
                 self.p.nzval[at] += self.rho * v;
             }
         }
@@ -385,19 +412,20 @@ impl StepQp {
     }
 
     /// Splits the QP duals into constraint multipliers λ (per constraint row) and bound
-    /// multipliers ζ (per variable), with the convention ∇f + Jᵀλ + ζ = 0.
-    pub fn multipliers(&self, z: &[f64], m: usize) -> (Vec<f64>, Vec<f64>) {
+    /// multipliers ζ (per variable), with the convention ∇f + Jᵀλ + ζ = 0. With an
+    /// augmentation, its gradient ρ·Jᵢᵀ(Jᵢ d) (and ρ·d_j) is part of them: `d` is the step and
+    /// `jacobian` the values the QP was built with.
+    pub fn multipliers(&self, z: &[f64], m: usize, d: &[f64], jacobian: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let l = &self.layout;
         let mut lambda = vec![0.0; m];
         let mut zeta = vec![0.0; l.n];
         let mut row = 0;
-        // With the augmentation the QP's duals differ from the multipliers by ρ·(J_E d) = ρ·b_E.
         for &i in &l.eq_rows {
-            lambda[i] = z[row] + self.rho * self.b[row];
+            lambda[i] = z[row];
             row += 1;
         }
         for &j in &l.fixed_vars {
-            zeta[j] = z[row] + self.rho * self.b[row];
+            zeta[j] = z[row];
             row += 1;
         }
         for &i in &l.up_rows {
@@ -415,6 +443,19 @@ impl StepQp {
         for &j in &l.lb_vars {
             zeta[j] -= z[row];
             row += 1;
+        }
+        if self.rho > 0.0 {
+            for (i, entries) in self.by_row.iter().enumerate() {
+                if self.augmented_rows[i] {
+                    let jd: f64 = entries.iter().map(|&(c, k)| jacobian[k] * d[c]).sum();
+                    lambda[i] += self.rho * jd;
+                }
+            }
+            for j in 0..l.n {
+                if self.augmented_vars[j] {
+                    zeta[j] += self.rho * d[j];
+                }
+            }
         }
         (lambda, zeta)
     }

@@ -310,6 +310,13 @@ impl<'p> Sqp<'p> {
                     builds_before,
                 );
             }
+            // Equalities and fixed variables take part in the augmentation. (Active inequalities
+            // and bounds do not: a constant ρ on them holds the iterate at a bound it should
+            // leave.)
+            let (c_lo, c_hi) = p.constraint_bounds();
+            let (v_lo, v_hi) = p.variable_bounds();
+            let active_rows: Vec<bool> = (0..m).map(|i| c_lo[i] == c_hi[i]).collect();
+            let active_vars: Vec<bool> = (0..n).map(|j| v_lo[j] == v_hi[j]).collect();
             let qp = self.qp.as_mut().expect("QP built by ensure_qps");
             qp.set_jacobian(&point.jac);
             if exact {
@@ -319,7 +326,7 @@ impl<'p> Sqp<'p> {
                 let rho_start = augmentation;
                 let (mut rho, mut delta) = (rho_start, exact_delta);
                 loop {
-                    qp.compose(rho, delta, &point.jac);
+                    qp.compose(rho, delta, &point.jac, &active_rows, &active_vars);
                     if qp.is_positive_definite() {
                         break;
                     }
@@ -328,7 +335,7 @@ impl<'p> Sqp<'p> {
                     } else if delta == 0.0 && !probed {
                         // Before shifting: is the QP unbounded as it stands? Then the problem
                         // may be, and the shift would only hide it.
-                        qp.compose(rho_start, 0.0, &point.jac);
+                        qp.compose(rho_start, 0.0, &point.jac, &active_rows, &active_vars);
                         qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
                         let t = Instant::now();
                         let probe = qp.solve();
@@ -385,7 +392,7 @@ impl<'p> Sqp<'p> {
                     );
                 }
                 let qp = self.qp.as_mut().expect("QP built by ensure_qps");
-                qp.compose(0.0, 0.0, &point.jac);
+                qp.compose(0.0, 0.0, &point.jac, &active_rows, &active_vars);
             }
             it.derivatives_ms += elapsed_ms(t);
             let qp = self.qp.as_mut().expect("QP built by ensure_qps");
@@ -419,7 +426,7 @@ impl<'p> Sqp<'p> {
             let violation = l1_violation(p, &point.c);
             let (d, lambda_qp, zeta_qp, linear_violation) = match outcome.status {
                 SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                    let (l, z) = qp.multipliers(&outcome.z, m);
+                    let (l, z) = qp.multipliers(&outcome.z, m, &outcome.x[..n], &point.jac);
                     (outcome.x[..n].to_vec(), l, z, 0.0)
                 }
                 SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
@@ -731,7 +738,7 @@ impl<'p> Sqp<'p> {
         let eqp = self.elastic_qp.as_mut().expect("elastic QP built");
         eqp.hessian_mut().copy_from_slice(&hess);
         eqp.set_jacobian(&point.jac);
-        eqp.compose(0.0, 0.0, &point.jac);
+        eqp.compose(0.0, 0.0, &point.jac, &[], &[]);
         let mut weight = (*penalty).max(1.0) * 10.0;
         let mut shift = 0.0;
         loop {
@@ -750,7 +757,7 @@ impl<'p> Sqp<'p> {
                     shifted[k] += shift;
                 }
                 eqp.hessian_mut().copy_from_slice(&shifted);
-                eqp.compose(0.0, 0.0, &point.jac);
+                eqp.compose(0.0, 0.0, &point.jac, &[], &[]);
                 continue;
             }
             if !matches!(outcome.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
@@ -760,7 +767,7 @@ impl<'p> Sqp<'p> {
             let reduction = violation - slack;
             if slack <= 1e-9 * (1.0 + violation) || reduction > 1e-6 * violation.max(1e-12) {
                 *penalty = (*penalty).max(weight);
-                let (l, z) = eqp.multipliers(&outcome.z, m);
+                let (l, z) = eqp.multipliers(&outcome.z, m, &outcome.x[..n], &point.jac);
                 return Ok(Some((outcome.x[..n].to_vec(), l, z, slack)));
             }
             if weight >= self.settings.max_penalty {
