@@ -35,6 +35,8 @@ pub struct NlpRow {
     pub qp_share: f64,
     /// Share of the solve spent evaluating derivatives (gradient, Jacobian, Hessian).
     pub derivatives_share: f64,
+    /// Share of the solve spent making the QP convex (factorisations searching ρ and δ).
+    pub convexification_share: f64,
 }
 
 /// The report of `dcm bench nlp`.
@@ -95,6 +97,7 @@ pub fn nlp(repeats: usize) -> NlpReport {
             median_reuse_ms: median(reuse),
             qp_share: r.qp_ms() / r.solve_ms,
             derivatives_share: r.derivatives_ms() / r.solve_ms,
+            convexification_share: r.convexification_ms() / r.solve_ms,
         });
     }
     NlpReport { repeats, problems }
@@ -120,7 +123,7 @@ pub fn nlp_table(report: &NlpReport) -> String {
     );
     for p in &report.problems {
         out.push_str(&format!(
-            "{:<16} {:>4} {:>4}  {:<10} {:>5}  {:>16.9e} {:>16.9e} {:>8.1e} {:>8.1e}  {:>9.3} {:>9.3}  {:>4.0}% {:>4.0}%\n",
+            "{:<16} {:>4} {:>4}  {:<10} {:>5}  {:>16.9e} {:>16.9e} {:>8.1e} {:>8.1e}  {:>9.3} {:>9.3}  {:>4.0}% {:>4.0}% {:>4.0}%\n",
             p.name,
             p.variables,
             p.constraints,
@@ -133,12 +136,13 @@ pub fn nlp_table(report: &NlpReport) -> String {
             p.median_ms,
             p.median_reuse_ms,
             100.0 * p.qp_share,
-            100.0 * p.derivatives_share
+            100.0 * p.derivatives_share,
+            100.0 * p.convexification_share
         ));
     }
     let converged = report.problems.iter().filter(|p| p.status == "Converged").count();
     out.push_str(&format!(
-        "{converged} of {} converged; medians over {} runs; QP and deriv: shares of the solve time spent in QP solves and in derivative evaluation\n",
+        "{converged} of {} converged; medians over {} runs; QP, deriv, cvx: shares of the solve time in QP solves, derivative evaluation, and making the QP convex\n",
         report.problems.len(),
         report.repeats
     ));

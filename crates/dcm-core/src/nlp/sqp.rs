@@ -108,6 +108,8 @@ pub struct IterationStats {
     pub augmentation: f64,
     /// Whether the step used the per-block convexified Hessian.
     pub convexified: bool,
+    /// Wall time making the QP convex: factorisations while searching ρ and δ (ms).
+    pub convexification_ms: f64,
 }
 
 /// The result of a solve. A solve that did not converge says so in `status`; `x` is then the
@@ -150,6 +152,11 @@ impl SolveResult {
     /// Total time evaluating derivatives (ms).
     pub fn derivatives_ms(&self) -> f64 {
         self.iterations.iter().map(|i| i.derivatives_ms).sum()
+    }
+
+    /// Total time making the QPs convex (ms).
+    pub fn convexification_ms(&self) -> f64 {
+        self.iterations.iter().map(|i| i.convexification_ms).sum()
     }
 }
 
@@ -286,6 +293,7 @@ impl<'p> Sqp<'p> {
                 regularization: 0.0,
                 augmentation: 0.0,
                 convexified: self.settings.convexification == Convexification::BlockEigenvalues,
+                convexification_ms: 0.0,
             };
 
             // Hessian of the Lagrangian into the QP. `Exact`: the exact Hessian, augmented by
@@ -317,6 +325,8 @@ impl<'p> Sqp<'p> {
             let (v_lo, v_hi) = p.variable_bounds();
             let active_rows: Vec<bool> = (0..m).map(|i| c_lo[i] == c_hi[i]).collect();
             let active_vars: Vec<bool> = (0..n).map(|j| v_lo[j] == v_hi[j]).collect();
+            it.derivatives_ms += elapsed_ms(t);
+            let t = Instant::now();
             let qp = self.qp.as_mut().expect("QP built by ensure_qps");
             qp.set_jacobian(&point.jac);
             if exact {
@@ -394,7 +404,9 @@ impl<'p> Sqp<'p> {
                 let qp = self.qp.as_mut().expect("QP built by ensure_qps");
                 qp.compose(0.0, 0.0, &point.jac, &active_rows, &active_vars);
             }
-            it.derivatives_ms += elapsed_ms(t);
+            // The search for ρ and δ (factorisations, and the one unbounded probe's QP, which
+            // is also counted in the QP time).
+            it.convexification_ms += elapsed_ms(t);
             let qp = self.qp.as_mut().expect("QP built by ensure_qps");
             let outcome = match unbounded_probe {
                 Some(o) => o,
