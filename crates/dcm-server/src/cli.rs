@@ -21,6 +21,23 @@ enum Command {
         #[command(subcommand)]
         command: ScenarioCommand,
     },
+    /// Solve a scenario for a fixed structure of the motion (hybrid trajectory optimisation).
+    Solve {
+        /// Scenario file.
+        scenario: PathBuf,
+        /// Structure of the motion, e.g. `left=CFC,right=CCC` (default: the scenario's).
+        #[arg(long)]
+        structure: Option<String>,
+        /// Intervals per phase (default: the scenario's).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        knots: Option<u32>,
+        /// SQP iteration limit.
+        #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+        max_iterations: u32,
+        /// Print JSON (with the plan) instead of a summary.
+        #[arg(long)]
+        json: bool,
+    },
     /// Benchmarks: medians and ratios.
     Bench {
         #[command(subcommand)]
@@ -58,7 +75,38 @@ pub fn run() -> ExitCode {
     match cli.command {
         Command::Scenario { command: ScenarioCommand::Check { files } } => scenario_check(&files),
         Command::Bench { command: BenchCommand::Nlp { json, repeats } } => bench_nlp(json, repeats as usize),
+        Command::Solve { scenario, structure, knots, max_iterations, json } => {
+            solve(&scenario, structure.as_deref(), knots.map(|k| k as usize), max_iterations as usize, json)
+        }
     }
+}
+
+fn solve(
+    scenario: &Path,
+    structure: Option<&str>,
+    knots: Option<usize>,
+    max_iterations: usize,
+    json: bool,
+) -> ExitCode {
+    let summary = match crate::solve::solve(scenario, structure, knots, max_iterations) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    if json {
+        match serde_json::to_string_pretty(&summary) {
+            Ok(text) => println!("{text}"),
+            Err(e) => {
+                eprintln!("error: cannot write JSON: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+    } else {
+        print!("{}", crate::solve::describe(&summary));
+    }
+    if summary.plan.is_some() { ExitCode::SUCCESS } else { ExitCode::FAILURE }
 }
 
 fn bench_nlp(json: bool, repeats: usize) -> ExitCode {

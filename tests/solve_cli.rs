@@ -1,0 +1,61 @@
+//! `dcm solve`: refuses what it cannot solve with a clear reason, and reports a solve that did
+//! not converge as such (non-zero exit, no plan) rather than printing a plan.
+
+mod common;
+
+use common::dcm;
+
+#[test]
+fn bad_structures_are_refused_with_the_reason() {
+    for (structure, expected) in [
+        ("left=CXC,right=CCC", "neither C (contact) nor F (free)"),
+        ("left=CFC", "1 rows for 2 end-effectors"),
+        ("left=CFC,right=CC", "same, non-zero number of phases"),
+        ("left=CFC,middle=CCC", "unknown end-effector `middle`"),
+    ] {
+        let out = dcm(&["solve", "examples/scenarios/box_translate_rotate.toml", "--structure", structure]);
+        assert_eq!(out.status.code(), Some(1), "{structure}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(expected), "{structure}: {stderr}");
+    }
+}
+
+#[test]
+fn scenarios_it_cannot_solve_are_refused() {
+    let out = dcm(&["solve", "examples/scenarios/halt_moving_object.toml"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("impact-aware"));
+    let out = dcm(&["solve", "examples/scenarios/dyadic_box_rotate_180.toml"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no [structure]"));
+    let out = dcm(&["solve", "tests/scenarios/malformed/nan_mass.toml"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("object.mass"));
+}
+
+#[test]
+fn a_solve_that_stops_early_says_so_and_gives_no_plan() {
+    let out = dcm(&["solve", "examples/scenarios/box_translate_rotate.toml", "--max-iterations", "2", "--json"]);
+    assert_eq!(out.status.code(), Some(1));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(summary["status"], "MaxIterations");
+    assert_eq!(summary["iterations"], 2);
+    assert!(summary.get("plan").is_none());
+    assert_eq!(summary["problem"], "whole-path");
+    assert!(summary["variables"].as_u64().expect("variables") > 100);
+}
+
+#[test]
+fn a_converged_solve_prints_a_plan_that_passes_the_checker() {
+    let out = dcm(&["solve", "tests/scenarios/solvable/bimanual_hold.toml", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(summary["status"], "Converged");
+    assert_eq!(summary["problem"], "Cnt&Cnt");
+    let worst = summary["checker_worst"][1].as_f64().expect("checker figure");
+    assert!(worst <= 1e-6, "{summary}");
+    let plan: dcm_core::Plan = serde_json::from_value(summary["plan"].clone()).expect("plan");
+    plan.validate().expect("valid plan");
+    assert_eq!(plan.phases.len(), 2);
+    assert!(plan.knots.iter().all(|k| k.end_effectors.iter().all(|e| e.in_contact)));
+}
