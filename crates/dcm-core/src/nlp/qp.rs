@@ -213,13 +213,14 @@ impl StepQp {
         for (&r, &c) in problem.hess_rows.iter().zip(&problem.hess_cols) {
             keys.insert((c, r), 0);
         }
-        // Terms of the augmentation: per constraint row, every pair of its Jacobian nonzeros;
-        // per variable, its diagonal. Which rows and variables take part is decided per
-        // iteration (equalities and fixed variables always, active inequalities and bounds when
-        // the SQP says so).
+        // Terms of the augmentation: per equality row, every pair of its Jacobian nonzeros; per
+        // variable, its diagonal. (Inequality rows stay out of the pattern: every pair they
+        // added would make the KKT system denser.) Which rows and variables take part is
+        // decided per composition.
         let mut jtj_pairs: Vec<((usize, usize), usize, usize, Member)> = Vec::new();
         if augmented {
-            for (i, row) in by_row.iter().enumerate() {
+            for &i in &layout.eq_rows {
+                let row = &by_row[i];
                 for &(c1, k1) in row {
                     for &(c2, k2) in row {
                         if c1 <= c2 {
