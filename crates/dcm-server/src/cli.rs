@@ -95,33 +95,35 @@ fn solve(
             return ExitCode::FAILURE;
         }
     };
-    if json {
-        match serde_json::to_string_pretty(&summary) {
-            Ok(text) => println!("{text}"),
-            Err(e) => {
-                eprintln!("error: cannot write JSON: {e}");
-                return ExitCode::FAILURE;
-            }
-        }
+    let printed = if json {
+        print_json(&summary)
     } else {
         print!("{}", crate::solve::describe(&summary));
+        ExitCode::SUCCESS
+    };
+    if summary.plan.is_some() { printed } else { ExitCode::FAILURE }
+}
+
+/// Prints a value as pretty JSON on stdout.
+fn print_json<T: serde::Serialize>(value: &T) -> ExitCode {
+    match serde_json::to_string_pretty(value) {
+        Ok(text) => {
+            println!("{text}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: cannot write JSON: {e}");
+            ExitCode::FAILURE
+        }
     }
-    if summary.plan.is_some() { ExitCode::SUCCESS } else { ExitCode::FAILURE }
 }
 
 fn bench_nlp(json: bool, repeats: usize) -> ExitCode {
     let report = crate::bench::nlp(repeats);
     if json {
-        match serde_json::to_string_pretty(&report) {
-            Ok(text) => println!("{text}"),
-            Err(e) => {
-                eprintln!("error: cannot write the report as JSON: {e}");
-                return ExitCode::FAILURE;
-            }
-        }
-    } else {
-        print!("{}", crate::bench::nlp_table(&report));
+        return print_json(&report);
     }
+    print!("{}", crate::bench::nlp_table(&report));
     ExitCode::SUCCESS
 }
 

@@ -260,6 +260,12 @@ impl<'p> Sqp<'p> {
         let mut stalls = 0usize;
         let mut exact_delta = 0.0f64;
         let mut augmentation = 1.0f64;
+        // Ends the solve with the loop's current state.
+        macro_rules! finish {
+            ($status:expr, $message:expr) => {
+                return self.finish($status, $message, point, lambda, zeta, kkt, stats, start, builds_before)
+            };
+        }
         for k in 0..self.settings.max_iterations {
             kkt = self.kkt(&point, &lambda, &zeta);
             if kkt.max() <= self.settings.tolerance {
@@ -306,17 +312,7 @@ impl<'p> Sqp<'p> {
             let mut probed = false;
             let t = Instant::now();
             if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization, exact) {
-                return self.finish(
-                    Status::NumericalError,
-                    format!("{e} at iteration {k}"),
-                    point,
-                    lambda,
-                    zeta,
-                    kkt,
-                    stats,
-                    start,
-                    builds_before,
-                );
+                finish!(Status::NumericalError, format!("{e} at iteration {k}"));
             }
             // Equalities and fixed variables take part in the augmentation. (Active inequalities
             // and bounds do not: a constant ρ on them holds the iterate at a bound it should
@@ -389,17 +385,7 @@ impl<'p> Sqp<'p> {
             }
             if !exact {
                 if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization, false) {
-                    return self.finish(
-                        Status::NumericalError,
-                        format!("{e} at iteration {k}"),
-                        point,
-                        lambda,
-                        zeta,
-                        kkt,
-                        stats,
-                        start,
-                        builds_before,
-                    );
+                    finish!(Status::NumericalError, format!("{e} at iteration {k}"));
                 }
                 let qp = self.qp.as_mut().expect("QP built by ensure_qps");
                 qp.compose(0.0, 0.0, &point.jac, &active_rows, &active_vars);
@@ -416,17 +402,7 @@ impl<'p> Sqp<'p> {
                     let outcome = match qp.solve() {
                         Ok(o) => o,
                         Err(e) => {
-                            return self.finish(
-                                Status::NumericalError,
-                                e,
-                                point,
-                                lambda,
-                                zeta,
-                                kkt,
-                                stats,
-                                start,
-                                builds_before,
-                            );
+                            finish!(Status::NumericalError, e);
                         }
                     };
                     it.qp_ms += elapsed_ms(t);
@@ -447,33 +423,16 @@ impl<'p> Sqp<'p> {
                         Ok(Some(step)) => step,
                         Ok(None) => {
                             stats.push(it);
-                            return self.finish(
+                            finish!(
                                 Status::Infeasible,
                                 format!(
                                     "locally infeasible: at iteration {k} no step reduces the constraint violation ({:.3e}) any further",
                                     kkt.primal
-                                ),
-                                point,
-                                lambda,
-                                zeta,
-                                kkt,
-                                stats,
-                                start,
-                                builds_before,
+                                )
                             );
                         }
                         Err(e) => {
-                            return self.finish(
-                                Status::NumericalError,
-                                e,
-                                point,
-                                lambda,
-                                zeta,
-                                kkt,
-                                stats,
-                                start,
-                                builds_before,
-                            );
+                            finish!(Status::NumericalError, e);
                         }
                     }
                 }
@@ -482,16 +441,9 @@ impl<'p> Sqp<'p> {
                     let direction = outcome.x[..n].to_vec();
                     if self.unbounded_along(&point, &direction, violation) {
                         stats.push(it);
-                        return self.finish(
+                        finish!(
                             Status::Unbounded,
-                            format!("the objective decreases without bound along a feasible direction (iteration {k})"),
-                            point,
-                            lambda,
-                            zeta,
-                            kkt,
-                            stats,
-                            start,
-                            builds_before,
+                            format!("the objective decreases without bound along a feasible direction (iteration {k})")
                         );
                     }
                     regularization = (regularization * 100.0).max(1e-6);
@@ -503,16 +455,9 @@ impl<'p> Sqp<'p> {
                     stalls += 1;
                     stats.push(it);
                     if stalls > 5 {
-                        return self.finish(
+                        finish!(
                             Status::NumericalError,
-                            format!("the QP solver failed repeatedly ({other:?}) at iteration {k}"),
-                            point,
-                            lambda,
-                            zeta,
-                            kkt,
-                            stats,
-                            start,
-                            builds_before,
+                            format!("the QP solver failed repeatedly ({other:?}) at iteration {k}")
                         );
                     }
                     continue;
@@ -563,17 +508,7 @@ impl<'p> Sqp<'p> {
             let Some((x_new, f_new, c_new)) = accepted else {
                 stats.push(it);
                 if kkt.max() <= self.settings.acceptable_tolerance {
-                    return self.finish(
-                        Status::Acceptable,
-                        format!("no further progress at iteration {k}; residuals acceptable"),
-                        point,
-                        lambda,
-                        zeta,
-                        kkt,
-                        stats,
-                        start,
-                        builds_before,
-                    );
+                    finish!(Status::Acceptable, format!("no further progress at iteration {k}; residuals acceptable"));
                 }
                 if regularization < 1e4 {
                     // Shorten the next step by regularising the QP, as a trust region would.
@@ -584,7 +519,7 @@ impl<'p> Sqp<'p> {
                     Some(e) => format!("{e} at every trial point of the line search (iteration {k})"),
                     None => format!("the line search found no decrease of the merit function (iteration {k})"),
                 };
-                return self.finish(Status::NumericalError, why, point, lambda, zeta, kkt, stats, start, builds_before);
+                finish!(Status::NumericalError, why);
             };
             it.step_length = if it.second_order_correction { 1.0 } else { alpha };
 
@@ -599,17 +534,7 @@ impl<'p> Sqp<'p> {
             it.derivatives_ms += elapsed_ms(t);
             stats.push(it);
             if let Err(e) = derivatives {
-                return self.finish(
-                    Status::NumericalError,
-                    format!("{e} at iteration {k}"),
-                    point,
-                    lambda,
-                    zeta,
-                    kkt,
-                    stats,
-                    start,
-                    builds_before,
-                );
+                finish!(Status::NumericalError, format!("{e} at iteration {k}"));
             }
             point = Point { x: x_new, f: f_new, g, c: c_new, jac };
             lambda = lambda_qp;
