@@ -260,6 +260,10 @@ impl<'p> Sqp<'p> {
         let mut stalls = 0usize;
         let mut exact_delta = 0.0f64;
         let mut augmentation = 1.0f64;
+        // A Levenberg–Marquardt-like floor on δ, raised when the line search has to shorten
+        // the step and lowered when full steps are accepted: it plays the part of a trust
+        // region on the exact Hessian.
+        let mut trust_delta = 0.0f64;
         // Ends the solve with the loop's current state.
         macro_rules! finish {
             ($status:expr, $message:expr) => {
@@ -330,7 +334,7 @@ impl<'p> Sqp<'p> {
                 // augmentation ρ ≤ 1e6 makes P positive definite (checked by factorisation),
                 // and the smallest such ρ (from the last iteration's, ÷10).
                 let rho_start = augmentation;
-                let (mut rho, mut delta) = (rho_start, exact_delta);
+                let (mut rho, mut delta) = (rho_start, exact_delta.max(trust_delta));
                 loop {
                     qp.compose(rho, delta, &point.jac, &active_rows, &active_vars);
                     if qp.is_positive_definite() {
@@ -522,6 +526,13 @@ impl<'p> Sqp<'p> {
                 finish!(Status::NumericalError, why);
             };
             it.step_length = if it.second_order_correction { 1.0 } else { alpha };
+            if self.settings.convexification == Convexification::Exact {
+                if it.step_length < 1.0 {
+                    trust_delta = trust_delta.max(it.regularization).max(1e-6) * 4.0;
+                } else {
+                    trust_delta = if trust_delta > 1e-8 { trust_delta / 4.0 } else { 0.0 };
+                }
+            }
 
             // Move, and evaluate derivatives at the new point.
             let t = Instant::now();
