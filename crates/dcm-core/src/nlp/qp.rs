@@ -153,6 +153,7 @@ impl StepQp {
         augmented: bool,
         tolerance: f64,
         max_iterations: u32,
+        refinement: bool,
     ) -> Result<Self, String> {
         let layout = Layout::new(problem, elastic);
         let (n, cols) = (layout.n, layout.columns());
@@ -268,6 +269,7 @@ impl StepQp {
             .tol_feas(tolerance)
             .tol_ktratio(tolerance.max(1e-10))
             .max_iter(max_iterations)
+            .iterative_refinement_enable(refinement)
             .build()
             .map_err(|e| format!("QP settings: {e}"))?;
         Ok(Self {

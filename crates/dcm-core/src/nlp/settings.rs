@@ -49,6 +49,9 @@ pub struct Settings {
     pub qp_tolerance: f64,
     /// Clarabel's iteration limit for each QP.
     pub qp_max_iterations: u32,
+    /// Clarabel's iterative refinement of its linear solves. Off by default: on the
+    /// transcription it costs a third of the QP time without changing the SQP's iterations.
+    pub qp_iterative_refinement: bool,
 }
 
 impl Default for Settings {
@@ -68,6 +71,7 @@ impl Default for Settings {
             unbounded_objective: -1e20,
             qp_tolerance: 1e-10,
             qp_max_iterations: 200,
+            qp_iterative_refinement: false,
         }
     }
 }
@@ -116,6 +120,7 @@ impl SettingsBuilder {
         unbounded_objective: f64,
         qp_tolerance: f64,
         qp_max_iterations: u32,
+        qp_iterative_refinement: bool,
     }
 
     /// Checks the values and returns the settings.

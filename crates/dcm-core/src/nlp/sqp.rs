@@ -610,6 +610,7 @@ impl<'p> Sqp<'p> {
                 self.settings.convexification == Convexification::Exact,
                 self.settings.qp_tolerance,
                 self.settings.qp_max_iterations,
+                self.settings.qp_iterative_refinement,
             )?);
         }
         Ok(())
@@ -675,8 +676,14 @@ impl<'p> Sqp<'p> {
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
         if self.elastic_qp.is_none() {
-            self.elastic_qp =
-                Some(StepQp::new(p, true, false, self.settings.qp_tolerance, self.settings.qp_max_iterations)?);
+            self.elastic_qp = Some(StepQp::new(
+                p,
+                true,
+                false,
+                self.settings.qp_tolerance,
+                self.settings.qp_max_iterations,
+                self.settings.qp_iterative_refinement,
+            )?);
         }
         // The elastic QP has no augmentation to rely on: it always gets the convexified Hessian.
         if self.settings.convexification == Convexification::Exact {
