@@ -59,3 +59,27 @@ fn a_converged_solve_prints_a_plan_that_passes_the_checker() {
     assert_eq!(plan.phases.len(), 2);
     assert!(plan.knots.iter().all(|k| k.end_effectors.iter().all(|e| e.in_contact)));
 }
+
+#[test]
+fn box_translate_rotate_whole_path_converges_with_the_block_hessian() {
+    let out = dcm(&[
+        "solve",
+        "examples/scenarios/box_translate_rotate.toml",
+        "--hessian",
+        "block",
+        "--max-iterations",
+        "1500",
+        "--json",
+    ]);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert!(out.status.success(), "{}", summary["message"]);
+    assert_eq!(summary["status"], "Converged");
+    assert_eq!(summary["problem"], "whole-path");
+    assert!(summary["checker_worst"][1].as_f64().expect("checker figure") <= 1e-6, "{}", summary["checker_worst"]);
+    let plan: dcm_core::Plan = serde_json::from_value(summary["plan"].clone()).expect("plan");
+    assert_eq!(plan.phases.len(), 5);
+    // It ends near the goal: 0.5 m diagonal and 90°.
+    let last = plan.knots.last().expect("knots");
+    assert!((last.pose.x - 0.353553).hypot(last.pose.z - 0.353553) < 0.05, "{:?}", last.pose);
+    assert!((last.pose.phi - std::f64::consts::FRAC_PI_2).abs() < 0.1, "{:?}", last.pose);
+}

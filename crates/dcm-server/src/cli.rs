@@ -34,6 +34,10 @@ enum Command {
         /// SQP iteration limit.
         #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..=100_000))]
         max_iterations: u32,
+        /// Hessian handling: `exact` (exact Hessian made convex by augmentation and shift) or
+        /// `block` (per-block convexified, slower to converge but steadier on whole paths).
+        #[arg(long, default_value = "exact", value_parser = ["exact", "block"])]
+        hessian: String,
         /// Print JSON (with the plan) instead of a summary.
         #[arg(long)]
         json: bool,
@@ -75,20 +79,20 @@ pub fn run() -> ExitCode {
     match cli.command {
         Command::Scenario { command: ScenarioCommand::Check { files } } => scenario_check(&files),
         Command::Bench { command: BenchCommand::Nlp { json, repeats } } => bench_nlp(json, repeats as usize),
-        Command::Solve { scenario, structure, knots, max_iterations, json } => {
-            solve(&scenario, structure.as_deref(), knots.map(|k| k as usize), max_iterations as usize, json)
+        Command::Solve { scenario, structure, knots, max_iterations, hessian, json } => {
+            let options = crate::solve::SolveOptions {
+                structure,
+                knots: knots.map(|k| k as usize),
+                max_iterations: max_iterations as usize,
+                block_hessian: hessian == "block",
+            };
+            solve(&scenario, &options, json)
         }
     }
 }
 
-fn solve(
-    scenario: &Path,
-    structure: Option<&str>,
-    knots: Option<usize>,
-    max_iterations: usize,
-    json: bool,
-) -> ExitCode {
-    let summary = match crate::solve::solve(scenario, structure, knots, max_iterations) {
+fn solve(scenario: &Path, options: &crate::solve::SolveOptions, json: bool) -> ExitCode {
+    let summary = match crate::solve::solve(scenario, options) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");

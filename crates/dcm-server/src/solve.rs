@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use dcm_core::model::{Structure, StructureRow};
-use dcm_core::nlp::Settings;
+use dcm_core::nlp::{Convexification, Settings};
 use dcm_core::transcription::{Seed, Segment, SegmentSpec, TranscriptionOptions, check_plan};
 use dcm_core::{Scenario, Side};
 use serde::Serialize;
@@ -74,13 +74,22 @@ pub fn parse_structure(text: &str, sides: &[Side]) -> Result<Structure, String> 
     Ok(Structure { rows })
 }
 
+/// What `dcm solve` was asked for.
+#[derive(Clone, Debug, Default)]
+pub struct SolveOptions {
+    /// Structure of the motion (default: the scenario's).
+    pub structure: Option<String>,
+    /// Intervals per phase (default: the scenario's).
+    pub knots: Option<usize>,
+    /// SQP iteration limit.
+    pub max_iterations: usize,
+    /// Per-block convexified Hessian instead of the exact one.
+    pub block_hessian: bool,
+}
+
 /// Loads the scenario, solves its base task and returns the summary.
-pub fn solve(
-    path: &Path,
-    structure: Option<&str>,
-    knots: Option<usize>,
-    max_iterations: usize,
-) -> Result<SolveSummary, String> {
+pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String> {
+    let (structure, knots, max_iterations) = (options.structure.as_deref(), options.knots, options.max_iterations);
     let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
     let task = scenario.base();
     if task.impact.is_some() {
@@ -97,10 +106,16 @@ pub fn solve(
         })?,
     };
     let spec = SegmentSpec::from_task(task, &structure).map_err(|e| format!("{}: {e}", task.full_name()))?;
-    let options = TranscriptionOptions { knots_per_phase: knots.unwrap_or(task.knots_per_phase), ..Default::default() };
-    let segment = Segment::new(spec.clone(), options).map_err(|e| format!("{}: {e}", task.full_name()))?;
-    let settings =
-        Settings::builder().max_iterations(max_iterations).build().map_err(|e| format!("--max-iterations: {e}"))?;
+    let transcription =
+        TranscriptionOptions { knots_per_phase: knots.unwrap_or(task.knots_per_phase), ..Default::default() };
+    let segment = Segment::new(spec.clone(), transcription).map_err(|e| format!("{}: {e}", task.full_name()))?;
+    let convexification =
+        if options.block_hessian { Convexification::BlockEigenvalues } else { Convexification::Exact };
+    let settings = Settings::builder()
+        .max_iterations(max_iterations)
+        .convexification(convexification)
+        .build()
+        .map_err(|e| format!("--max-iterations: {e}"))?;
     let solution = segment.solve(&Seed::Interpolated, &settings).map_err(|e| e.to_string())?;
     let r = &solution.result;
     let mut summary = SolveSummary {

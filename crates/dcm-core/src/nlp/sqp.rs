@@ -260,9 +260,9 @@ impl<'p> Sqp<'p> {
         let mut stalls = 0usize;
         let mut exact_delta = 0.0f64;
         let mut augmentation = 1.0f64;
-        // A Levenberg–Marquardt-like floor on δ, raised when the line search has to shorten
-        // the step and lowered when full steps are accepted: it plays the part of a trust
-        // region on the exact Hessian.
+        // A Levenberg–Marquardt shift, raised when the line search has to shorten the step and
+        // lowered when full steps are accepted: it plays the part of a trust region (a floor on
+        // δ with the exact Hessian, a shift of the convexified one otherwise).
         let mut trust_delta = 0.0f64;
         // Ends the solve with the loop's current state.
         macro_rules! finish {
@@ -315,7 +315,10 @@ impl<'p> Sqp<'p> {
             let mut unbounded_probe: Option<super::qp::QpOutcome> = None;
             let mut probed = false;
             let t = Instant::now();
-            if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization, exact) {
+            // With per-block convexification the trust-region shift is added to the Hessian
+            // itself (with `Exact` it is a floor on δ, below).
+            let block_shift = if exact { 0.0 } else { trust_delta };
+            if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization + block_shift, exact) {
                 finish!(Status::NumericalError, format!("{e} at iteration {k}"));
             }
             // Equalities and fixed variables take part in the augmentation. (Active inequalities
@@ -388,7 +391,7 @@ impl<'p> Sqp<'p> {
                 }
             }
             if !exact {
-                if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization, false) {
+                if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization + trust_delta, false) {
                     finish!(Status::NumericalError, format!("{e} at iteration {k}"));
                 }
                 let qp = self.qp.as_mut().expect("QP built by ensure_qps");
@@ -526,7 +529,7 @@ impl<'p> Sqp<'p> {
                 finish!(Status::NumericalError, why);
             };
             it.step_length = if it.second_order_correction { 1.0 } else { alpha };
-            if self.settings.convexification == Convexification::Exact {
+            if self.settings.convexification != Convexification::None {
                 if it.step_length < 1.0 {
                     trust_delta = trust_delta.max(it.regularization).max(1e-6) * 4.0;
                 } else {
