@@ -83,3 +83,12 @@ fn box_translate_rotate_whole_path_converges_with_the_block_hessian() {
     assert!((last.pose.x - 0.353553).hypot(last.pose.z - 0.353553) < 0.05, "{:?}", last.pose);
     assert!((last.pose.phi - std::f64::consts::FRAC_PI_2).abs() < 0.1, "{:?}", last.pose);
 }
+
+#[test]
+fn an_absurd_structure_is_refused() {
+    let row = "C".repeat(5000);
+    let structure = format!("left={row},right={row}");
+    let out = dcm(&["solve", "examples/scenarios/box_translate_rotate.toml", "--structure", &structure]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("between 1 and 200 phases"));
+}

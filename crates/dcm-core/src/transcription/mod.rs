@@ -324,8 +324,11 @@ impl Segment {
                 return Err(TranscriptionError::Structure("rows of different lengths".into()));
             }
         }
-        if phases == 0 {
-            return Err(TranscriptionError::Structure("no phases".into()));
+        if phases == 0 || phases > crate::model::MAX_PHASES {
+            return Err(TranscriptionError::Structure(format!(
+                "needs between 1 and {} phases, got {phases}",
+                crate::model::MAX_PHASES
+            )));
         }
         if spec.start.end_effectors.len() != k {
             return Err(TranscriptionError::Start(format!(
