@@ -92,3 +92,10 @@ fn an_absurd_structure_is_refused() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("between 1 and 200 phases"));
 }
+
+#[test]
+fn scenarios_with_switches_are_left_to_replanning() {
+    let out = dcm(&["solve", "examples/scenarios/goal_change_150_to_m55.toml", "--structure", "left=CC,right=CC"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("switches are handled by replanning"));
+}

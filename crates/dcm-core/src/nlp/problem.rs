@@ -233,6 +233,8 @@ pub struct ProblemBuilder {
     x_initial: Vec<f64>,
     constraints: Vec<BoundedBlock>,
     costs: Vec<Box<dyn Block>>,
+    /// A mistake found while adding, reported by `build`.
+    error: Option<ProblemError>,
 }
 
 impl ProblemBuilder {
@@ -244,6 +246,19 @@ impl ProblemBuilder {
     /// Adds a set of variables with bounds (±∞ for none) and initial values.
     pub fn add_variables(&mut self, name: &str, lower: &[f64], upper: &[f64], initial: &[f64]) -> VarRange {
         let len = lower.len().min(upper.len()).min(initial.len());
+        if (lower.len() != len || upper.len() != len || initial.len() != len) && self.error.is_none() {
+            self.error = Some(ProblemError::BadBound {
+                what: "variable set",
+                name: name.to_string(),
+                index: len,
+                problem: format!(
+                    "{} lower bounds, {} upper bounds and {} initial values",
+                    lower.len(),
+                    upper.len(),
+                    initial.len()
+                ),
+            });
+        }
         let range = VarRange { start: self.x_lower.len(), len };
         self.x_lower.extend_from_slice(&lower[..len]);
         self.x_upper.extend_from_slice(&upper[..len]);
@@ -282,6 +297,9 @@ impl ProblemBuilder {
 
     /// Checks everything and computes the sparsity patterns.
     pub fn build(self) -> Result<Problem, ProblemError> {
+        if let Some(e) = self.error {
+            return Err(e);
+        }
         let n = self.x_lower.len();
         if n == 0 {
             return Err(ProblemError::Empty);

@@ -4,11 +4,11 @@
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Convexification {
     /// The exact Hessian of the Lagrangian. Clarabel needs a convex QP, so P is the exact
-    /// Hessian plus ρ·J_Eᵀ J_E over the equality constraints — constant on the QP's feasible
-    /// set, so the step is the exact-Hessian step — with ρ raised (×100, from the last
-    /// iteration's value) and then a shift δ·I (from 1e-4, ×10) until Clarabel solves it with
-    /// non-negative curvature along the step. An iteration where that fails falls back to
-    /// `BlockEigenvalues`.
+    /// Hessian plus ρ·J_Eᵀ J_E over the equality constraints and fixed variables — constant on
+    /// the QP's feasible set, so the step is the exact-Hessian step (the duals are corrected by
+    /// ρ·J_E d) — with ρ raised ×10 (from a tenth of the last iteration's) up to 1e6 and then a
+    /// shift δ·I (from 1e-4, ×10) until a QDLDL factorisation shows P positive definite. An
+    /// iteration where no δ up to 1e4 works falls back to `BlockEigenvalues`.
     Exact,
     /// Per block: eigenvalues of each block's local Hessian are replaced by their absolute
     /// value, floored at `min_curvature`. A block whose local Hessian is already positive

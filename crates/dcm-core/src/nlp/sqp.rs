@@ -328,6 +328,8 @@ impl<'p> Sqp<'p> {
             let (v_lo, v_hi) = p.variable_bounds();
             let active_rows: Vec<bool> = (0..m).map(|i| c_lo[i] == c_hi[i]).collect();
             let active_vars: Vec<bool> = (0..n).map(|j| v_lo[j] == v_hi[j]).collect();
+            // Without equalities or fixed variables the augmentation is empty: only δ can help.
+            let augmented_anything = active_rows.iter().chain(&active_vars).any(|a| *a);
             it.derivatives_ms += elapsed_ms(t);
             let t = Instant::now();
             let qp = self.qp.as_mut().expect("QP built by ensure_qps");
@@ -343,7 +345,7 @@ impl<'p> Sqp<'p> {
                     if qp.is_positive_definite() {
                         break;
                     }
-                    if rho < 1e6 {
+                    if rho < 1e6 && augmented_anything {
                         rho *= 10.0;
                     } else if delta == 0.0 && !probed {
                         // Before shifting: is the QP unbounded as it stands? Then the problem
@@ -391,8 +393,12 @@ impl<'p> Sqp<'p> {
                 }
             }
             if !exact {
-                if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization + trust_delta, false) {
-                    finish!(Status::NumericalError, format!("{e} at iteration {k}"));
+                // Falling back from the exact Hessian: assemble the convexified one (with
+                // per-block convexification throughout it is already there).
+                if self.settings.convexification == Convexification::Exact {
+                    if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization + trust_delta, false) {
+                        finish!(Status::NumericalError, format!("{e} at iteration {k}"));
+                    }
                 }
                 let qp = self.qp.as_mut().expect("QP built by ensure_qps");
                 qp.compose(0.0, 0.0, &point.jac, &active_rows, &active_vars);

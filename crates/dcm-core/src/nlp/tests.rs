@@ -142,6 +142,9 @@ fn bad_problems_are_refused_when_built() {
     let mut b = ProblemBuilder::new();
     b.add_free_variables("x", 1, f64::NAN);
     assert!(matches!(b.build(), Err(ProblemError::BadBound { .. })));
+    let mut b = ProblemBuilder::new();
+    b.add_variables("x", &[0.0, 0.0], &[1.0], &[0.5, 0.5]);
+    assert!(matches!(b.build(), Err(ProblemError::BadBound { .. })), "slices of different lengths");
     assert!(Settings::builder().tolerance(-1.0).build().is_err());
     assert!(Settings::builder().tolerance(1e-9).max_iterations(50).build().is_ok());
 }

@@ -180,10 +180,29 @@ pub fn check_plan(plan: &Plan, spec: &SegmentSpec) -> CheckReport {
     }
     r.time = r.time.max(total - spec.time.max_total).max(0.0);
 
+    // The phases tile the knots' span.
+    if let (Some(first_phase), Some(last_phase)) = (plan.phases.first(), plan.phases.last()) {
+        let (t0, t1) = (plan.knots[0].t, plan.knots[n - 1].t);
+        r.time = r.time.max((first_phase.start - t0).abs()).max((last_phase.start + last_phase.duration - t1).abs());
+        for w in plan.phases.windows(2) {
+            r.time = r.time.max((w[0].start + w[0].duration - w[1].start).abs());
+        }
+    }
+
     let first = &plan.knots[0];
     let (s, v) = (spec.start.state.pose.to_array(), spec.start.state.velocity.to_array());
     for d in 0..3 {
         r.start = r.start.max((first.pose.to_array()[d] - s[d]).abs()).max((first.velocity.to_array()[d] - v[d]).abs());
+    }
+    // The end-effectors start where the segment says they are.
+    let start_pose = spec.start.state.pose;
+    for (e, start) in spec.start.end_effectors.iter().enumerate() {
+        let local = match *start {
+            super::EndEffectorStart::Contact { beta } => spline.point(beta),
+            super::EndEffectorStart::Free { beta, rho } => Vec2::polar(beta).scale(rho),
+        };
+        let expected = Vec2::new(start_pose.x, start_pose.z) + local.rotated(start_pose.phi);
+        r.start = r.start.max((first.end_effectors[e].position - expected).norm());
     }
     r
 }

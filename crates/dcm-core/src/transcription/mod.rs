@@ -172,6 +172,15 @@ pub struct SegmentSpec {
 impl SegmentSpec {
     /// The whole task with its own structure of the motion, start contacts and goal.
     pub fn from_task(task: &Task, structure: &Structure) -> Result<Self, TranscriptionError> {
+        // One segment has one set of partner parameters and one goal; changes during the task
+        // are for replanning from the state at the switch.
+        let switches = task.partner.as_ref().map_or(0, |p| p.switches.len()) + task.goal_switches.len();
+        if switches > 0 {
+            return Err(TranscriptionError::Start(format!(
+                "the task switches its goal or partner during the motion ({switches} switches); a fixed-structure \
+                 solve uses one goal and one partner — switches are handled by replanning"
+            )));
+        }
         let sides = task.agent.sides();
         let end_effectors = sides
             .iter()
@@ -336,10 +345,21 @@ impl Segment {
                 spec.start.end_effectors.len()
             )));
         }
-        if options.knots_per_phase < 1 || options.knots_per_phase > crate::model::MAX_KNOTS_PER_PHASE {
+        if options.knots_per_phase < 2 || options.knots_per_phase > crate::model::MAX_KNOTS_PER_PHASE {
             return Err(TranscriptionError::Structure(format!(
                 "knots per phase {} out of range",
                 options.knots_per_phase
+            )));
+        }
+        let t = spec.time;
+        if !(t.min_phase > 0.0
+            && t.min_phase <= t.max_contact_phase
+            && t.min_phase <= t.max_free_phase
+            && t.max_total > 0.0)
+        {
+            return Err(TranscriptionError::Structure(format!(
+                "time bounds are not intervals (min phase {}, max contact phase {}, max free phase {}, total {})",
+                t.min_phase, t.max_contact_phase, t.max_free_phase, t.max_total
             )));
         }
         let n = options.knots_per_phase;
@@ -420,16 +440,18 @@ impl Segment {
                     ee_runs.push(Run::Contact { phases: (p0, p1), knots: (k0, k1), beta, forces });
                 } else {
                     let count = k1 - k0 + 1;
+                    // A free run that starts the segment starts where the end-effector is: at
+                    // its free position, or at its contact point (a release at t = 0).
                     let (b0, rho0) = match spec.start.end_effectors[e] {
                         EndEffectorStart::Free { beta, rho } if p0 == 0 => (beta, rho),
+                        EndEffectorStart::Contact { beta } if p0 == 0 => (beta, spline.radius(beta)),
                         _ => (last_beta, spline.radius(last_beta) + 2.0 * spec.free_margin),
                     };
                     let mut lo = Vec::with_capacity(4 * count);
                     let mut hi = Vec::with_capacity(4 * count);
                     let mut init = Vec::with_capacity(4 * count);
                     for i in 0..count {
-                        let fixed =
-                            i == 0 && p0 == 0 && matches!(spec.start.end_effectors[e], EndEffectorStart::Free { .. });
+                        let fixed = i == 0 && p0 == 0;
                         if fixed {
                             lo.extend([b0, rho0, -inf, -inf]);
                             hi.extend([b0, rho0, inf, inf]);

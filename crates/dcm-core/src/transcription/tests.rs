@@ -105,6 +105,14 @@ fn the_checker_catches_what_is_wrong_with_a_plan() {
     let mut other = plan.clone();
     other.object = ReferenceObject::Circle.object().fingerprint();
     assert!(check_plan(&other, &spec).refused.is_some());
+    // Phase durations that do not match the knots.
+    let mut durations = plan.clone();
+    durations.phases[0].duration += 0.5;
+    assert!(check_plan(&durations, &spec).time > 0.4);
+    // A hand that does not start where the segment says.
+    let mut elsewhere = plan.clone();
+    elsewhere.knots[0].end_effectors[1].position.z += 0.02;
+    assert!(check_plan(&elsewhere, &spec).start > 0.019);
     // Outside the workspace.
     let mut narrow = spec.clone();
     narrow.workspace = Workspace { x: [-0.1, 0.1], z: [-2.0, 2.0] };
@@ -140,4 +148,28 @@ fn a_structure_that_does_not_fit_the_start_is_refused() {
     assert!(matches!(Segment::new(spec.clone(), TranscriptionOptions::default()), Err(TranscriptionError::Start(_))));
     spec.start.end_effectors.pop();
     assert!(matches!(Segment::new(spec, TranscriptionOptions::default()), Err(TranscriptionError::Start(_))));
+}
+
+#[test]
+fn a_hand_released_at_the_start_leaves_from_its_contact_point() {
+    // Sw2Cnt&Cnt from a contact start: the left hand lets go at t = 0, so its free run starts
+    // at the contact point, fixed.
+    let mut spec = spec_for(Primitive::parse("Sw2Cnt&Cnt").expect("primitive"), ReferenceObject::Box, Pose::default());
+    spec.start.end_effectors[0] = EndEffectorStart::Contact { beta: std::f64::consts::PI };
+    let segment = Segment::new(spec.clone(), TranscriptionOptions::default()).expect("segment");
+    let q = segment.layout().free_at(0, 0).expect("free at the start");
+    let (lo, hi) = segment.problem().variable_bounds();
+    assert_eq!((lo[q[0]], hi[q[0]]), (std::f64::consts::PI, std::f64::consts::PI));
+    let r = spec.object.shape.spline().radius(std::f64::consts::PI);
+    assert_eq!((lo[q[1]], hi[q[1]]), (r, r));
+}
+
+#[test]
+fn segments_refuse_one_knot_per_phase_and_bad_time_bounds() {
+    let spec = spec_for(Primitive::parse("Cnt&Cnt").expect("primitive"), ReferenceObject::Box, Pose::default());
+    let one = TranscriptionOptions { knots_per_phase: 1, ..Default::default() };
+    assert!(matches!(Segment::new(spec.clone(), one), Err(TranscriptionError::Structure(_))));
+    let mut bad = spec;
+    bad.time.min_phase = 10.0;
+    assert!(matches!(Segment::new(bad, TranscriptionOptions::default()), Err(TranscriptionError::Structure(_))));
 }
