@@ -395,10 +395,10 @@ impl<'p> Sqp<'p> {
             if !exact {
                 // Falling back from the exact Hessian: assemble the convexified one (with
                 // per-block convexification throughout it is already there).
-                if self.settings.convexification == Convexification::Exact {
-                    if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization + trust_delta, false) {
-                        finish!(Status::NumericalError, format!("{e} at iteration {k}"));
-                    }
+                if self.settings.convexification == Convexification::Exact
+                    && let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization + trust_delta, false)
+                {
+                    finish!(Status::NumericalError, format!("{e} at iteration {k}"));
                 }
                 let qp = self.qp.as_mut().expect("QP built by ensure_qps");
                 qp.compose(0.0, 0.0, &point.jac, &active_rows, &active_vars);
