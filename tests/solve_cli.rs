@@ -99,3 +99,19 @@ fn scenarios_with_switches_are_left_to_replanning() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("switches are handled by replanning"));
 }
+
+#[test]
+fn plot_writes_the_hybrid_plan_figure() {
+    let path = std::env::temp_dir().join(format!("dcm-plot-{}.png", std::process::id()));
+    let file = path.display().to_string();
+    let out = dcm(&["solve", "tests/scenarios/solvable/bimanual_hold.toml", "--plot", &file]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&path).expect("plot written");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "a PNG file");
+    assert!(bytes.len() > 10_000, "a drawn figure, not an empty image ({} bytes)", bytes.len());
+    let _ = std::fs::remove_file(&path);
+    // A solve that does not converge draws nothing.
+    let out = dcm(&["solve", "examples/scenarios/box_translate_rotate.toml", "--max-iterations", "2", "--plot", &file]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(!path.exists());
+}

@@ -41,6 +41,9 @@ enum Command {
         /// Print JSON (with the plan) instead of a summary.
         #[arg(long)]
         json: bool,
+        /// Draw the hybrid-plan figure into this PNG file (when the solve converged).
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
     },
     /// Benchmarks: medians and ratios.
     Bench {
@@ -79,19 +82,19 @@ pub fn run() -> ExitCode {
     match cli.command {
         Command::Scenario { command: ScenarioCommand::Check { files } } => scenario_check(&files),
         Command::Bench { command: BenchCommand::Nlp { json, repeats } } => bench_nlp(json, repeats as usize),
-        Command::Solve { scenario, structure, knots, max_iterations, hessian, json } => {
+        Command::Solve { scenario, structure, knots, max_iterations, hessian, json, plot } => {
             let options = crate::solve::SolveOptions {
                 structure,
                 knots: knots.map(|k| k as usize),
                 max_iterations: max_iterations as usize,
                 block_hessian: hessian == "block",
             };
-            solve(&scenario, &options, json)
+            solve(&scenario, &options, json, plot.as_deref())
         }
     }
 }
 
-fn solve(scenario: &Path, options: &crate::solve::SolveOptions, json: bool) -> ExitCode {
+fn solve(scenario: &Path, options: &crate::solve::SolveOptions, json: bool, plot: Option<&Path>) -> ExitCode {
     let summary = match crate::solve::solve(scenario, options) {
         Ok(s) => s,
         Err(e) => {
@@ -105,7 +108,20 @@ fn solve(scenario: &Path, options: &crate::solve::SolveOptions, json: bool) -> E
         print!("{}", crate::solve::describe(&summary));
         ExitCode::SUCCESS
     };
-    if summary.plan.is_some() { printed } else { ExitCode::FAILURE }
+    let Some(plan) = &summary.plan else { return ExitCode::FAILURE };
+    if let Some(path) = plot {
+        let drawn = dcm_core::Scenario::load(scenario)
+            .map_err(|e| e.to_string())
+            .and_then(|s| crate::plot::hybrid_plan(plan, &s.base().object, path));
+        match drawn {
+            Ok(()) => eprintln!("plot written to {}", path.display()),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+    }
+    printed
 }
 
 /// Prints a value as pretty JSON on stdout.

@@ -7,4 +7,5 @@
 
 pub mod bench;
 pub mod cli;
+pub mod plot;
 pub mod solve;

@@ -1,0 +1,125 @@
+//! The hybrid-plan figure (`--plot FILE.png`): object x, z and φ over time, each arm's contact
+//! force and distance to the surface, with each arm's free-motion phases shaded.
+
+use std::path::Path;
+
+use dcm_core::geometry::Vec2;
+use dcm_core::{Object, Plan};
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+/// Fonts tried for the labels, in order, after `$DCM_FONT`.
+const FONTS: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+];
+
+fn load_font() -> Result<(), String> {
+    let candidates: Vec<String> =
+        std::env::var("DCM_FONT").into_iter().chain(FONTS.iter().map(|s| s.to_string())).collect();
+    for path in &candidates {
+        if let Ok(bytes) = std::fs::read(path) {
+            // plotters keeps the font for the process's lifetime.
+            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+            return register_font("sans-serif", FontStyle::Normal, bytes)
+                .map_err(|_| format!("{path}: not a usable TrueType font"));
+        }
+    }
+    Err(format!(
+        "no font for the plot's labels (looked for $DCM_FONT and {}); set DCM_FONT to a .ttf file",
+        FONTS.join(", ")
+    ))
+}
+
+const ARM_COLOURS: [RGBColor; 2] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
+
+/// Draws the figure of `plan` for `object` into a PNG at `path`.
+pub fn hybrid_plan(plan: &Plan, object: &Object, path: &Path) -> Result<(), String> {
+    load_font()?;
+    let draw = || -> Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(path, (1000, 1100)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let root = root.titled(
+            &format!("{} — {}", plan.task, plan.segments.first().map_or("", |s| s.primitive.as_str())),
+            ("sans-serif", 22),
+        )?;
+        let panels = root.split_evenly((4, 1));
+        let t: Vec<f64> = plan.knots.iter().map(|k| k.t).collect();
+        let (t0, t1) = (t[0], *t.last().unwrap_or(&t[0]));
+        let t1 = if t1 > t0 { t1 } else { t0 + 1.0 };
+        let spline = object.shape.spline();
+        let free_intervals = |e: usize| -> Vec<(f64, f64)> {
+            plan.phases.iter().filter(|p| !p.in_contact[e]).map(|p| (p.start, p.start + p.duration)).collect()
+        };
+        let range = |values: &[f64]| {
+            let lo = values.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let pad = ((hi - lo) * 0.1).max(1e-3);
+            (lo - pad)..(hi + pad)
+        };
+        type Series = (String, RGBColor, Vec<f64>);
+        let panel = |area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+                     title: &str,
+                     unit: &str,
+                     series: Vec<Series>,
+                     shade: bool|
+         -> Result<(), Box<dyn std::error::Error>> {
+            let all: Vec<f64> = series.iter().flat_map(|s| s.2.iter().copied()).collect();
+            let y = range(&all);
+            let mut chart = ChartBuilder::on(area)
+                .caption(title, ("sans-serif", 16))
+                .margin(8)
+                .x_label_area_size(28)
+                .y_label_area_size(55)
+                .build_cartesian_2d(t0..t1, y.clone())?;
+            chart.configure_mesh().x_desc("t (s)").y_desc(unit).draw()?;
+            if shade {
+                for (e, colour) in ARM_COLOURS.iter().enumerate().take(plan.end_effectors.len()) {
+                    for (a, b) in free_intervals(e) {
+                        chart.draw_series(std::iter::once(Rectangle::new(
+                            [(a, y.start), (b, y.end)],
+                            colour.mix(0.12).filled(),
+                        )))?;
+                    }
+                }
+            }
+            for (name, colour, values) in series {
+                chart
+                    .draw_series(LineSeries::new(t.iter().copied().zip(values), colour.stroke_width(2)))?
+                    .label(name)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
+            }
+            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+            Ok(())
+        };
+        let x: Vec<f64> = plan.knots.iter().map(|k| k.pose.x).collect();
+        let z: Vec<f64> = plan.knots.iter().map(|k| k.pose.z).collect();
+        let phi: Vec<f64> = plan.knots.iter().map(|k| k.pose.phi.to_degrees()).collect();
+        panel(
+            &panels[0],
+            "object position",
+            "m",
+            vec![("x".into(), ARM_COLOURS[0], x), ("z".into(), ARM_COLOURS[1], z)],
+            false,
+        )?;
+        panel(&panels[1], "object rotation", "φ (°)", vec![("φ".into(), RGBColor(44, 160, 44), phi)], false)?;
+        let arms = |f: &dyn Fn(usize, &dcm_core::plan::Knot) -> f64| -> Vec<Series> {
+            plan.end_effectors
+                .iter()
+                .enumerate()
+                .map(|(e, side)| (side.to_string(), ARM_COLOURS[e % 2], plan.knots.iter().map(|k| f(e, k)).collect()))
+                .collect()
+        };
+        let force = arms(&|e, k| k.end_effectors[e].force.norm());
+        panel(&panels[2], "contact force (free motion shaded)", "|f| (N)", force, true)?;
+        let distance = arms(&|e, k| {
+            let q = (k.end_effectors[e].position - Vec2::new(k.pose.x, k.pose.z)).rotated(-k.pose.phi);
+            q.norm() - spline.radius(q.z.atan2(q.x))
+        });
+        panel(&panels[3], "distance to the surface (free motion shaded)", "m", distance, true)?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| format!("{}: cannot draw the plot: {e}", path.display()))
+}
