@@ -13,9 +13,3 @@ pub use num_dual::DualNum;
 pub trait Scalar: DualNum<Primitive = f64> + Copy {}
 
 impl<T: DualNum<Primitive = f64> + Copy> Scalar for T {}
-
-/// The value part (`re`) of a scalar, for decisions such as picking a spline segment.
-#[inline]
-pub fn value<T: Scalar>(x: T) -> f64 {
-    x.re()
-}

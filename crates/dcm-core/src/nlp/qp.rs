@@ -33,6 +33,23 @@ pub(crate) enum Member {
     Variable(usize),
 }
 
+/// One row of the QP (before the elastic slacks' own rows), in the layout's order.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum QpRow {
+    /// Equality constraint row `i`: `J_i d = lo_i − c_i`.
+    Equality(usize),
+    /// Fixed variable `j`: `d_j = x_lo − x_j`.
+    Fixed(usize),
+    /// Upper side of constraint row `i`: `J_i d ≤ hi_i − c_i`.
+    Upper(usize),
+    /// Lower side of constraint row `i`: `−J_i d ≤ c_i − lo_i`.
+    Lower(usize),
+    /// Upper bound of variable `j`.
+    VariableUpper(usize),
+    /// Lower bound of variable `j`.
+    VariableLower(usize),
+}
+
 /// Row kinds of the QP, in order.
 pub(crate) struct Layout {
     pub n: usize,
@@ -75,6 +92,18 @@ impl Layout {
 
     pub fn columns(&self) -> usize {
         self.n + self.slacks
+    }
+
+    /// The rows in order — the single source of the row order for A, b and the duals.
+    pub fn qp_rows(&self) -> impl Iterator<Item = QpRow> + '_ {
+        self.eq_rows
+            .iter()
+            .map(|&i| QpRow::Equality(i))
+            .chain(self.fixed_vars.iter().map(|&j| QpRow::Fixed(j)))
+            .chain(self.up_rows.iter().map(|&i| QpRow::Upper(i)))
+            .chain(self.lo_rows.iter().map(|&i| QpRow::Lower(i)))
+            .chain(self.ub_vars.iter().map(|&j| QpRow::VariableUpper(j)))
+            .chain(self.lb_vars.iter().map(|&j| QpRow::VariableLower(j)))
     }
 
     /// Rows in the zero cone: equality constraints, then fixed variables.
@@ -165,41 +194,27 @@ impl StepQp {
         let mut t: Vec<(usize, usize, Source)> = Vec::new();
         let mut row = 0;
         let mut slack = n;
-        for &i in &layout.eq_rows {
-            t.extend(by_row[i].iter().map(|&(c, k)| (row, c, Source::Jacobian(k, 1.0))));
-            if elastic {
-                t.push((row, slack, Source::Constant(1.0)));
-                t.push((row, slack + 1, Source::Constant(-1.0)));
-                slack += 2;
+        for kind in layout.qp_rows() {
+            match kind {
+                QpRow::Equality(i) => {
+                    t.extend(by_row[i].iter().map(|&(c, k)| (row, c, Source::Jacobian(k, 1.0))));
+                    if elastic {
+                        t.push((row, slack, Source::Constant(1.0)));
+                        t.push((row, slack + 1, Source::Constant(-1.0)));
+                        slack += 2;
+                    }
+                }
+                QpRow::Upper(i) | QpRow::Lower(i) => {
+                    let sign = if matches!(kind, QpRow::Upper(_)) { 1.0 } else { -1.0 };
+                    t.extend(by_row[i].iter().map(|&(c, k)| (row, c, Source::Jacobian(k, sign))));
+                    if elastic {
+                        t.push((row, slack, Source::Constant(-1.0)));
+                        slack += 1;
+                    }
+                }
+                QpRow::Fixed(j) | QpRow::VariableUpper(j) => t.push((row, j, Source::Constant(1.0))),
+                QpRow::VariableLower(j) => t.push((row, j, Source::Constant(-1.0))),
             }
-            row += 1;
-        }
-        for &j in &layout.fixed_vars {
-            t.push((row, j, Source::Constant(1.0)));
-            row += 1;
-        }
-        for &i in &layout.up_rows {
-            t.extend(by_row[i].iter().map(|&(c, k)| (row, c, Source::Jacobian(k, 1.0))));
-            if elastic {
-                t.push((row, slack, Source::Constant(-1.0)));
-                slack += 1;
-            }
-            row += 1;
-        }
-        for &i in &layout.lo_rows {
-            t.extend(by_row[i].iter().map(|&(c, k)| (row, c, Source::Jacobian(k, -1.0))));
-            if elastic {
-                t.push((row, slack, Source::Constant(-1.0)));
-                slack += 1;
-            }
-            row += 1;
-        }
-        for &j in &layout.ub_vars {
-            t.push((row, j, Source::Constant(1.0)));
-            row += 1;
-        }
-        for &j in &layout.lb_vars {
-            t.push((row, j, Source::Constant(-1.0)));
             row += 1;
         }
         for s in n..cols {
@@ -354,8 +369,8 @@ impl StepQp {
         }
     }
 
-    /// Fills q and b for the point with objective gradient `g`, constraint values `c`
-    /// (`c_offset` replaces them in a second-order correction) and variables `x`.
+    /// Fills q and b for the point with objective gradient `g`, constraint values `c` (the
+    /// second-order correction passes re-linearised ones) and variables `x`.
     pub fn set_point(&mut self, problem: &Problem, g: &[f64], c: &[f64], x: &[f64], elastic_weight: f64) {
         let (lo, hi) = problem.constraint_bounds();
         let (xl, xu) = problem.variable_bounds();
@@ -363,28 +378,15 @@ impl StepQp {
         self.q[..l.n].copy_from_slice(g);
         self.q[l.n..].iter_mut().for_each(|v| *v = elastic_weight);
         let mut row = 0;
-        for &i in &l.eq_rows {
-            self.b[row] = lo[i] - c[i];
-            row += 1;
-        }
-        for &j in &l.fixed_vars {
-            self.b[row] = xl[j] - x[j];
-            row += 1;
-        }
-        for &i in &l.up_rows {
-            self.b[row] = hi[i] - c[i];
-            row += 1;
-        }
-        for &i in &l.lo_rows {
-            self.b[row] = c[i] - lo[i];
-            row += 1;
-        }
-        for &j in &l.ub_vars {
-            self.b[row] = xu[j] - x[j];
-            row += 1;
-        }
-        for &j in &l.lb_vars {
-            self.b[row] = x[j] - xl[j];
+        for kind in l.qp_rows() {
+            self.b[row] = match kind {
+                QpRow::Equality(i) => lo[i] - c[i],
+                QpRow::Fixed(j) => xl[j] - x[j],
+                QpRow::Upper(i) => hi[i] - c[i],
+                QpRow::Lower(i) => c[i] - lo[i],
+                QpRow::VariableUpper(j) => xu[j] - x[j],
+                QpRow::VariableLower(j) => x[j] - xl[j],
+            };
             row += 1;
         }
         for v in &mut self.b[row..] {
@@ -422,30 +424,13 @@ impl StepQp {
         let l = &self.layout;
         let mut lambda = vec![0.0; m];
         let mut zeta = vec![0.0; l.n];
-        let mut row = 0;
-        for &i in &l.eq_rows {
-            lambda[i] = z[row];
-            row += 1;
-        }
-        for &j in &l.fixed_vars {
-            zeta[j] = z[row];
-            row += 1;
-        }
-        for &i in &l.up_rows {
-            lambda[i] += z[row];
-            row += 1;
-        }
-        for &i in &l.lo_rows {
-            lambda[i] -= z[row];
-            row += 1;
-        }
-        for &j in &l.ub_vars {
-            zeta[j] += z[row];
-            row += 1;
-        }
-        for &j in &l.lb_vars {
-            zeta[j] -= z[row];
-            row += 1;
+        for (row, kind) in l.qp_rows().enumerate() {
+            match kind {
+                QpRow::Equality(i) | QpRow::Upper(i) => lambda[i] += z[row],
+                QpRow::Lower(i) => lambda[i] -= z[row],
+                QpRow::Fixed(j) | QpRow::VariableUpper(j) => zeta[j] += z[row],
+                QpRow::VariableLower(j) => zeta[j] -= z[row],
+            }
         }
         if self.rho > 0.0 {
             for (i, entries) in self.by_row.iter().enumerate() {
