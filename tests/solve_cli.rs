@@ -61,17 +61,32 @@ fn a_converged_solve_prints_a_plan_that_passes_the_checker() {
 }
 
 #[test]
-fn box_translate_rotate_whole_path_converges_with_the_block_hessian() {
-    let out = dcm(&[
-        "solve",
-        "examples/scenarios/box_translate_rotate.toml",
-        "--hessian",
-        "block",
-        "--max-iterations",
-        "1500",
-        "--json",
-    ]);
+fn box_translate_rotate_whole_path_converges_with_the_interior_point() {
+    let out = dcm(&["solve", "examples/scenarios/box_translate_rotate.toml", "--json"]);
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(summary["method"], "interior-point");
+    check_box_translate_rotate(&out, &summary);
+}
+
+#[test]
+fn the_sqp_still_solves_the_bimanual_hold() {
+    let out = dcm(&["solve", "tests/scenarios/solvable/bimanual_hold.toml", "--method", "sqp", "--json"]);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert!(out.status.success(), "{}", summary["message"]);
+    assert_eq!(summary["method"], "sqp");
+    assert_eq!(summary["status"], "Converged");
+    assert!(summary["checker_worst"][1].as_f64().expect("checker figure") <= 1e-6, "{}", summary["checker_worst"]);
+}
+
+#[test]
+fn an_unknown_variant_is_refused_with_the_ones_there_are() {
+    let out = dcm(&["solve", "examples/scenarios/box_translate_rotate.toml", "--variant", "changes_9"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("changes_9") && err.contains("changes_4"), "{err}");
+}
+
+fn check_box_translate_rotate(out: &std::process::Output, summary: &serde_json::Value) {
     assert!(out.status.success(), "{}", summary["message"]);
     assert_eq!(summary["status"], "Converged");
     assert_eq!(summary["problem"], "whole-path");

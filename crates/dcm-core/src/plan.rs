@@ -187,6 +187,12 @@ pub enum PlanError {
 }
 
 impl Plan {
+    /// The agent's force effort ∫ Σ_κ |f_κ| dt (N·s), trapezoidal over the knots.
+    pub fn force_effort(&self) -> f64 {
+        let total = |k: &Knot| k.end_effectors.iter().map(|e| e.force.norm()).sum::<f64>();
+        self.knots.windows(2).map(|w| 0.5 * (w[1].t - w[0].t) * (total(&w[0]) + total(&w[1]))).sum()
+    }
+
     /// Parses and validates a plan from JSON.
     pub fn from_json(text: &str) -> Result<Self, PlanError> {
         let plan: Plan = serde_json::from_str(text).map_err(|e| PlanError::Json(e.to_string()))?;

@@ -31,10 +31,17 @@ enum Command {
         /// Intervals per phase (default: the scenario's).
         #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
         knots: Option<u32>,
-        /// SQP iteration limit.
+        /// Solve this variant of the scenario instead of its base task.
+        #[arg(long)]
+        variant: Option<String>,
+        /// Iteration limit.
         #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..=100_000))]
         max_iterations: u32,
-        /// Hessian handling: `exact` (exact Hessian made convex by augmentation and shift) or
+        /// NLP method: `interior` (primal-dual interior point, the default) or `sqp` (SQP
+        /// over Clarabel).
+        #[arg(long, default_value = "interior", value_parser = ["interior", "sqp"])]
+        method: String,
+        /// SQP only: `exact` (exact Hessian made convex by augmentation and shift) or
         /// `block` (per-block convexified, slower to converge but steadier on whole paths).
         #[arg(long, default_value = "exact", value_parser = ["exact", "block"])]
         hessian: String,
@@ -63,6 +70,49 @@ enum BenchCommand {
         #[arg(long, default_value_t = 25, value_parser = clap::value_parser!(u32).range(1..=10_000))]
         repeats: u32,
     },
+    /// Every HOLM primitive on a seeded task set, dcm against CasADi + IPOPT on the same NLP.
+    Holm {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Tasks per reference object (circle, square, box).
+        #[arg(long, default_value_t = 15, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        per_object: u32,
+        /// Seed of the task set.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Only these primitives, comma-separated (e.g. `Cnt2Sw,Cnt&Sw2Cnt`).
+        #[arg(long, value_delimiter = ',')]
+        primitives: Vec<String>,
+        /// Intervals per phase.
+        #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u32).range(2..=1000))]
+        knots: u32,
+        /// SQP iteration limit.
+        #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+        max_iterations: u32,
+        /// Skip the CasADi + IPOPT baseline.
+        #[arg(long)]
+        no_baseline: bool,
+        /// Write the task set as the baseline reads it into this file, and stop.
+        #[arg(long, value_name = "FILE.json")]
+        export_tasks: Option<PathBuf>,
+    },
+    /// Whole-path TO on box_translate_rotate with 1–4 contact changes per arm: variables and
+    /// time per SQP iteration, next to SPEC §2's scaling table.
+    Scaling {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// The scenario (with variants `changes_2`, `changes_3`, `changes_4`).
+        #[arg(long, default_value = "examples/scenarios/box_translate_rotate.toml")]
+        scenario: PathBuf,
+        /// SQP iterations timed per solve.
+        #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+        iterations: u32,
+        /// Solves per row for the medians.
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        repeats: u32,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -82,12 +132,42 @@ pub fn run() -> ExitCode {
     match cli.command {
         Command::Scenario { command: ScenarioCommand::Check { files } } => scenario_check(&files),
         Command::Bench { command: BenchCommand::Nlp { json, repeats } } => bench_nlp(json, repeats as usize),
-        Command::Solve { scenario, structure, knots, max_iterations, hessian, json, plot } => {
+        Command::Bench {
+            command:
+                BenchCommand::Holm { json, per_object, seed, primitives, knots, max_iterations, no_baseline, export_tasks },
+        } => {
+            let options = crate::bench::holm::HolmOptions {
+                per_object: per_object as usize,
+                seed,
+                primitives,
+                knots_per_phase: knots as usize,
+                max_iterations: max_iterations as usize,
+                baseline: !no_baseline,
+                ..Default::default()
+            };
+            bench_holm(&options, json, export_tasks.as_deref())
+        }
+        Command::Bench { command: BenchCommand::Scaling { json, scenario, iterations, repeats } } => {
+            match crate::bench::scaling::run(&scenario, iterations as usize, repeats as usize) {
+                Ok(report) if json => print_json(&report),
+                Ok(report) => {
+                    print!("{}", crate::bench::scaling::table(&report));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Solve { scenario, structure, knots, variant, max_iterations, method, hessian, json, plot } => {
             let options = crate::solve::SolveOptions {
                 structure,
                 knots: knots.map(|k| k as usize),
                 max_iterations: max_iterations as usize,
                 block_hessian: hessian == "block",
+                sqp: method == "sqp",
+                variant,
             };
             solve(&scenario, &options, json, plot.as_deref())
         }
@@ -110,9 +190,10 @@ fn solve(scenario: &Path, options: &crate::solve::SolveOptions, json: bool, plot
     };
     let Some(plan) = &summary.plan else { return ExitCode::FAILURE };
     if let Some(path) = plot {
-        let drawn = dcm_core::Scenario::load(scenario)
-            .map_err(|e| e.to_string())
-            .and_then(|s| crate::plot::hybrid_plan(plan, &s.base().object, path));
+        let drawn = dcm_core::Scenario::load(scenario).map_err(|e| e.to_string()).and_then(|s| {
+            let task = options.variant.as_deref().and_then(|v| s.variant(v)).unwrap_or(s.base());
+            crate::plot::hybrid_plan(plan, &task.object, path)
+        });
         match drawn {
             Ok(()) => eprintln!("plot written to {}", path.display()),
             Err(e) => {
@@ -133,6 +214,32 @@ fn print_json<T: serde::Serialize>(value: &T) -> ExitCode {
         }
         Err(e) => {
             eprintln!("error: cannot write JSON: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn bench_holm(options: &crate::bench::holm::HolmOptions, json: bool, export: Option<&Path>) -> ExitCode {
+    if let Some(path) = export {
+        return match crate::bench::holm::export(options, path) {
+            Ok(()) => {
+                eprintln!("tasks written to {}", path.display());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        };
+    }
+    match crate::bench::holm::run(options) {
+        Ok(report) if json => print_json(&report),
+        Ok(report) => {
+            print!("{}", crate::bench::holm::table(&report));
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
             ExitCode::FAILURE
         }
     }

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use dcm_core::model::{Structure, StructureRow};
-use dcm_core::nlp::{Convexification, Settings};
+use dcm_core::nlp::{Convexification, Method, Settings};
 use dcm_core::transcription::{Seed, Segment, SegmentSpec, TranscriptionOptions, check_plan};
 use dcm_core::{Scenario, Side};
 use serde::Serialize;
@@ -17,6 +17,8 @@ pub struct SolveSummary {
     pub structure: Vec<String>,
     /// HOLM name or `whole-path`.
     pub problem: String,
+    /// NLP method: `interior-point` or `sqp`.
+    pub method: String,
     /// Solver status.
     pub status: String,
     /// The solver's message.
@@ -83,15 +85,25 @@ pub struct SolveOptions {
     pub knots: Option<usize>,
     /// SQP iteration limit.
     pub max_iterations: usize,
-    /// Per-block convexified Hessian instead of the exact one.
+    /// Per-block convexified Hessian instead of the exact one (SQP).
     pub block_hessian: bool,
+    /// The SQP instead of the interior point.
+    pub sqp: bool,
+    /// A variant of the scenario instead of its base task.
+    pub variant: Option<String>,
 }
 
 /// Loads the scenario, solves its base task and returns the summary.
 pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String> {
     let (structure, knots, max_iterations) = (options.structure.as_deref(), options.knots, options.max_iterations);
     let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
-    let task = scenario.base();
+    let task = match &options.variant {
+        None => scenario.base(),
+        Some(name) => scenario.variant(name).ok_or_else(|| {
+            let names: Vec<String> = scenario.tasks().iter().filter_map(|t| t.variant.clone()).collect();
+            format!("--variant: {} has no variant `{name}` (it has: {})", scenario.name, names.join(", "))
+        })?,
+    };
     if task.impact.is_some() {
         return Err(format!("{}: impact-aware tasks are not solved by `dcm solve` yet", task.full_name()));
     }
@@ -111,7 +123,9 @@ pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String
     let segment = Segment::new(spec.clone(), transcription).map_err(|e| format!("{}: {e}", task.full_name()))?;
     let convexification =
         if options.block_hessian { Convexification::BlockEigenvalues } else { Convexification::Exact };
+    let method = if options.sqp { Method::Sqp } else { Method::InteriorPoint };
     let settings = Settings::builder()
+        .method(method)
         .max_iterations(max_iterations)
         .convexification(convexification)
         .build()
@@ -126,6 +140,7 @@ pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String
             .map(|row| format!("{}={}", row.end_effector, Structure::row_string(row)))
             .collect(),
         problem: segment.name(),
+        method: if options.sqp { "sqp" } else { "interior-point" }.to_string(),
         status: r.status.name().to_string(),
         message: r.message.clone(),
         iterations: r.iteration_count(),
@@ -164,13 +179,14 @@ pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String
 /// The summary in words.
 pub fn describe(s: &SolveSummary) -> String {
     let mut out = format!(
-        "{}: {} [{}], {} variables, {} constraints\n{} after {} iterations in {:.1} ms: {}\n",
+        "{}: {} [{}], {} variables, {} constraints\n{} ({}) after {} iterations in {:.1} ms: {}\n",
         s.task,
         s.problem,
         s.structure.join(", "),
         s.variables,
         s.constraints,
         s.status,
+        s.method,
         s.iterations,
         s.solve_ms,
         s.message

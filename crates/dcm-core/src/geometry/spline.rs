@@ -113,6 +113,12 @@ impl PolarSpline {
         &self.knots
     }
 
+    /// Per segment `k`, `[c0, c1, c2, c3]` of `r = c0 + c1·s + c2·s² + c3·s³`, `s = β − knots[k]`
+    /// (for exporting the shape to other tools).
+    pub fn coefficients(&self) -> &[[f64; 4]] {
+        &self.coefficients
+    }
+
     /// `r, dr/dβ, d²r/dβ²` at any angle.
     pub fn radius_derivatives<T: Scalar>(&self, beta: T) -> [T; 3] {
         let period = ((beta.re() - self.knots[0]) / TAU).floor();

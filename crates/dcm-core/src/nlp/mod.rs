@@ -1,4 +1,4 @@
-//! The NLP layer and the SQP solver under every trajectory optimisation in dcm.
+//! The NLP layer and its two solvers under every trajectory optimisation in dcm.
 //!
 //! - [`ProblemBuilder`] assembles a problem from variable sets, constraint blocks and cost
 //!   terms; each block is a [`Residual`] on a few local variables, written once for every
@@ -6,6 +6,11 @@
 //! - [`Sqp`] solves it: exact Hessian of the Lagrangian (convexified per block where needed),
 //!   one Clarabel QP per iteration (built once, updated in place), ℓ1 merit line search with a
 //!   second-order correction, elastic mode for inconsistent linearisations.
+//! - [`InteriorPoint`] solves the same problem by IPOPT's method: a barrier on the bounds,
+//!   one sparse LDLᵀ (QDLDL, Clarabel's) of the primal-dual system per iteration, inertia
+//!   correction with an augmentation ρJᵀJ that keeps the system quasi-definite, a filter line
+//!   search with second-order corrections. The transcriptions use it by default
+//!   ([`Method`]).
 //! - [`Settings`] (with a builder) and [`SolveResult`] (status, solution, multipliers, KKT
 //!   residuals, per-iteration statistics) are separate types, as in Clarabel.
 //!
@@ -27,6 +32,9 @@
 //! ```
 
 pub mod hock_schittkowski;
+mod interior;
+#[cfg(test)]
+mod interior_tests;
 mod problem;
 mod qp;
 mod settings;
@@ -34,8 +42,9 @@ mod sqp;
 #[cfg(test)]
 mod tests;
 
+pub use interior::InteriorPoint;
 pub use problem::{NonFinite, Problem, ProblemBuilder, ProblemError, Residual, VarRange};
-pub use settings::{Convexification, Settings, SettingsBuilder, SettingsError};
+pub use settings::{Convexification, Method, Settings, SettingsBuilder, SettingsError};
 pub use sqp::{IterationStats, KktResiduals, SolveResult, Sqp, Status};
 
 /// Defines a unit struct implementing [`Residual`] from an array of expressions in the local

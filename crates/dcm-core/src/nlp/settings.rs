@@ -18,9 +18,24 @@ pub enum Convexification {
     None,
 }
 
-/// Settings of the SQP solver.
+/// Which NLP method solves a problem where the caller dispatches on the settings (the
+/// transcriptions' `Segment::solve`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Method {
+    /// [`crate::nlp::InteriorPoint`]: primal-dual interior point with a filter line search
+    /// (IPOPT's method). The default: on the HOLM bench it solves every primitive in about as
+    /// many iterations as IPOPT, where the SQP stalls on the non-convexity of the dynamics.
+    InteriorPoint,
+    /// [`crate::nlp::Sqp`]: SQP with one Clarabel QP per iteration.
+    Sqp,
+}
+
+/// Settings of the NLP solvers (the SQP's own are marked; the interior point uses the
+/// tolerances and limits).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Settings {
+    /// The method, where the caller dispatches on it.
+    pub method: Method,
     /// Convergence: scaled KKT residuals (primal, dual, complementarity) at or below this.
     pub tolerance: f64,
     /// `Acceptable` when the residuals are at or below this at the iteration or time limit.
@@ -57,6 +72,7 @@ pub struct Settings {
 impl Default for Settings {
     fn default() -> Self {
         Self {
+            method: Method::InteriorPoint,
             tolerance: 1e-8,
             acceptable_tolerance: 1e-6,
             max_iterations: 200,
@@ -106,6 +122,7 @@ macro_rules! setters {
 
 impl SettingsBuilder {
     setters! {
+        method: Method,
         tolerance: f64,
         acceptable_tolerance: f64,
         max_iterations: usize,

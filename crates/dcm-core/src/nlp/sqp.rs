@@ -110,6 +110,12 @@ pub struct IterationStats {
     pub convexified: bool,
     /// Wall time making the QP convex: factorisations while searching ρ and δ (ms).
     pub convexification_ms: f64,
+    /// The barrier parameter μ (interior point; 0 for the SQP).
+    #[serde(default)]
+    pub barrier: f64,
+    /// Whether the interior point went through feasibility restoration in this iteration.
+    #[serde(default)]
+    pub restoration: bool,
 }
 
 /// The result of a solve. A solve that did not converge says so in `status`; `x` is then the
@@ -304,6 +310,8 @@ impl<'p> Sqp<'p> {
                 augmentation: 0.0,
                 convexified: self.settings.convexification == Convexification::BlockEigenvalues,
                 convexification_ms: 0.0,
+                barrier: 0.0,
+                restoration: false,
             };
 
             // Hessian of the Lagrangian into the QP. `Exact`: the exact Hessian, augmented by

@@ -196,6 +196,11 @@ impl Scenario {
         })
     }
 
+    /// Every task: the base first, then the variants in file order.
+    pub fn tasks(&self) -> &[Task] {
+        &self.tasks
+    }
+
     /// The base task.
     pub fn base(&self) -> &Task {
         &self.tasks[0]

@@ -21,12 +21,12 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 pub use checker::{CheckReport, CheckTolerances, check_plan};
-pub use primitive::{ArmPhases, Primitive};
+pub use primitive::{ArmPhases, Primitive, PrimitiveTask, bench_partner, bench_tasks};
 
 use crate::friction::FrictionCone;
 use crate::geometry::{PolarSpline, Vec2};
 use crate::model::{Goal, Object, PartnerParams, Pose, Side, State, Structure, Task, TimeBounds, Twist, Workspace};
-use crate::nlp::{Problem, ProblemBuilder, ProblemError, Settings, SolveResult, Sqp};
+use crate::nlp::{InteriorPoint, Method, Problem, ProblemBuilder, ProblemError, Settings, SolveResult, Sqp};
 use crate::plan::{
     EndEffectorKnot, Knot, PLAN_FORMAT_VERSION, PhaseTiming, Plan, Segment as PlanSegment, SegmentOrigin, SolverStats,
 };
@@ -98,11 +98,16 @@ pub struct TranscriptionOptions {
     /// Whether the force is zero at the knots where a contact is made or broken
     /// (pre-contact: on the surface, f = 0).
     pub zero_force_at_switch: bool,
+    /// Bound on the object's velocity (m/s, rad/s) and on a free end-effector's polar rates
+    /// (rad/s, m/s), per component, as in the reference formulation (10). Without it a free
+    /// hand may spin round the object at tens of rad/s in early iterations, where its path
+    /// cost is small, which leaves the solver far from any sensible motion.
+    pub max_rate: f64,
 }
 
 impl Default for TranscriptionOptions {
     fn default() -> Self {
-        Self { knots_per_phase: 6, weights: CostWeights::default(), zero_force_at_switch: true }
+        Self { knots_per_phase: 6, weights: CostWeights::default(), zero_force_at_switch: true, max_rate: 10.0 }
     }
 }
 
@@ -351,6 +356,9 @@ impl Segment {
                 options.knots_per_phase
             )));
         }
+        if options.max_rate.is_nan() || options.max_rate <= 0.0 {
+            return Err(TranscriptionError::Structure(format!("max rate {} is not positive", options.max_rate)));
+        }
         let t = spec.time;
         if !(t.min_phase > 0.0
             && t.min_phase <= t.max_contact_phase
@@ -383,9 +391,9 @@ impl Segment {
         // Object: pose, velocity, acceleration per knot; the start fixed.
         let start = spec.start.state;
         let (sp, sv) = (start.pose.to_array(), start.velocity.to_array());
-        let mut object_set = |name: &str, fixed: Option<[f64; 3]>, init: [f64; 3]| -> Vec<[usize; 3]> {
-            let mut lo = vec![-inf; 3 * knots];
-            let mut hi = vec![inf; 3 * knots];
+        let mut object_set = |name: &str, fixed: Option<[f64; 3]>, init: [f64; 3], bound: f64| -> Vec<[usize; 3]> {
+            let mut lo = vec![-bound; 3 * knots];
+            let mut hi = vec![bound; 3 * knots];
             if let Some(f) = fixed {
                 lo[..3].copy_from_slice(&f);
                 hi[..3].copy_from_slice(&f);
@@ -394,9 +402,9 @@ impl Segment {
             let r = b.add_variables(name, &lo, &hi, &initial);
             (0..knots).map(|i| [r.at(3 * i), r.at(3 * i + 1), r.at(3 * i + 2)]).collect()
         };
-        let pose = object_set("pose", Some(sp), sp);
-        let velocity = object_set("velocity", Some(sv), sv);
-        let acceleration = object_set("acceleration", None, [0.0; 3]);
+        let pose = object_set("pose", Some(sp), sp, inf);
+        let velocity = object_set("velocity", Some(sv), sv, options.max_rate);
+        let acceleration = object_set("acceleration", None, [0.0; 3], inf);
 
         // End-effector runs.
         let r_bar = spline.max_radius();
@@ -452,12 +460,13 @@ impl Segment {
                     let mut init = Vec::with_capacity(4 * count);
                     for i in 0..count {
                         let fixed = i == 0 && p0 == 0;
+                        let rate = options.max_rate;
                         if fixed {
-                            lo.extend([b0, rho0, -inf, -inf]);
-                            hi.extend([b0, rho0, inf, inf]);
+                            lo.extend([b0, rho0, -rate, -rate]);
+                            hi.extend([b0, rho0, rate, rate]);
                         } else {
-                            lo.extend([-inf, 0.0, -inf, -inf]);
-                            hi.extend([inf, 10.0 * r_bar + 1.0, inf, inf]);
+                            lo.extend([-inf, 0.0, -rate, -rate]);
+                            hi.extend([inf, 10.0 * r_bar + 1.0, rate, rate]);
                         }
                         init.extend([b0, rho0, 0.0, 0.0]);
                     }
@@ -688,10 +697,13 @@ impl Segment {
         Ok(x)
     }
 
-    /// Solves from a seed with the given settings.
+    /// Solves from a seed with the given settings, by the method they name.
     pub fn solve(&self, seed: &Seed, settings: &Settings) -> Result<SegmentSolution, TranscriptionError> {
         let x0 = self.seed(seed)?;
-        let result = Sqp::new(&self.problem, settings.clone()).solve_from(&x0, None);
+        let result = match settings.method {
+            Method::InteriorPoint => InteriorPoint::new(&self.problem, settings.clone()).solve_from(&x0),
+            Method::Sqp => Sqp::new(&self.problem, settings.clone()).solve_from(&x0, None),
+        };
         Ok(self.solution(result))
     }
 

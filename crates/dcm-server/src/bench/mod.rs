@@ -1,5 +1,9 @@
 //! `dcm bench …`: benchmarks that report medians and ratios (never assertions).
 
+pub mod holm;
+pub mod holm_export;
+pub mod scaling;
+
 use std::time::Instant;
 
 use dcm_core::nlp::{Settings, Sqp, hock_schittkowski};
@@ -48,7 +52,7 @@ pub struct NlpReport {
     pub problems: Vec<NlpRow>,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+pub(crate) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     if n == 0 {

@@ -1,0 +1,384 @@
+//! `dcm bench holm`: every HOLM primitive on a seeded task set, solved by dcm and by an
+//! equivalent CasADi + IPOPT formulation (`bench/holm_casadi.py`), with medians and ratios.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use dcm_core::nlp::Settings;
+use dcm_core::transcription::{Primitive, PrimitiveTask, Seed, Segment, TranscriptionOptions, bench_tasks};
+use serde::{Deserialize, Serialize};
+
+use super::median;
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct HolmOptions {
+    /// Tasks per reference object (three objects).
+    pub per_object: usize,
+    /// Seed of the task set.
+    pub seed: u64,
+    /// Primitives by name; all when empty.
+    pub primitives: Vec<String>,
+    /// Intervals per phase.
+    pub knots_per_phase: usize,
+    /// SQP iteration limit.
+    pub max_iterations: usize,
+    /// Run the CasADi + IPOPT baseline (needs Python; the bench installs CasADi into its own
+    /// virtual environment under `bench/.venv`).
+    pub baseline: bool,
+    /// The folder with `holm_casadi.py` and `requirements.txt`.
+    pub baseline_dir: PathBuf,
+}
+
+impl Default for HolmOptions {
+    fn default() -> Self {
+        Self {
+            per_object: 15,
+            seed: 1,
+            primitives: Vec::new(),
+            knots_per_phase: 6,
+            max_iterations: 500,
+            baseline: true,
+            baseline_dir: default_baseline_dir(),
+        }
+    }
+}
+
+/// `bench/` of the source tree this binary was built from, or of the working directory.
+pub fn default_baseline_dir() -> PathBuf {
+    let here = PathBuf::from("bench");
+    if here.join("holm_casadi.py").is_file() {
+        return here;
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../bench")
+}
+
+/// One task's outcome.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TaskOutcome {
+    /// Converged (or acceptable).
+    pub success: bool,
+    /// Iterations.
+    pub iterations: usize,
+    /// Solve time (ms), problem construction excluded.
+    pub solve_ms: f64,
+    /// Final objective.
+    pub objective: f64,
+}
+
+/// One row of the report.
+#[derive(Clone, Debug, Serialize)]
+pub struct PrimitiveRow {
+    /// e.g. `Cnt&Sw2Cnt`.
+    pub name: String,
+    /// Tasks run.
+    pub tasks: usize,
+    /// NLP variables (the largest over the objects; they differ only by fixed start values).
+    pub variables: usize,
+    /// Share of tasks that converged.
+    pub success_rate: f64,
+    /// Median solve time over the successful tasks (ms).
+    pub median_ms: f64,
+    /// 90th percentile solve time over the successful tasks (ms).
+    pub p90_ms: f64,
+    /// Median iterations over the successful tasks.
+    pub median_iterations: f64,
+    /// Baseline: variables of its NLP.
+    pub casadi_variables: Option<usize>,
+    /// Baseline: share of tasks IPOPT solved.
+    pub casadi_success_rate: Option<f64>,
+    /// Baseline: median IPOPT solve time over its successful tasks (ms).
+    pub casadi_median_ms: Option<f64>,
+    /// Baseline: median IPOPT iterations.
+    pub casadi_median_iterations: Option<f64>,
+    /// `casadi_median_ms / median_ms`.
+    pub speedup: Option<f64>,
+    /// Per task, dcm's outcome.
+    pub outcomes: Vec<TaskOutcome>,
+    /// Per task, the baseline's.
+    pub casadi_outcomes: Vec<TaskOutcome>,
+}
+
+/// The report of `dcm bench holm`.
+#[derive(Clone, Debug, Serialize)]
+pub struct HolmReport {
+    /// Task-set seed.
+    pub seed: u64,
+    /// Tasks per primitive.
+    pub tasks_per_primitive: usize,
+    /// Intervals per phase.
+    pub knots_per_phase: usize,
+    /// Why the baseline did not run, if it did not.
+    pub baseline_error: Option<String>,
+    /// One row per primitive.
+    pub primitives: Vec<PrimitiveRow>,
+}
+
+/// Errors that stop the bench.
+#[derive(Debug, thiserror::Error)]
+pub enum HolmError {
+    /// An unknown primitive name.
+    #[error("unknown primitive `{0}` (expected one of {1})")]
+    UnknownPrimitive(String, String),
+    /// The transcription refused a task.
+    #[error("{0}")]
+    Transcription(String),
+}
+
+fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let rank = (q * (v.len() - 1) as f64).round() as usize;
+    v[rank.min(v.len() - 1)]
+}
+
+fn selected(options: &HolmOptions) -> Result<Vec<Primitive>, HolmError> {
+    let all = Primitive::all();
+    let primitives: Vec<Primitive> = if options.primitives.is_empty() {
+        all.clone()
+    } else {
+        options
+            .primitives
+            .iter()
+            .map(|name| {
+                Primitive::parse(name).ok_or_else(|| {
+                    HolmError::UnknownPrimitive(
+                        name.clone(),
+                        all.iter().map(|p| p.name()).collect::<Vec<_>>().join(", "),
+                    )
+                })
+            })
+            .collect::<Result<_, _>>()?
+    };
+    Ok(primitives)
+}
+
+/// Writes the task file the baseline reads (`bench/holm_casadi.py FILE`).
+pub fn export(options: &HolmOptions, path: &Path) -> Result<(), HolmError> {
+    let primitives = selected(options)?;
+    let tasks = bench_tasks(options.per_object, options.seed);
+    let transcription = TranscriptionOptions { knots_per_phase: options.knots_per_phase, ..Default::default() };
+    std::fs::write(path, task_file(&primitives, &tasks, &transcription))
+        .map_err(|e| HolmError::Transcription(format!("cannot write {}: {e}", path.display())))
+}
+
+/// Runs the bench.
+pub fn run(options: &HolmOptions) -> Result<HolmReport, HolmError> {
+    let primitives = selected(options)?;
+    let tasks = bench_tasks(options.per_object, options.seed);
+    let transcription = TranscriptionOptions { knots_per_phase: options.knots_per_phase, ..Default::default() };
+    let settings = Settings::builder()
+        .max_iterations(options.max_iterations)
+        .build()
+        .map_err(|e| HolmError::Transcription(e.to_string()))?;
+
+    let mut rows = Vec::new();
+    for primitive in &primitives {
+        let mut outcomes = Vec::with_capacity(tasks.len());
+        let mut variables = 0;
+        for task in &tasks {
+            let segment = Segment::new(primitive.bench_spec(task), transcription.clone())
+                .map_err(|e| HolmError::Transcription(e.to_string()))?;
+            variables = variables.max(segment.variables());
+            let started = Instant::now();
+            let solution =
+                segment.solve(&Seed::Rest, &settings).map_err(|e| HolmError::Transcription(e.to_string()))?;
+            let wall = started.elapsed().as_secs_f64() * 1e3;
+            let r = &solution.result;
+            outcomes.push(TaskOutcome {
+                success: r.status.is_success() && solution.plan.is_some(),
+                iterations: r.iteration_count(),
+                solve_ms: wall,
+                objective: r.objective,
+            });
+        }
+        rows.push(row(primitive.name(), variables, outcomes));
+    }
+
+    let mut baseline_error = None;
+    if options.baseline {
+        match baseline(&primitives, &tasks, options, &transcription) {
+            Ok(groups) => {
+                for row in &mut rows {
+                    let mine: Vec<&BaselineGroup> = groups.iter().filter(|g| g.primitive == row.name).collect();
+                    let outcomes: Vec<TaskOutcome> = mine.iter().flat_map(|g| g.results.iter().cloned()).collect();
+                    if outcomes.len() != row.tasks {
+                        baseline_error =
+                            Some(format!("the baseline returned {} tasks for {}", outcomes.len(), row.name));
+                        continue;
+                    }
+                    let ok: Vec<&TaskOutcome> = outcomes.iter().filter(|o| o.success).collect();
+                    row.casadi_variables = mine.iter().map(|g| g.variables).max();
+                    row.casadi_success_rate = Some(ok.len() as f64 / outcomes.len() as f64);
+                    let ms = median(ok.iter().map(|o| o.solve_ms).collect());
+                    row.casadi_median_ms = Some(ms);
+                    row.casadi_median_iterations = Some(median(ok.iter().map(|o| o.iterations as f64).collect()));
+                    row.speedup = (ms.is_finite() && row.median_ms.is_finite()).then(|| ms / row.median_ms);
+                    row.casadi_outcomes = outcomes;
+                }
+            }
+            Err(e) => baseline_error = Some(e),
+        }
+    }
+    Ok(HolmReport {
+        seed: options.seed,
+        tasks_per_primitive: tasks.len(),
+        knots_per_phase: options.knots_per_phase,
+        baseline_error,
+        primitives: rows,
+    })
+}
+
+fn row(name: String, variables: usize, outcomes: Vec<TaskOutcome>) -> PrimitiveRow {
+    let ok: Vec<&TaskOutcome> = outcomes.iter().filter(|o| o.success).collect();
+    let ms: Vec<f64> = ok.iter().map(|o| o.solve_ms).collect();
+    PrimitiveRow {
+        name,
+        tasks: outcomes.len(),
+        variables,
+        success_rate: ok.len() as f64 / outcomes.len().max(1) as f64,
+        median_ms: median(ms.clone()),
+        p90_ms: percentile(ms, 0.9),
+        median_iterations: median(ok.iter().map(|o| o.iterations as f64).collect()),
+        casadi_variables: None,
+        casadi_success_rate: None,
+        casadi_median_ms: None,
+        casadi_median_iterations: None,
+        speedup: None,
+        outcomes,
+        casadi_outcomes: Vec::new(),
+    }
+}
+
+#[derive(Debug, Deserialize)]
+struct BaselineGroup {
+    primitive: String,
+    variables: usize,
+    results: Vec<TaskOutcome>,
+}
+
+#[derive(Debug, Deserialize)]
+struct BaselineReport {
+    groups: Vec<BaselineGroup>,
+}
+
+/// Writes the task groups (primitive × object) as JSON for the baseline.
+pub fn task_file(primitives: &[Primitive], tasks: &[PrimitiveTask], transcription: &TranscriptionOptions) -> String {
+    let mut groups = Vec::new();
+    for primitive in primitives {
+        for object in dcm_core::model::ReferenceObject::ALL {
+            let mine: Vec<PrimitiveTask> = tasks.iter().filter(|t| t.object == object).copied().collect();
+            if !mine.is_empty() {
+                groups.push(super::holm_export::group(*primitive, &mine, transcription));
+            }
+        }
+    }
+    serde_json::json!({ "groups": groups }).to_string()
+}
+
+/// Runs `holm_casadi.py` in its virtual environment, creating it first if needed.
+fn baseline(
+    primitives: &[Primitive],
+    tasks: &[PrimitiveTask],
+    options: &HolmOptions,
+    transcription: &TranscriptionOptions,
+) -> Result<Vec<BaselineGroup>, String> {
+    let dir = &options.baseline_dir;
+    let script = dir.join("holm_casadi.py");
+    if !script.is_file() {
+        return Err(format!("{} not found", script.display()));
+    }
+    let python = ensure_venv(dir)?;
+    // Tasks in the same order as dcm's: per primitive, the objects in order, then the tasks.
+    let file = std::env::temp_dir().join(format!("dcm-holm-tasks-{}.json", std::process::id()));
+    std::fs::write(&file, task_file(primitives, tasks, transcription))
+        .map_err(|e| format!("cannot write {}: {e}", file.display()))?;
+    let output = Command::new(&python).arg(&script).arg(&file).output();
+    let _ = std::fs::remove_file(&file);
+    let output = output.map_err(|e| format!("cannot run {}: {e}", python.display()))?;
+    if !output.status.success() {
+        return Err(format!(
+            "the baseline failed ({}): {}",
+            output.status,
+            String::from_utf8_lossy(&output.stderr).lines().last().unwrap_or("")
+        ));
+    }
+    let report: BaselineReport =
+        serde_json::from_slice(&output.stdout).map_err(|e| format!("cannot read the baseline's report: {e}"))?;
+    Ok(report.groups)
+}
+
+/// `bench/.venv` with the pinned requirements; returns its Python.
+fn ensure_venv(dir: &Path) -> Result<PathBuf, String> {
+    let venv = dir.join(".venv");
+    let python = venv.join("bin").join("python");
+    let stamp = venv.join(".requirements-installed");
+    let requirements = dir.join("requirements.txt");
+    let wanted =
+        std::fs::read_to_string(&requirements).map_err(|e| format!("cannot read {}: {e}", requirements.display()))?;
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) && python.is_file() {
+        return Ok(python);
+    }
+    eprintln!("installing the CasADi baseline into {} …", venv.display());
+    let run = |cmd: &mut Command| -> Result<(), String> {
+        let out = cmd.output().map_err(|e| format!("cannot run {cmd:?}: {e}"))?;
+        if out.status.success() {
+            Ok(())
+        } else {
+            Err(format!("{cmd:?} failed: {}", String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")))
+        }
+    };
+    run(Command::new("python3").args(["-m", "venv"]).arg(&venv))?;
+    run(Command::new(&python).args(["-m", "pip", "install", "--quiet", "-r"]).arg(&requirements))?;
+    std::fs::write(&stamp, wanted).map_err(|e| format!("cannot write {}: {e}", stamp.display()))?;
+    Ok(python)
+}
+
+/// The report as a table.
+pub fn table(report: &HolmReport) -> String {
+    let mut out = format!(
+        "HOLM bench: {} tasks per primitive (seed {}), {} intervals per phase, zero initial guess\n",
+        report.tasks_per_primitive, report.seed, report.knots_per_phase
+    );
+    out.push_str(&format!(
+        "{:<15} {:>5} {:>6} {:>9} {:>7} {:>7} {:>6} | {:>5} {:>6} {:>9} {:>6} | {:>7}\n",
+        "primitive",
+        "vars",
+        "solved",
+        "median ms",
+        "p90 ms",
+        "iter",
+        "",
+        "vars",
+        "solved",
+        "median ms",
+        "iter",
+        "speedup"
+    ));
+    let opt = |v: Option<f64>, prec: usize| v.map_or("-".to_string(), |x| format!("{x:.prec$}"));
+    for r in &report.primitives {
+        out.push_str(&format!(
+            "{:<15} {:>5} {:>5.0}% {:>9.1} {:>7.1} {:>7.0} {:>6} | {:>5} {:>6} {:>9} {:>6} | {:>7}\n",
+            r.name,
+            r.variables,
+            100.0 * r.success_rate,
+            r.median_ms,
+            r.p90_ms,
+            r.median_iterations,
+            "",
+            r.casadi_variables.map_or("-".into(), |v| v.to_string()),
+            r.casadi_success_rate.map_or("-".into(), |s| format!("{:.0}%", 100.0 * s)),
+            opt(r.casadi_median_ms, 1),
+            opt(r.casadi_median_iterations, 0),
+            r.speedup.map_or("-".into(), |s| format!("{s:.1}×")),
+        ));
+    }
+    out.push_str("left: dcm (interior point, QDLDL); right: CasADi + IPOPT (exact Hessian, MUMPS) on the same NLP; times are medians over solved tasks; speedup = IPOPT median / dcm median\n");
+    if let Some(e) = &report.baseline_error {
+        out.push_str(&format!("baseline not run: {e}\n"));
+    }
+    out
+}

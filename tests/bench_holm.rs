@@ -1,0 +1,73 @@
+//! `dcm bench holm`: its JSON report has every field the issue names, its figures are
+//! consistent with the per-task outcomes, and the CasADi + IPOPT baseline really runs (the
+//! bench installs it into `bench/.venv`).
+
+mod common;
+
+use serde_json::Value;
+
+fn report(args: &[&str]) -> Value {
+    let mut all = vec!["bench", "holm", "--json"];
+    all.extend_from_slice(args);
+    let out = common::dcm(&all);
+    assert!(out.status.success(), "dcm bench holm failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("JSON report")
+}
+
+#[test]
+fn the_report_has_the_named_fields_and_consistent_figures() {
+    let r = report(&["--per-object", "2", "--no-baseline", "--primitives", "Cnt2Sw,Cnt&Sw2Cnt"]);
+    let rows = r["primitives"].as_array().expect("primitives");
+    assert_eq!(rows.len(), 2);
+    for row in rows {
+        for field in [
+            "name",
+            "tasks",
+            "variables",
+            "success_rate",
+            "median_ms",
+            "p90_ms",
+            "median_iterations",
+            "casadi_success_rate",
+            "casadi_median_ms",
+            "speedup",
+        ] {
+            assert!(row.get(field).is_some(), "missing {field} in {row}");
+        }
+        assert_eq!(row["tasks"], 6);
+        let outcomes = row["outcomes"].as_array().expect("outcomes");
+        assert_eq!(outcomes.len(), 6);
+        let solved = outcomes.iter().filter(|o| o["success"] == true).count();
+        let rate = row["success_rate"].as_f64().expect("rate");
+        assert!((rate - solved as f64 / 6.0).abs() < 1e-12);
+        if solved > 0 {
+            let median = row["median_ms"].as_f64().expect("median");
+            let p90 = row["p90_ms"].as_f64().expect("p90");
+            assert!(median > 0.0 && p90 >= median);
+        }
+    }
+    assert_eq!(rows[0]["name"], "Cnt2Sw");
+    assert_eq!(rows[1]["name"], "Cnt&Sw2Cnt");
+    // Without the baseline its columns are empty, not made up.
+    assert!(rows[0]["casadi_median_ms"].is_null() && rows[0]["speedup"].is_null());
+}
+
+#[test]
+fn an_unknown_primitive_is_refused_by_name() {
+    let out = common::dcm(&["bench", "holm", "--no-baseline", "--primitives", "Cnt2Jump"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("Cnt2Jump") && err.contains("Cnt&Sw2Cnt"), "{err}");
+}
+
+#[test]
+fn the_casadi_baseline_solves_the_same_tasks() {
+    let r = report(&["--per-object", "1", "--primitives", "Cnt2Cnt"]);
+    assert!(r["baseline_error"].is_null(), "baseline: {}", r["baseline_error"]);
+    let row = &r["primitives"][0];
+    // The same NLP: the same number of variables on both sides.
+    assert_eq!(row["casadi_variables"], row["variables"]);
+    assert_eq!(row["casadi_outcomes"].as_array().expect("outcomes").len(), 3);
+    assert!(row["casadi_success_rate"].as_f64().expect("rate") > 0.0);
+    assert!(row["speedup"].as_f64().is_some_and(|s| s > 0.0));
+}
