@@ -40,8 +40,10 @@ const GRADIENT_SCALE_MAX: f64 = 100.0;
 const MULTIPLIER_INIT_MAX: f64 = 1e3;
 const ACCEPTABLE_ITERATIONS: usize = 15;
 const RHO_MAX: f64 = 1e4;
-const THETA_GROWTH: f64 = 10.0;
+const RHO_MIN: f64 = 1e-4;
+const THETA_GROWTH: f64 = 4.0;
 const RESTORATION_ITERATIONS: usize = 50;
+const RESTORATION_PROXIMITY: f64 = 100.0;
 
 /// Where an entry of the KKT matrix takes its value from.
 #[derive(Clone, Copy, Debug)]
@@ -105,7 +107,7 @@ struct KktSystem {
 }
 
 impl KktSystem {
-    fn new(problem: &Problem, unknowns: &Unknowns) -> Result<Self, String> {
+    fn new(problem: &Problem, unknowns: &Unknowns, augmented: bool) -> Result<Self, String> {
         let nw = unknowns.count();
         let m = problem.num_constraints();
         let mut triplets: Vec<(usize, usize, Source)> = Vec::new();
@@ -138,7 +140,7 @@ impl KktSystem {
         for (s, &r) in unknowns.slack_rows.iter().enumerate() {
             rows[r].push((unknowns.variables.len() + s, RowEntry::Slack));
         }
-        for (r, entries) in rows.iter().enumerate() {
+        for (r, entries) in rows.iter().enumerate().filter(|_| augmented) {
             for (i, &(a, ea)) in entries.iter().enumerate() {
                 for &(b, eb) in &entries[i..] {
                     triplets.push((a.min(b), a.max(b), Source::Gram(ea, eb, r)));
@@ -217,6 +219,12 @@ impl KktSystem {
     }
 }
 
+/// The Newton system twice: without the augmentation (sparser, tried first) and with it.
+struct KktPair {
+    plain: KktSystem,
+    augmented: KktSystem,
+}
+
 /// The iterate: primals, multipliers of the rows, and of the lower and upper bounds.
 #[derive(Clone)]
 struct Iterate {
@@ -259,7 +267,7 @@ pub struct InteriorPoint<'p> {
     problem: &'p Problem,
     settings: Settings,
     unknowns: Unknowns,
-    kkt: Option<KktSystem>,
+    kkt: Option<KktPair>,
 }
 
 fn elapsed_ms(t: Instant) -> f64 {
@@ -321,17 +329,37 @@ impl<'p> InteriorPoint<'p> {
         }
         let mut kkt = match self.kkt.take() {
             Some(k) => k,
-            None => match KktSystem::new(p, &self.unknowns) {
+            None => match KktSystem::new(p, &self.unknowns, false)
+                .and_then(|plain| Ok(KktPair { plain, augmented: KktSystem::new(p, &self.unknowns, true)? }))
+            {
                 Ok(k) => k,
                 Err(e) => return early(e),
             },
         };
-        let result = self.run(&mut kkt, x0, start);
+        // The fast mode first; a solve that breaks down there (not one that reaches the
+        // caller's limits) is run again in the careful mode (the exact Newton step on the
+        // null space of the constraints, by augmentation, rather than a shift of the whole
+        // Hessian), and says so.
+        let mut result = self.run(&mut kkt, x0, start, false);
+        if matches!(result.status, Status::NumericalError | Status::Infeasible) {
+            let first = result;
+            result = self.run(&mut kkt, x0, Instant::now(), true);
+            result.message = format!(
+                "{} (after a first attempt with the shifted Newton system: {} after {} iterations)",
+                result.message,
+                first.status.name(),
+                first.iteration_count()
+            );
+            let mut iterations = first.iterations;
+            iterations.append(&mut result.iterations);
+            result.iterations = iterations;
+            result.solve_ms = elapsed_ms(start);
+        }
         self.kkt = Some(kkt);
         result
     }
 
-    fn run(&self, kkt: &mut KktSystem, x0: &[f64], start: Instant) -> SolveResult {
+    fn run(&self, kkt: &mut KktPair, x0: &[f64], start: Instant, careful: bool) -> SolveResult {
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
         let nx = self.unknowns.variables.len();
@@ -426,26 +454,8 @@ impl<'p> InteriorPoint<'p> {
         let mut message = format!("iteration limit ({}) reached", self.settings.max_iterations);
 
         // Least-squares multipliers at the start (IPOPT's constr_mult_init).
-        {
-            let ones = vec![1.0; nw];
-            let zero_h = vec![0.0; hessian.len()];
-            if let Some(pos) =
-                kkt.factorise(&zero_h, &jac, &row_scale, &ones, Shift { delta_w: 0.0, delta_c: 1e-8, rho: 0.0 })
-                && pos == nw
-            {
-                let mut rhs = vec![0.0; nw + m];
-                let grad = self.scaled_gradient(&g, obj_scale);
-                for w in 0..nw {
-                    rhs[w] = -(grad[w] - it.z_lower[w] + it.z_upper[w]);
-                }
-                kkt.solve(&mut rhs);
-                let lambda = &rhs[nw..];
-                if lambda.iter().all(|v| v.is_finite())
-                    && lambda.iter().fold(0.0f64, |a, v| a.max(v.abs())) <= MULTIPLIER_INIT_MAX
-                {
-                    it.lambda.copy_from_slice(lambda);
-                }
-            }
+        if let Some(lambda) = self.least_squares_multipliers(&mut kkt.plain, &g, &jac, obj_scale, &row_scale, &it) {
+            it.lambda = lambda;
         }
 
         let theta0 = self.theta(&self.scaled_residual(&c, &row_scale, &it.s));
@@ -545,37 +555,58 @@ impl<'p> InteriorPoint<'p> {
                     barrier_grad[w] += mu / gap;
                 }
             }
-            // Factorise [H + Σ + ρJᵀJ + δ_w I, Jᵀ; J, −δ_c I]: with δ_c > 0 it is quasi-definite
+            // Factorise [H + Σ + ρJᵀJ + δ_w I, Jᵀ; J, −δ_c I]. With δ_c > 0 it is quasi-definite
             // (so QDLDL's LDLᵀ without pivoting is stable and shows the inertia) exactly when the
-            // primal block is positive definite, which the augmentation ρJᵀJ achieves when H + Σ
-            // is positive definite on the null space of J (it leaves the step unchanged). Raise
-            // ρ first, then shift by δ_w (IPOPT's inertia correction).
+            // primal block is positive definite. First without augmentation (the sparser
+            // system); then with ρJᵀJ, which leaves the step unchanged and makes the primal
+            // block positive definite whenever H + Σ is on the null space of J; then IPOPT's
+            // shift δ_w on the plain system.
             let t_factor = Instant::now();
             let delta_c = 1e-8 * mu.powf(0.25);
-            let rho_start = (rho_last / 10.0).max(1e-4);
-            let (mut rho, mut delta_w) = (rho_start, 0.0f64);
+            let (mut rho, mut delta_w) = (0.0f64, 0.0f64);
             let mut factorisations = 0u32;
-            let inertia_ok = loop {
-                factorisations += 1;
-                if kkt.factorise(&hessian, &jac, &row_scale, &sigma, Shift { delta_w, delta_c, rho }) == Some(nw) {
-                    break true;
-                }
-                if rho < RHO_MAX {
-                    rho = (rho * 100.0).min(RHO_MAX);
-                    continue;
-                }
-                delta_w = if delta_w == 0.0 {
+            let mut inertia_ok = false;
+            let next_shift = |delta_w: f64| {
+                if delta_w == 0.0 {
                     if delta_w_last == 0.0 { 1e-4 } else { (delta_w_last / 3.0).max(1e-20) }
                 } else if delta_w_last == 0.0 {
                     delta_w * 100.0
                 } else {
                     delta_w * 8.0
-                };
-                if delta_w > 1e40 {
-                    break false;
                 }
             };
-            rho_last = if delta_w > 0.0 { rho_start } else { rho };
+            if !careful {
+                // The sparse system, shifted by δ_w where needed.
+                while delta_w <= 1e40 {
+                    factorisations += 1;
+                    let shift = Shift { delta_w, delta_c, rho: 0.0 };
+                    if kkt.plain.factorise(&hessian, &jac, &row_scale, &sigma, shift) == Some(nw) {
+                        inertia_ok = true;
+                        break;
+                    }
+                    delta_w = next_shift(delta_w);
+                }
+            } else {
+                // The augmented system: ρ raised ×100 up to its limit, then δ_w.
+                let rho_start = (rho_last / 10.0).max(RHO_MIN);
+                rho = rho_start;
+                while delta_w <= 1e40 {
+                    factorisations += 1;
+                    let shift = Shift { delta_w, delta_c, rho };
+                    if kkt.augmented.factorise(&hessian, &jac, &row_scale, &sigma, shift) == Some(nw) {
+                        inertia_ok = true;
+                        break;
+                    }
+                    if rho < RHO_MAX {
+                        rho = (rho * 100.0).min(RHO_MAX);
+                    } else {
+                        delta_w = next_shift(delta_w);
+                    }
+                }
+                rho_last = if delta_w > 0.0 { rho_start } else { rho };
+            }
+            let augmented = careful;
+            let system = if augmented { &mut kkt.augmented } else { &mut kkt.plain };
             stat.qp_ms += elapsed_ms(t_factor);
             stat.qp_iterations = factorisations;
             if !inertia_ok {
@@ -609,7 +640,7 @@ impl<'p> InteriorPoint<'p> {
                 rhs
             };
             let mut direction = newton_rhs(&residual);
-            kkt.solve(&mut direction);
+            system.solve(&mut direction);
             if direction.iter().any(|v| !v.is_finite()) {
                 stats.push(stat);
                 return self.finish(
@@ -656,7 +687,7 @@ impl<'p> InteriorPoint<'p> {
                     GAMMA_THETA
                 };
             // Beyond IPOPT's absolute θ_max: no step may multiply the violation by more than
-            // THETA_GROWTH. On the transcription a short step that trades a little objective for
+            // THETA_GROWTH (4). On the transcription a short step that trades a little objective for
             // a thousand times the violation (a free hand's angle crossing a corner of the
             // spline) leaves the filter with nowhere to go.
             let theta_cap = theta_max.min((THETA_GROWTH * theta).max(theta_min));
@@ -703,7 +734,7 @@ impl<'p> InteriorPoint<'p> {
                         }
                         c_soc.iter_mut().zip(&trial_c).for_each(|(a, b)| *a += b);
                         let mut rhs = newton_rhs(&c_soc);
-                        kkt.solve(&mut rhs);
+                        system.solve(&mut rhs);
                         let dw_soc = &rhs[..nw];
                         let a_soc = fraction_to_boundary(&w_now, dw_soc, &lo, &hi, tau);
                         let trial_soc = self.moved(&it, dw_soc, a_soc, nx);
@@ -746,13 +777,28 @@ impl<'p> InteriorPoint<'p> {
                 let mut point = Evaluated { it: it.clone(), f, g: g.clone(), c: c.clone(), jac: jac.clone() };
                 let scales = Scales { objective: obj_scale, rows: &row_scale, lo: &lo, hi: &hi };
                 let t_restore = Instant::now();
-                let outcome = self.restore(kkt, &mut point, &scales, mu, tau, theta_max, &filter);
+                let outcome = self.restore(&mut kkt.plain, &mut point, &scales, mu, tau, theta_max, &filter, careful);
                 stat.line_search_ms += elapsed_ms(t_restore);
                 stat.restoration = true;
                 stats.push(stat);
                 match outcome {
                     Ok(()) => {
                         Evaluated { it, f, g, c, jac } = point;
+                        // Multipliers that fit the new point (IPOPT resets them after
+                        // restoration too): least squares, else zero; large bound multipliers
+                        // back to 1. (The careful mode, whose restoration stays closer, keeps
+                        // them.)
+                        if careful {
+                            continue;
+                        }
+                        it.lambda = self
+                            .least_squares_multipliers(&mut kkt.plain, &g, &jac, obj_scale, &row_scale, &it)
+                            .unwrap_or_else(|| vec![0.0; m]);
+                        for z in it.z_lower.iter_mut().chain(it.z_upper.iter_mut()) {
+                            if *z > MULTIPLIER_INIT_MAX {
+                                *z = 1.0;
+                            }
+                        }
                         continue;
                     }
                     Err(why) => {
@@ -804,6 +850,36 @@ impl<'p> InteriorPoint<'p> {
         self.finish(status, message, it, obj_scale, &row_scale, stats, start)
     }
 
+    /// Row multipliers minimising the dual residual ‖∇f + Jᵀλ − z_L + z_U‖ (IPOPT's
+    /// initialisation), unless they come out above 1e3.
+    fn least_squares_multipliers(
+        &self,
+        kkt: &mut KktSystem,
+        g: &[f64],
+        jac: &[f64],
+        obj_scale: f64,
+        row_scale: &[f64],
+        it: &Iterate,
+    ) -> Option<Vec<f64>> {
+        let nw = self.unknowns.count();
+        let m = self.problem.num_constraints();
+        let identity = vec![1.0; nw];
+        let zero_hessian = vec![0.0; self.problem.hessian_nonzeros()];
+        let shift = Shift { delta_w: 0.0, delta_c: 1e-8, rho: 0.0 };
+        if kkt.factorise(&zero_hessian, jac, row_scale, &identity, shift) != Some(nw) {
+            return None;
+        }
+        let grad = self.scaled_gradient(g, obj_scale);
+        let mut rhs = vec![0.0; nw + m];
+        for w in 0..nw {
+            rhs[w] = -(grad[w] - it.z_lower[w] + it.z_upper[w]);
+        }
+        kkt.solve(&mut rhs);
+        let lambda = rhs.split_off(nw);
+        let largest = lambda.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        (largest.is_finite() && largest <= MULTIPLIER_INIT_MAX).then_some(lambda)
+    }
+
     /// Feasibility restoration, simpler than IPOPT's: Newton steps towards `r(w) = 0` of least
     /// norm in the metric Σ + ζI (the barrier's curvature keeps them inside the bounds, ζ keeps
     /// the system definite), each backtracked until the violation θ decreases, until θ has
@@ -818,12 +894,15 @@ impl<'p> InteriorPoint<'p> {
         tau: f64,
         theta_max: f64,
         filter: &[(f64, f64)],
+        careful: bool,
     ) -> Result<(), String> {
         let p = self.problem;
         let (nw, m, nx) = (self.unknowns.count(), p.num_constraints(), self.unknowns.variables.len());
         let (lo, hi) = (scales.lo, scales.hi);
         let zero_hessian = vec![0.0; p.hessian_nonzeros()];
-        let proximity = mu.sqrt().max(1e-6);
+        // Proximity to the point where the restoration starts: strong enough that it does
+        // not wander off to a far (and costly) feasible point.
+        let proximity = if careful { mu.sqrt() } else { RESTORATION_PROXIMITY };
         let residual = self.scaled_residual(&point.c, scales.rows, &point.it.s);
         let theta_start = self.theta(&residual);
         for _ in 0..RESTORATION_ITERATIONS {

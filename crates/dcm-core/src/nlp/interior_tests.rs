@@ -39,8 +39,7 @@ fn hock_schittkowski_problems_reach_the_published_optimum() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
-    // HS65 needs a restoration phase, which this solver does not have (yet).
-    assert!(converged >= collection().len() - 1, "{converged} of {} converged", collection().len());
+    assert_eq!(converged, collection().len(), "{converged} of {} converged", collection().len());
 }
 
 #[test]
