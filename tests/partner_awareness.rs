@@ -54,14 +54,18 @@ fn signature(plan: &Plan) -> (Vec<f64>, Vec<f64>) {
     (angles, plan.phases.iter().map(|p| p.duration).collect())
 }
 
+/// Largest difference in a contact angle (rad, wrapped: 2π apart is the same place) or a
+/// phase duration (s); infinite when the plans have different numbers of either.
 fn differ(a: &(Vec<f64>, Vec<f64>), b: &(Vec<f64>, Vec<f64>)) -> f64 {
-    let d = |x: &[f64], y: &[f64]| {
+    let largest = |x: &[f64], y: &[f64], d: &dyn Fn(f64, f64) -> f64| {
         if x.len() != y.len() {
             return f64::INFINITY;
         }
-        x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max)
+        x.iter().zip(y).map(|(p, q)| d(*p, *q)).fold(0.0, f64::max)
     };
-    d(&a.0, &b.0).max(d(&a.1, &b.1))
+    let angle =
+        |p: f64, q: f64| (p - q + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    largest(&a.0, &b.0, &|p, q| angle(p, q).abs()).max(largest(&a.1, &b.1, &|p, q| (p - q).abs()))
 }
 
 #[test]

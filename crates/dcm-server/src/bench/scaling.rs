@@ -26,12 +26,19 @@ pub struct ScalingRow {
     pub constraints: usize,
     /// Median wall time per SQP iteration over the repeats (ms).
     pub ms_per_iteration: f64,
-    /// Median QP time per iteration (ms).
+    /// Median time per iteration in the linear algebra (ms): the KKT factorisations of the
+    /// interior point, or the QP solves of the SQP.
     pub qp_ms_per_iteration: f64,
     /// Iterations timed per repeat.
     pub iterations: usize,
     /// The solver's status after those iterations (the timing does not need convergence).
     pub status: String,
+    /// A full solve (up to 500 iterations): its status, iterations and time (ms).
+    pub full_status: String,
+    /// Iterations of the full solve.
+    pub full_iterations: usize,
+    /// Wall time of the full solve (ms).
+    pub full_ms: f64,
     /// [ref] variables.
     pub reference_variables: usize,
     /// [ref] ms per iteration.
@@ -80,6 +87,8 @@ pub fn run(scenario: &Path, iterations: usize, repeats: usize) -> Result<Scaling
             qp_per_iteration.push(r.qp_ms() / timed as f64);
             status = r.status.name().to_string();
         }
+        let full_settings = Settings::builder().max_iterations(500).build().map_err(|e| e.to_string())?;
+        let full = segment.solve(&Seed::Interpolated, &full_settings).map_err(|e| e.to_string())?.result;
         let (_, reference_variables, reference_ms) = REFERENCE[i];
         rows.push(ScalingRow {
             changes: i + 1,
@@ -90,6 +99,9 @@ pub fn run(scenario: &Path, iterations: usize, repeats: usize) -> Result<Scaling
             qp_ms_per_iteration: median(qp_per_iteration),
             iterations: timed,
             status,
+            full_status: full.status.name().to_string(),
+            full_iterations: full.iteration_count(),
+            full_ms: full.solve_ms,
             reference_variables,
             reference_ms_per_iteration: reference_ms,
         });
@@ -122,7 +134,7 @@ fn fit(rows: &[ScalingRow]) -> (f64, f64) {
 /// The report as a table, with the reference columns.
 pub fn table(report: &ScalingReport) -> String {
     let mut out = format!(
-        "Scaling: {} at {} intervals per phase (whole-path TO)\n{:>7} {:>6} {:>9} {:>11} {:>10} {:>9} {:>14} | {:>10} {:>10}\n",
+        "Scaling: {} at {} intervals per phase (whole-path TO)\n{:>7} {:>6} {:>9} {:>11} {:>9} {:>10} | {:>10} {:>9} {:>9} | {:>10} {:>9}\n",
         report.scenario,
         report.knots_per_phase,
         "changes",
@@ -130,27 +142,32 @@ pub fn table(report: &ScalingReport) -> String {
         "variables",
         "constraints",
         "ms/iter",
-        "QP ms",
-        "status",
+        "KKT ms",
+        "full solve",
+        "iter",
+        "ms",
         "[ref] vars",
         "[ref] ms"
     );
     for r in &report.rows {
         out.push_str(&format!(
-            "{:>7} {:>6} {:>9} {:>11} {:>10.2} {:>9.2} {:>14} | {:>10} {:>10.1}\n",
+            "{:>7} {:>6} {:>9} {:>11} {:>9.2} {:>10.2} | {:>10} {:>9} {:>9.1} | {:>10} {:>9.1}\n",
             r.changes,
             r.phases,
             r.variables,
             r.constraints,
             r.ms_per_iteration,
             r.qp_ms_per_iteration,
-            r.status,
+            r.full_status,
+            r.full_iterations,
+            r.full_ms,
             r.reference_variables,
             r.reference_ms_per_iteration
         ));
     }
     out.push_str(&format!(
-        "linear fit: {:.2} ms per 100 variables; largest deviation from the line {:.0}%\n",
+        "ms/iter: median over the repeats of {} timed iterations; linear fit: {:.2} ms per 100 variables, largest deviation from the line {:.0}%\n",
+        report.rows.first().map_or(0, |r| r.iterations),
         report.slope_ms_per_100_variables,
         100.0 * report.linear_fit_deviation
     ));
