@@ -148,17 +148,8 @@ pub fn run() -> ExitCode {
             bench_holm(&options, json, export_tasks.as_deref())
         }
         Command::Bench { command: BenchCommand::Scaling { json, scenario, iterations, repeats } } => {
-            match crate::bench::scaling::run(&scenario, iterations as usize, repeats as usize) {
-                Ok(report) if json => print_json(&report),
-                Ok(report) => {
-                    print!("{}", crate::bench::scaling::table(&report));
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::FAILURE
-                }
-            }
+            let report = crate::bench::scaling::run(&scenario, iterations as usize, repeats as usize);
+            print_report(report, json, crate::bench::scaling::table)
         }
         Command::Solve { scenario, structure, knots, variant, max_iterations, method, hessian, json, plot } => {
             let options = crate::solve::SolveOptions {
@@ -205,6 +196,25 @@ fn solve(scenario: &Path, options: &crate::solve::SolveOptions, json: bool, plot
     printed
 }
 
+/// Prints a report as JSON or as its table, or the error that stopped it.
+fn print_report<T: serde::Serialize, E: std::fmt::Display>(
+    report: Result<T, E>,
+    json: bool,
+    table: fn(&T) -> String,
+) -> ExitCode {
+    match report {
+        Ok(report) if json => print_json(&report),
+        Ok(report) => {
+            print!("{}", table(&report));
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
 /// Prints a value as pretty JSON on stdout.
 fn print_json<T: serde::Serialize>(value: &T) -> ExitCode {
     match serde_json::to_string_pretty(value) {
@@ -232,17 +242,7 @@ fn bench_holm(options: &crate::bench::holm::HolmOptions, json: bool, export: Opt
             }
         };
     }
-    match crate::bench::holm::run(options) {
-        Ok(report) if json => print_json(&report),
-        Ok(report) => {
-            print!("{}", crate::bench::holm::table(&report));
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    print_report(crate::bench::holm::run(options), json, crate::bench::holm::table)
 }
 
 fn bench_nlp(json: bool, repeats: usize) -> ExitCode {

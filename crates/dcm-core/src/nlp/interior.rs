@@ -312,18 +312,7 @@ impl<'p> InteriorPoint<'p> {
         let start = Instant::now();
         let p = self.problem;
         let n = p.num_variables();
-        let early = |message: String| SolveResult {
-            status: Status::NumericalError,
-            message,
-            objective: f64::NAN,
-            x: vec![0.0; n],
-            constraint_multipliers: vec![0.0; p.num_constraints()],
-            bound_multipliers: vec![0.0; n],
-            kkt: KktResiduals { primal: f64::NAN, dual: f64::NAN, complementarity: f64::NAN },
-            iterations: Vec::new(),
-            solve_ms: elapsed_ms(start),
-            qp_builds: 0,
-        };
+        let early = |message: String| SolveResult::failed(p, Status::NumericalError, message, vec![0.0; n], start);
         if x0.len() != n || x0.iter().any(|v| !v.is_finite()) {
             return early(format!("the start point needs {n} finite values"));
         }
@@ -364,18 +353,7 @@ impl<'p> InteriorPoint<'p> {
         let (n, m) = (p.num_variables(), p.num_constraints());
         let nx = self.unknowns.variables.len();
         let nw = self.unknowns.count();
-        let fail = |status: Status, message: String, x: Vec<f64>| SolveResult {
-            status,
-            message,
-            objective: p.objective(&x).unwrap_or(f64::NAN),
-            x,
-            constraint_multipliers: vec![0.0; m],
-            bound_multipliers: vec![0.0; n],
-            kkt: KktResiduals { primal: f64::NAN, dual: f64::NAN, complementarity: f64::NAN },
-            iterations: Vec::new(),
-            solve_ms: elapsed_ms(start),
-            qp_builds: 0,
-        };
+        let fail = |status: Status, message: String, x: Vec<f64>| SolveResult::failed(p, status, message, x, start);
         let (xl, xu) = p.variable_bounds();
         let (cl, cu) = p.constraint_bounds();
 
@@ -468,8 +446,7 @@ impl<'p> InteriorPoint<'p> {
             // g, c, jac are at it.x.
             let grad = self.scaled_gradient(&g, obj_scale);
             let residual = self.scaled_residual(&c, &row_scale, &it.s);
-            let error0 = self.optimality_error(&grad, &jac, &row_scale, &residual, &it, &lo, &hi, 0.0);
-            let kkt_now = error0;
+            let kkt_now = self.optimality_error(&grad, &jac, &row_scale, &residual, &it, &lo, &hi, 0.0);
             let mut stat = IterationStats {
                 iteration: k,
                 objective: f / obj_scale,
@@ -557,10 +534,10 @@ impl<'p> InteriorPoint<'p> {
             }
             // Factorise [H + Σ + ρJᵀJ + δ_w I, Jᵀ; J, −δ_c I]. With δ_c > 0 it is quasi-definite
             // (so QDLDL's LDLᵀ without pivoting is stable and shows the inertia) exactly when the
-            // primal block is positive definite. First without augmentation (the sparser
-            // system); then with ρJᵀJ, which leaves the step unchanged and makes the primal
-            // block positive definite whenever H + Σ is on the null space of J; then IPOPT's
-            // shift δ_w on the plain system.
+            // primal block is positive definite. The fast mode has ρ = 0 (the sparser system)
+            // and shifts by δ_w where needed; the careful one raises the augmentation ρJᵀJ
+            // first, which leaves the step unchanged and makes the primal block positive
+            // definite whenever H + Σ is on the null space of J.
             let t_factor = Instant::now();
             let delta_c = 1e-8 * mu.powf(0.25);
             let (mut rho, mut delta_w) = (0.0f64, 0.0f64);
@@ -605,8 +582,7 @@ impl<'p> InteriorPoint<'p> {
                 }
                 rho_last = if delta_w > 0.0 { rho_start } else { rho };
             }
-            let augmented = careful;
-            let system = if augmented { &mut kkt.augmented } else { &mut kkt.plain };
+            let system = if careful { &mut kkt.augmented } else { &mut kkt.plain };
             stat.qp_ms += elapsed_ms(t_factor);
             stat.qp_iterations = factorisations;
             if !inertia_ok {

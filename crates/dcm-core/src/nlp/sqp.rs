@@ -145,6 +145,22 @@ pub struct SolveResult {
 }
 
 impl SolveResult {
+    /// A solve that ended before its first iteration: no multipliers, NaN residuals.
+    pub(crate) fn failed(problem: &Problem, status: Status, message: String, x: Vec<f64>, start: Instant) -> Self {
+        Self {
+            status,
+            message,
+            objective: problem.objective(&x).unwrap_or(f64::NAN),
+            x,
+            constraint_multipliers: vec![0.0; problem.num_constraints()],
+            bound_multipliers: vec![0.0; problem.num_variables()],
+            kkt: KktResiduals { primal: f64::NAN, dual: f64::NAN, complementarity: f64::NAN },
+            iterations: Vec::new(),
+            solve_ms: elapsed_ms(start),
+            qp_builds: 0,
+        }
+    }
+
     /// Number of SQP iterations.
     pub fn iteration_count(&self) -> usize {
         self.iterations.len()
@@ -219,18 +235,7 @@ impl<'p> Sqp<'p> {
         let start = Instant::now();
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
-        let fail = |status: Status, message: String, x: Vec<f64>| SolveResult {
-            status,
-            message,
-            objective: p.objective(&x).unwrap_or(f64::NAN),
-            x,
-            constraint_multipliers: vec![0.0; m],
-            bound_multipliers: vec![0.0; n],
-            kkt: KktResiduals { primal: f64::NAN, dual: f64::NAN, complementarity: f64::NAN },
-            iterations: Vec::new(),
-            solve_ms: elapsed_ms(start),
-            qp_builds: 0,
-        };
+        let fail = |status: Status, message: String, x: Vec<f64>| SolveResult::failed(p, status, message, x, start);
         if x0.len() != n || x0.iter().any(|v| !v.is_finite()) {
             return fail(Status::NumericalError, format!("the start point needs {n} finite values"), vec![0.0; n]);
         }
