@@ -219,10 +219,11 @@ impl KktSystem {
     }
 }
 
-/// The Newton system twice: without the augmentation (sparser, tried first) and with it.
+/// The Newton system without the augmentation (sparser, the fast mode) and, once the careful
+/// mode has been needed, with it.
 struct KktPair {
     plain: KktSystem,
-    augmented: KktSystem,
+    augmented: Option<KktSystem>,
 }
 
 /// The iterate: primals, multipliers of the rows, and of the lower and upper bounds.
@@ -318,10 +319,8 @@ impl<'p> InteriorPoint<'p> {
         }
         let mut kkt = match self.kkt.take() {
             Some(k) => k,
-            None => match KktSystem::new(p, &self.unknowns, false)
-                .and_then(|plain| Ok(KktPair { plain, augmented: KktSystem::new(p, &self.unknowns, true)? }))
-            {
-                Ok(k) => k,
+            None => match KktSystem::new(p, &self.unknowns, false) {
+                Ok(plain) => KktPair { plain, augmented: None },
                 Err(e) => return early(e),
             },
         };
@@ -329,10 +328,23 @@ impl<'p> InteriorPoint<'p> {
         // caller's limits) is run again in the careful mode (the exact Newton step on the
         // null space of the constraints, by augmentation, rather than a shift of the whole
         // Hessian), and says so.
-        let mut result = self.run(&mut kkt, x0, start, false);
+        let mut result = self.run(&mut kkt.plain, None, x0, start);
         if matches!(result.status, Status::NumericalError | Status::Infeasible) {
+            let augmented = match kkt.augmented.take() {
+                Some(a) => a,
+                None => match KktSystem::new(p, &self.unknowns, true) {
+                    Ok(a) => a,
+                    Err(e) => {
+                        result.message = format!("{} (the careful mode could not start: {e})", result.message);
+                        self.kkt = Some(kkt);
+                        return result;
+                    }
+                },
+            };
             let first = result;
-            result = self.run(&mut kkt, x0, Instant::now(), true);
+            let mut augmented = augmented;
+            result = self.run(&mut kkt.plain, Some(&mut augmented), x0, Instant::now());
+            kkt.augmented = Some(augmented);
             result.message = format!(
                 "{} (after a first attempt with the shifted Newton system: {} after {} iterations)",
                 result.message,
@@ -348,7 +360,15 @@ impl<'p> InteriorPoint<'p> {
         result
     }
 
-    fn run(&self, kkt: &mut KktPair, x0: &[f64], start: Instant, careful: bool) -> SolveResult {
+    /// One solve: the fast mode, or the careful one when the augmented system is given.
+    fn run(
+        &self,
+        plain: &mut KktSystem,
+        mut augmented: Option<&mut KktSystem>,
+        x0: &[f64],
+        start: Instant,
+    ) -> SolveResult {
+        let careful = augmented.is_some();
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
         let nx = self.unknowns.variables.len();
@@ -432,7 +452,7 @@ impl<'p> InteriorPoint<'p> {
         let mut message = format!("iteration limit ({}) reached", self.settings.max_iterations);
 
         // Least-squares multipliers at the start (IPOPT's constr_mult_init).
-        if let Some(lambda) = self.least_squares_multipliers(&mut kkt.plain, &g, &jac, obj_scale, &row_scale, &it) {
+        if let Some(lambda) = self.least_squares_multipliers(plain, &g, &jac, obj_scale, &row_scale, &it) {
             it.lambda = lambda;
         }
 
@@ -446,7 +466,8 @@ impl<'p> InteriorPoint<'p> {
             // g, c, jac are at it.x.
             let grad = self.scaled_gradient(&g, obj_scale);
             let residual = self.scaled_residual(&c, &row_scale, &it.s);
-            let kkt_now = self.optimality_error(&grad, &jac, &row_scale, &residual, &it, &lo, &hi, 0.0);
+            let jt_lambda = self.jacobian_transpose(&jac, &row_scale, &it.lambda);
+            let kkt_now = self.optimality_error(&grad, &jt_lambda, &residual, &it, &lo, &hi, 0.0);
             let mut stat = IterationStats {
                 iteration: k,
                 objective: f / obj_scale,
@@ -489,7 +510,7 @@ impl<'p> InteriorPoint<'p> {
             }
             // Barrier update (monotone).
             loop {
-                let e = self.optimality_error(&grad, &jac, &row_scale, &residual, &it, &lo, &hi, mu);
+                let e = self.optimality_error(&grad, &jt_lambda, &residual, &it, &lo, &hi, mu);
                 let floor = self.settings.tolerance / 10.0;
                 if e.max() > KAPPA_EPSILON * mu || mu <= floor {
                     break;
@@ -552,25 +573,14 @@ impl<'p> InteriorPoint<'p> {
                     delta_w * 8.0
                 }
             };
-            if !careful {
-                // The sparse system, shifted by δ_w where needed.
-                while delta_w <= 1e40 {
-                    factorisations += 1;
-                    let shift = Shift { delta_w, delta_c, rho: 0.0 };
-                    if kkt.plain.factorise(&hessian, &jac, &row_scale, &sigma, shift) == Some(nw) {
-                        inertia_ok = true;
-                        break;
-                    }
-                    delta_w = next_shift(delta_w);
-                }
-            } else {
+            if let Some(augmented) = augmented.as_deref_mut() {
                 // The augmented system: ρ raised ×100 up to its limit, then δ_w.
                 let rho_start = (rho_last / 10.0).max(RHO_MIN);
                 rho = rho_start;
                 while delta_w <= 1e40 {
                     factorisations += 1;
                     let shift = Shift { delta_w, delta_c, rho };
-                    if kkt.augmented.factorise(&hessian, &jac, &row_scale, &sigma, shift) == Some(nw) {
+                    if augmented.factorise(&hessian, &jac, &row_scale, &sigma, shift) == Some(nw) {
                         inertia_ok = true;
                         break;
                     }
@@ -581,8 +591,22 @@ impl<'p> InteriorPoint<'p> {
                     }
                 }
                 rho_last = if delta_w > 0.0 { rho_start } else { rho };
+            } else {
+                // The sparse system, shifted by δ_w where needed.
+                while delta_w <= 1e40 {
+                    factorisations += 1;
+                    let shift = Shift { delta_w, delta_c, rho: 0.0 };
+                    if plain.factorise(&hessian, &jac, &row_scale, &sigma, shift) == Some(nw) {
+                        inertia_ok = true;
+                        break;
+                    }
+                    delta_w = next_shift(delta_w);
+                }
             }
-            let system = if careful { &mut kkt.augmented } else { &mut kkt.plain };
+            let system: &mut KktSystem = match augmented.as_deref_mut() {
+                Some(a) => a,
+                None => &mut *plain,
+            };
             stat.qp_ms += elapsed_ms(t_factor);
             stat.qp_iterations = factorisations;
             if !inertia_ok {
@@ -603,7 +627,6 @@ impl<'p> InteriorPoint<'p> {
             stat.regularization = delta_w;
             stat.augmentation = rho;
             // Right-hand side: −(∇φ + Jᵀλ) − ρJᵀr, −r.
-            let jt_lambda = self.jacobian_transpose(&jac, &row_scale, &it.lambda);
             let newton_rhs = |r: &[f64]| -> Vec<f64> {
                 let jt_r = self.jacobian_transpose(&jac, &row_scale, r);
                 let mut rhs = vec![0.0; nw + m];
@@ -753,7 +776,7 @@ impl<'p> InteriorPoint<'p> {
                 let mut point = Evaluated { it: it.clone(), f, g: g.clone(), c: c.clone(), jac: jac.clone() };
                 let scales = Scales { objective: obj_scale, rows: &row_scale, lo: &lo, hi: &hi };
                 let t_restore = Instant::now();
-                let outcome = self.restore(&mut kkt.plain, &mut point, &scales, mu, tau, theta_max, &filter, careful);
+                let outcome = self.restore(plain, &mut point, &scales, mu, tau, theta_max, &filter, careful);
                 stat.line_search_ms += elapsed_ms(t_restore);
                 stat.restoration = true;
                 stats.push(stat);
@@ -768,7 +791,7 @@ impl<'p> InteriorPoint<'p> {
                             continue;
                         }
                         it.lambda = self
-                            .least_squares_multipliers(&mut kkt.plain, &g, &jac, obj_scale, &row_scale, &it)
+                            .least_squares_multipliers(plain, &g, &jac, obj_scale, &row_scale, &it)
                             .unwrap_or_else(|| vec![0.0; m]);
                         for z in it.z_lower.iter_mut().chain(it.z_upper.iter_mut()) {
                             if *z > MULTIPLIER_INIT_MAX {
@@ -1042,8 +1065,7 @@ impl<'p> InteriorPoint<'p> {
     fn optimality_error(
         &self,
         grad: &[f64],
-        jac: &[f64],
-        row_scale: &[f64],
+        jt_lambda: &[f64],
         residual: &[f64],
         it: &Iterate,
         lo: &[f64],
@@ -1051,7 +1073,7 @@ impl<'p> InteriorPoint<'p> {
         mu: f64,
     ) -> KktResiduals {
         let nw = self.unknowns.count();
-        let jt = self.jacobian_transpose(jac, row_scale, &it.lambda);
+        let jt = jt_lambda;
         let w = self.primals(it);
         let mut dual = 0.0f64;
         let mut compl = 0.0f64;
