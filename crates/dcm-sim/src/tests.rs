@@ -1,0 +1,147 @@
+//! Physics sanity against closed forms, determinism, and the playback of a solved plan.
+
+use dcm_core::model::{PartnerParams, ReferenceObject};
+use dcm_core::nlp::Settings;
+use dcm_core::transcription::{Seed, Segment, SegmentSpec, TranscriptionOptions};
+use dcm_core::{Object, Pose, Scenario, Twist, Vec2};
+
+use super::*;
+
+const STEP: f64 = 1e-3;
+
+fn unit_box() -> Object {
+    ReferenceObject::Box.object()
+}
+
+fn run(sim: &mut ObjectSim2d, seconds: f64, forces: &[BodyForce]) {
+    for _ in 0..(seconds / STEP).round() as usize {
+        sim.step(forces);
+    }
+}
+
+#[test]
+fn free_fall_matches_the_closed_form() {
+    let object = unit_box();
+    let mut sim = ObjectSim2d::new(&object, 9.81, Pose::default(), Twist::new(0.5, 1.0, 0.0), STEP, None);
+    run(&mut sim, 1.0, &[]);
+    let p = sim.pose();
+    // x = v_x t, z = v_z t − g t²/2 (semi-implicit Euler errs by about g·Δt·t/2 = 5 mm).
+    assert!((p.x - 0.5).abs() < 1e-9, "{p:?}");
+    assert!((p.z - (1.0 - 0.5 * 9.81)).abs() < 1e-2, "{p:?}");
+    assert!(p.phi.abs() < 1e-12);
+}
+
+#[test]
+fn a_constant_force_at_the_centre_accelerates_without_turning() {
+    let object = unit_box();
+    let mut sim = ObjectSim2d::new(&object, 0.0, Pose::default(), Twist::default(), STEP, None);
+    let push = BodyForce { point: Vec2::new(0.0, 0.0), force: Vec2::new(2.0, -1.0) };
+    run(&mut sim, 2.0, &[push]);
+    let p = sim.pose();
+    // x = F t² / 2m with m = 1 kg.
+    assert!((p.x - 4.0).abs() < 1e-2 && (p.z + 2.0).abs() < 1e-2 && p.phi.abs() < 1e-9, "{p:?}");
+}
+
+#[test]
+fn a_force_couple_turns_without_moving() {
+    let object = unit_box();
+    let mut sim = ObjectSim2d::new(&object, 0.0, Pose::default(), Twist::default(), STEP, None);
+    // Two opposite 1 N forces 0.2 m either side of the centre: τ = 0.4 N·m.
+    let couple = [
+        BodyForce { point: Vec2::new(0.2, 0.0), force: Vec2::new(0.0, 1.0) },
+        BodyForce { point: Vec2::new(-0.2, 0.0), force: Vec2::new(0.0, -1.0) },
+    ];
+    let seconds = 0.5;
+    for _ in 0..(seconds / STEP).round() as usize {
+        // The couple turns with the body: keep its points in the object frame and its forces
+        // perpendicular to them in the world.
+        let phi = sim.pose().phi;
+        let (s, c) = phi.sin_cos();
+        let rotated: Vec<BodyForce> = couple
+            .iter()
+            .map(|f| BodyForce { point: f.point, force: Vec2::new(-s * f.force.z, c * f.force.z) })
+            .collect();
+        sim.step(&rotated);
+    }
+    let p = sim.pose();
+    let expected = 0.4 / object.inertia * seconds * seconds / 2.0;
+    assert!((p.phi - expected).abs() < 1e-2 * expected, "{} vs {expected}", p.phi);
+    assert!(p.x.abs() < 1e-9 && p.z.abs() < 1e-9, "{p:?}");
+}
+
+#[test]
+fn the_partner_alone_is_a_damped_oscillator() {
+    let object = unit_box();
+    let (k, d, goal) = (20.0, 2.0, 0.3);
+    let partner = PartnerParams {
+        goal: Pose::new(goal, 0.0, 0.0),
+        goal_velocity: Twist::default(),
+        stiffness: [k, 0.0, 0.0],
+        damping: [d, 0.0, 0.0],
+    };
+    let mut sim = ObjectSim2d::new(&object, 0.0, Pose::default(), Twist::default(), STEP, Some(partner));
+    let seconds = 1.5;
+    run(&mut sim, seconds, &[]);
+    // m ẍ = k (g − x) − d ẋ from rest at 0: x = g − e^{−ζωt} g (cos ω_d t + ζω/ω_d sin ω_d t).
+    let omega = (k / object.mass).sqrt();
+    let zeta = d / (2.0 * (k * object.mass).sqrt());
+    let wd = omega * (1.0 - zeta * zeta).sqrt();
+    let t = seconds;
+    let x = goal - (-zeta * omega * t).exp() * goal * ((wd * t).cos() + zeta * omega / wd * (wd * t).sin());
+    let p = sim.pose();
+    assert!((p.x - x).abs() < 2e-3, "{} vs {x}", p.x);
+}
+
+#[test]
+fn the_same_input_gives_a_bitwise_identical_trajectory() {
+    let object = unit_box();
+    let trace = || {
+        let mut sim = ObjectSim2d::new(&object, 9.81, Pose::new(0.1, 0.2, 0.3), Twist::new(0.0, 0.5, 1.0), STEP, None);
+        let f = [BodyForce { point: Vec2::new(0.1, -0.3), force: Vec2::new(3.0, 9.0) }];
+        (0..500)
+            .map(|_| {
+                sim.step(&f);
+                let p = sim.pose();
+                [p.x.to_bits(), p.z.to_bits(), p.phi.to_bits()]
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(trace(), trace());
+}
+
+/// The accuracy task of SPEC §2 (box_translate_rotate, 4 knots per phase), solved and played
+/// back. Where the plan's knots are close (its first phase lasts 0.05 s: 12.5 ms apart) the
+/// playback follows it to a millimetre; over the later phases (0.875 s between knots) the
+/// plan's trapezoidal integration is far from the physics and open-loop playback drifts off.
+/// The RMSE over the whole plan is printed, not asserted: reaching the reference's (x 0.027 m,
+/// z 0.013 m, φ 0.92°) needs the transcription to limit its knot spacing (issue 5).
+#[test]
+fn playback_of_box_translate_rotate_follows_the_plan_where_its_knots_are_close() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios/box_translate_rotate.toml");
+    let scenario = Scenario::load(&path).expect("scenario");
+    let task = scenario.base();
+    let spec = SegmentSpec::from_task(task, task.structure.as_ref().expect("structure")).expect("spec");
+    let options = TranscriptionOptions { knots_per_phase: task.knots_per_phase, ..Default::default() };
+    let segment = Segment::new(spec.clone(), options).expect("segment");
+    let solution = segment.solve(&Seed::Interpolated, &Settings::default()).expect("solve");
+    let plan = solution.plan.expect("converged");
+    let trace =
+        playback_2d(&plan, &spec.object, spec.gravity, spec.partner, &PlaybackSettings::default()).expect("playback");
+    println!(
+        "whole plan: RMSE x {:.4} m, z {:.4} m, φ {:.3}°; final error {:.4} m, {:.3}°",
+        trace.rmse.x, trace.rmse.z, trace.rmse.phi_deg, trace.final_error.0, trace.final_error.1
+    );
+    assert_eq!(trace.poses.len(), plan.knots.len());
+    let first_phase_end = plan.phases[0].start + plan.phases[0].duration;
+    let mut worst = 0.0f64;
+    for (k, p) in plan.knots.iter().zip(&trace.poses).filter(|(k, _)| k.t <= first_phase_end + 1e-12) {
+        worst = worst.max((k.pose.x - p.x).abs()).max((k.pose.z - p.z).abs()).max((k.pose.phi - p.phi).abs());
+    }
+    println!("first phase ({first_phase_end:.3} s): largest difference {worst:.2e}");
+    assert!(worst < 1e-3, "first phase: {worst}");
+    // A plan for another object is refused.
+    let other = ReferenceObject::Circle.object();
+    let refused = playback_2d(&plan, &other, 9.81, None, &PlaybackSettings::default());
+    assert!(matches!(refused, Err(SimError::OtherObject { .. })), "{refused:?}");
+}
