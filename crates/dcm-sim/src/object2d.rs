@@ -6,13 +6,13 @@ use dcm_core::model::PartnerParams;
 use dcm_core::{Object, Pose, Twist, Vec2};
 use rapier2d_f64::prelude::*;
 
-/// A force on the object: where it acts (object frame, from the centre of mass) and its world
-/// components (N).
+/// A force on the object: where it acts and its components, both in the object frame (from
+/// the centre of mass), so that the force turns with the object as a hand's contact force does.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BodyForce {
     /// Point of application in the object frame (m).
     pub point: Vec2,
-    /// Force in the world frame (N).
+    /// Force in the object frame (N).
     pub force: Vec2,
 }
 
@@ -81,7 +81,8 @@ impl ObjectSim2d {
             // The object-frame point, where the simulated body is now.
             let wx = pose.x + c * f.point.x - s * f.point.z;
             let wz = pose.z + s * f.point.x + c * f.point.z;
-            b.add_force_at_point(Vector::new(f.force.x, f.force.z), Vector::new(wx, wz), true);
+            let (fx, fz) = (c * f.force.x - s * f.force.z, s * f.force.x + c * f.force.z);
+            b.add_force_at_point(Vector::new(fx, fz), Vector::new(wx, wz), true);
         }
         if let Some(partner) = &self.partner {
             let [fx, fz, tau] = partner.wrench(pose.to_array(), velocity.to_array());

@@ -106,7 +106,9 @@ pub fn playback_2d(
         if i == steps {
             break;
         }
-        // Forces at the middle of the step, at the planned contact points in the object frame.
+        // Forces at the middle of the step, at the planned contact points; both are kept in the
+        // object frame (a hand's contact force turns with the object it holds), which also
+        // keeps open-loop playback from feeding an angle error back into the torque.
         let tm = (t + 0.5 * settings.step).min(t_end);
         let sample = plan.at(tm).map_err(|e| SimError::Plan(e.to_string()))?;
         let (s, c) = sample.pose.phi.sin_cos();
@@ -118,7 +120,11 @@ pub fn playback_2d(
             .filter(|(_, contact)| **contact)
             .map(|((f, p), _)| {
                 let (dx, dz) = (p.x - sample.pose.x, p.z - sample.pose.z);
-                BodyForce { point: Vec2::new(c * dx + s * dz, -s * dx + c * dz), force: *f }
+                // Point and force in the object frame of the planned pose.
+                BodyForce {
+                    point: Vec2::new(c * dx + s * dz, -s * dx + c * dz),
+                    force: Vec2::new(c * f.x + s * f.z, -s * f.x + c * f.z),
+                }
             })
             .collect();
         sim.step(&forces);

@@ -51,18 +51,9 @@ fn a_force_couple_turns_without_moving() {
         BodyForce { point: Vec2::new(0.2, 0.0), force: Vec2::new(0.0, 1.0) },
         BodyForce { point: Vec2::new(-0.2, 0.0), force: Vec2::new(0.0, -1.0) },
     ];
+    // Points and forces are in the object frame: the couple turns with the body.
     let seconds = 0.5;
-    for _ in 0..(seconds / STEP).round() as usize {
-        // The couple turns with the body: keep its points in the object frame and its forces
-        // perpendicular to them in the world.
-        let phi = sim.pose().phi;
-        let (s, c) = phi.sin_cos();
-        let rotated: Vec<BodyForce> = couple
-            .iter()
-            .map(|f| BodyForce { point: f.point, force: Vec2::new(-s * f.force.z, c * f.force.z) })
-            .collect();
-        sim.step(&rotated);
-    }
+    run(&mut sim, seconds, &couple);
     let p = sim.pose();
     let expected = 0.4 / object.inertia * seconds * seconds / 2.0;
     assert!((p.phi - expected).abs() < 1e-2 * expected, "{} vs {expected}", p.phi);
@@ -111,7 +102,7 @@ fn the_same_input_gives_a_bitwise_identical_trajectory() {
 
 /// The accuracy task of SPEC §2 (box_translate_rotate, 4 knots per phase), solved and played
 /// back. Where the plan's knots are close (its first phase lasts 0.05 s: 12.5 ms apart) the
-/// playback follows it to a millimetre; over the later phases (0.875 s between knots) the
+/// playback follows it to a millimetre; over its long phase (3.5 s over 4 intervals) the
 /// plan's trapezoidal integration is far from the physics and open-loop playback drifts off.
 /// The RMSE over the whole plan is printed, not asserted: reaching the reference's (x 0.027 m,
 /// z 0.013 m, φ 0.92°) needs the transcription to limit its knot spacing (issue 5).
