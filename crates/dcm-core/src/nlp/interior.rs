@@ -255,6 +255,33 @@ struct Scales<'a> {
     hi: &'a [f64],
 }
 
+impl Iterate {
+    /// Σ = z_L/(w − l) + z_U/(u − w): the barrier's curvature at the primals `w`.
+    fn barrier_curvature(&self, w: &[f64], lo: &[f64], hi: &[f64]) -> Vec<f64> {
+        (0..w.len())
+            .map(|j| {
+                let lower = if lo[j].is_finite() { self.z_lower[j] / (w[j] - lo[j]) } else { 0.0 };
+                let upper = if hi[j].is_finite() { self.z_upper[j] / (hi[j] - w[j]) } else { 0.0 };
+                lower + upper
+            })
+            .collect()
+    }
+
+    /// Keeps each bound multiplier within a factor κ_Σ of μ/slack at the primals `w`.
+    fn safeguard_bound_multipliers(&mut self, w: &[f64], lo: &[f64], hi: &[f64], mu: f64) {
+        for j in 0..w.len() {
+            if lo[j].is_finite() {
+                let gap = w[j] - lo[j];
+                self.z_lower[j] = self.z_lower[j].clamp(mu / (KAPPA_SIGMA * gap), KAPPA_SIGMA * mu / gap);
+            }
+            if hi[j].is_finite() {
+                let gap = hi[j] - w[j];
+                self.z_upper[j] = self.z_upper[j].clamp(mu / (KAPPA_SIGMA * gap), KAPPA_SIGMA * mu / gap);
+            }
+        }
+    }
+}
+
 /// Values at an iterate, in the scaled problem.
 struct Values {
     f: f64,
@@ -473,20 +500,8 @@ impl<'p> InteriorPoint<'p> {
                 objective: f / obj_scale,
                 constraint_violation: self.unscaled_violation(&c),
                 kkt: kkt_now,
-                step_length: 0.0,
-                penalty: 0.0,
-                elastic: false,
-                second_order_correction: false,
-                qp_ms: 0.0,
-                qp_iterations: 0,
-                derivatives_ms: 0.0,
-                line_search_ms: 0.0,
-                regularization: 0.0,
-                augmentation: 0.0,
-                convexified: false,
-                convexification_ms: 0.0,
                 barrier: mu,
-                restoration: false,
+                ..Default::default()
             };
             if kkt_now.max() <= self.settings.tolerance {
                 status = Status::Converged;
@@ -539,18 +554,14 @@ impl<'p> InteriorPoint<'p> {
 
             // Σ and the barrier gradient.
             let w_now = self.primals(&it);
-            let mut sigma = vec![0.0; nw];
+            let sigma = it.barrier_curvature(&w_now, &lo, &hi);
             let mut barrier_grad = grad.clone();
             for w in 0..nw {
                 if lo[w].is_finite() {
-                    let gap = w_now[w] - lo[w];
-                    sigma[w] += it.z_lower[w] / gap;
-                    barrier_grad[w] -= mu / gap;
+                    barrier_grad[w] -= mu / (w_now[w] - lo[w]);
                 }
                 if hi[w].is_finite() {
-                    let gap = hi[w] - w_now[w];
-                    sigma[w] += it.z_upper[w] / gap;
-                    barrier_grad[w] += mu / gap;
+                    barrier_grad[w] += mu / (hi[w] - w_now[w]);
                 }
             }
             // Factorise [H + Σ + ρJᵀJ + δ_w I, Jᵀ; J, −δ_c I]. With δ_c > 0 it is quasi-definite
@@ -813,19 +824,11 @@ impl<'p> InteriorPoint<'p> {
             // Multipliers: λ with the primal step, z with its own.
             let a_lambda = if stat.second_order_correction { alpha_taken } else { alpha };
             trial.lambda = it.lambda.iter().zip(&dl).map(|(l, d)| l + a_lambda * d).collect();
-            let w_trial = self.primals(&trial);
             for w in 0..nw {
-                if lo[w].is_finite() {
-                    let z = it.z_lower[w] + alpha_z * dzl[w];
-                    let gap = w_trial[w] - lo[w];
-                    trial.z_lower[w] = z.clamp(mu / (KAPPA_SIGMA * gap), KAPPA_SIGMA * mu / gap);
-                }
-                if hi[w].is_finite() {
-                    let z = it.z_upper[w] + alpha_z * dzu[w];
-                    let gap = hi[w] - w_trial[w];
-                    trial.z_upper[w] = z.clamp(mu / (KAPPA_SIGMA * gap), KAPPA_SIGMA * mu / gap);
-                }
+                trial.z_lower[w] = it.z_lower[w] + alpha_z * dzl[w];
+                trial.z_upper[w] = it.z_upper[w] + alpha_z * dzu[w];
             }
+            trial.safeguard_bound_multipliers(&self.primals(&trial), &lo, &hi, mu);
             // Derivatives at the new point.
             let t_deriv = Instant::now();
             let derivatives =
@@ -902,21 +905,14 @@ impl<'p> InteriorPoint<'p> {
         // Proximity to the point where the restoration starts: strong enough that it does
         // not wander off to a far (and costly) feasible point.
         let proximity = if careful { mu.sqrt() } else { RESTORATION_PROXIMITY };
-        let residual = self.scaled_residual(&point.c, scales.rows, &point.it.s);
-        let theta_start = self.theta(&residual);
+        let mut theta_start = None;
         for _ in 0..RESTORATION_ITERATIONS {
             let residual = self.scaled_residual(&point.c, scales.rows, &point.it.s);
             let theta = self.theta(&residual);
+            let theta_start = *theta_start.get_or_insert(theta);
             let w_now = self.primals(&point.it);
-            let mut metric = vec![proximity; nw];
-            for w in 0..nw {
-                if lo[w].is_finite() {
-                    metric[w] += point.it.z_lower[w] / (w_now[w] - lo[w]);
-                }
-                if hi[w].is_finite() {
-                    metric[w] += point.it.z_upper[w] / (hi[w] - w_now[w]);
-                }
-            }
+            let mut metric = point.it.barrier_curvature(&w_now, lo, hi);
+            metric.iter_mut().for_each(|v| *v += proximity);
             let shift = Shift { delta_w: 0.0, delta_c: 1e-8 * mu.powf(0.25), rho: 0.0 };
             if kkt.factorise(&zero_hessian, &point.jac, scales.rows, &metric, shift) != Some(nw) {
                 return Err("the restoration's system is singular".into());
@@ -945,16 +941,7 @@ impl<'p> InteriorPoint<'p> {
             };
             // Bound multipliers stay within the safeguard of the new slacks.
             let w_trial = self.primals(&trial);
-            for w in 0..nw {
-                if lo[w].is_finite() {
-                    let gap = w_trial[w] - lo[w];
-                    trial.z_lower[w] = trial.z_lower[w].clamp(mu / (KAPPA_SIGMA * gap), KAPPA_SIGMA * mu / gap);
-                }
-                if hi[w].is_finite() {
-                    let gap = hi[w] - w_trial[w];
-                    trial.z_upper[w] = trial.z_upper[w].clamp(mu / (KAPPA_SIGMA * gap), KAPPA_SIGMA * mu / gap);
-                }
-            }
+            trial.safeguard_bound_multipliers(&w_trial, lo, hi, mu);
             p.objective_gradient(&trial.x, &mut point.g)
                 .and_then(|_| p.constraint_jacobian(&trial.x, &mut point.c, &mut point.jac))
                 .map_err(|e| format!("the restoration phase met {e}"))?;
@@ -1006,14 +993,7 @@ impl<'p> InteriorPoint<'p> {
     /// equalities, `d·c − s` for inequality rows.
     fn scaled_residual(&self, c: &[f64], row_scale: &[f64], s: &[f64]) -> Vec<f64> {
         let scaled: Vec<f64> = c.iter().zip(row_scale).map(|(v, d)| v * d).collect();
-        let (cl, _) = self.problem.constraint_bounds();
-        let nx = self.unknowns.variables.len();
-        (0..c.len())
-            .map(|i| match self.unknowns.slack_of_row[i] {
-                Some(w) => scaled[i] - s[w - nx],
-                None => scaled[i] - cl[i] * row_scale[i],
-            })
-            .collect()
+        self.scaled_residual_from(&scaled, row_scale, s)
     }
 
     /// The same from scaled constraint values.

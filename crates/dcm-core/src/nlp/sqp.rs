@@ -76,7 +76,7 @@ impl KktResiduals {
 }
 
 /// What one iteration did.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct IterationStats {
     /// Iteration number, from 0.
     pub iteration: usize,
@@ -303,20 +303,9 @@ impl<'p> Sqp<'p> {
                 objective: point.f,
                 constraint_violation: kkt.primal,
                 kkt,
-                step_length: 0.0,
                 penalty,
-                elastic: false,
-                second_order_correction: false,
-                qp_ms: 0.0,
-                qp_iterations: 0,
-                derivatives_ms: 0.0,
-                line_search_ms: 0.0,
-                regularization: 0.0,
-                augmentation: 0.0,
                 convexified: self.settings.convexification == Convexification::BlockEigenvalues,
-                convexification_ms: 0.0,
-                barrier: 0.0,
-                restoration: false,
+                ..Default::default()
             };
 
             // Hessian of the Lagrangian into the QP. `Exact`: the exact Hessian, augmented by
