@@ -27,7 +27,7 @@ import casadi as ca
 TAU = 2.0 * math.pi
 INF = math.inf
 
-# The SQP settings `dcm bench holm` solves with: `Settings::default()` (tolerance 1e-8,
+# The settings `dcm bench holm` solves with (its interior point): `Settings::default()` (tolerance 1e-8,
 # acceptable tolerance 1e-6) with the bench's iteration limit (`HolmOptions::default()`).
 IPOPT_OPTIONS = {
     "ipopt.tol": 1e-8,
