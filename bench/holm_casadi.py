@@ -143,9 +143,11 @@ def partner_wrench(partner, goal, pose, velocity):
 
 
 def object_integration(duration, intervals, yi, vi, ai, yj, vj, aj):
-    """`ObjectIntegration`: trapezoidal pose and velocity steps over one interval (6 rows)."""
-    half_h = duration * (0.5 / intervals)
-    positions = [yj[d] - yi[d] - half_h * (vi[d] + vj[d]) for d in range(3)]
+    """`ObjectIntegration`: pose and velocity steps over one interval, exact for an
+    acceleration linear in time (6 rows)."""
+    h = duration / intervals
+    half_h = 0.5 * h
+    positions = [yj[d] - yi[d] - h * vi[d] - h * h / 6.0 * (2.0 * ai[d] + aj[d]) for d in range(3)]
     velocities = [vj[d] - vi[d] - half_h * (ai[d] + aj[d]) for d in range(3)]
     return positions + velocities
 

@@ -137,10 +137,13 @@ pub struct PlanSample {
     pub t: f64,
     /// Object pose (cubic Hermite between knots, from poses and velocities).
     pub pose: Pose,
-    /// Object velocity (linear between knots).
+    /// Object velocity (the derivative of the cubic).
     pub velocity: Twist,
     /// Per end-effector: world position (linear).
     pub positions: Vec<Vec2>,
+    /// Per end-effector: position in the object frame (from the centre, linear between the
+    /// knots' object-frame positions, so a sticking contact stays where it is on the object).
+    pub object_frame_positions: Vec<Vec2>,
     /// Per end-effector: force (linear within a contact phase, zero out of contact).
     pub forces: Vec<Vec2>,
     /// Per end-effector: contact state of the phase containing `t`.
@@ -306,13 +309,25 @@ impl Plan {
         );
         let (pa, pb, va, vb) = (a.pose.to_array(), b.pose.to_array(), a.velocity.to_array(), b.velocity.to_array());
         let pose: [f64; 3] = std::array::from_fn(|j| h00 * pa[j] + h10 * h * va[j] + h01 * pb[j] + h11 * h * vb[j]);
-        let velocity: [f64; 3] = std::array::from_fn(|j| lerp(va[j], vb[j]));
+        // Its derivative: with pose and velocity at both knots the cubic is the exact motion
+        // under an acceleration linear in time, which is what the transcription integrates.
+        let (d00, d10, d01, d11) = (6.0 * s * s - 6.0 * s, 3.0 * s * s - 4.0 * s + 1.0, -6.0 * s * s + 6.0 * s, 3.0 * s * s - 2.0 * s);
+        let velocity: [f64; 3] = std::array::from_fn(|j| (d00 * pa[j] + d01 * pb[j]) / h + d10 * va[j] + d11 * vb[j]);
         let in_contact = self.contact_at(t, a);
         let positions = a
             .end_effectors
             .iter()
             .zip(&b.end_effectors)
             .map(|(ea, eb)| Vec2::new(lerp(ea.position.x, eb.position.x), lerp(ea.position.z, eb.position.z)))
+            .collect();
+        let object_frame_positions = a
+            .end_effectors
+            .iter()
+            .zip(&b.end_effectors)
+            .map(|(ea, eb)| {
+                let (qa, qb) = (a.pose.to_object_frame(ea.position), b.pose.to_object_frame(eb.position));
+                Vec2::new(lerp(qa.x, qb.x), lerp(qa.z, qb.z))
+            })
             .collect();
         let forces = a
             .end_effectors
@@ -328,6 +343,7 @@ impl Plan {
             pose: Pose::from_array(pose),
             velocity: Twist::from_array(velocity),
             positions,
+            object_frame_positions,
             forces,
             in_contact,
         })
@@ -350,6 +366,7 @@ impl Plan {
             pose: k.pose,
             velocity: k.velocity,
             positions: k.end_effectors.iter().map(|e| e.position).collect(),
+            object_frame_positions: k.end_effectors.iter().map(|e| k.pose.to_object_frame(e.position)).collect(),
             forces: k.end_effectors.iter().map(|e| if e.in_contact { e.force } else { Vec2::default() }).collect(),
             in_contact: k.end_effectors.iter().map(|e| e.in_contact).collect(),
         }

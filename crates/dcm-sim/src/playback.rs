@@ -2,7 +2,7 @@
 //! object at the planned contact points, and the simulated trajectory compared with the plan.
 
 use dcm_core::model::PartnerParams;
-use dcm_core::{Object, Plan, Pose, Vec2};
+use dcm_core::{Object, Plan, Pose};
 
 use crate::object2d::{BodyForce, ObjectSim2d};
 
@@ -111,21 +111,13 @@ pub fn playback_2d(
         // keeps open-loop playback from feeding an angle error back into the torque.
         let tm = (t + 0.5 * settings.step).min(t_end);
         let sample = plan.at(tm).map_err(|e| SimError::Plan(e.to_string()))?;
-        let (s, c) = sample.pose.phi.sin_cos();
         let forces: Vec<BodyForce> = sample
             .forces
             .iter()
-            .zip(&sample.positions)
+            .zip(&sample.object_frame_positions)
             .zip(&sample.in_contact)
             .filter(|(_, contact)| **contact)
-            .map(|((f, p), _)| {
-                let (dx, dz) = (p.x - sample.pose.x, p.z - sample.pose.z);
-                // Point and force in the object frame of the planned pose.
-                BodyForce {
-                    point: Vec2::new(c * dx + s * dz, -s * dx + c * dz),
-                    force: Vec2::new(c * f.x + s * f.z, -s * f.x + c * f.z),
-                }
-            })
+            .map(|((f, p), _)| BodyForce { point: *p, force: sample.pose.direction_to_object_frame(*f) })
             .collect();
         sim.step(&forces);
     }

@@ -101,13 +101,10 @@ fn the_same_input_gives_a_bitwise_identical_trajectory() {
 }
 
 /// The accuracy task of SPEC §2 (box_translate_rotate, 4 knots per phase), solved and played
-/// back. Where the plan's knots are close (its first phase lasts 0.05 s: 12.5 ms apart) the
-/// playback follows it to a millimetre; over its long phase (3.5 s over 4 intervals) the
-/// plan's trapezoidal integration is far from the physics and open-loop playback drifts off.
-/// The RMSE over the whole plan is printed, not asserted: reaching the reference's (x 0.027 m,
-/// z 0.013 m, φ 0.92°) needs the transcription to limit its knot spacing (issue 5).
+/// back open loop: the RMSE per DoF over the plan's knots is at or below the reference's
+/// (x 0.027 m, z 0.013 m, φ 0.92°).
 #[test]
-fn playback_of_box_translate_rotate_follows_the_plan_where_its_knots_are_close() {
+fn playback_of_box_translate_rotate_is_within_the_reference_accuracy() {
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios/box_translate_rotate.toml");
     let scenario = Scenario::load(&path).expect("scenario");
@@ -124,13 +121,7 @@ fn playback_of_box_translate_rotate_follows_the_plan_where_its_knots_are_close()
         trace.rmse.x, trace.rmse.z, trace.rmse.phi_deg, trace.final_error.0, trace.final_error.1
     );
     assert_eq!(trace.poses.len(), plan.knots.len());
-    let first_phase_end = plan.phases[0].start + plan.phases[0].duration;
-    let mut worst = 0.0f64;
-    for (k, p) in plan.knots.iter().zip(&trace.poses).filter(|(k, _)| k.t <= first_phase_end + 1e-12) {
-        worst = worst.max((k.pose.x - p.x).abs()).max((k.pose.z - p.z).abs()).max((k.pose.phi - p.phi).abs());
-    }
-    println!("first phase ({first_phase_end:.3} s): largest difference {worst:.2e}");
-    assert!(worst < 1e-3, "first phase: {worst}");
+    assert!(trace.rmse.x <= 0.027 && trace.rmse.z <= 0.013 && trace.rmse.phi_deg <= 0.92, "{:?}", trace.rmse);
     // A plan for another object is refused.
     let other = ReferenceObject::Circle.object();
     let refused = playback_2d(&plan, &other, 9.81, None, &PlaybackSettings::default());

@@ -51,6 +51,21 @@ macro_rules! planar_dof {
 planar_dof!(Pose);
 planar_dof!(Twist);
 
+impl Pose {
+    /// A world point in the object frame (from the centre, turned by −φ).
+    pub fn to_object_frame(self, p: crate::geometry::Vec2) -> crate::geometry::Vec2 {
+        let (s, c) = self.phi.sin_cos();
+        let (dx, dz) = (p.x - self.x, p.z - self.z);
+        crate::geometry::Vec2::new(c * dx + s * dz, -s * dx + c * dz)
+    }
+
+    /// A world direction (a force) in the object frame.
+    pub fn direction_to_object_frame(self, v: crate::geometry::Vec2) -> crate::geometry::Vec2 {
+        let (s, c) = self.phi.sin_cos();
+        crate::geometry::Vec2::new(c * v.x + s * v.z, -s * v.x + c * v.z)
+    }
+}
+
 /// The object's state: pose and velocity.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct State {

@@ -10,26 +10,34 @@ use crate::model::PartnerParams;
 use crate::nlp::Residual;
 use crate::scalar::Scalar;
 
-/// Trapezoidal integration of the object over one interval of a phase of duration `T` split
-/// into `knots` intervals. Local variables: `[T, y_i(3), ẏ_i(3), ÿ_i(3), y_j(3), ẏ_j(3), ÿ_j(3)]`.
-/// Rows: `y_j − y_i − h/2 (ẏ_i + ẏ_j)` and `ẏ_j − ẏ_i − h/2 (ÿ_i + ÿ_j)`, `h = T / knots`.
+/// Integration of the object over one interval of a phase of duration `T` split into `knots`
+/// intervals, exact when the acceleration is linear in time over the interval (as it is under
+/// forces interpolated linearly between knots, which is how a plan is executed). Local
+/// variables: `[T, y_i(3), ẏ_i(3), ÿ_i(3), y_j(3), ẏ_j(3), ÿ_j(3)]`, `h = T / knots`. Rows:
+/// `y_j − y_i − h ẏ_i − h²/6 (2 ÿ_i + ÿ_j)` and `ẏ_j − ẏ_i − h/2 (ÿ_i + ÿ_j)`. (The trapezoidal
+/// pose row `y_j − y_i − h/2 (ẏ_i + ẏ_j)` differs from it by `h²/12 (ÿ_j − ÿ_i)`, which on long
+/// intervals is what a physics playback of the plan drifts by.)
 pub(crate) struct ObjectIntegration {
     pub knots: f64,
 }
 
 impl Residual for ObjectIntegration {
     fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
-        let half_h = x[0] * (0.5 / self.knots);
+        let h = x[0] * (1.0 / self.knots);
+        let half_h = h * 0.5;
+        let h2_6 = h * h * (1.0 / 6.0);
         for d in 0..3 {
             let (yi, vi, ai) = (x[1 + d], x[4 + d], x[7 + d]);
             let (yj, vj, aj) = (x[10 + d], x[13 + d], x[16 + d]);
-            out[d] = yj - yi - half_h * (vi + vj);
+            out[d] = yj - yi - h * vi - h2_6 * (ai + ai + aj);
             out[3 + d] = vj - vi - half_h * (ai + aj);
         }
     }
     fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
-        // Only the step h = T/N multiplies variables: T × velocities and accelerations.
-        Some((0..3).flat_map(|d| [4 + d, 7 + d, 13 + d, 16 + d]).map(|v| (0, v)).collect())
+        // The step h = T/N multiplies velocities and accelerations, h² the accelerations.
+        let mut pairs = vec![(0, 0)];
+        pairs.extend((0..3).flat_map(|d| [4 + d, 7 + d, 16 + d]).map(|v| (0, v)));
+        Some(pairs)
     }
 }
 

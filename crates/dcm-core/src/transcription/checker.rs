@@ -12,8 +12,8 @@ use crate::plan::Plan;
 /// The largest violation of each kind of constraint (0 where everything holds).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CheckReport {
-    /// Trapezoidal integration of pose and velocity with the accelerations that the plan's
-    /// forces, gravity and the partner produce (m, m/s, rad, rad/s).
+    /// Integration of pose and velocity (exact for accelerations linear between knots) with
+    /// the accelerations that the plan's forces, gravity and the partner produce (m, m/s, rad, rad/s).
     pub dynamics: f64,
     /// Forces outside the friction cone or above the force bound (N).
     pub friction: f64,
@@ -125,7 +125,8 @@ pub fn check_plan(plan: &Plan, spec: &SegmentSpec) -> CheckReport {
         let h = b.t - a.t;
         let (ya, yb, va, vb) = (a.pose.to_array(), b.pose.to_array(), a.velocity.to_array(), b.velocity.to_array());
         for d in 0..3 {
-            let pose_residual = yb[d] - ya[d] - 0.5 * h * (va[d] + vb[d]);
+            // Exact for an acceleration linear in time over the interval.
+            let pose_residual = yb[d] - ya[d] - h * va[d] - h * h / 6.0 * (2.0 * accelerations[i][d] + accelerations[i + 1][d]);
             let velocity_residual = vb[d] - va[d] - 0.5 * h * (accelerations[i][d] + accelerations[i + 1][d]);
             r.dynamics = r.dynamics.max(pose_residual.abs()).max(velocity_residual.abs());
         }
