@@ -1,17 +1,31 @@
 //! # dcm-sim
 //!
-//! Physics for plan validation and closed-loop runs (SPEC §1–2), on rapier.
+//! Physics for plan validation and closed-loop runs (SPEC §1–2), on rapier, in 2D (rapier2d)
+//! and 3D (rapier3d: the object extruded, out-of-plane motion locked) from one source
+//! (`world.rs`, included by [`d2`] and [`d3`]).
 //!
-//! Here so far: the object as a rapier2d rigid body ([`ObjectSim2d`]: mass and inertia from
-//! the task, gravity, forces at body points, the partner's spring-damper) and feed-forward
-//! plan playback ([`playback_2d`]) with RMSE per degree of freedom. To come (issue "dcm-sim:
-//! rapier 2D/3D simulation"): the 3D backend, execution with impedance-controlled hands and
-//! real contacts, the simulated partner with noise and switches, `dcm sim`.
+//! - [`playback`]: the plan's forces applied feed-forward at the planned contact points; the
+//!   simulated trajectory and the RMSE per degree of freedom against the plan.
+//! - [`execute`]: hands as rapier bodies tracking the planned end-effector motion through an
+//!   impedance controller (constant or scheduled K(t), D(t), or the plan's own), real
+//!   contacts with friction μ, contact forces measured from the solver's impulses.
+//! - [`SimPartner`]: SPEC §1's spring-damper partner with switches of goal or gains and
+//!   optional noise.
+//!
+//! Every entry point refuses a broken plan, a plan for another object and settings out of
+//! range with a [`SimError`] naming the field.
 
-mod object2d;
+mod common;
+pub mod d2;
+pub mod d3;
+mod execute;
 mod playback;
 #[cfg(test)]
 mod tests;
 
-pub use object2d::{BodyForce, ObjectSim2d};
-pub use playback::{PlaybackSettings, PlaybackTrace, Rmse, SimError, playback_2d};
+pub use common::{
+    Backend, BodyForce, HandSetup, ObjectWorld, PartnerNoise, SimError, SimPartner, WorldSetup, convex_outline,
+    wrap_angle,
+};
+pub use execute::{ContactSample, ExecuteSettings, ExecutionTrace, Profile, execute};
+pub use playback::{PlaybackSettings, PlaybackTrace, Rmse, playback};

@@ -1,50 +1,31 @@
 //! Plan playback (SPEC §2, accuracy): the plan's forces applied feed-forward to the simulated
 //! object at the planned contact points, and the simulated trajectory compared with the plan.
 
-use dcm_core::model::PartnerParams;
-use dcm_core::{Object, Plan, Pose};
+use dcm_core::{Object, Plan, Pose, State};
 
-use crate::object2d::{BodyForce, ObjectSim2d};
-
-/// Why a playback cannot run.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum SimError {
-    /// The plan is empty or broken.
-    #[error("plan: {0}")]
-    Plan(String),
-    /// The plan was made for another object.
-    #[error("the plan is for object `{plan}`, the simulation has `{object}`")]
-    OtherObject {
-        /// The plan's object.
-        plan: String,
-        /// The simulation's.
-        object: String,
-    },
-    /// A setting out of range.
-    #[error("{field}: {problem}")]
-    Setting {
-        /// The setting.
-        field: &'static str,
-        /// What is wrong.
-        problem: String,
-    },
-}
+use crate::common::{Backend, BodyForce, SimError, SimPartner, WorldSetup};
 
 /// Settings of a playback.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlaybackSettings {
     /// Simulation step (s); the default is 1 ms.
     pub step: f64,
+    /// Which rapier backend.
+    pub backend: Backend,
+    /// Extrusion depth in 3D (m).
+    pub depth: f64,
+    /// Interval of the recorded trajectory (s), besides the knots.
+    pub record_every: f64,
 }
 
 impl Default for PlaybackSettings {
     fn default() -> Self {
-        Self { step: 1e-3 }
+        Self { step: 1e-3, backend: Backend::TwoD, depth: 0.2, record_every: 0.01 }
     }
 }
 
 /// Root-mean-square error per degree of freedom over the plan's knots.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Rmse {
     /// x (m).
     pub x: f64,
@@ -61,48 +42,126 @@ pub struct PlaybackTrace {
     pub times: Vec<f64>,
     /// Simulated object pose at each knot time.
     pub poses: Vec<Pose>,
+    /// The simulated trajectory every `record_every` (time, pose).
+    pub trajectory: Vec<(f64, Pose)>,
     /// RMSE against the plan's poses at the knots.
     pub rmse: Rmse,
     /// Final position error (m) and angle error (degrees).
     pub final_error: (f64, f64),
 }
 
-/// Plays `plan` back on `object` (the plan must have been made for it), in 2D.
-pub fn playback_2d(
-    plan: &Plan,
-    object: &Object,
-    gravity: f64,
-    partner: Option<PartnerParams>,
-    settings: &PlaybackSettings,
-) -> Result<PlaybackTrace, SimError> {
+/// Refuses plans that are broken or for another object; returns the first and last knot times.
+pub(crate) fn admit(plan: &Plan, object: &Object) -> Result<(f64, f64), SimError> {
+    plan.validate().map_err(|e| SimError::Plan(e.to_string()))?;
     let fingerprint = object.fingerprint();
     if plan.object != fingerprint {
         return Err(SimError::OtherObject { plan: plan.object.clone(), object: fingerprint });
     }
-    if !(settings.step > 0.0 && settings.step <= 0.1) {
+    match (plan.knots.first(), plan.knots.last()) {
+        (Some(f), Some(l)) if plan.knots.len() >= 2 => Ok((f.t, l.t)),
+        _ => Err(SimError::Plan("needs at least two knots".into())),
+    }
+}
+
+/// Records the simulated pose at the plan's knots and every `record_every`, and scores it.
+pub(crate) struct Recorder<'a> {
+    plan: &'a Plan,
+    record_every: f64,
+    next_knot: usize,
+    next_sample: f64,
+    pub times: Vec<f64>,
+    pub poses: Vec<Pose>,
+    pub trajectory: Vec<(f64, Pose)>,
+}
+
+impl<'a> Recorder<'a> {
+    pub fn new(plan: &'a Plan, record_every: f64) -> Self {
+        let n = plan.knots.len();
+        Self {
+            plan,
+            record_every,
+            next_knot: 0,
+            next_sample: plan.knots[0].t,
+            times: Vec::with_capacity(n),
+            poses: Vec::with_capacity(n),
+            trajectory: Vec::new(),
+        }
+    }
+
+    /// Called at every step's time `t` (before the step) with the pose then.
+    pub fn observe(&mut self, t: f64, step: f64, pose: Pose) {
+        while self.next_knot < self.plan.knots.len() && self.plan.knots[self.next_knot].t <= t + 0.5 * step {
+            self.times.push(self.plan.knots[self.next_knot].t);
+            self.poses.push(pose);
+            self.next_knot += 1;
+        }
+        if t + 0.5 * step >= self.next_sample {
+            self.trajectory.push((t, pose));
+            self.next_sample += self.record_every;
+        }
+    }
+
+    pub fn finish(mut self, pose: Pose) -> PlaybackTrace {
+        while self.poses.len() < self.plan.knots.len() {
+            self.times.push(self.plan.knots[self.poses.len()].t);
+            self.poses.push(pose);
+        }
+        let n = self.plan.knots.len() as f64;
+        let mut sq = [0.0f64; 3];
+        for (k, p) in self.plan.knots.iter().zip(&self.poses) {
+            sq[0] += (k.pose.x - p.x).powi(2);
+            sq[1] += (k.pose.z - p.z).powi(2);
+            sq[2] += (k.pose.phi - p.phi).powi(2);
+        }
+        let rmse = Rmse { x: (sq[0] / n).sqrt(), z: (sq[1] / n).sqrt(), phi_deg: (sq[2] / n).sqrt().to_degrees() };
+        let last = self.plan.knots.last().map(|k| k.pose).unwrap_or_default();
+        let end = self.poses.last().copied().unwrap_or_default();
+        let final_error = ((last.x - end.x).hypot(last.z - end.z), (last.phi - end.phi).abs().to_degrees());
+        PlaybackTrace { times: self.times, poses: self.poses, trajectory: self.trajectory, rmse, final_error }
+    }
+}
+
+pub(crate) fn check_step(step: f64, record_every: f64) -> Result<(), SimError> {
+    if !(step > 0.0 && step <= 0.1) {
+        return Err(SimError::Setting { field: "step", problem: format!("must be in (0, 0.1] s, got {step}") });
+    }
+    if !(record_every > 0.0 && record_every.is_finite()) {
         return Err(SimError::Setting {
-            field: "step",
-            problem: format!("must be in (0, 0.1] s, got {}", settings.step),
+            field: "record_every",
+            problem: format!("must be positive, got {record_every}"),
         });
     }
-    let (first, last) = match (plan.knots.first(), plan.knots.last()) {
-        (Some(f), Some(l)) if plan.knots.len() >= 2 => (f, l),
-        _ => return Err(SimError::Plan("needs at least two knots".into())),
+    Ok(())
+}
+
+/// Plays `plan` back on `object` (the plan must have been made for it) with gravity `gravity`
+/// and, optionally, a simulated partner.
+pub fn playback(
+    plan: &Plan,
+    object: &Object,
+    gravity: f64,
+    partner: Option<SimPartner>,
+    settings: &PlaybackSettings,
+) -> Result<PlaybackTrace, SimError> {
+    let (t0, t_end) = admit(plan, object)?;
+    check_step(settings.step, settings.record_every)?;
+    let first = &plan.knots[0];
+    let setup = WorldSetup {
+        object: object.clone(),
+        gravity,
+        start: State { pose: first.pose, velocity: first.velocity },
+        start_time: t0,
+        step: settings.step,
+        partner,
+        hands: Vec::new(),
+        depth: settings.depth,
     };
-    let mut sim = ObjectSim2d::new(object, gravity, first.pose, first.velocity, settings.step, partner);
-    let (t0, t_end) = (first.t, last.t);
+    let mut world = settings.backend.world(&setup)?;
     let steps = ((t_end - t0) / settings.step).round() as usize;
-    let mut times = Vec::with_capacity(plan.knots.len());
-    let mut poses = Vec::with_capacity(plan.knots.len());
-    let mut next_knot = 0;
+    let mut recorder = Recorder::new(plan, settings.record_every);
     for i in 0..=steps {
         let t = t0 + i as f64 * settings.step;
-        // Record the state at the step nearest to each knot.
-        while next_knot < plan.knots.len() && plan.knots[next_knot].t <= t + 0.5 * settings.step {
-            times.push(plan.knots[next_knot].t);
-            poses.push(sim.pose());
-            next_knot += 1;
-        }
+        recorder.observe(t, settings.step, world.pose());
         if i == steps {
             break;
         }
@@ -119,21 +178,7 @@ pub fn playback_2d(
             .filter(|(_, contact)| **contact)
             .map(|((f, p), _)| BodyForce { point: *p, force: sample.pose.direction_to_object_frame(*f) })
             .collect();
-        sim.step(&forces);
+        world.step(&forces, &[]);
     }
-    while poses.len() < plan.knots.len() {
-        times.push(plan.knots[poses.len()].t);
-        poses.push(sim.pose());
-    }
-    let n = plan.knots.len() as f64;
-    let mut sq = [0.0f64; 3];
-    for (k, p) in plan.knots.iter().zip(&poses) {
-        sq[0] += (k.pose.x - p.x).powi(2);
-        sq[1] += (k.pose.z - p.z).powi(2);
-        sq[2] += (k.pose.phi - p.phi).powi(2);
-    }
-    let rmse = Rmse { x: (sq[0] / n).sqrt(), z: (sq[1] / n).sqrt(), phi_deg: (sq[2] / n).sqrt().to_degrees() };
-    let end = poses.last().copied().unwrap_or_default();
-    let final_error = ((last.pose.x - end.x).hypot(last.pose.z - end.z), (last.pose.phi - end.phi).abs().to_degrees());
-    Ok(PlaybackTrace { times, poses, rmse, final_error })
+    Ok(recorder.finish(world.pose()))
 }

@@ -1,0 +1,55 @@
+//! The 3D backend (rapier3d): the object extruded along y, the plane of motion x–z with z up,
+//! out-of-plane motion locked (y translation, rotations about x and z). The planar angle φ,
+//! counter-clockwise from x towards z, is a rotation about −y.
+
+use dcm_core::{Object, Pose, Twist, Vec2};
+use rapier3d_f64::prelude::*;
+
+use crate::common::{BodyForce, ObjectWorld, SimError, SimPartner, WorldSetup, convex_outline, wrap_angle};
+
+fn vector(x: f64, z: f64) -> Vector {
+    Vector::new(x, 0.0, z)
+}
+
+fn planar(v: Vector) -> (f64, f64) {
+    (v.x, v.z)
+}
+
+fn rotation(phi: f64) -> AngVector {
+    Vector::new(0.0, -phi, 0.0)
+}
+
+fn angular(w: f64) -> AngVector {
+    Vector::new(0.0, -w, 0.0)
+}
+
+fn angle_of(b: &RigidBody) -> f64 {
+    // A rotation about −y by φ is the quaternion (0, −sin φ/2, 0, cos φ/2).
+    let q = b.rotation();
+    2.0 * (-q.y).atan2(q.w)
+}
+
+fn planar_angvel(b: &RigidBody) -> f64 {
+    -b.angvel().y
+}
+
+fn object_mass(object: &Object, depth: f64) -> MassProperties {
+    // About y (out of the plane): the task's inertia. About x and z the rotations are locked,
+    // so those moments never act; they are those of the extrusion for a shape whose second
+    // moments are equal in x and z (J/2 + m d²/12), positive as rapier needs.
+    let side = 0.5 * object.inertia + object.mass * depth * depth / 12.0;
+    MassProperties::new(Vector::ZERO, object.mass, Vector::new(side, object.inertia, side))
+}
+
+fn plane_locks(b: RigidBodyBuilder) -> RigidBodyBuilder {
+    b.enabled_translations(true, false, true).enabled_rotations(false, true, false)
+}
+
+fn object_collider(outline: &[Vec2], depth: f64) -> Option<ColliderBuilder> {
+    let h = 0.5 * depth;
+    let points: Vec<Vector> =
+        outline.iter().flat_map(|p| [Vector::new(p.x, -h, p.z), Vector::new(p.x, h, p.z)]).collect();
+    ColliderBuilder::convex_hull(&points)
+}
+
+include!("world.rs");

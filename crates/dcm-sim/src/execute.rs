@@ -1,0 +1,236 @@
+//! Execution with contacts: hands as rapier balls driven by an impedance controller along the
+//! plan's end-effector motion, real contacts with friction μ against the object's collider,
+//! and the contact forces measured from the solver's contact impulses.
+
+use dcm_core::{Object, Plan, PlanSample, State, Vec2};
+
+use crate::common::{Backend, HandSetup, SimError, SimPartner, WorldSetup};
+use crate::playback::{PlaybackTrace, Recorder, admit, check_step};
+
+/// A gain over time: constant, or piecewise linear through `(t, value)` points (held before
+/// the first and after the last).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Profile {
+    /// The same at all times.
+    Constant(f64),
+    /// Through these points, strictly increasing in t.
+    Schedule(Vec<(f64, f64)>),
+}
+
+impl Profile {
+    /// The value at `t`.
+    pub fn at(&self, t: f64) -> f64 {
+        match self {
+            Profile::Constant(v) => *v,
+            Profile::Schedule(points) => {
+                let i = points.partition_point(|(pt, _)| *pt <= t);
+                match (i.checked_sub(1).map(|j| points[j]), points.get(i)) {
+                    (Some((_, a)), None) => a,
+                    (None, Some((_, b))) => *b,
+                    (Some((ta, a)), Some((tb, b))) => a + (b - a) * (t - ta) / (tb - ta),
+                    (None, None) => 0.0,
+                }
+            }
+        }
+    }
+
+    fn validate(&self, field: &'static str) -> Result<(), SimError> {
+        let ok = match self {
+            Profile::Constant(v) => v.is_finite() && *v >= 0.0,
+            Profile::Schedule(p) => {
+                !p.is_empty()
+                    && p.iter().all(|(t, v)| t.is_finite() && v.is_finite() && *v >= 0.0)
+                    && p.windows(2).all(|w| w[0].0 < w[1].0)
+            }
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(SimError::Setting {
+                field,
+                problem: format!("{self:?}: values must be finite and ≥ 0, times increasing"),
+            })
+        }
+    }
+}
+
+/// Settings of an execution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExecuteSettings {
+    /// Simulation step (s).
+    pub step: f64,
+    /// Which rapier backend.
+    pub backend: Backend,
+    /// Extrusion depth in 3D (m).
+    pub depth: f64,
+    /// Interval of the recorded trajectory and contact forces (s).
+    pub record_every: f64,
+    /// Hand radius (m).
+    pub hand_radius: f64,
+    /// Hand mass (kg).
+    pub hand_mass: f64,
+    /// Impedance stiffness K(t) (N/m), unless the plan sets one.
+    pub stiffness: Profile,
+    /// Impedance damping D(t) (N·s/m), unless the plan sets one; `None`: critical for the hand,
+    /// 2√(K m).
+    pub damping: Option<Profile>,
+    /// A contact force below this (N) counts as no contact.
+    pub contact_threshold: f64,
+}
+
+impl Default for ExecuteSettings {
+    fn default() -> Self {
+        Self {
+            step: 1e-3,
+            backend: Backend::TwoD,
+            depth: 0.2,
+            record_every: 0.01,
+            hand_radius: 0.02,
+            hand_mass: 0.5,
+            stiffness: Profile::Constant(2000.0),
+            damping: None,
+            contact_threshold: 0.05,
+        }
+    }
+}
+
+/// The contact forces at one recorded instant.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ContactSample {
+    /// Time (s).
+    pub t: f64,
+    /// Per hand: measured force on the object (world frame, N).
+    pub measured: Vec<Vec2>,
+    /// Per hand: the plan's force.
+    pub planned: Vec<Vec2>,
+    /// Per hand: the hand's centre.
+    pub hands: Vec<Vec2>,
+}
+
+/// The outcome of an execution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExecutionTrace {
+    /// The object's motion against the plan (as for playback).
+    pub motion: PlaybackTrace,
+    /// Contact forces every `record_every`.
+    pub contacts: Vec<ContactSample>,
+    /// Largest measured contact force of any hand at any step (N).
+    pub peak_contact_force: f64,
+    /// Fraction of the planned in-contact time (over hands) with a measured contact.
+    pub contact_kept: f64,
+    /// RMSE of measured against planned force over the planned in-contact steps (N).
+    pub force_rmse: f64,
+}
+
+/// Where hand `i`'s centre should be at `sample`: the planned end-effector point (carried
+/// with the planned object pose) moved out along the surface normal by the hand's radius.
+fn hand_target(object: &Object, sample: &PlanSample, i: usize, radius: f64) -> Vec2 {
+    let q = sample.object_frame_positions[i];
+    let beta = q.z.atan2(q.x);
+    let n = object.shape.spline().boundary(beta).normal;
+    let local = q + n * radius;
+    let (s, c) = sample.pose.phi.sin_cos();
+    Vec2::new(sample.pose.x + c * local.x - s * local.z, sample.pose.z + s * local.x + c * local.z)
+}
+
+/// Executes `plan` on `object` with impedance-controlled hands and real contacts.
+pub fn execute(
+    plan: &Plan,
+    object: &Object,
+    gravity: f64,
+    partner: Option<SimPartner>,
+    settings: &ExecuteSettings,
+) -> Result<ExecutionTrace, SimError> {
+    let (t0, t_end) = admit(plan, object)?;
+    check_step(settings.step, settings.record_every)?;
+    settings.stiffness.validate("stiffness")?;
+    if let Some(d) = &settings.damping {
+        d.validate("damping")?;
+    }
+    if !(settings.contact_threshold >= 0.0 && settings.contact_threshold.is_finite()) {
+        return Err(SimError::Setting {
+            field: "contact_threshold",
+            problem: format!("{}", settings.contact_threshold),
+        });
+    }
+    let at = |t: f64| plan.at(t.clamp(t0, t_end)).map_err(|e| SimError::Plan(e.to_string()));
+    let first = at(t0)?;
+    let k = plan.end_effectors.len();
+    let (r, m) = (settings.hand_radius, settings.hand_mass);
+    let setup = WorldSetup {
+        object: object.clone(),
+        gravity,
+        start: State { pose: first.pose, velocity: first.velocity },
+        start_time: t0,
+        step: settings.step,
+        partner,
+        hands: (0..k).map(|i| HandSetup { start: hand_target(object, &first, i, r), radius: r, mass: m }).collect(),
+        depth: settings.depth,
+    };
+    let mut world = settings.backend.world(&setup)?;
+    let dt = settings.step;
+    let steps = ((t_end - t0) / dt).round() as usize;
+    let mut recorder = Recorder::new(plan, settings.record_every);
+    let mut contacts = Vec::new();
+    let mut next_record = t0;
+    let (mut peak, mut planned_steps, mut kept_steps, mut force_sq) = (0.0f64, 0usize, 0usize, 0.0f64);
+    // The plan's own stiffness and damping per end-effector, where it sets them.
+    let planned_gain = |t: f64, i: usize, damping: bool| -> Option<f64> {
+        let j = plan.knots.partition_point(|kn| kn.t <= t).saturating_sub(1);
+        let e = &plan.knots[j].end_effectors[i];
+        if damping { e.damping } else { e.stiffness }
+    };
+    for step in 0..=steps {
+        let t = t0 + step as f64 * dt;
+        recorder.observe(t, dt, world.pose());
+        if step == steps {
+            break;
+        }
+        let (now, ahead, behind) = (at(t)?, at(t + dt)?, at(t - dt)?);
+        let mut commands = Vec::with_capacity(k);
+        for i in 0..k {
+            let target = hand_target(object, &now, i, r);
+            let (next, previous) = (hand_target(object, &ahead, i, r), hand_target(object, &behind, i, r));
+            let velocity = (next - previous) * (0.5 / dt);
+            let acceleration = (next - target * 2.0 + previous) * (1.0 / (dt * dt));
+            let stiffness = planned_gain(t, i, false).unwrap_or_else(|| settings.stiffness.at(t));
+            let damping = planned_gain(t, i, true).unwrap_or_else(|| match &settings.damping {
+                Some(d) => d.at(t),
+                None => 2.0 * (stiffness * m).sqrt(),
+            });
+            let (position, hand_velocity) = world.hand(i);
+            // Feed-forward: the planned contact force (the hand pushes with it) and the hand's
+            // own inertia along the planned path; feedback: the spring-damper.
+            let feedforward = if now.in_contact[i] { now.forces[i] } else { Vec2::default() };
+            commands.push(
+                feedforward + acceleration * m + (target - position) * stiffness + (velocity - hand_velocity) * damping,
+            );
+        }
+        let measured = world.step(&[], &commands);
+        for i in 0..k {
+            let f = measured[i];
+            peak = peak.max(f.norm());
+            if now.in_contact[i] {
+                planned_steps += 1;
+                if f.norm() > settings.contact_threshold {
+                    kept_steps += 1;
+                }
+                let e = f - now.forces[i];
+                force_sq += e.dot(e);
+            }
+        }
+        if t + 0.5 * dt >= next_record {
+            contacts.push(ContactSample {
+                t,
+                measured: measured.clone(),
+                planned: now.forces.clone(),
+                hands: (0..k).map(|i| world.hand(i).0).collect(),
+            });
+            next_record += settings.record_every;
+        }
+    }
+    let motion = recorder.finish(world.pose());
+    let contact_kept = if planned_steps == 0 { 1.0 } else { kept_steps as f64 / planned_steps as f64 };
+    let force_rmse = if planned_steps == 0 { 0.0 } else { (force_sq / planned_steps as f64).sqrt() };
+    Ok(ExecutionTrace { motion, contacts, peak_contact_force: peak, contact_kept, force_rmse })
+}
