@@ -72,7 +72,15 @@ fn box_translate_rotate_whole_path_converges_with_the_interior_point() {
 /// the pose integration gained its h² term (a curvature in the phase durations; docs/nlp.md).
 #[test]
 fn the_sqp_still_solves_the_bimanual_hold() {
-    let out = dcm(&["solve", "tests/scenarios/solvable/bimanual_hold.toml", "--method", "sqp", "--hessian", "block", "--json"]);
+    let out = dcm(&[
+        "solve",
+        "tests/scenarios/solvable/bimanual_hold.toml",
+        "--method",
+        "sqp",
+        "--hessian",
+        "block",
+        "--json",
+    ]);
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     assert!(out.status.success(), "{}", summary["message"]);
     assert_eq!(summary["method"], "sqp");

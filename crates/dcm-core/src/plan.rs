@@ -141,8 +141,9 @@ pub struct PlanSample {
     pub velocity: Twist,
     /// Per end-effector: world position (linear).
     pub positions: Vec<Vec2>,
-    /// Per end-effector: position in the object frame (from the centre, linear between the
-    /// knots' object-frame positions, so a sticking contact stays where it is on the object).
+    /// Per end-effector: position in the object frame (from the centre; polar angle and radius
+    /// linear between the knots' object-frame positions, so a sticking contact stays where it is
+    /// on the object and a free end-effector goes round it).
     pub object_frame_positions: Vec<Vec2>,
     /// Per end-effector: force (linear within a contact phase, zero out of contact).
     pub forces: Vec<Vec2>,
@@ -311,7 +312,8 @@ impl Plan {
         let pose: [f64; 3] = std::array::from_fn(|j| h00 * pa[j] + h10 * h * va[j] + h01 * pb[j] + h11 * h * vb[j]);
         // Its derivative: with pose and velocity at both knots the cubic is the exact motion
         // under an acceleration linear in time, which is what the transcription integrates.
-        let (d00, d10, d01, d11) = (6.0 * s * s - 6.0 * s, 3.0 * s * s - 4.0 * s + 1.0, -6.0 * s * s + 6.0 * s, 3.0 * s * s - 2.0 * s);
+        let (d00, d10, d01, d11) =
+            (6.0 * s * s - 6.0 * s, 3.0 * s * s - 4.0 * s + 1.0, -6.0 * s * s + 6.0 * s, 3.0 * s * s - 2.0 * s);
         let velocity: [f64; 3] = std::array::from_fn(|j| (d00 * pa[j] + d01 * pb[j]) / h + d10 * va[j] + d11 * vb[j]);
         let in_contact = self.contact_at(t, a);
         let positions = a
@@ -325,8 +327,12 @@ impl Plan {
             .iter()
             .zip(&b.end_effectors)
             .map(|(ea, eb)| {
+                // In polar coordinates about the centre: a free end-effector going round the
+                // object between two knots goes round it, not along the chord through it.
                 let (qa, qb) = (a.pose.to_object_frame(ea.position), b.pose.to_object_frame(eb.position));
-                Vec2::new(lerp(qa.x, qb.x), lerp(qa.z, qb.z))
+                let (ba, bb) = (qa.z.atan2(qa.x), qb.z.atan2(qb.x));
+                let turn = (bb - ba) - std::f64::consts::TAU * ((bb - ba) / std::f64::consts::TAU).round();
+                Vec2::polar(ba + turn * s).scale(lerp(qa.norm(), qb.norm()))
             })
             .collect();
         let forces = a

@@ -51,6 +51,46 @@ enum Command {
         /// Draw the hybrid-plan figure into this PNG file (when the solve converged).
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
+        /// Write the plan as JSON into this file (when the solve converged), for `dcm sim`.
+        #[arg(long, value_name = "FILE.json")]
+        out: Option<PathBuf>,
+    },
+    /// Simulate a plan (a `.json` plan file, or a `.toml` scenario solved first for its fixed
+    /// structure) in rapier: feed-forward playback, or execution with impedance-controlled
+    /// hands and real contacts, against the scenario's partner.
+    Sim {
+        /// A plan file (`.json`, with --scenario) or a scenario (`.toml`).
+        input: PathBuf,
+        /// The scenario a plan file was made for (object, gravity, partner).
+        #[arg(long, value_name = "FILE.toml")]
+        scenario: Option<PathBuf>,
+        /// A variant of the scenario.
+        #[arg(long)]
+        variant: Option<String>,
+        /// `playback` (forces feed-forward) or `execute` (hands, impedance, contacts).
+        #[arg(long, default_value = "playback", value_parser = ["playback", "execute"])]
+        mode: String,
+        /// `2d` (rapier2d) or `3d` (rapier3d, the object extruded, out-of-plane motion locked).
+        #[arg(long, default_value = "2d", value_parser = ["2d", "3d"])]
+        backend: String,
+        /// Simulation step (s).
+        #[arg(long, default_value_t = 1e-3)]
+        step: f64,
+        /// Execution: the hands' impedance stiffness (N/m), unless the plan sets one.
+        #[arg(long, default_value_t = 2000.0)]
+        stiffness: f64,
+        /// Noise on the partner's wrench: `FORCE_STD[,TORQUE_STD]` (N, N·m; held 50 ms).
+        #[arg(long, value_name = "N[,N·m]", value_delimiter = ',', num_args = 1..=2)]
+        partner_noise: Vec<f64>,
+        /// Seed of the partner noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print JSON instead of a summary.
+        #[arg(long)]
+        json: bool,
+        /// Draw planned against simulated trajectories into this PNG file.
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
     },
     /// Benchmarks: medians and ratios.
     Bench {
@@ -61,6 +101,19 @@ enum Command {
 
 #[derive(Debug, Subcommand)]
 enum BenchCommand {
+    /// SPEC §2's accuracy table: box_translate_rotate at 2, 4 and 8 knots per phase, played
+    /// back open loop in rapier, RMSE per DoF next to the reference's.
+    Accuracy {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// The scenario (with variants `knots_2` and `knots_8`).
+        #[arg(long, default_value = "examples/scenarios/box_translate_rotate.toml")]
+        scenario: PathBuf,
+        /// `2d`, `3d` or `both`.
+        #[arg(long, default_value = "both", value_parser = ["2d", "3d", "both"])]
+        backend: String,
+    },
     /// The SQP solver on the Hock–Schittkowski collection and a constrained Rosenbrock.
     Nlp {
         /// Print JSON instead of a table.
@@ -147,11 +200,40 @@ pub fn run() -> ExitCode {
             };
             bench_holm(&options, json, export_tasks.as_deref())
         }
+        Command::Bench { command: BenchCommand::Accuracy { json, scenario, backend } } => {
+            let backends = match backend.as_str() {
+                "2d" => vec![dcm_sim::Backend::TwoD],
+                "3d" => vec![dcm_sim::Backend::ThreeD],
+                _ => dcm_sim::Backend::ALL.to_vec(),
+            };
+            let report = crate::bench::accuracy::run(&scenario, &backends);
+            print_report(report, json, crate::bench::accuracy::table)
+        }
         Command::Bench { command: BenchCommand::Scaling { json, scenario, iterations, repeats } } => {
             let report = crate::bench::scaling::run(&scenario, iterations as usize, repeats as usize);
             print_report(report, json, crate::bench::scaling::table)
         }
-        Command::Solve { scenario, structure, knots, variant, max_iterations, method, hessian, json, plot } => {
+        Command::Sim { input, scenario, variant, mode, backend, step, stiffness, partner_noise, seed, json, plot } => {
+            let partner_noise = match partner_noise.as_slice() {
+                [] => None,
+                [f] => Some((*f, 0.0)),
+                [f, t] => Some((*f, *t)),
+                _ => unreachable!("clap takes one or two values"),
+            };
+            let options = crate::sim::SimOptions {
+                scenario,
+                variant,
+                mode: if mode == "execute" { crate::sim::Mode::Execute } else { crate::sim::Mode::Playback },
+                backend: if backend == "3d" { dcm_sim::Backend::ThreeD } else { dcm_sim::Backend::TwoD },
+                step,
+                stiffness,
+                partner_noise,
+                seed,
+                solve: crate::solve::SolveOptions { max_iterations: 300, ..Default::default() },
+            };
+            sim(&input, &options, json, plot.as_deref())
+        }
+        Command::Solve { scenario, structure, knots, variant, max_iterations, method, hessian, json, plot, out } => {
             let options = crate::solve::SolveOptions {
                 structure,
                 knots: knots.map(|k| k as usize),
@@ -160,12 +242,44 @@ pub fn run() -> ExitCode {
                 sqp: method == "sqp",
                 variant,
             };
-            solve(&scenario, &options, json, plot.as_deref())
+            solve(&scenario, &options, json, plot.as_deref(), out.as_deref())
         }
     }
 }
 
-fn solve(scenario: &Path, options: &crate::solve::SolveOptions, json: bool, plot: Option<&Path>) -> ExitCode {
+fn sim(input: &Path, options: &crate::sim::SimOptions, json: bool, plot: Option<&Path>) -> ExitCode {
+    let summary = match crate::sim::sim(input, options) {
+        Ok((summary, _, _)) => summary,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let printed = if json {
+        print_json(&summary)
+    } else {
+        print!("{}", crate::sim::describe(&summary));
+        ExitCode::SUCCESS
+    };
+    if let Some(path) = plot {
+        match crate::plot::sim_overlay(&summary, path) {
+            Ok(()) => eprintln!("plot written to {}", path.display()),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+    }
+    printed
+}
+
+fn solve(
+    scenario: &Path,
+    options: &crate::solve::SolveOptions,
+    json: bool,
+    plot: Option<&Path>,
+    out: Option<&Path>,
+) -> ExitCode {
     let summary = match crate::solve::solve(scenario, options) {
         Ok(s) => s,
         Err(e) => {
@@ -180,6 +294,15 @@ fn solve(scenario: &Path, options: &crate::solve::SolveOptions, json: bool, plot
         ExitCode::SUCCESS
     };
     let Some(plan) = &summary.plan else { return ExitCode::FAILURE };
+    if let Some(path) = out {
+        match std::fs::write(path, plan.to_json()) {
+            Ok(()) => eprintln!("plan written to {}", path.display()),
+            Err(e) => {
+                eprintln!("error: {}: {e}", path.display());
+                return ExitCode::FAILURE;
+            }
+        }
+    }
     if let Some(path) = plot {
         let drawn = dcm_core::Scenario::load(scenario).map_err(|e| e.to_string()).and_then(|s| {
             let task = options.variant.as_deref().and_then(|v| s.variant(v)).unwrap_or(s.base());

@@ -1,11 +1,12 @@
 //! # dcm-server
 //!
-//! The `dcm` command-line tool. Today it checks scenario files (`dcm scenario check`) and runs
-//! benchmarks (`dcm bench nlp`); the
-//! planner daemon (iceoryx2), its protocol and MCAP recording come with later issues and will
+//! The `dcm` command-line tool: scenario checks (`dcm scenario check`), the hybrid TO for a
+//! fixed structure (`dcm solve`), simulation of plans (`dcm sim`) and benchmarks (`dcm bench
+//! nlp|holm|scaling|accuracy`). The planner daemon (iceoryx2), its protocol and MCAP recording come with later issues and will
 //! live here too (see `ARCHITECTURE.md`).
 
 pub mod bench;
 pub mod cli;
 pub mod plot;
+pub mod sim;
 pub mod solve;

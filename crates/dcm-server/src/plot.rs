@@ -123,3 +123,51 @@ pub fn hybrid_plan(plan: &Plan, object: &Object, path: &Path) -> Result<(), Stri
     };
     draw().map_err(|e| format!("{}: cannot draw the plot: {e}", path.display()))
 }
+
+/// Draws planned (dashed) against simulated (solid) x, z and φ of a `dcm sim` run.
+pub fn sim_overlay(summary: &crate::sim::SimSummary, path: &Path) -> Result<(), String> {
+    load_font()?;
+    let draw = || -> Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let root = root.titled(
+            &format!(
+                "{} — {} in {}: planned (thin) and simulated (thick)",
+                summary.task, summary.mode, summary.backend
+            ),
+            ("sans-serif", 20),
+        )?;
+        let panels = root.split_evenly((3, 1));
+        let t: Vec<f64> = summary.trace.iter().map(|s| s.t).collect();
+        let (t0, t1) = (t.first().copied().unwrap_or(0.0), t.last().copied().unwrap_or(1.0));
+        let t1 = if t1 > t0 { t1 } else { t0 + 1.0 };
+        let names = [("x", "m", 1.0), ("z", "m", 1.0), ("φ", "°", 180.0 / std::f64::consts::PI)];
+        for (d, (name, unit, scale)) in names.iter().enumerate() {
+            let planned: Vec<f64> = summary.trace.iter().map(|s| s.planned[d] * scale).collect();
+            let simulated: Vec<f64> = summary.trace.iter().map(|s| s.simulated[d] * scale).collect();
+            let lo = planned.iter().chain(&simulated).copied().fold(f64::INFINITY, f64::min);
+            let hi = planned.iter().chain(&simulated).copied().fold(f64::NEG_INFINITY, f64::max);
+            let pad = ((hi - lo) * 0.1).max(1e-3);
+            let mut chart = ChartBuilder::on(&panels[d])
+                .caption(format!("object {name}"), ("sans-serif", 16))
+                .margin(8)
+                .x_label_area_size(28)
+                .y_label_area_size(55)
+                .build_cartesian_2d(t0..t1, (lo - pad)..(hi + pad))?;
+            chart.configure_mesh().x_desc("t (s)").y_desc(*unit).draw()?;
+            let colour = ARM_COLOURS[d % 2];
+            chart
+                .draw_series(LineSeries::new(t.iter().copied().zip(planned), colour.mix(0.6).stroke_width(1)))?
+                .label("planned")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.mix(0.6).stroke_width(1)));
+            chart
+                .draw_series(LineSeries::new(t.iter().copied().zip(simulated), colour.stroke_width(3)))?
+                .label("simulated")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+        }
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| format!("{}: cannot draw the plot: {e}", path.display()))
+}

@@ -5,7 +5,7 @@ use std::path::Path;
 use dcm_core::model::{Structure, StructureRow};
 use dcm_core::nlp::{Convexification, Method, Settings};
 use dcm_core::transcription::{Seed, Segment, SegmentSpec, TranscriptionOptions, check_plan};
-use dcm_core::{Scenario, Side};
+use dcm_core::{Scenario, Side, Task};
 use serde::Serialize;
 
 /// The summary `dcm solve` prints.
@@ -93,17 +93,22 @@ pub struct SolveOptions {
     pub variant: Option<String>,
 }
 
+/// The scenario's base task, or its variant `variant`.
+pub fn pick_task<'a>(scenario: &'a Scenario, variant: Option<&str>) -> Result<&'a Task, String> {
+    match variant {
+        None => Ok(scenario.base()),
+        Some(name) => scenario.variant(name).ok_or_else(|| {
+            let names: Vec<String> = scenario.tasks().iter().filter_map(|t| t.variant.clone()).collect();
+            format!("--variant: {} has no variant `{name}` (it has: {})", scenario.name, names.join(", "))
+        }),
+    }
+}
+
 /// Loads the scenario, solves its base task and returns the summary.
 pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String> {
     let (structure, knots, max_iterations) = (options.structure.as_deref(), options.knots, options.max_iterations);
     let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
-    let task = match &options.variant {
-        None => scenario.base(),
-        Some(name) => scenario.variant(name).ok_or_else(|| {
-            let names: Vec<String> = scenario.tasks().iter().filter_map(|t| t.variant.clone()).collect();
-            format!("--variant: {} has no variant `{name}` (it has: {})", scenario.name, names.join(", "))
-        })?,
-    };
+    let task = pick_task(&scenario, options.variant.as_deref())?;
     if task.impact.is_some() {
         return Err(format!("{}: impact-aware tasks are not solved by `dcm solve` yet", task.full_name()));
     }

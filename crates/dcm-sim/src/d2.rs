@@ -37,6 +37,15 @@ fn plane_locks(b: RigidBodyBuilder) -> RigidBodyBuilder {
     b
 }
 
+fn hand_locks(b: RigidBodyBuilder) -> RigidBodyBuilder {
+    // A hand that could roll would pass on no friction.
+    b.lock_rotations()
+}
+
+fn hold_in_plane(_hand: &RigidBody) -> Vector {
+    Vector::ZERO
+}
+
 fn object_collider(outline: &[Vec2], _depth: f64) -> Option<ColliderBuilder> {
     let points: Vec<Vector> = outline.iter().map(|p| Vector::new(p.x, p.z)).collect();
     ColliderBuilder::convex_hull(&points)

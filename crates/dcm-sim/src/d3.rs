@@ -45,6 +45,20 @@ fn plane_locks(b: RigidBodyBuilder) -> RigidBodyBuilder {
     b.enabled_translations(true, false, true).enabled_rotations(false, true, false)
 }
 
+fn hand_locks(b: RigidBodyBuilder) -> RigidBodyBuilder {
+    // Rotations locked: a hand that could roll would pass on no friction. Its y translation
+    // is not locked as well: with every rotation and the y translation locked, rapier3d 0.36
+    // applies no friction at the hand's contacts (measured: a squeezed box falls freely), so
+    // `hold_in_plane` keeps it in the plane with a stiff spring-damper instead.
+    b.lock_rotations()
+}
+
+fn hold_in_plane(hand: &RigidBody) -> Vector {
+    let m = hand.mass();
+    let (k, d) = (1e4 * m, 2.0 * 1e2 * m);
+    Vector::new(0.0, -k * hand.translation().y - d * hand.linvel().y, 0.0)
+}
+
 fn object_collider(outline: &[Vec2], depth: f64) -> Option<ColliderBuilder> {
     let h = 0.5 * depth;
     let points: Vec<Vector> =

@@ -76,6 +76,8 @@ pub struct ExecuteSettings {
     pub damping: Option<Profile>,
     /// A contact force below this (N) counts as no contact.
     pub contact_threshold: f64,
+    /// Least distance (m) of a free hand's surface from the object's between knots.
+    pub free_clearance: f64,
 }
 
 impl Default for ExecuteSettings {
@@ -90,6 +92,7 @@ impl Default for ExecuteSettings {
             stiffness: Profile::Constant(2000.0),
             damping: None,
             contact_threshold: 0.05,
+            free_clearance: 0.01,
         }
     }
 }
@@ -123,12 +126,16 @@ pub struct ExecutionTrace {
 }
 
 /// Where hand `i`'s centre should be at `sample`: the planned end-effector point (carried
-/// with the planned object pose) moved out along the surface normal by the hand's radius.
-fn hand_target(object: &Object, sample: &PlanSample, i: usize, radius: f64) -> Vec2 {
+/// with the planned object pose) moved out along the surface normal by the hand's radius. A
+/// free hand is kept `clearance` off the surface between knots too (the plan keeps it there
+/// only at the knots, and a path interpolated between two knots either side of a corner cuts
+/// the corner).
+fn hand_target(object: &Object, sample: &PlanSample, i: usize, radius: f64, clearance: f64) -> Vec2 {
     let q = sample.object_frame_positions[i];
     let beta = q.z.atan2(q.x);
-    let n = object.shape.spline().boundary(beta).normal;
-    let local = q + n * radius;
+    let boundary = object.shape.spline().boundary(beta);
+    let q = if sample.in_contact[i] { q } else { Vec2::polar(beta).scale(q.norm().max(boundary.radius + clearance)) };
+    let local = q + boundary.normal * radius;
     let (s, c) = sample.pose.phi.sin_cos();
     Vec2::new(sample.pose.x + c * local.x - s * local.z, sample.pose.z + s * local.x + c * local.z)
 }
@@ -147,6 +154,9 @@ pub fn execute(
     if let Some(d) = &settings.damping {
         d.validate("damping")?;
     }
+    if !(settings.free_clearance >= 0.0 && settings.free_clearance.is_finite()) {
+        return Err(SimError::Setting { field: "free_clearance", problem: format!("{}", settings.free_clearance) });
+    }
     if !(settings.contact_threshold >= 0.0 && settings.contact_threshold.is_finite()) {
         return Err(SimError::Setting {
             field: "contact_threshold",
@@ -164,7 +174,13 @@ pub fn execute(
         start_time: t0,
         step: settings.step,
         partner,
-        hands: (0..k).map(|i| HandSetup { start: hand_target(object, &first, i, r), radius: r, mass: m }).collect(),
+        hands: (0..k)
+            .map(|i| HandSetup {
+                start: hand_target(object, &first, i, r, settings.free_clearance),
+                radius: r,
+                mass: m,
+            })
+            .collect(),
         depth: settings.depth,
     };
     let mut world = settings.backend.world(&setup)?;
@@ -189,8 +205,9 @@ pub fn execute(
         let (now, ahead, behind) = (at(t)?, at(t + dt)?, at(t - dt)?);
         let mut commands = Vec::with_capacity(k);
         for i in 0..k {
-            let target = hand_target(object, &now, i, r);
-            let (next, previous) = (hand_target(object, &ahead, i, r), hand_target(object, &behind, i, r));
+            let target = hand_target(object, &now, i, r, settings.free_clearance);
+            let c = settings.free_clearance;
+            let (next, previous) = (hand_target(object, &ahead, i, r, c), hand_target(object, &behind, i, r, c));
             let velocity = (next - previous) * (0.5 / dt);
             let acceleration = (next - target * 2.0 + previous) * (1.0 / (dt * dt));
             let stiffness = planned_gain(t, i, false).unwrap_or_else(|| settings.stiffness.at(t));
@@ -207,8 +224,7 @@ pub fn execute(
             );
         }
         let measured = world.step(&[], &commands);
-        for i in 0..k {
-            let f = measured[i];
+        for (i, &f) in measured.iter().enumerate() {
             peak = peak.max(f.norm());
             if now.in_contact[i] {
                 planned_steps += 1;

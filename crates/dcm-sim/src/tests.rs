@@ -7,6 +7,7 @@ use dcm_core::transcription::{Seed, Segment, SegmentSpec, TranscriptionOptions};
 use dcm_core::{Object, Pose, Scenario, State, Twist, Vec2};
 
 use super::*;
+use crate::HandSetup;
 
 const STEP: f64 = 1e-3;
 
@@ -171,4 +172,148 @@ fn playback_of_box_translate_rotate_is_within_the_reference_accuracy() {
     let other = ReferenceObject::Circle.object();
     let refused = playback(&plan, &other, 9.81, None, &PlaybackSettings::default());
     assert!(matches!(refused, Err(SimError::OtherObject { .. })), "{refused:?}");
+}
+
+fn solved(scenario: &str) -> (dcm_core::Plan, SegmentSpec) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(scenario);
+    let scenario = Scenario::load(&path).expect("scenario");
+    let task = scenario.base();
+    let spec = SegmentSpec::from_task(task, task.structure.as_ref().expect("structure")).expect("spec");
+    let options = TranscriptionOptions { knots_per_phase: task.knots_per_phase, ..Default::default() };
+    let segment = Segment::new(spec.clone(), options).expect("segment");
+    let solution = segment.solve(&Seed::Interpolated, &Settings::default()).expect("solve");
+    (solution.plan.expect("converged"), spec)
+}
+
+#[test]
+fn execution_of_box_translate_rotate_with_contacts() {
+    let (plan, spec) = solved("examples/scenarios/box_translate_rotate.toml");
+    for backend in Backend::ALL {
+        let settings = ExecuteSettings { backend, ..Default::default() };
+        let partner = spec.partner.map(SimPartner::stationary);
+        let trace = execute(&plan, &spec.object, spec.gravity, partner, &settings).expect("execute");
+        let planned_peak =
+            plan.knots.iter().flat_map(|k| k.end_effectors.iter().map(|e| e.force.norm())).fold(0.0, f64::max);
+        println!(
+            "{backend:?}: RMSE x {:.4} m, z {:.4} m, φ {:.3}°; final {:.4} m {:.3}°; peak {:.2} N (planned {:.2}); kept {:.3}; force RMSE {:.3} N",
+            trace.motion.rmse.x,
+            trace.motion.rmse.z,
+            trace.motion.rmse.phi_deg,
+            trace.motion.final_error.0,
+            trace.motion.final_error.1,
+            trace.peak_contact_force,
+            planned_peak,
+            trace.contact_kept,
+            trace.force_rmse
+        );
+    }
+}
+
+/// Two hands squeezing the box from both sides with 20 N each hold its weight (9.81 N) by
+/// friction (μ = 0.5: up to 20 N); the measured contact forces are the squeeze and, shared
+/// between the hands, the weight.
+#[test]
+fn friction_between_squeezing_hands_holds_the_box() {
+    let object = unit_box();
+    let half = 0.18;
+    for backend in Backend::ALL {
+        let radius = 0.02;
+        let setup = WorldSetup {
+            object: object.clone(),
+            gravity: 9.81,
+            start: State::default(),
+            start_time: 0.0,
+            step: STEP,
+            partner: None,
+            hands: vec![
+                HandSetup { start: Vec2::new(-half - radius, 0.0), radius, mass: 0.5 },
+                HandSetup { start: Vec2::new(half + radius, 0.0), radius, mass: 0.5 },
+            ],
+            depth: 0.2,
+        };
+        let mut sim = backend.world(&setup).expect("world");
+        let mut measured = Vec::new();
+        for _ in 0..1000 {
+            // Squeeze, and hold each hand's height with a stiff spring-damper.
+            let commands: Vec<Vec2> = (0..2)
+                .map(|i| {
+                    let (p, v) = sim.hand(i);
+                    let squeeze = if i == 0 { 20.0 } else { -20.0 };
+                    Vec2::new(squeeze, -5000.0 * p.z - 100.0 * v.z)
+                })
+                .collect();
+            measured = sim.step(&[], &commands);
+        }
+        let p = sim.pose();
+        println!("{backend:?}: pose {p:?}, measured {measured:?}");
+        assert!(p.z.abs() < 0.01 && p.phi.abs() < 0.01, "{backend:?}: the box slipped: {p:?}");
+        let total = measured[0] + measured[1];
+        assert!((measured[0].x - 20.0).abs() < 0.5 && (measured[1].x + 20.0).abs() < 0.5, "{backend:?}: {measured:?}");
+        assert!((total.z - 9.81).abs() < 0.3, "{backend:?}: {measured:?}");
+    }
+}
+
+/// A plan for another object, an empty plan and a NaN in a plan are refused, each naming the
+/// problem; so are settings out of range.
+#[test]
+fn bad_plans_and_settings_are_refused() {
+    let (plan, spec) = solved("examples/scenarios/box_translate_rotate.toml");
+    let other = ReferenceObject::Circle.object();
+    let settings = PlaybackSettings::default();
+    let refused = playback(&plan, &other, 9.81, None, &settings);
+    assert!(matches!(refused, Err(SimError::OtherObject { .. })), "{refused:?}");
+    let refused = execute(&plan, &other, 9.81, None, &ExecuteSettings::default());
+    assert!(matches!(refused, Err(SimError::OtherObject { .. })), "{refused:?}");
+
+    let mut empty = plan.clone();
+    empty.knots.clear();
+    let refused = playback(&empty, &spec.object, 9.81, None, &settings).expect_err("refused");
+    assert!(refused.to_string().contains("empty"), "{refused}");
+
+    let mut nan = plan.clone();
+    nan.knots[3].end_effectors[1].force.z = f64::NAN;
+    let refused = execute(&nan, &spec.object, 9.81, None, &ExecuteSettings::default()).expect_err("refused");
+    assert!(refused.to_string().contains("knots[3].end_effectors[1].force.z"), "{refused}");
+
+    let refused =
+        playback(&plan, &spec.object, 9.81, None, &PlaybackSettings { step: 0.0, ..settings }).expect_err("refused");
+    assert!(matches!(refused, SimError::Setting { field: "step", .. }), "{refused}");
+    let bad_gain = ExecuteSettings { stiffness: Profile::Schedule(vec![(0.0, 1.0), (0.0, 2.0)]), ..Default::default() };
+    let refused = execute(&plan, &spec.object, 9.81, None, &bad_gain).expect_err("refused");
+    assert!(matches!(refused, SimError::Setting { field: "stiffness", .. }), "{refused}");
+    let noisy = SimPartner::stationary(spec.partner.unwrap_or(PartnerParams {
+        goal: Pose::default(),
+        goal_velocity: Twist::default(),
+        stiffness: [1.0; 3],
+        damping: [1.0; 3],
+    }))
+    .with_noise(PartnerNoise { force_std: -1.0, torque_std: 0.0, hold: 0.05, seed: 1 });
+    let refused = playback(&plan, &spec.object, 9.81, Some(noisy), &settings).expect_err("refused");
+    assert!(matches!(refused, SimError::Setting { field: "partner.noise", .. }), "{refused}");
+}
+
+/// The simulated partner: its switch takes effect at its time, and its noise is reproducible
+/// from the seed and has the stated spread.
+#[test]
+fn the_simulated_partner_switches_and_its_noise_is_seeded() {
+    let still = PartnerParams {
+        goal: Pose::default(),
+        goal_velocity: Twist::default(),
+        stiffness: [10.0; 3],
+        damping: [0.0; 3],
+    };
+    let moved = PartnerParams { goal: Pose::new(1.0, 0.0, 0.0), ..still };
+    let mut partner = SimPartner::new(dcm_core::Partner { initial: still, switches: vec![(0.5, moved)] });
+    assert_eq!(partner.wrench(0.49, Pose::default(), Twist::default()), [0.0; 3]);
+    assert_eq!(partner.wrench(0.5, Pose::default(), Twist::default()), [10.0, 0.0, 0.0]);
+    let noise = PartnerNoise { force_std: 2.0, torque_std: 0.5, hold: 0.01, seed: 7 };
+    let samples = |seed| {
+        let mut p = SimPartner::stationary(still).with_noise(PartnerNoise { seed, ..noise });
+        (0..4000).map(|i| p.wrench(i as f64 * 0.01, Pose::default(), Twist::default())).collect::<Vec<_>>()
+    };
+    assert_eq!(samples(7), samples(7));
+    assert_ne!(samples(7), samples(8));
+    let s = samples(7);
+    let std = |d: usize| (s.iter().map(|w| w[d] * w[d]).sum::<f64>() / s.len() as f64).sqrt();
+    assert!((std(0) - 2.0).abs() < 0.1 && (std(2) - 0.5).abs() < 0.03, "{} {}", std(0), std(2));
 }

@@ -1,7 +1,7 @@
 // The simulated world of one object (and, for execution, the hands), written once for both
 // backends: `d2` and `d3` include this file after defining the dimension's glue (`vector`,
 // `planar`, `rotation`, `angle_of`, `angular`, `planar_angvel`, `object_mass`, `plane_locks`,
-// `object_collider`), as rapier and parry compile one source for 2D and 3D.
+// `hand_locks`, `hold_in_plane`, `object_collider`), as rapier and parry compile one source for 2D and 3D.
 
 /// One rigid object (and optional impedance-driven hands) in a rapier world, stepped at a
 /// fixed rate.
@@ -44,10 +44,9 @@ impl World {
                 .restitution(0.0);
             world.insert_collider(collider, Some(object));
             for hand in &setup.hands {
-                let body = plane_locks(RigidBodyBuilder::dynamic())
+                let body = hand_locks(RigidBodyBuilder::dynamic())
                     .translation(vector(hand.start.x, hand.start.z))
                     .gravity_scale(0.0)
-                    .lock_rotations()
                     .can_sleep(false)
                     .build();
                 let collider = ColliderBuilder::ball(hand.radius)
@@ -120,7 +119,8 @@ impl ObjectWorld for World {
             let b = &mut self.world.bodies[h];
             b.reset_forces(true);
             let f = hand_forces.get(i).copied().unwrap_or_default();
-            b.add_force(vector(f.x, f.z), true);
+            let hold = hold_in_plane(b);
+            b.add_force(vector(f.x, f.z) + hold, true);
             before.push((planar(b.linvel()), f, b.mass()));
         }
         self.world.step();

@@ -126,7 +126,8 @@ pub fn check_plan(plan: &Plan, spec: &SegmentSpec) -> CheckReport {
         let (ya, yb, va, vb) = (a.pose.to_array(), b.pose.to_array(), a.velocity.to_array(), b.velocity.to_array());
         for d in 0..3 {
             // Exact for an acceleration linear in time over the interval.
-            let pose_residual = yb[d] - ya[d] - h * va[d] - h * h / 6.0 * (2.0 * accelerations[i][d] + accelerations[i + 1][d]);
+            let pose_residual =
+                yb[d] - ya[d] - h * va[d] - h * h / 6.0 * (2.0 * accelerations[i][d] + accelerations[i + 1][d]);
             let velocity_residual = vb[d] - va[d] - 0.5 * h * (accelerations[i][d] + accelerations[i + 1][d]);
             r.dynamics = r.dynamics.max(pose_residual.abs()).max(velocity_residual.abs());
         }

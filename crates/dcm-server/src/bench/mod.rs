@@ -1,5 +1,6 @@
 //! `dcm bench …`: benchmarks that report medians and ratios (never assertions).
 
+pub mod accuracy;
 pub mod holm;
 pub mod holm_export;
 pub mod scaling;

@@ -1,0 +1,229 @@
+//! `dcm sim PLAN.json|SCENARIO`: a plan (given, or solved first for the scenario's fixed
+//! structure) simulated in dcm-sim, by feed-forward playback or by execution with
+//! impedance-controlled hands and real contacts, against the partner of the scenario.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use dcm_core::{Plan, Scenario, Task};
+use dcm_sim::{Backend, ExecuteSettings, PartnerNoise, PlaybackSettings, PlaybackTrace, Profile, Rmse, SimPartner};
+use serde::Serialize;
+
+use crate::solve::{SolveOptions, pick_task};
+
+/// How the plan is simulated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// The plan's forces feed-forward at the planned contact points.
+    Playback,
+    /// Impedance-controlled hands and real contacts.
+    Execute,
+}
+
+/// What `dcm sim` was asked.
+#[derive(Clone, Debug)]
+pub struct SimOptions {
+    /// The scenario (for a plan file: the task it was made for).
+    pub scenario: Option<PathBuf>,
+    /// A variant of the scenario.
+    pub variant: Option<String>,
+    /// Playback or execution.
+    pub mode: Mode,
+    /// rapier2d or rapier3d.
+    pub backend: Backend,
+    /// Simulation step (s).
+    pub step: f64,
+    /// Impedance stiffness (N/m) in execution, unless the plan sets one.
+    pub stiffness: f64,
+    /// Partner noise: force and torque standard deviations (N, N·m).
+    pub partner_noise: Option<(f64, f64)>,
+    /// Seed of the partner noise.
+    pub seed: u64,
+    /// How the plan is solved when a scenario is given.
+    pub solve: SolveOptions,
+}
+
+/// The final pose error.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct PoseError {
+    /// Position (m).
+    pub position: f64,
+    /// Angle (degrees).
+    pub angle_deg: f64,
+}
+
+/// One recorded instant for the JSON trace and the plot.
+#[derive(Clone, Debug, Serialize)]
+pub struct TraceSample {
+    /// Time (s).
+    pub t: f64,
+    /// Planned `[x, z, φ]`.
+    pub planned: [f64; 3],
+    /// Simulated `[x, z, φ]`.
+    pub simulated: [f64; 3],
+}
+
+/// What `dcm sim` prints.
+#[derive(Clone, Debug, Serialize)]
+pub struct SimSummary {
+    /// The task.
+    pub task: String,
+    /// `playback` or `execute`.
+    pub mode: String,
+    /// `2d` or `3d`.
+    pub backend: String,
+    /// Where the plan came from: the plan file, or `solved` with the solver's status.
+    pub plan_source: String,
+    /// When the plan was solved here: solver iterations and time (ms).
+    pub solve: Option<(usize, f64)>,
+    /// Knots of the plan.
+    pub knots: usize,
+    /// Plan duration (s).
+    pub duration: f64,
+    /// RMSE per DoF over the knots.
+    pub rmse: Rmse,
+    /// Largest contact force (N): measured from the contact impulses in execution, the
+    /// applied (planned) force in playback.
+    pub peak_contact_force: f64,
+    /// Largest planned contact force (N).
+    pub planned_peak_contact_force: f64,
+    /// Final pose error.
+    pub final_pose_error: PoseError,
+    /// Execution only: fraction of the planned contact time with a measured contact.
+    pub contact_kept: Option<f64>,
+    /// Execution only: RMSE of measured against planned contact force (N).
+    pub force_rmse: Option<f64>,
+    /// Wall time of the simulation (ms).
+    pub sim_ms: f64,
+    /// Planned and simulated poses every 10 ms.
+    pub trace: Vec<TraceSample>,
+}
+
+fn plan_peak(plan: &Plan) -> f64 {
+    plan.knots
+        .iter()
+        .flat_map(|k| k.end_effectors.iter().filter(|e| e.in_contact).map(|e| e.force.norm()))
+        .fold(0.0, f64::max)
+}
+
+fn load_task(path: &Path, variant: Option<&str>) -> Result<(Scenario, String), String> {
+    let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
+    let name = pick_task(&scenario, variant)?.full_name();
+    Ok((scenario, name))
+}
+
+/// Runs `dcm sim` on `input` (a `.json` plan or a `.toml` scenario).
+pub fn sim(input: &Path, options: &SimOptions) -> Result<(SimSummary, Plan, Task), String> {
+    let is_plan = input.extension().is_some_and(|e| e == "json");
+    let mut solve = None;
+    let (plan, scenario_path, plan_source) = if is_plan {
+        let text = std::fs::read_to_string(input).map_err(|e| format!("{}: {e}", input.display()))?;
+        let plan = Plan::from_json(&text).map_err(|e| format!("{}: {e}", input.display()))?;
+        let scenario = options.scenario.clone().ok_or_else(|| {
+            format!("{}: a plan file needs --scenario FILE.toml for the object, gravity and partner", input.display())
+        })?;
+        (plan, scenario, input.display().to_string())
+    } else {
+        let summary =
+            crate::solve::solve(input, &SolveOptions { variant: options.variant.clone(), ..options.solve.clone() })?;
+        let status = format!("solved: {} after {} iterations", summary.status, summary.iterations);
+        solve = Some((summary.iterations, summary.solve_ms));
+        let plan =
+            summary.plan.ok_or_else(|| format!("{}: no plan to simulate ({})", summary.task, summary.message))?;
+        (plan, input.to_path_buf(), status)
+    };
+    let (scenario, _) = load_task(&scenario_path, options.variant.as_deref())?;
+    let task = pick_task(&scenario, options.variant.as_deref())?.clone();
+    let gravity = task.gravity.acceleration();
+    let mut partner = task.partner.clone().map(SimPartner::new);
+    if let Some((force_std, torque_std)) = options.partner_noise {
+        let p = partner.take().ok_or_else(|| format!("--partner-noise: {} has no partner", task.full_name()))?;
+        partner = Some(p.with_noise(PartnerNoise { force_std, torque_std, hold: 0.05, seed: options.seed }));
+    }
+    let started = Instant::now();
+    let (motion, peak, kept, force_rmse) = match options.mode {
+        Mode::Playback => {
+            let settings = PlaybackSettings { step: options.step, backend: options.backend, ..Default::default() };
+            let trace =
+                dcm_sim::playback(&plan, &task.object, gravity, partner, &settings).map_err(|e| e.to_string())?;
+            (trace, plan_peak(&plan), None, None)
+        }
+        Mode::Execute => {
+            let settings = ExecuteSettings {
+                step: options.step,
+                backend: options.backend,
+                stiffness: Profile::Constant(options.stiffness),
+                ..Default::default()
+            };
+            let trace =
+                dcm_sim::execute(&plan, &task.object, gravity, partner, &settings).map_err(|e| e.to_string())?;
+            (trace.motion, trace.peak_contact_force, Some(trace.contact_kept), Some(trace.force_rmse))
+        }
+    };
+    let sim_ms = started.elapsed().as_secs_f64() * 1e3;
+    let mut summary = summarise(&plan, &task, options, plan_source, &motion, peak, kept, force_rmse, sim_ms)?;
+    summary.solve = solve;
+    Ok((summary, plan, task))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarise(
+    plan: &Plan,
+    task: &Task,
+    options: &SimOptions,
+    plan_source: String,
+    motion: &PlaybackTrace,
+    peak: f64,
+    contact_kept: Option<f64>,
+    force_rmse: Option<f64>,
+    sim_ms: f64,
+) -> Result<SimSummary, String> {
+    let (start, end) = plan.span().ok_or("the plan is empty")?;
+    let trace = motion
+        .trajectory
+        .iter()
+        .map(|(t, p)| {
+            let planned = plan.at(t.clamp(start, end)).map_err(|e| e.to_string())?.pose;
+            Ok(TraceSample { t: *t, planned: planned.to_array(), simulated: p.to_array() })
+        })
+        .collect::<Result<Vec<_>, String>>()?;
+    Ok(SimSummary {
+        task: task.full_name(),
+        mode: match options.mode {
+            Mode::Playback => "playback",
+            Mode::Execute => "execute",
+        }
+        .into(),
+        backend: options.backend.name().into(),
+        plan_source,
+        solve: None,
+        knots: plan.knots.len(),
+        duration: end - start,
+        rmse: motion.rmse,
+        peak_contact_force: peak,
+        planned_peak_contact_force: plan_peak(plan),
+        final_pose_error: PoseError { position: motion.final_error.0, angle_deg: motion.final_error.1 },
+        contact_kept,
+        force_rmse,
+        sim_ms,
+        trace,
+    })
+}
+
+/// The summary in words.
+pub fn describe(s: &SimSummary) -> String {
+    let mut out = format!(
+        "{}: {} in {} ({} knots over {:.3} s; plan {})\n",
+        s.task, s.mode, s.backend, s.knots, s.duration, s.plan_source
+    );
+    out += &format!(
+        "RMSE x {:.4} m, z {:.4} m, φ {:.3}°; final pose error {:.4} m, {:.3}°\n",
+        s.rmse.x, s.rmse.z, s.rmse.phi_deg, s.final_pose_error.position, s.final_pose_error.angle_deg
+    );
+    out += &format!("peak contact force {:.2} N (planned {:.2} N)", s.peak_contact_force, s.planned_peak_contact_force);
+    if let (Some(kept), Some(rmse)) = (s.contact_kept, s.force_rmse) {
+        out += &format!("; contact kept {:.1} % of the planned contact time; force RMSE {:.2} N", 100.0 * kept, rmse);
+    }
+    out += &format!("\nsimulated in {:.1} ms\n", s.sim_ms);
+    out
+}

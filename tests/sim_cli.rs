@@ -1,0 +1,145 @@
+//! `dcm sim` and `dcm bench accuracy` end to end: plans solved, written, simulated in both
+//! backends and both modes; plans that cannot be simulated refused with the reason.
+
+mod common;
+
+use common::dcm;
+
+const BOX: &str = "examples/scenarios/box_translate_rotate.toml";
+
+fn json(out: &std::process::Output) -> serde_json::Value {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("JSON")
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("dcm-sim-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch folder");
+    dir.join(name)
+}
+
+/// The box plan, solved once per test binary and written with `dcm solve --out`.
+fn box_plan() -> std::path::PathBuf {
+    static PLAN: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+    PLAN.get_or_init(|| {
+        let path = scratch("box.json");
+        let out = dcm(&["solve", BOX, "--out", path.to_str().expect("path")]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        path
+    })
+    .clone()
+}
+
+#[test]
+fn playback_of_a_scenario_meets_the_reference_accuracy_in_both_backends() {
+    for backend in ["2d", "3d"] {
+        let summary = json(&dcm(&["sim", BOX, "--backend", backend, "--json"]));
+        assert_eq!(summary["mode"], "playback");
+        assert_eq!(summary["backend"], backend);
+        let rmse = &summary["rmse"];
+        let (x, z, phi) = (
+            rmse["x"].as_f64().expect("present"),
+            rmse["z"].as_f64().expect("present"),
+            rmse["phi_deg"].as_f64().expect("present"),
+        );
+        assert!(x <= 0.027 && z <= 0.013 && phi <= 0.92, "{backend}: {rmse}");
+        assert!(summary["peak_contact_force"].as_f64().expect("present") > 0.0);
+        assert!(summary["final_pose_error"]["position"].as_f64().is_some());
+        assert!(!summary["trace"].as_array().expect("present").is_empty());
+    }
+}
+
+#[test]
+fn a_plan_file_is_executed_with_contacts_and_plotted() {
+    let plan = box_plan();
+    let png = scratch("execute.png");
+    let out = dcm(&[
+        "sim",
+        plan.to_str().expect("present"),
+        "--scenario",
+        BOX,
+        "--mode",
+        "execute",
+        "--json",
+        "--plot",
+        png.to_str().expect("present"),
+    ]);
+    let summary = json(&out);
+    assert_eq!(summary["mode"], "execute");
+    assert_eq!(summary["plan_source"], plan.display().to_string());
+    for key in ["peak_contact_force", "contact_kept", "force_rmse"] {
+        assert!(summary[key].as_f64().is_some_and(f64::is_finite), "{key}: {summary}");
+    }
+    // The hands touch the object: contact forces were measured.
+    assert!(summary["peak_contact_force"].as_f64().expect("present") > 1.0, "{summary}");
+    assert!(std::fs::metadata(&png).expect("plot written").len() > 10_000);
+}
+
+#[test]
+fn plans_that_cannot_be_simulated_are_refused_with_the_reason() {
+    let plan = box_plan();
+    let text = std::fs::read_to_string(&plan).expect("plan");
+    let value: serde_json::Value = serde_json::from_str(&text).expect("plan JSON");
+
+    // A plan for another object.
+    let out =
+        dcm(&["sim", plan.to_str().expect("present"), "--scenario", "examples/scenarios/rotate_ball_bimanual.toml"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("the plan is for object"), "{stderr}");
+
+    // An empty plan.
+    let mut empty = value.clone();
+    empty["knots"] = serde_json::json!([]);
+    let path = scratch("empty.json");
+    std::fs::write(&path, empty.to_string()).expect("present");
+    let out = dcm(&["sim", path.to_str().expect("present"), "--scenario", BOX]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("no knots") || stderr.contains("empty"), "{stderr}");
+
+    // NaN in a plan file: JSON has no NaN, so the file does not parse, and the error says where.
+    let nan = text.replacen("\"x\": 0.0", "\"x\": NaN", 1);
+    assert_ne!(nan, text, "the plan has a zero x to replace");
+    let path = scratch("nan.json");
+    std::fs::write(&path, nan).expect("present");
+    let out = dcm(&["sim", path.to_str().expect("present"), "--scenario", BOX]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("plan JSON") && stderr.contains("line"), "{stderr}");
+
+    // A number too large for a float is refused too.
+    let huge = text.replacen("\"x\": 0.0", "\"x\": 1e999", 1);
+    let path = scratch("huge.json");
+    std::fs::write(&path, huge).expect("present");
+    let out = dcm(&["sim", path.to_str().expect("present"), "--scenario", BOX]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("plan JSON"));
+
+    // A plan file without the scenario it was made for.
+    let out = dcm(&["sim", plan.to_str().expect("present")]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--scenario"));
+
+    // Settings out of range.
+    for (flag, field) in [("--step=0", "step"), ("--stiffness=-1", "stiffness"), ("--step=NaN", "step")] {
+        let out = dcm(&["sim", plan.to_str().expect("present"), "--scenario", BOX, "--mode", "execute", flag]);
+        assert_eq!(out.status.code(), Some(1), "{flag}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(field), "{flag}: {stderr}");
+    }
+    let out = dcm(&["sim", BOX, "--partner-noise", "1"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("has no partner"));
+}
+
+#[test]
+fn bench_accuracy_prints_the_table_with_the_reference() {
+    let report = json(&dcm(&["bench", "accuracy", "--backend", "2d", "--json"]));
+    let rows = report["rows"].as_array().expect("rows");
+    let knots: Vec<u64> = rows.iter().map(|r| r["knots_per_phase"].as_u64().expect("present")).collect();
+    assert_eq!(knots, [2, 4, 8]);
+    let four = &rows[1];
+    assert_eq!(four["within_reference"], true, "{four}");
+    assert_eq!(four["reference"][0].as_f64(), Some(0.027));
+}
