@@ -66,6 +66,12 @@ pub struct EndEffectorKnot {
     pub stiffness: Option<f64>,
     /// Impedance damping (N·s/m), for plans that set it.
     pub damping: Option<f64>,
+    /// Polar rates `[β̇, ρ̇]` about the object's centre in its frame (rad/s, m/s): zero for a
+    /// sticking contact; when both knots of an interval have them, [`Plan::at`] interpolates
+    /// the end-effector's polar coordinates by cubic Hermite (so a hand that reaches the
+    /// surface at rest relative to it is planned to).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub polar_rates: Option<[f64; 2]>,
 }
 
 /// One phase: when it starts, how long it lasts, who is in contact.
@@ -139,11 +145,12 @@ pub struct PlanSample {
     pub pose: Pose,
     /// Object velocity (the derivative of the cubic).
     pub velocity: Twist,
-    /// Per end-effector: world position (linear).
+    /// Per end-effector: world position (its object-frame position carried by the pose).
     pub positions: Vec<Vec2>,
     /// Per end-effector: position in the object frame (from the centre; polar angle and radius
-    /// linear between the knots' object-frame positions, so a sticking contact stays where it is
-    /// on the object and a free end-effector goes round it).
+    /// interpolated between the knots' object-frame positions — cubic Hermite when the knots
+    /// have polar rates, linear otherwise — so a sticking contact stays where it is on the
+    /// object and a free end-effector goes round it).
     pub object_frame_positions: Vec<Vec2>,
     /// Per end-effector: force (linear within a contact phase, zero out of contact).
     pub forces: Vec<Vec2>,
@@ -316,13 +323,7 @@ impl Plan {
             (6.0 * s * s - 6.0 * s, 3.0 * s * s - 4.0 * s + 1.0, -6.0 * s * s + 6.0 * s, 3.0 * s * s - 2.0 * s);
         let velocity: [f64; 3] = std::array::from_fn(|j| (d00 * pa[j] + d01 * pb[j]) / h + d10 * va[j] + d11 * vb[j]);
         let in_contact = self.contact_at(t, a);
-        let positions = a
-            .end_effectors
-            .iter()
-            .zip(&b.end_effectors)
-            .map(|(ea, eb)| Vec2::new(lerp(ea.position.x, eb.position.x), lerp(ea.position.z, eb.position.z)))
-            .collect();
-        let object_frame_positions = a
+        let object_frame_positions: Vec<Vec2> = a
             .end_effectors
             .iter()
             .zip(&b.end_effectors)
@@ -331,9 +332,22 @@ impl Plan {
                 // object between two knots goes round it, not along the chord through it.
                 let (qa, qb) = (a.pose.to_object_frame(ea.position), b.pose.to_object_frame(eb.position));
                 let (ba, bb) = (qa.z.atan2(qa.x), qb.z.atan2(qb.x));
-                let turn = (bb - ba) - std::f64::consts::TAU * ((bb - ba) / std::f64::consts::TAU).round();
-                Vec2::polar(ba + turn * s).scale(lerp(qa.norm(), qb.norm()))
+                let bb = ba + (bb - ba) - std::f64::consts::TAU * ((bb - ba) / std::f64::consts::TAU).round();
+                let (ra, rb) = (qa.norm(), qb.norm());
+                let (beta, rho) = match (ea.polar_rates, eb.polar_rates) {
+                    (Some(da), Some(db)) => (
+                        h00 * ba + h10 * h * da[0] + h01 * bb + h11 * h * db[0],
+                        h00 * ra + h10 * h * da[1] + h01 * rb + h11 * h * db[1],
+                    ),
+                    _ => (lerp(ba, bb), lerp(ra, rb)),
+                };
+                Vec2::polar(beta).scale(rho)
             })
+            .collect();
+        let (sp, cp) = pose[2].sin_cos();
+        let positions = object_frame_positions
+            .iter()
+            .map(|q| Vec2::new(pose[0] + cp * q.x - sp * q.z, pose[1] + sp * q.x + cp * q.z))
             .collect();
         let forces = a
             .end_effectors
@@ -405,6 +419,7 @@ mod tests {
                             force: if i < 5 { Vec2::new(1.0 / 3.0, 9.81 * w) } else { Vec2::default() },
                             stiffness: Some(400.0 + w),
                             damping: Some(2.0 * 400f64.sqrt()),
+                            polar_rates: None,
                         },
                         EndEffectorKnot {
                             position: Vec2::new(0.2, 0.3 - w * 0.01),
@@ -413,6 +428,7 @@ mod tests {
                             force: Vec2::new(-1.0 / 3.0, 2.0 + w),
                             stiffness: None,
                             damping: None,
+                            polar_rates: Some([0.0, 0.0]),
                         },
                     ],
                 }

@@ -97,6 +97,8 @@ pub struct SimSummary {
     pub sim_ms: f64,
     /// Planned and simulated poses every 10 ms.
     pub trace: Vec<TraceSample>,
+    /// Execution only: measured and planned contact forces and hand positions every 10 ms.
+    pub contacts: Vec<dcm_sim::ContactSample>,
 }
 
 fn plan_peak(plan: &Plan) -> f64 {
@@ -141,6 +143,7 @@ pub fn sim(input: &Path, options: &SimOptions) -> Result<(SimSummary, Plan, Task
         partner = Some(p.with_noise(PartnerNoise { force_std, torque_std, hold: 0.05, seed: options.seed }));
     }
     let started = Instant::now();
+    let mut contacts = Vec::new();
     let (motion, peak, kept, force_rmse) = match options.mode {
         Mode::Playback => {
             let settings = PlaybackSettings { step: options.step, backend: options.backend, ..Default::default() };
@@ -157,12 +160,14 @@ pub fn sim(input: &Path, options: &SimOptions) -> Result<(SimSummary, Plan, Task
             };
             let trace =
                 dcm_sim::execute(&plan, &task.object, gravity, partner, &settings).map_err(|e| e.to_string())?;
+            contacts = trace.contacts;
             (trace.motion, trace.peak_contact_force, Some(trace.contact_kept), Some(trace.force_rmse))
         }
     };
     let sim_ms = started.elapsed().as_secs_f64() * 1e3;
     let mut summary = summarise(&plan, &task, options, plan_source, &motion, peak, kept, force_rmse, sim_ms)?;
     summary.solve = solve;
+    summary.contacts = contacts;
     Ok((summary, plan, task))
 }
 
@@ -207,6 +212,7 @@ fn summarise(
         force_rmse,
         sim_ms,
         trace,
+        contacts: Vec::new(),
     })
 }
 

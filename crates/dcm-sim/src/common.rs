@@ -89,13 +89,35 @@ pub trait ObjectWorld {
     fn velocity(&self) -> Twist;
     /// Number of hands.
     fn hand_count(&self) -> usize;
-    /// Hand `i`'s centre and velocity (world frame).
-    fn hand(&self, i: usize) -> (Vec2, Vec2);
-    /// One step with `forces` on the object and `hand_forces` (world frame) on the hands held
-    /// constant over it, the partner's wrench from the state at the start of the step. Returns
-    /// per hand the contact force it exerted on the object over the step (world frame, from
-    /// the solver's contact impulses).
-    fn step(&mut self, forces: &[BodyForce], hand_forces: &[Vec2]) -> Vec<Vec2>;
+    /// Hand `i`'s state.
+    fn hand(&self, i: usize) -> HandState;
+    /// One step with `forces` on the object and `hand_commands` on the hands held constant
+    /// over it, the partner's wrench from the state at the start of the step. Returns per hand
+    /// the contact force it exerted on the object over the step (world frame, from the
+    /// solver's contact impulses).
+    fn step(&mut self, forces: &[BodyForce], hand_commands: &[HandCommand]) -> Vec<Vec2>;
+}
+
+/// A hand's state, world frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HandState {
+    /// Centre (m).
+    pub position: Vec2,
+    /// Velocity (m/s).
+    pub velocity: Vec2,
+    /// Angle (rad, unwrapped).
+    pub angle: f64,
+    /// Angular velocity (rad/s).
+    pub angular_velocity: f64,
+}
+
+/// What a hand's controller commands for one step, world frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HandCommand {
+    /// Force on the hand (N).
+    pub force: Vec2,
+    /// Torque on the hand (N·m).
+    pub torque: f64,
 }
 
 /// A hand: a ball driven by an impedance controller.
@@ -107,6 +129,8 @@ pub struct HandSetup {
     pub radius: f64,
     /// Mass (kg).
     pub mass: f64,
+    /// Moment of inertia about the out-of-plane axis (kg·m²): the hand and the wrist turning it.
+    pub inertia: f64,
 }
 
 /// Everything a world is built from.
@@ -147,8 +171,12 @@ impl WorldSetup {
             return bad("depth", format!("must be positive, got {}", self.depth));
         }
         for h in &self.hands {
-            if !(h.radius > 0.0 && h.radius.is_finite() && h.mass > 0.0 && h.mass.is_finite() && h.start.is_finite()) {
-                return bad("hands", format!("radius and mass must be positive and the start finite, got {h:?}"));
+            let positive = |v: f64| v > 0.0 && v.is_finite();
+            if !(positive(h.radius) && positive(h.mass) && positive(h.inertia) && h.start.is_finite()) {
+                return bad(
+                    "hands",
+                    format!("radius, mass and inertia must be positive and the start finite, got {h:?}"),
+                );
             }
         }
         if let Some(p) = &self.partner {

@@ -3,7 +3,9 @@
 use dcm_core::{Object, Pose, Twist, Vec2};
 use rapier2d_f64::prelude::*;
 
-use crate::common::{BodyForce, ObjectWorld, SimError, SimPartner, WorldSetup, convex_outline, wrap_angle};
+use crate::common::{
+    BodyForce, HandCommand, HandState, ObjectWorld, SimError, SimPartner, WorldSetup, convex_outline, wrap_angle,
+};
 
 fn vector(x: f64, z: f64) -> Vector {
     Vector::new(x, z)
@@ -38,8 +40,13 @@ fn plane_locks(b: RigidBodyBuilder) -> RigidBodyBuilder {
 }
 
 fn hand_locks(b: RigidBodyBuilder) -> RigidBodyBuilder {
-    // A hand that could roll would pass on no friction.
-    b.lock_rotations()
+    // The hand turns (its wrist is driven to turn with the object, so a held contact point
+    // does not roll over the ball).
+    b
+}
+
+fn hand_mass(mass: f64, inertia: f64) -> MassProperties {
+    MassProperties::new(Vector::ZERO, mass, inertia)
 }
 
 fn hold_in_plane(_hand: &RigidBody) -> Vector {

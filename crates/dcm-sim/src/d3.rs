@@ -5,7 +5,9 @@
 use dcm_core::{Object, Pose, Twist, Vec2};
 use rapier3d_f64::prelude::*;
 
-use crate::common::{BodyForce, ObjectWorld, SimError, SimPartner, WorldSetup, convex_outline, wrap_angle};
+use crate::common::{
+    BodyForce, HandCommand, HandState, ObjectWorld, SimError, SimPartner, WorldSetup, convex_outline, wrap_angle,
+};
 
 fn vector(x: f64, z: f64) -> Vector {
     Vector::new(x, 0.0, z)
@@ -46,11 +48,16 @@ fn plane_locks(b: RigidBodyBuilder) -> RigidBodyBuilder {
 }
 
 fn hand_locks(b: RigidBodyBuilder) -> RigidBodyBuilder {
-    // Rotations locked: a hand that could roll would pass on no friction. Its y translation
-    // is not locked as well: with every rotation and the y translation locked, rapier3d 0.36
-    // applies no friction at the hand's contacts (measured: a squeezed box falls freely), so
-    // `hold_in_plane` keeps it in the plane with a stiff spring-damper instead.
-    b.lock_rotations()
+    // The hand turns about y only (its wrist is driven to turn with the object, so a held
+    // contact point does not roll over the ball). Its y translation is not locked: with the
+    // y translation and the x and z rotations locked, rapier3d 0.36 applied no friction at
+    // the hand's contacts (measured: a squeezed box fell freely), so `hold_in_plane` keeps it
+    // in the plane with a stiff spring-damper instead.
+    b.enabled_rotations(false, true, false)
+}
+
+fn hand_mass(mass: f64, inertia: f64) -> MassProperties {
+    MassProperties::new(Vector::ZERO, mass, Vector::new(inertia, inertia, inertia))
 }
 
 fn hold_in_plane(hand: &RigidBody) -> Vector {

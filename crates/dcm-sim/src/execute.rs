@@ -4,7 +4,7 @@
 
 use dcm_core::{Object, Plan, PlanSample, State, Vec2};
 
-use crate::common::{Backend, HandSetup, SimError, SimPartner, WorldSetup};
+use crate::common::{Backend, HandCommand, HandSetup, SimError, SimPartner, WorldSetup, wrap_angle};
 use crate::playback::{PlaybackTrace, Recorder, admit, check_step};
 
 /// A gain over time: constant, or piecewise linear through `(t, value)` points (held before
@@ -69,6 +69,13 @@ pub struct ExecuteSettings {
     pub hand_radius: f64,
     /// Hand mass (kg).
     pub hand_mass: f64,
+    /// Moment of inertia of the hand and its wrist (kg·m²).
+    pub hand_inertia: f64,
+    /// Natural frequency (rad/s) of the wrist's critically damped orientation servo, which
+    /// turns each hand with the planned object so that a held contact does not roll over the
+    /// ball (with the hand's orientation fixed, a 20° turn rolls the contact 7 mm along the
+    /// surface of a 2 cm ball, and the plan's sticking contacts are lost).
+    pub wrist_frequency: f64,
     /// Impedance stiffness K(t) (N/m), unless the plan sets one.
     pub stiffness: Profile,
     /// Impedance damping D(t) (N·s/m), unless the plan sets one; `None`: critical for the hand,
@@ -89,6 +96,8 @@ impl Default for ExecuteSettings {
             record_every: 0.01,
             hand_radius: 0.02,
             hand_mass: 0.5,
+            hand_inertia: 2e-3,
+            wrist_frequency: 100.0,
             stiffness: Profile::Constant(2000.0),
             damping: None,
             contact_threshold: 0.05,
@@ -119,9 +128,9 @@ pub struct ExecutionTrace {
     pub contacts: Vec<ContactSample>,
     /// Largest measured contact force of any hand at any step (N).
     pub peak_contact_force: f64,
-    /// Fraction of the planned in-contact time (over hands) with a measured contact.
+    /// Fraction of the time the plan pushes (over hands) with a measured contact.
     pub contact_kept: f64,
-    /// RMSE of measured against planned force over the planned in-contact steps (N).
+    /// RMSE of measured against planned force over the steps where the plan pushes (N).
     pub force_rmse: f64,
 }
 
@@ -140,6 +149,29 @@ fn hand_target(object: &Object, sample: &PlanSample, i: usize, radius: f64, clea
     Vec2::new(sample.pose.x + c * local.x - s * local.z, sample.pose.z + s * local.x + c * local.z)
 }
 
+/// How much of the clearance applies to hand `i` at `t`: all of it in mid-flight, fading to
+/// none at a break or a make (where the plan has the hand on the surface), so that the target
+/// does not jump when the contact is made.
+fn clearance_weight(plan: &Plan, i: usize, t: f64) -> f64 {
+    let free = |p: &dcm_core::plan::PhaseTiming| !p.in_contact[i];
+    let Some(p) = plan.phases.iter().position(|p| p.start <= t && t <= p.start + p.duration && free(p)) else {
+        return 0.0;
+    };
+    // The free run holding t, and whether contact comes before and after it.
+    let (mut a, mut b) = (p, p);
+    while a > 0 && free(&plan.phases[a - 1]) {
+        a -= 1;
+    }
+    while b + 1 < plan.phases.len() && free(&plan.phases[b + 1]) {
+        b += 1;
+    }
+    let (start, end) = (plan.phases[a].start, plan.phases[b].start + plan.phases[b].duration);
+    let ramp = (0.25 * (end - start)).min(0.03);
+    let after_break = if a > 0 { (t - start) / ramp } else { 1.0 };
+    let before_make = if b + 1 < plan.phases.len() { (end - t) / ramp } else { 1.0 };
+    after_break.min(before_make).clamp(0.0, 1.0)
+}
+
 /// Executes `plan` on `object` with impedance-controlled hands and real contacts.
 pub fn execute(
     plan: &Plan,
@@ -153,6 +185,15 @@ pub fn execute(
     settings.stiffness.validate("stiffness")?;
     if let Some(d) = &settings.damping {
         d.validate("damping")?;
+    }
+    if !(settings.hand_inertia > 0.0 && settings.hand_inertia.is_finite()) {
+        return Err(SimError::Setting { field: "hand_inertia", problem: format!("{}", settings.hand_inertia) });
+    }
+    if !(settings.wrist_frequency >= 0.0 && settings.wrist_frequency * settings.step < 1.0) {
+        return Err(SimError::Setting {
+            field: "wrist_frequency",
+            problem: format!("must be ≥ 0 and below 1/step for a stable servo, got {}", settings.wrist_frequency),
+        });
     }
     if !(settings.free_clearance >= 0.0 && settings.free_clearance.is_finite()) {
         return Err(SimError::Setting { field: "free_clearance", problem: format!("{}", settings.free_clearance) });
@@ -179,6 +220,7 @@ pub fn execute(
                 start: hand_target(object, &first, i, r, settings.free_clearance),
                 radius: r,
                 mass: m,
+                inertia: settings.hand_inertia,
             })
             .collect(),
         depth: settings.depth,
@@ -205,28 +247,41 @@ pub fn execute(
         let (now, ahead, behind) = (at(t)?, at(t + dt)?, at(t - dt)?);
         let mut commands = Vec::with_capacity(k);
         for i in 0..k {
-            let target = hand_target(object, &now, i, r, settings.free_clearance);
-            let c = settings.free_clearance;
-            let (next, previous) = (hand_target(object, &ahead, i, r, c), hand_target(object, &behind, i, r, c));
+            let target = hand_target(object, &now, i, r, settings.free_clearance * clearance_weight(plan, i, t));
+            // Velocity and acceleration along the planned path itself (the clearance only
+            // moves the target, and differencing it would turn its onset into a kick).
+            let (centre, next, previous) = (
+                hand_target(object, &now, i, r, 0.0),
+                hand_target(object, &ahead, i, r, 0.0),
+                hand_target(object, &behind, i, r, 0.0),
+            );
             let velocity = (next - previous) * (0.5 / dt);
-            let acceleration = (next - target * 2.0 + previous) * (1.0 / (dt * dt));
+            let acceleration = (next - centre * 2.0 + previous) * (1.0 / (dt * dt));
             let stiffness = planned_gain(t, i, false).unwrap_or_else(|| settings.stiffness.at(t));
             let damping = planned_gain(t, i, true).unwrap_or_else(|| match &settings.damping {
                 Some(d) => d.at(t),
                 None => 2.0 * (stiffness * m).sqrt(),
             });
-            let (position, hand_velocity) = world.hand(i);
+            let hand = world.hand(i);
             // Feed-forward: the planned contact force (the hand pushes with it) and the hand's
             // own inertia along the planned path; feedback: the spring-damper.
             let feedforward = if now.in_contact[i] { now.forces[i] } else { Vec2::default() };
-            commands.push(
-                feedforward + acceleration * m + (target - position) * stiffness + (velocity - hand_velocity) * damping,
-            );
+            let force = feedforward
+                + acceleration * m
+                + (target - hand.position) * stiffness
+                + (velocity - hand.velocity) * damping;
+            // The wrist turns the hand with the planned object (from the start's orientation).
+            let (w, inertia) = (settings.wrist_frequency, settings.hand_inertia);
+            let angle_error = wrap_angle(now.pose.phi - first.pose.phi - hand.angle);
+            let torque = inertia * w * w * angle_error + 2.0 * inertia * w * (now.velocity.phi - hand.angular_velocity);
+            commands.push(HandCommand { force, torque });
         }
         let measured = world.step(&[], &commands);
         for (i, &f) in measured.iter().enumerate() {
             peak = peak.max(f.norm());
-            if now.in_contact[i] {
+            // Contact is expected where the plan pushes (not at make and break knots, where
+            // its force is zero by design).
+            if now.in_contact[i] && now.forces[i].norm() > settings.contact_threshold {
                 planned_steps += 1;
                 if f.norm() > settings.contact_threshold {
                     kept_steps += 1;
@@ -240,7 +295,7 @@ pub fn execute(
                 t,
                 measured: measured.clone(),
                 planned: now.forces.clone(),
-                hands: (0..k).map(|i| world.hand(i).0).collect(),
+                hands: (0..k).map(|i| world.hand(i).position).collect(),
             });
             next_record += settings.record_every;
         }

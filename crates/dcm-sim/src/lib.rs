@@ -24,8 +24,8 @@ mod playback;
 mod tests;
 
 pub use common::{
-    Backend, BodyForce, HandSetup, ObjectWorld, PartnerNoise, SimError, SimPartner, WorldSetup, convex_outline,
-    wrap_angle,
+    Backend, BodyForce, HandCommand, HandSetup, HandState, ObjectWorld, PartnerNoise, SimError, SimPartner, WorldSetup,
+    convex_outline, wrap_angle,
 };
 pub use execute::{ContactSample, ExecuteSettings, ExecutionTrace, Profile, execute};
 pub use playback::{PlaybackSettings, PlaybackTrace, Rmse, playback};

@@ -185,27 +185,57 @@ fn solved(scenario: &str) -> (dcm_core::Plan, SegmentSpec) {
     (solution.plan.expect("converged"), spec)
 }
 
+/// Executes `scenario`'s plan with contacts in both backends and returns, per backend, the
+/// trace and the plan's largest contact force.
+fn executed(scenario: &str) -> Vec<(Backend, ExecutionTrace, f64)> {
+    let (plan, spec) = solved(scenario);
+    let planned_peak =
+        plan.knots.iter().flat_map(|k| k.end_effectors.iter().map(|e| e.force.norm())).fold(0.0, f64::max);
+    Backend::ALL
+        .into_iter()
+        .map(|backend| {
+            let settings = ExecuteSettings { backend, ..Default::default() };
+            let partner = spec.partner.map(SimPartner::stationary);
+            let trace = execute(&plan, &spec.object, spec.gravity, partner, &settings).expect("execute");
+            let m = &trace.motion;
+            println!(
+                "{scenario} {backend:?}: RMSE x {:.4} m, z {:.4} m, φ {:.3}°; peak {:.2} N (planned {planned_peak:.2}); kept {:.3}; force RMSE {:.3} N",
+                m.rmse.x, m.rmse.z, m.rmse.phi_deg, trace.peak_contact_force, trace.contact_kept, trace.force_rmse
+            );
+            assert!(!trace.contacts.is_empty());
+            (backend, trace, planned_peak)
+        })
+        .collect()
+}
+
+/// Both hands hold the box throughout and turn it 30°: with the plan's 20 % friction reserve
+/// and the wrists turning the hands with the object, the contacts stick, the object follows
+/// the plan to a fraction of a millimetre and the measured contact forces (from rapier's
+/// impulses) follow the planned ones (measured: RMSE x 0.1 mm, z 0.2 mm, φ 0.02°; force RMSE
+/// 1.2 N on forces up to 27 N).
 #[test]
-fn execution_of_box_translate_rotate_with_contacts() {
-    let (plan, spec) = solved("examples/scenarios/box_translate_rotate.toml");
-    for backend in Backend::ALL {
-        let settings = ExecuteSettings { backend, ..Default::default() };
-        let partner = spec.partner.map(SimPartner::stationary);
-        let trace = execute(&plan, &spec.object, spec.gravity, partner, &settings).expect("execute");
-        let planned_peak =
-            plan.knots.iter().flat_map(|k| k.end_effectors.iter().map(|e| e.force.norm())).fold(0.0, f64::max);
-        println!(
-            "{backend:?}: RMSE x {:.4} m, z {:.4} m, φ {:.3}°; final {:.4} m {:.3}°; peak {:.2} N (planned {:.2}); kept {:.3}; force RMSE {:.3} N",
-            trace.motion.rmse.x,
-            trace.motion.rmse.z,
-            trace.motion.rmse.phi_deg,
-            trace.motion.final_error.0,
-            trace.motion.final_error.1,
-            trace.peak_contact_force,
-            planned_peak,
-            trace.contact_kept,
-            trace.force_rmse
-        );
+fn execution_of_a_bimanual_turn_follows_the_plan_and_its_forces() {
+    for (backend, trace, planned_peak) in executed("tests/scenarios/solvable/bimanual_turn.toml") {
+        let r = trace.motion.rmse;
+        assert!(r.x < 1e-3 && r.z < 1e-3 && r.phi_deg < 0.2, "{backend:?}: {r:?}");
+        assert!(trace.contact_kept > 0.99, "{backend:?}: {}", trace.contact_kept);
+        assert!(trace.force_rmse < 2.5, "{backend:?}: {}", trace.force_rmse);
+        assert!(trace.peak_contact_force < 1.2 * planned_peak, "{backend:?}: {}", trace.peak_contact_force);
+    }
+}
+
+/// box_translate_rotate with a regrasp per arm: the free hands leave and land at rest relative
+/// to the surface (the plan's soft switches), so no impact: the measured peak stays near the
+/// planned one (measured: 29.9 N against 29.4 N; RMSE x 8.9 mm, z 1.5 mm, φ 2.7°; contact
+/// kept 98.8 % of the time the plan pushes; force RMSE 2.0 N).
+#[test]
+fn execution_of_box_translate_rotate_regrasps_without_impacts() {
+    for (backend, trace, planned_peak) in executed("examples/scenarios/box_translate_rotate.toml") {
+        let r = trace.motion.rmse;
+        assert!(r.x < 0.02 && r.z < 0.01 && r.phi_deg < 5.0, "{backend:?}: {r:?}");
+        assert!(trace.contact_kept > 0.95, "{backend:?}: {}", trace.contact_kept);
+        assert!(trace.force_rmse < 4.0, "{backend:?}: {}", trace.force_rmse);
+        assert!(trace.peak_contact_force < 1.5 * planned_peak, "{backend:?}: {}", trace.peak_contact_force);
     }
 }
 
@@ -226,8 +256,8 @@ fn friction_between_squeezing_hands_holds_the_box() {
             step: STEP,
             partner: None,
             hands: vec![
-                HandSetup { start: Vec2::new(-half - radius, 0.0), radius, mass: 0.5 },
-                HandSetup { start: Vec2::new(half + radius, 0.0), radius, mass: 0.5 },
+                HandSetup { start: Vec2::new(-half - radius, 0.0), radius, mass: 0.5, inertia: 1e-3 },
+                HandSetup { start: Vec2::new(half + radius, 0.0), radius, mass: 0.5, inertia: 1e-3 },
             ],
             depth: 0.2,
         };
@@ -235,11 +265,14 @@ fn friction_between_squeezing_hands_holds_the_box() {
         let mut measured = Vec::new();
         for _ in 0..1000 {
             // Squeeze, and hold each hand's height with a stiff spring-damper.
-            let commands: Vec<Vec2> = (0..2)
+            let commands: Vec<HandCommand> = (0..2)
                 .map(|i| {
-                    let (p, v) = sim.hand(i);
+                    let hand = sim.hand(i);
+                    let (p, v) = (hand.position, hand.velocity);
                     let squeeze = if i == 0 { 20.0 } else { -20.0 };
-                    Vec2::new(squeeze, -5000.0 * p.z - 100.0 * v.z)
+                    // The wrist holds the hand's orientation.
+                    let torque = -10.0 * hand.angle - 0.2 * hand.angular_velocity;
+                    HandCommand { force: Vec2::new(squeeze, -5000.0 * p.z - 100.0 * v.z), torque }
                 })
                 .collect();
             measured = sim.step(&[], &commands);
@@ -316,4 +349,38 @@ fn the_simulated_partner_switches_and_its_noise_is_seeded() {
     let s = samples(7);
     let std = |d: usize| (s.iter().map(|w| w[d] * w[d]).sum::<f64>() / s.len() as f64).sqrt();
     assert!((std(0) - 2.0).abs() < 0.1 && (std(2) - 0.5).abs() < 0.03, "{} {}", std(0), std(2));
+}
+
+/// Execution against a non-stationary, noisy partner with a scheduled stiffness K(t): the
+/// same seed gives a bitwise-identical run, another seed another run, and a partner pulling
+/// towards another goal from mid-motion drags the object off the plan.
+#[test]
+fn execution_with_a_switching_noisy_partner_is_reproducible() {
+    let (plan, spec) = solved("tests/scenarios/solvable/bimanual_turn.toml");
+    let still = PartnerParams {
+        goal: Pose::new(0.1, 0.1, 30f64.to_radians()),
+        goal_velocity: Twist::default(),
+        stiffness: [0.0; 3],
+        damping: [0.0; 3],
+    };
+    let pulling = PartnerParams { goal: Pose::new(0.5, 0.1, 0.0), stiffness: [40.0, 40.0, 4.0], ..still };
+    let partner =
+        |seed| {
+            SimPartner::new(dcm_core::Partner { initial: still, switches: vec![(0.2, pulling)] })
+                .with_noise(PartnerNoise { force_std: 1.0, torque_std: 0.05, hold: 0.05, seed })
+        };
+    let settings = ExecuteSettings {
+        stiffness: Profile::Schedule(vec![(0.0, 1000.0), (0.2, 3000.0), (0.4, 2000.0)]),
+        ..Default::default()
+    };
+    let run = |p: Option<SimPartner>| execute(&plan, &spec.object, spec.gravity, p, &settings).expect("execute");
+    let bits = |t: &ExecutionTrace| -> Vec<u64> {
+        t.contacts.iter().flat_map(|c| c.measured.iter().flat_map(|f| [f.x.to_bits(), f.z.to_bits()])).collect()
+    };
+    let (a, b, c) = (run(Some(partner(3))), run(Some(partner(3))), run(Some(partner(4))));
+    assert_eq!(bits(&a), bits(&b));
+    assert_ne!(bits(&a), bits(&c));
+    let alone = run(None);
+    println!("final error alone {:?}, with the switching partner {:?}", alone.motion.final_error, a.motion.final_error);
+    assert!(a.motion.final_error.0 > 5.0 * alone.motion.final_error.0.max(1e-4), "{:?}", a.motion.final_error);
 }

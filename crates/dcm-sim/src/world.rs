@@ -9,6 +9,8 @@ pub struct World {
     world: PhysicsWorld,
     object: RigidBodyHandle,
     hands: Vec<RigidBodyHandle>,
+    // Per hand: its angle unwrapped across steps and rapier's last.
+    hand_angles: Vec<(f64, f64)>,
     partner: Option<SimPartner>,
     time: f64,
     // φ unwrapped across steps (rapier reports the angle modulo a turn).
@@ -23,6 +25,13 @@ impl World {
         setup.validate()?;
         let mut world = PhysicsWorld { gravity: vector(0.0, -setup.gravity), ..Default::default() };
         world.integration_parameters.dt = setup.step;
+        // rapier's lengths are scaled for metre-sized games (5 mm of penetration allowed, 2 cm of
+        // contact prediction); hands holding an object need a tenth of that, or the contact
+        // chatters at the step rate and the measured force swings between 0 and twice its mean.
+        world.integration_parameters.length_unit = 0.1;
+        // Recycled contacts keep their lever arms frozen between full updates; under a hand
+        // that turns with the object that made the contact force alternate between steps.
+        world.integration_parameters.contact_recycling = false;
         let (p, v) = (setup.start.pose, setup.start.velocity);
         let body = plane_locks(RigidBodyBuilder::dynamic())
             .translation(vector(p.x, p.z))
@@ -50,7 +59,7 @@ impl World {
                     .can_sleep(false)
                     .build();
                 let collider = ColliderBuilder::ball(hand.radius)
-                    .mass(hand.mass)
+                    .mass_properties(hand_mass(hand.mass, hand.inertia))
                     .friction(setup.object.friction)
                     .friction_combine_rule(CoefficientCombineRule::Average)
                     .restitution(0.0);
@@ -58,7 +67,17 @@ impl World {
                 hands.push(handle);
             }
         }
-        Ok(Self { world, object, hands, partner: setup.partner.clone(), time: setup.start_time, phi: p.phi, last_angle: p.phi })
+        let hand_angles = vec![(0.0, 0.0); hands.len()];
+        Ok(Self {
+            world,
+            object,
+            hands,
+            hand_angles,
+            partner: setup.partner.clone(),
+            time: setup.start_time,
+            phi: p.phi,
+            last_angle: p.phi,
+        })
     }
 
     fn object_body(&self) -> &RigidBody {
@@ -82,17 +101,22 @@ impl ObjectWorld for World {
         Twist::new(x, z, planar_angvel(b))
     }
 
-    fn hand(&self, i: usize) -> (Vec2, Vec2) {
+    fn hand(&self, i: usize) -> HandState {
         let b = &self.world.bodies[self.hands[i]];
         let ((x, z), (vx, vz)) = (planar(b.translation()), planar(b.linvel()));
-        (Vec2::new(x, z), Vec2::new(vx, vz))
+        HandState {
+            position: Vec2::new(x, z),
+            velocity: Vec2::new(vx, vz),
+            angle: self.hand_angles[i].0,
+            angular_velocity: planar_angvel(b),
+        }
     }
 
     fn hand_count(&self) -> usize {
         self.hands.len()
     }
 
-    fn step(&mut self, forces: &[BodyForce], hand_forces: &[Vec2]) -> Vec<Vec2> {
+    fn step(&mut self, forces: &[BodyForce], hand_commands: &[HandCommand]) -> Vec<Vec2> {
         let pose = self.pose();
         let velocity = self.velocity();
         let dt = self.world.integration_parameters.dt;
@@ -118,9 +142,12 @@ impl ObjectWorld for World {
         for (i, &h) in self.hands.iter().enumerate() {
             let b = &mut self.world.bodies[h];
             b.reset_forces(true);
-            let f = hand_forces.get(i).copied().unwrap_or_default();
+            b.reset_torques(true);
+            let command = hand_commands.get(i).copied().unwrap_or_default();
+            let f = command.force;
             let hold = hold_in_plane(b);
             b.add_force(vector(f.x, f.z) + hold, true);
+            b.add_torque(angular(command.torque), true);
             before.push((planar(b.linvel()), f, b.mass()));
         }
         self.world.step();
@@ -128,6 +155,11 @@ impl ObjectWorld for World {
         let angle = angle_of(self.object_body());
         self.phi += wrap_angle(angle - self.last_angle);
         self.last_angle = angle;
+        for (h, (unwrapped, last)) in self.hands.iter().zip(&mut self.hand_angles) {
+            let angle = angle_of(&self.world.bodies[*h]);
+            *unwrapped += wrap_angle(angle - *last);
+            *last = angle;
+        }
         // A hand feels only its commanded force and the contact impulses (no gravity), so the
         // contact impulse rapier's solver gave it is its momentum change less the command; the
         // object receives the opposite.

@@ -103,11 +103,34 @@ pub struct TranscriptionOptions {
     /// hand may spin round the object at tens of rad/s in early iterations, where its path
     /// cost is small, which leaves the solver far from any sensible motion.
     pub max_rate: f64,
+    /// Whether a free run's polar rates are zero at the knots where it leaves or reaches the
+    /// surface (the hand at rest relative to the object at a make or break): without it a hand
+    /// may land on the object at metres per second, an impact the plan does not model. The
+    /// reference formulation has no such condition; the HOLM bench turns it off to match it.
+    pub soft_switch: bool,
+    /// Fraction of the friction coefficient held in reserve: forces are planned inside the cone
+    /// of μ·(1 − margin). Executed with real contacts (dcm-sim), a plan with its forces on the
+    /// cone's edge (where the optimum usually puts them) slips at the first disturbance; with
+    /// 20 % in reserve `box_translate_rotate` executes to millimetres (docs/sim.md). The
+    /// reference formulation has none; the HOLM bench sets 0 to match it.
+    pub friction_margin: f64,
+}
+
+/// The friction cone the forces are planned in.
+fn planning_cone(spec: &SegmentSpec, options: &TranscriptionOptions) -> FrictionCone {
+    FrictionCone::new(spec.object.friction * (1.0 - options.friction_margin))
 }
 
 impl Default for TranscriptionOptions {
     fn default() -> Self {
-        Self { knots_per_phase: 6, weights: CostWeights::default(), zero_force_at_switch: true, max_rate: 10.0 }
+        Self {
+            knots_per_phase: 6,
+            weights: CostWeights::default(),
+            zero_force_at_switch: true,
+            max_rate: 10.0,
+            soft_switch: true,
+            friction_margin: 0.2,
+        }
     }
 }
 
@@ -356,6 +379,12 @@ impl Segment {
                 options.knots_per_phase
             )));
         }
+        if !(0.0..1.0).contains(&options.friction_margin) {
+            return Err(TranscriptionError::Structure(format!(
+                "friction margin {} is not in [0, 1)",
+                options.friction_margin
+            )));
+        }
         if options.max_rate.is_nan() || options.max_rate <= 0.0 {
             return Err(TranscriptionError::Structure(format!("max rate {} is not positive", options.max_rate)));
         }
@@ -373,7 +402,7 @@ impl Segment {
         let n = options.knots_per_phase;
         let knots = phases * n + 1;
         let spline = Arc::new(spec.object.shape.spline().clone());
-        let cone = FrictionCone::new(spec.object.friction);
+        let cone = planning_cone(&spec, &options);
         let mut b = ProblemBuilder::new();
         let inf = f64::INFINITY;
 
@@ -460,7 +489,10 @@ impl Segment {
                     let mut init = Vec::with_capacity(4 * count);
                     for i in 0..count {
                         let fixed = i == 0 && p0 == 0;
-                        let rate = options.max_rate;
+                        // A soft switch: a free run leaves and reaches the surface at rest
+                        // relative to it, so a hand is not thrown onto the object at the make.
+                        let at_switch = (i == 0 && g > 0) || (i + 1 == count && g + 1 < groups.len());
+                        let rate = if options.soft_switch && at_switch { 0.0 } else { options.max_rate };
                         if fixed {
                             lo.extend([b0, rho0, -rate, -rate]);
                             hi.extend([b0, rho0, rate, rate]);
@@ -748,7 +780,7 @@ impl Segment {
         let x = &result.x;
         let l = &self.layout;
         let times = self.knot_times(x);
-        let cone = self.spec.object.friction_cone();
+        let cone = planning_cone(&self.spec, &self.options);
         let get = |v: [usize; 3]| [x[v[0]], x[v[1]], x[v[2]]];
         let knots = (0..l.knots())
             .map(|kk| {
@@ -767,6 +799,7 @@ impl Segment {
                                 force: f,
                                 stiffness: None,
                                 damping: None,
+                                polar_rates: Some([0.0, 0.0]),
                             }
                         }
                         (None, Some(q)) => EndEffectorKnot {
@@ -776,6 +809,7 @@ impl Segment {
                             force: Vec2::default(),
                             stiffness: None,
                             damping: None,
+                            polar_rates: Some([x[q[2]], x[q[3]]]),
                         },
                         (None, None) => EndEffectorKnot {
                             position: centre,
@@ -784,6 +818,7 @@ impl Segment {
                             force: Vec2::default(),
                             stiffness: None,
                             damping: None,
+                            polar_rates: None,
                         },
                     })
                     .collect();

@@ -156,11 +156,22 @@ fn selected(options: &HolmOptions) -> Result<Vec<Primitive>, HolmError> {
     Ok(primitives)
 }
 
+/// The reference formulation's transcription: no soft switch and no friction margin (the
+/// baseline has neither).
+fn reference_transcription(options: &HolmOptions) -> TranscriptionOptions {
+    TranscriptionOptions {
+        knots_per_phase: options.knots_per_phase,
+        soft_switch: false,
+        friction_margin: 0.0,
+        ..Default::default()
+    }
+}
+
 /// Writes the task file the baseline reads (`bench/holm_casadi.py FILE`).
 pub fn export(options: &HolmOptions, path: &Path) -> Result<(), HolmError> {
     let primitives = selected(options)?;
     let tasks = bench_tasks(options.per_object, options.seed);
-    let transcription = TranscriptionOptions { knots_per_phase: options.knots_per_phase, ..Default::default() };
+    let transcription = reference_transcription(options);
     std::fs::write(path, task_file(&primitives, &tasks, &transcription))
         .map_err(|e| HolmError::Transcription(format!("cannot write {}: {e}", path.display())))
 }
@@ -169,7 +180,7 @@ pub fn export(options: &HolmOptions, path: &Path) -> Result<(), HolmError> {
 pub fn run(options: &HolmOptions) -> Result<HolmReport, HolmError> {
     let primitives = selected(options)?;
     let tasks = bench_tasks(options.per_object, options.seed);
-    let transcription = TranscriptionOptions { knots_per_phase: options.knots_per_phase, ..Default::default() };
+    let transcription = reference_transcription(options);
     let settings = Settings::builder()
         .max_iterations(options.max_iterations)
         .build()
