@@ -1,9 +1,21 @@
 //! # dcm-search
 //!
-//! The outer level of the bilevel planner (SPEC §4–5): the discrete state space of object
-//! orientation × contact slots, A* over it, the bilevel loop that hands transitions to the
-//! HOLM primitives of `dcm-core`, and replanning sessions.
+//! The outer level of the bilevel planner (SPEC §4–5).
 //!
-//! Not implemented yet: this crate is a workspace member so that the dependency arrows of
-//! `ARCHITECTURE.md` hold from the start; its work is tracked in the issue
-//! "dcm-search: A*, bilevel planner, alternative structures, online replanning".
+//! - [`StateSpace`]: the discrete state space of one task — object orientation on a grid (30°
+//!   by default) × a contact slot per hand (16 by default) — with the feasibility rules
+//!   (1)–(5) of SPEC §4 (the quasi-static checks in [`quasistatic`]) and the transition rules
+//!   (i)–(ii); movement-length edge costs and the angular-distance heuristic.
+//! - [`astar()`]: A* over any [`SearchProblem`], with the graph size and expansions it took.
+//!
+//! To come (issue "dcm-search"): the polynomial seeds, the bilevel loop over HOLM segments,
+//! alternative structures, replanning sessions and `dcm plan`.
+
+pub mod astar;
+pub mod quasistatic;
+pub mod space;
+#[cfg(test)]
+mod tests;
+
+pub use astar::{SearchLimits, SearchOutcome, SearchProblem, SearchResult, astar};
+pub use space::{DiscreteState, GridSettings, SpaceError, StateSpace, Transition};

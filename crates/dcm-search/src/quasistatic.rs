@@ -1,0 +1,173 @@
+//! Quasi-static checks of a discrete state (SPEC §4, rules 3–5): can two hands hold the
+//! object's weight with forces inside their friction cones and under their force bounds, and
+//! what torque is left for the partner when one hand holds alone.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use dcm_core::{FrictionCone, Vec2};
+
+/// A contact in the object frame: where it is and its outward normal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Contact {
+    /// Point (m, from the centre of mass).
+    pub point: Vec2,
+    /// Outward unit normal.
+    pub normal: Vec2,
+}
+
+/// Whether two contacts can hold the object against `load` (the force the hands must supply
+/// together, object frame; the torque about the centre must vanish) with each hand's force
+/// `a₁v₁ + a₂v₂` in the vertex form of `cone`, `0 ≤ aᵢ ≤ max_force`.
+///
+/// Three equations in four unknowns: with full rank the solutions are a line `a = p + t n`,
+/// and the bounds cut it to an interval in t; otherwise a small LP decides (Clarabel).
+pub fn two_hands_can_hold(contacts: [Contact; 2], cone: FrictionCone, max_force: f64, load: Vec2) -> bool {
+    // Columns: each hand's two cone edges as (f_x, f_z, τ).
+    let mut a = [[0.0f64; 4]; 3];
+    for (h, c) in contacts.iter().enumerate() {
+        for (k, v) in cone.edges(c.normal).iter().enumerate() {
+            let j = 2 * h + k;
+            a[0][j] = v.x;
+            a[1][j] = v.z;
+            a[2][j] = c.point.cross(*v);
+        }
+    }
+    let b = [load.x, load.z, 0.0];
+    let det3 = |a: &[[f64; 4]; 3], cols: [usize; 3]| -> f64 {
+        let m = |r: usize, c: usize| a[r][cols[c]];
+        m(0, 0) * (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)) - m(0, 1) * (m(1, 0) * m(2, 2) - m(1, 2) * m(2, 0))
+            + m(0, 2) * (m(1, 0) * m(2, 1) - m(1, 1) * m(2, 0))
+    };
+    let others = |j: usize| -> [usize; 3] {
+        let mut o = [0; 3];
+        let mut k = 0;
+        for i in 0..4 {
+            if i != j {
+                o[k] = i;
+                k += 1;
+            }
+        }
+        o
+    };
+    // The null vector by cofactors.
+    let n: [f64; 4] = std::array::from_fn(|j| if j % 2 == 0 { 1.0 } else { -1.0 } * det3(&a, others(j)));
+    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-12);
+    let (j, nj) =
+        n.iter().enumerate().fold((0, 0.0f64), |best, (j, v)| if v.abs() > best.1.abs() { (j, *v) } else { best });
+    if nj.abs() <= 1e-9 * scale.powi(3) {
+        return lp_can_hold(&a, &b, max_force);
+    }
+    // A particular solution with a_j = 0, by Cramer's rule on the other three columns.
+    let cols = others(j);
+    let d = det3(&a, cols);
+    let mut p = [0.0; 4];
+    for &col in &cols {
+        let mut replaced = a;
+        for (row, bi) in replaced.iter_mut().zip(b) {
+            row[col] = bi;
+        }
+        p[col] = det3(&replaced, cols) / d;
+    }
+    // 0 ≤ p + t n ≤ max_force for every coefficient.
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    let tol = 1e-9 * max_force.max(1.0);
+    for i in 0..4 {
+        if n[i].abs() < 1e-15 {
+            if p[i] < -tol || p[i] > max_force + tol {
+                return false;
+            }
+            continue;
+        }
+        let (t0, t1) = ((-p[i]) / n[i], (max_force - p[i]) / n[i]);
+        lo = lo.max(t0.min(t1));
+        hi = hi.min(t0.max(t1));
+    }
+    lo <= hi + tol / nj.abs().max(1e-12)
+}
+
+/// The same question as a feasibility LP, for the rank-deficient cases.
+fn lp_can_hold(a: &[[f64; 4]; 3], b: &[f64; 3], max_force: f64) -> bool {
+    // Rows: A a = b (zero cone), −a ≤ 0 and a ≤ max (non-negative cone on s = h − G a).
+    let mut colptr = vec![0usize];
+    let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+    for j in 0..4 {
+        for (r, row) in a.iter().enumerate() {
+            if row[j] != 0.0 {
+                rowval.push(r);
+                nzval.push(row[j]);
+            }
+        }
+        rowval.push(3 + j);
+        nzval.push(-1.0);
+        rowval.push(7 + j);
+        nzval.push(1.0);
+        colptr.push(rowval.len());
+    }
+    let g = CscMatrix::new(11, 4, colptr, rowval, nzval);
+    let p = CscMatrix::zeros((4, 4));
+    let q = [0.0; 4];
+    let mut h = vec![b[0], b[1], b[2]];
+    h.extend([0.0; 4]);
+    h.extend([max_force; 4]);
+    let cones = [SupportedConeT::ZeroConeT(3), SupportedConeT::NonnegativeConeT(8)];
+    let Ok(settings) = DefaultSettingsBuilder::default().verbose(false).build() else { return false };
+    let Ok(mut solver) = DefaultSolver::new(&p, &q, &g, &h, &cones, settings) else { return false };
+    solver.solve();
+    matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn side(x: f64) -> Contact {
+        Contact { point: Vec2::new(x, 0.0), normal: Vec2::new(x.signum(), 0.0) }
+    }
+
+    #[test]
+    fn two_side_contacts_hold_a_weight_that_friction_can_carry() {
+        let cone = FrictionCone::new(0.5);
+        // Each hand carries half of 9.81 N by friction: needs a normal force ≥ 9.81 N, the
+        // cone edges then reach (9.81 / cos) per coefficient — under 50 N, not under 5 N.
+        assert!(two_hands_can_hold([side(-0.18), side(0.18)], cone, 50.0, Vec2::new(0.0, 9.81)));
+        assert!(!two_hands_can_hold([side(-0.18), side(0.18)], cone, 5.0, Vec2::new(0.0, 9.81)));
+        // Without friction, side contacts cannot lift anything.
+        assert!(!two_hands_can_hold([side(-0.18), side(0.18)], FrictionCone::new(1e-6), 1e3, Vec2::new(0.0, 9.81)));
+        // Two contacts underneath at ±0.1 m hold it; two on top cannot (they only push down).
+        let under = |x: f64| Contact { point: Vec2::new(x, -0.32), normal: Vec2::new(0.0, -1.0) };
+        let over = |x: f64| Contact { point: Vec2::new(x, 0.32), normal: Vec2::new(0.0, 1.0) };
+        assert!(two_hands_can_hold([under(-0.1), under(0.1)], cone, 50.0, Vec2::new(0.0, 9.81)));
+        assert!(!two_hands_can_hold([over(-0.1), over(0.1)], cone, 50.0, Vec2::new(0.0, 9.81)));
+    }
+
+    proptest! {
+        /// The interval test agrees with the LP on random contacts and loads.
+        #[test]
+        fn the_interval_test_agrees_with_the_lp(
+            b1 in 0.0f64..std::f64::consts::TAU, b2 in 0.0f64..std::f64::consts::TAU,
+            r1 in 0.1f64..0.4, r2 in 0.1f64..0.4,
+            lx in -10.0f64..10.0, lz in -10.0f64..10.0, mu in 0.1f64..1.0, max in 1.0f64..60.0,
+        ) {
+            let c = |b: f64, r: f64| Contact { point: Vec2::polar(b).scale(r), normal: Vec2::polar(b) };
+            let contacts = [c(b1, r1), c(b2, r2)];
+            let cone = FrictionCone::new(mu);
+            let mut a = [[0.0f64; 4]; 3];
+            for (h, ct) in contacts.iter().enumerate() {
+                for (k, v) in cone.edges(ct.normal).iter().enumerate() {
+                    a[0][2 * h + k] = v.x;
+                    a[1][2 * h + k] = v.z;
+                    a[2][2 * h + k] = ct.point.cross(*v);
+                }
+            }
+            let fast = two_hands_can_hold(contacts, cone, max, Vec2::new(lx, lz));
+            let lp = lp_can_hold(&a, &[lx, lz, 0.0], max);
+            // Near the boundary of feasibility the two may differ by the LP's tolerance.
+            if fast != lp {
+                let shrunk = two_hands_can_hold(contacts, cone, max * 0.999, Vec2::new(lx, lz));
+                let grown = two_hands_can_hold(contacts, cone, max * 1.001, Vec2::new(lx, lz));
+                prop_assert!(shrunk != grown, "fast {fast}, lp {lp}");
+            }
+        }
+    }
+}

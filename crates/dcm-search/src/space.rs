@@ -1,0 +1,338 @@
+//! The discrete state space of the outer level (SPEC §4): object orientation on a grid × a
+//! contact slot per hand, the feasibility rules (1)–(5) of states and the transition rules
+//! (i)–(ii), with movement-length edge costs and the angular-distance heuristic.
+
+use std::f64::consts::TAU;
+
+use dcm_core::{FrictionCone, Side, Task, Vec2};
+
+use crate::astar::SearchProblem;
+use crate::quasistatic::{Contact, two_hands_can_hold};
+
+/// Settings of the discrete state space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridSettings {
+    /// Orientation grid step (degrees).
+    pub orientation_step_deg: f64,
+    /// Contact slots per hand, evenly spaced in polar angle around the boundary.
+    pub slots: usize,
+    /// Least distance between the two hands' contact points (m), rule (2).
+    pub min_hand_distance: f64,
+    /// Largest torque of the object's weight about a lone holding hand (N·m) while the other
+    /// changes its grip, rule (5): what the partner must counteract.
+    pub max_pivot_torque: f64,
+    /// Whether both hands may change contact in one transition (rule ii allows it; the
+    /// partner then carries the object alone for that transition).
+    pub simultaneous_regrasp: bool,
+}
+
+impl Default for GridSettings {
+    fn default() -> Self {
+        Self {
+            orientation_step_deg: 30.0,
+            slots: 16,
+            min_hand_distance: 0.1,
+            max_pivot_torque: 2.0,
+            simultaneous_regrasp: false,
+        }
+    }
+}
+
+/// A discrete state: orientation index (φ = index × step, any number of turns) and each
+/// hand's slot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct DiscreteState {
+    /// Orientation index.
+    pub phi: i32,
+    /// Left hand's slot.
+    pub left: u16,
+    /// Right hand's slot.
+    pub right: u16,
+}
+
+/// A transition between discrete states.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Transition {
+    /// Turn the object by `steps` grid steps, both hands holding (rule i).
+    Rotate {
+        /// ±1.
+        steps: i32,
+    },
+    /// One hand moves to another slot while the other holds (rule ii).
+    Regrasp {
+        /// Which hand.
+        side: Side,
+        /// From slot.
+        from: u16,
+        /// To slot.
+        to: u16,
+    },
+    /// Both hands move at once (rule ii; only with `simultaneous_regrasp`).
+    RegraspBoth {
+        /// Left's new slot.
+        left: u16,
+        /// Right's new slot.
+        right: u16,
+    },
+}
+
+/// Why a state space cannot be built for a task.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SpaceError {
+    /// The task does not fit the graph search.
+    #[error("{field}: {problem}")]
+    Task {
+        /// The field.
+        field: &'static str,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+/// The discrete state space of one task, with its goal orientation.
+#[derive(Clone, Debug)]
+pub struct StateSpace {
+    settings: GridSettings,
+    step: f64,
+    steps_per_turn: i32,
+    /// Slot contacts in the object frame.
+    slots: Vec<Contact>,
+    /// Boundary arc length (m) from slot 0 counter-clockwise to each slot, and the perimeter.
+    arc: Vec<f64>,
+    perimeter: f64,
+    /// Per orientation (mod a turn) and slot pair: rules (1)–(4).
+    feasible: Vec<bool>,
+    /// Per orientation (mod a turn) and slot: rule (5) for a lone holding hand.
+    can_hold_alone: Vec<bool>,
+    min_radius: f64,
+    goal_phi: i32,
+}
+
+impl StateSpace {
+    /// The state space of `task` (two end-effectors, left and right) with `settings`.
+    pub fn new(task: &Task, settings: GridSettings) -> Result<Self, SpaceError> {
+        let bad = |field, problem: String| Err(SpaceError::Task { field, problem });
+        if !(settings.orientation_step_deg > 0.0 && settings.orientation_step_deg <= 180.0)
+            || (360.0 / settings.orientation_step_deg - (360.0 / settings.orientation_step_deg).round()).abs() > 1e-9
+        {
+            return bad("orientation_step_deg", format!("must divide 360°, got {}", settings.orientation_step_deg));
+        }
+        if !(4..=360).contains(&settings.slots) {
+            return bad("slots", format!("must be between 4 and 360, got {}", settings.slots));
+        }
+        let non_negative = |v: f64| v >= 0.0; // false for NaN
+        if !(non_negative(settings.min_hand_distance)
+            && settings.min_hand_distance.is_finite()
+            && non_negative(settings.max_pivot_torque))
+        {
+            return bad("grid", "the hand distance and the pivot torque must be non-negative".into());
+        }
+        let sides: Vec<Side> = task.agent.end_effectors.iter().map(|e| e.side).collect();
+        if sides != [Side::Left, Side::Right] {
+            return bad(
+                "agent.end_effectors",
+                format!("the graph search needs a left and a right hand, got {sides:?}"),
+            );
+        }
+        let max_force = task.agent.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min);
+        let spline = task.object.shape.spline();
+        let slots: Vec<Contact> = (0..settings.slots)
+            .map(|k| {
+                let b = spline.boundary(TAU * k as f64 / settings.slots as f64);
+                Contact { point: b.point, normal: b.normal }
+            })
+            .collect();
+        // Arc length along the boundary, sampled finely between slots.
+        let per_slot = 16;
+        let mut arc = vec![0.0];
+        let mut total = 0.0;
+        for k in 0..settings.slots {
+            for s in 0..per_slot {
+                let b0 = TAU * (k as f64 + s as f64 / per_slot as f64) / settings.slots as f64;
+                let b1 = TAU * (k as f64 + (s + 1) as f64 / per_slot as f64) / settings.slots as f64;
+                total += (spline.point(b1) - spline.point(b0)).norm();
+            }
+            arc.push(total);
+        }
+        let perimeter = arc.pop().unwrap_or(total);
+        let step = settings.orientation_step_deg.to_radians();
+        let steps_per_turn = (360.0 / settings.orientation_step_deg).round() as i32;
+        let weight = task.object.mass * task.gravity.acceleration();
+        let cone = FrictionCone::new(task.object.friction);
+        let n = settings.slots;
+        let mut feasible = vec![false; steps_per_turn as usize * n * n];
+        let mut can_hold_alone = vec![false; steps_per_turn as usize * n];
+        for o in 0..steps_per_turn {
+            let phi = o as f64 * step;
+            // The load the hands supply, in the object frame: the weight's opposite.
+            let load = Vec2::new(0.0, weight).rotated(-phi);
+            let world = |c: &Contact| c.point.rotated(phi);
+            for (s, c) in slots.iter().enumerate() {
+                // Rule (5): the weight's torque about the lone hand.
+                let torque = world(c).x.abs() * weight;
+                can_hold_alone[o as usize * n + s] = torque <= settings.max_pivot_torque;
+            }
+            for l in 0..n {
+                for r in 0..n {
+                    let (pl, pr) = (world(&slots[l]), world(&slots[r]));
+                    let ok = l != r
+                        && pl.x < pr.x - 1e-9 // (1), not by rounding
+                        && (pl - pr).norm() >= settings.min_hand_distance // (2)
+                        && two_hands_can_hold([slots[l], slots[r]], cone, max_force, load); // (3), (4)
+                    feasible[(o as usize * n + l) * n + r] = ok;
+                }
+            }
+        }
+        let goal_phi = (task.goal.pose.phi / step).round() as i32;
+        Ok(Self {
+            settings,
+            step,
+            steps_per_turn,
+            slots,
+            arc,
+            perimeter,
+            feasible,
+            can_hold_alone,
+            min_radius: spline.min_radius(),
+            goal_phi,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &GridSettings {
+        &self.settings
+    }
+
+    /// The orientation step (rad).
+    pub fn step(&self) -> f64 {
+        self.step
+    }
+
+    /// The goal's orientation index.
+    pub fn goal_phi(&self) -> i32 {
+        self.goal_phi
+    }
+
+    /// Sets the goal orientation (rad), e.g. when the partner changes their mind.
+    pub fn set_goal(&mut self, phi: f64) {
+        self.goal_phi = (phi / self.step).round() as i32;
+    }
+
+    /// The slot nearest to a polar contact angle.
+    pub fn slot_of(&self, beta: f64) -> u16 {
+        let n = self.settings.slots as f64;
+        ((beta / TAU * n).round().rem_euclid(n)) as u16
+    }
+
+    /// A slot's polar angle (rad).
+    pub fn slot_angle(&self, slot: u16) -> f64 {
+        TAU * slot as f64 / self.settings.slots as f64
+    }
+
+    /// The discrete state nearest to orientation `phi` with contacts at `betas` (left, right).
+    pub fn state_of(&self, phi: f64, betas: [f64; 2]) -> DiscreteState {
+        DiscreteState {
+            phi: (phi / self.step).round() as i32,
+            left: self.slot_of(betas[0]),
+            right: self.slot_of(betas[1]),
+        }
+    }
+
+    fn orientation(&self, phi: i32) -> usize {
+        phi.rem_euclid(self.steps_per_turn) as usize
+    }
+
+    /// Rules (1)–(4) at `state`.
+    pub fn is_feasible(&self, state: &DiscreteState) -> bool {
+        let n = self.settings.slots;
+        let (l, r) = (state.left as usize, state.right as usize);
+        l < n && r < n && self.feasible[(self.orientation(state.phi) * n + l) * n + r]
+    }
+
+    /// Rule (5): whether `slot` can hold alone at orientation `phi`.
+    pub fn holds_alone(&self, phi: i32, slot: u16) -> bool {
+        let n = self.settings.slots;
+        (slot as usize) < n && self.can_hold_alone[self.orientation(phi) * n + slot as usize]
+    }
+
+    /// Boundary arc length (m) a hand travels from slot `from` to `to` going the way that
+    /// does not pass the other hand's slot `other`, or `None` if both ways do.
+    pub fn regrasp_length(&self, from: u16, to: u16, other: u16) -> Option<f64> {
+        let n = self.settings.slots as u16;
+        let between = |a: u16, b: u16, x: u16| {
+            // Whether x lies strictly inside the counter-clockwise run from a to b.
+            let (da, dx) = ((b + n - a) % n, (x + n - a) % n);
+            dx > 0 && dx < da
+        };
+        let ccw = (self.arc[to as usize] - self.arc[from as usize]).rem_euclid(self.perimeter);
+        let cw = self.perimeter - ccw;
+        match (between(from, to, other), between(to, from, other)) {
+            (false, false) => Some(ccw.min(cw)),
+            (false, true) => Some(ccw),
+            (true, false) => Some(cw),
+            (true, true) => None,
+        }
+    }
+
+    /// Cost of turning by `steps` with both hands on their slots: the arc their contact points
+    /// travel about the centre.
+    fn rotation_cost(&self, state: &DiscreteState, steps: i32) -> f64 {
+        let radius = |s: u16| self.slots[s as usize].point.norm();
+        (radius(state.left) + radius(state.right)) * self.step * steps.abs() as f64
+    }
+}
+
+impl SearchProblem for StateSpace {
+    type Node = DiscreteState;
+    type Edge = Transition;
+
+    fn successors(&self, s: &DiscreteState, out: &mut Vec<(DiscreteState, Transition, f64)>) {
+        for steps in [1, -1] {
+            let next = DiscreteState { phi: s.phi + steps, ..*s };
+            if self.is_feasible(&next) {
+                out.push((next, Transition::Rotate { steps }, self.rotation_cost(s, steps)));
+            }
+        }
+        let n = self.settings.slots as u16;
+        for to in 0..n {
+            if to != s.left && self.holds_alone(s.phi, s.right) {
+                let next = DiscreteState { left: to, ..*s };
+                if let (true, Some(len)) = (self.is_feasible(&next), self.regrasp_length(s.left, to, s.right)) {
+                    out.push((next, Transition::Regrasp { side: Side::Left, from: s.left, to }, len));
+                }
+            }
+            if to != s.right && self.holds_alone(s.phi, s.left) {
+                let next = DiscreteState { right: to, ..*s };
+                if let (true, Some(len)) = (self.is_feasible(&next), self.regrasp_length(s.right, to, s.left)) {
+                    out.push((next, Transition::Regrasp { side: Side::Right, from: s.right, to }, len));
+                }
+            }
+        }
+        if self.settings.simultaneous_regrasp {
+            for l in 0..n {
+                for r in 0..n {
+                    if l == s.left || r == s.right {
+                        continue;
+                    }
+                    let next = DiscreteState { phi: s.phi, left: l, right: r };
+                    if self.is_feasible(&next) {
+                        // Both travel; the partner holds alone meanwhile.
+                        let cost = self.regrasp_length(s.left, l, s.right).unwrap_or(self.perimeter)
+                            + self.regrasp_length(s.right, r, s.left).unwrap_or(self.perimeter);
+                        out.push((next, Transition::RegraspBoth { left: l, right: r }, cost));
+                    }
+                }
+            }
+        }
+    }
+
+    fn is_goal(&self, s: &DiscreteState) -> bool {
+        s.phi == self.goal_phi
+    }
+
+    fn heuristic(&self, s: &DiscreteState) -> f64 {
+        // Every grid step of rotation moves both contact points by at least r_min × step, and
+        // nothing else changes the orientation: admissible and consistent.
+        2.0 * self.min_radius * self.step * (self.goal_phi - s.phi).abs() as f64
+    }
+}
