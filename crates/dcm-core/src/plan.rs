@@ -204,6 +204,34 @@ impl Plan {
         self.knots.windows(2).map(|w| 0.5 * (w[1].t - w[0].t) * (total(&w[0]) + total(&w[1]))).sum()
     }
 
+    /// Appends `next`, which starts where this plan ends (same object and end-effectors):
+    /// its times are shifted to follow on, the shared boundary knot is kept once, phases,
+    /// structure columns and segments are appended.
+    pub fn append(&mut self, next: Plan) -> Result<(), PlanError> {
+        if next.object != self.object || next.end_effectors != self.end_effectors {
+            return Err(PlanError::Inconsistent("appended plan is for another object or other end-effectors".into()));
+        }
+        let offset = self.span().map_or(0.0, |(_, end)| end) - next.span().map_or(0.0, |(start, _)| start);
+        let skip = usize::from(!self.knots.is_empty());
+        self.knots.extend(next.knots.into_iter().skip(skip).map(|mut k| {
+            k.t += offset;
+            k
+        }));
+        self.phases.extend(next.phases.into_iter().map(|mut p| {
+            p.start += offset;
+            p
+        }));
+        for (row, extra) in self.structure.rows.iter_mut().zip(next.structure.rows) {
+            row.in_contact.extend(extra.in_contact);
+        }
+        self.segments.extend(next.segments.into_iter().map(|mut s| {
+            s.start += offset;
+            s.end += offset;
+            s
+        }));
+        Ok(())
+    }
+
     /// Parses and validates a plan from JSON.
     pub fn from_json(text: &str) -> Result<Self, PlanError> {
         let plan: Plan = serde_json::from_str(text).map_err(|e| PlanError::Json(e.to_string()))?;

@@ -12,10 +12,12 @@
 //! alternative structures, replanning sessions and `dcm plan`.
 
 pub mod astar;
+pub mod bilevel;
 pub mod quasistatic;
 pub mod space;
 #[cfg(test)]
 mod tests;
 
 pub use astar::{SearchLimits, SearchOutcome, SearchProblem, SearchResult, astar};
+pub use bilevel::{PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport};
 pub use space::{DiscreteState, GridSettings, SpaceError, StateSpace, Transition};

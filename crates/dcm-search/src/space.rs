@@ -258,6 +258,11 @@ impl StateSpace {
     /// Boundary arc length (m) a hand travels from slot `from` to `to` going the way that
     /// does not pass the other hand's slot `other`, or `None` if both ways do.
     pub fn regrasp_length(&self, from: u16, to: u16, other: u16) -> Option<f64> {
+        self.regrasp_way(from, to, other).map(|(length, _)| length)
+    }
+
+    /// The way a regrasp goes: its arc length and whether counter-clockwise (increasing β).
+    pub fn regrasp_way(&self, from: u16, to: u16, other: u16) -> Option<(f64, bool)> {
         let n = self.settings.slots as u16;
         let between = |a: u16, b: u16, x: u16| {
             // Whether x lies strictly inside the counter-clockwise run from a to b.
@@ -267,9 +272,9 @@ impl StateSpace {
         let ccw = (self.arc[to as usize] - self.arc[from as usize]).rem_euclid(self.perimeter);
         let cw = self.perimeter - ccw;
         match (between(from, to, other), between(to, from, other)) {
-            (false, false) => Some(ccw.min(cw)),
-            (false, true) => Some(ccw),
-            (true, false) => Some(cw),
+            (false, false) => Some(if ccw <= cw { (ccw, true) } else { (cw, false) }),
+            (false, true) => Some((ccw, true)),
+            (true, false) => Some((cw, false)),
             (true, true) => None,
         }
     }

@@ -55,6 +55,24 @@ enum Command {
         #[arg(long, value_name = "FILE.json")]
         out: Option<PathBuf>,
     },
+    /// Plan a scenario's task with the bilevel planner: the graph search over the structure
+    /// of the motion and HOLM segments solved in order, one line per segment, then a summary.
+    Plan {
+        /// Scenario file.
+        scenario: PathBuf,
+        /// Plan this variant of the scenario instead of its base task.
+        #[arg(long)]
+        variant: Option<String>,
+        /// Print JSON (with the plan) instead of progress lines and a summary.
+        #[arg(long)]
+        json: bool,
+        /// Write the plan as JSON into this file.
+        #[arg(long, value_name = "FILE.json")]
+        out: Option<PathBuf>,
+        /// Draw the hybrid-plan figure into this PNG file.
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
+    },
     /// Simulate a plan (a `.json` plan file, or a `.toml` scenario solved first for its fixed
     /// structure) in rapier: feed-forward playback, or execution with impedance-controlled
     /// hands and real contacts, against the scenario's partner.
@@ -213,6 +231,9 @@ pub fn run() -> ExitCode {
             let report = crate::bench::scaling::run(&scenario, iterations as usize, repeats as usize);
             print_report(report, json, crate::bench::scaling::table)
         }
+        Command::Plan { scenario, variant, json, out, plot } => {
+            plan(&scenario, variant.as_deref(), json, out.as_deref(), plot.as_deref())
+        }
         Command::Sim { input, scenario, variant, mode, backend, step, stiffness, partner_noise, seed, json, plot } => {
             let partner_noise = match partner_noise.as_slice() {
                 [] => None,
@@ -245,6 +266,53 @@ pub fn run() -> ExitCode {
             solve(&scenario, &options, json, plot.as_deref(), out.as_deref())
         }
     }
+}
+
+fn plan(scenario: &Path, variant: Option<&str>, json: bool, out: Option<&Path>, plot: Option<&Path>) -> ExitCode {
+    let mut progress = |line: &crate::planning::SegmentLine| {
+        if !json {
+            println!("{}", crate::planning::progress_line(line));
+        }
+    };
+    let summary = match crate::planning::plan(scenario, variant, &mut progress) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let printed = if json {
+        print_json(&summary)
+    } else {
+        print!("{}", crate::planning::describe(&summary));
+        ExitCode::SUCCESS
+    };
+    if let Some(plan) = &summary.plan {
+        if let Some(path) = out {
+            if let Err(e) = std::fs::write(path, plan.to_json()) {
+                eprintln!("error: {}: {e}", path.display());
+                return ExitCode::FAILURE;
+            }
+            eprintln!("plan written to {}", path.display());
+        }
+        if let Some(path) = plot {
+            let drawn = dcm_core::Scenario::load(scenario)
+                .map_err(|e| e.to_string())
+                .and_then(|s| crate::solve::pick_task(&s, variant).map(|t| t.object.clone()))
+                .and_then(|object| crate::plot::hybrid_plan(plan, &object, path));
+            match drawn {
+                Ok(()) => eprintln!("plot written to {}", path.display()),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::FAILURE;
+                }
+            }
+        }
+    }
+    if summary.status != "OK" {
+        return ExitCode::FAILURE;
+    }
+    printed
 }
 
 fn sim(input: &Path, options: &crate::sim::SimOptions, json: bool, plot: Option<&Path>) -> ExitCode {

@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod planning;
 pub mod plot;
 pub mod sim;
 pub mod solve;

@@ -253,6 +253,22 @@ impl Residual for PathCost {
     }
 }
 
+/// A contact angle's distance to its target, `w (β − β*)²` over `[β]` (the target given on the
+/// unwrapped side the caller means).
+pub(crate) struct ContactTargetCost {
+    pub target: f64,
+    pub weight: f64,
+}
+
+impl Residual for ContactTargetCost {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        out[0] = (x[0] - self.target).powi(2) * self.weight;
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        Some(vec![(0, 0)])
+    }
+}
+
 /// Force regularisation `w (a₁² + a₂²)` over `[a₁, a₂]`.
 pub(crate) struct ForceCost {
     pub weight: f64,

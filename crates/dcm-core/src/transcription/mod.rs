@@ -73,6 +73,8 @@ pub struct CostWeights {
     pub object_path: f64,
     /// Free end-effector path length (squared steps between knots).
     pub free_path: f64,
+    /// Distance of a last contact angle to its target (`SegmentSpec::contact_targets`), per rad².
+    pub contact_target: f64,
 }
 
 impl Default for CostWeights {
@@ -84,6 +86,7 @@ impl Default for CostWeights {
             force: 1e-4,
             object_path: 1e-2,
             free_path: 1e-2,
+            contact_target: 10.0,
         }
     }
 }
@@ -195,6 +198,10 @@ pub struct SegmentSpec {
     pub start: SegmentStart,
     /// Goal.
     pub goal: Goal,
+    /// Per end-effector (in `sides` order), a contact angle its last contact run should take
+    /// (rad, object frame), in the cost (`CostWeights::contact_target`): how the outer level
+    /// says which slot a regrasp aims for. Empty, or `None` for an end-effector: no target.
+    pub contact_targets: Vec<Option<f64>>,
 }
 
 impl SegmentSpec {
@@ -232,6 +239,7 @@ impl SegmentSpec {
             time: task.time,
             start: SegmentStart { state: task.start, end_effectors },
             goal: task.goal,
+            contact_targets: Vec::new(),
         })
     }
 }
@@ -664,6 +672,32 @@ impl Segment {
                     velocity_weight: w.goal_velocity,
                 },
             );
+        }
+        if !spec.contact_targets.is_empty() && spec.contact_targets.len() != k {
+            return Err(TranscriptionError::Structure(format!(
+                "{} contact targets for {k} end-effectors",
+                spec.contact_targets.len()
+            )));
+        }
+        for (e, target) in spec.contact_targets.iter().enumerate() {
+            let Some(target) = *target else { continue };
+            let last = layout.runs[e].iter().rev().find_map(|r| match r {
+                Run::Contact { beta, .. } => Some(*beta),
+                Run::Free { .. } => None,
+            });
+            match last {
+                Some(beta) if target.is_finite() => b.add_cost(
+                    &format!("contact_target/{e}"),
+                    &[beta],
+                    ContactTargetCost { target, weight: w.contact_target },
+                ),
+                _ => {
+                    return Err(TranscriptionError::Structure(format!(
+                        "contact target {target} for the {} end-effector, which has no contact run or no finite target",
+                        spec.sides[e]
+                    )));
+                }
+            }
         }
         let problem = b.build()?;
         Ok(Self { spec, options, spline, problem, layout })

@@ -212,6 +212,7 @@ impl Primitive {
             time: TimeBounds::default(),
             start: SegmentStart { state: State::default(), end_effectors },
             goal: Goal { pose: task.goal, velocity: Twist::default(), as_constraint: false },
+            contact_targets: Vec::new(),
         }
     }
 }

@@ -37,6 +37,7 @@ pub(crate) fn spec_for(primitive: Primitive, object: ReferenceObject, goal: Pose
         time: TimeBounds::default(),
         start: SegmentStart { state: State::default(), end_effectors },
         goal: Goal { pose: goal, velocity: Twist::default(), as_constraint: false },
+        contact_targets: Vec::new(),
     }
 }
 

@@ -1,0 +1,175 @@
+//! `dcm plan SCENARIO`: the bilevel planner (dcm-search) on a scenario's task, one progress
+//! line per segment as it is solved, then a summary.
+
+use std::path::Path;
+
+use dcm_core::Scenario;
+use dcm_search::{PlanStatus, Planner, PlannerSettings, SegmentReport};
+use serde::Serialize;
+
+use crate::solve::pick_task;
+
+/// One segment in the summary.
+#[derive(Clone, Debug, Serialize)]
+pub struct SegmentLine {
+    /// Index.
+    pub index: usize,
+    /// HOLM primitive.
+    pub primitive: String,
+    /// What it does.
+    pub transition: String,
+    /// Solver status or `fallback`.
+    pub status: String,
+    /// Iterations.
+    pub iterations: usize,
+    /// Solve time (ms).
+    pub solve_ms: f64,
+    /// Ready after (ms since planning started).
+    pub ready_ms: f64,
+    /// Motion duration (s).
+    pub duration: f64,
+    /// Whether it is the interpolated fallback.
+    pub fallback: bool,
+}
+
+impl From<&SegmentReport> for SegmentLine {
+    fn from(r: &SegmentReport) -> Self {
+        Self {
+            index: r.index,
+            primitive: r.primitive.clone(),
+            transition: r.transition.clone(),
+            status: r.status.clone(),
+            iterations: r.iterations,
+            solve_ms: r.solve_ms,
+            ready_ms: r.ready_ms,
+            duration: r.duration,
+            fallback: r.fallback,
+        }
+    }
+}
+
+/// What `dcm plan` prints.
+#[derive(Clone, Debug, Serialize)]
+pub struct PlanSummary {
+    /// Task.
+    pub task: String,
+    /// `OK` or `INFEASIBLE`.
+    pub status: String,
+    /// Why not, when infeasible.
+    pub reason: Option<String>,
+    /// Segments.
+    pub segments: Vec<SegmentLine>,
+    /// Contact changes.
+    pub contact_changes: usize,
+    /// Motion horizon (s).
+    pub horizon: f64,
+    /// Nodes of the largest search.
+    pub graph_size: usize,
+    /// Searches (first, re-searches, rescues).
+    pub searches: usize,
+    /// Re-searches after a segment ended at another node.
+    pub deviations: usize,
+    /// Failed segments rescued by another structure.
+    pub rescues: usize,
+    /// Segments that fell back to the interpolated trajectory.
+    pub fallbacks: usize,
+    /// Time to the first segment (ms).
+    pub first_segment_ms: f64,
+    /// Total planning time (ms).
+    pub total_ms: f64,
+    /// Final pose of the plan `[x, z, φ]` and the goal's.
+    pub final_pose: Option<[f64; 3]>,
+    /// The goal pose `[x, z, φ]`.
+    pub goal: [f64; 3],
+    /// The plan (JSON output only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan: Option<dcm_core::Plan>,
+}
+
+/// Plans the scenario's task (or `variant`), printing a line per segment with `progress`.
+pub fn plan(path: &Path, variant: Option<&str>, progress: &mut dyn FnMut(&SegmentLine)) -> Result<PlanSummary, String> {
+    let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
+    let task = pick_task(&scenario, variant)?;
+    if task.impact.is_some() {
+        return Err(format!("{}: impact-aware tasks are not planned by `dcm plan` yet", task.full_name()));
+    }
+    let settings = PlannerSettings {
+        transcription: dcm_core::transcription::TranscriptionOptions {
+            knots_per_phase: task.knots_per_phase,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let planner = Planner::new(task, settings).map_err(|e| format!("{}: {e}", task.full_name()))?;
+    let outcome = planner.plan(&mut |report, _| progress(&SegmentLine::from(report)));
+    let (status, reason) = match &outcome.status {
+        PlanStatus::Ok => ("OK".to_string(), None),
+        PlanStatus::Infeasible(why) => ("INFEASIBLE".to_string(), Some(why.clone())),
+    };
+    Ok(PlanSummary {
+        task: task.full_name(),
+        status,
+        reason,
+        segments: outcome.segments.iter().map(SegmentLine::from).collect(),
+        contact_changes: outcome.contact_changes,
+        horizon: outcome.plan.as_ref().and_then(|p| p.span()).map_or(0.0, |(a, b)| b - a),
+        graph_size: outcome.graph_size,
+        searches: outcome.searches,
+        deviations: outcome.deviations,
+        rescues: outcome.rescues,
+        fallbacks: outcome.fallbacks,
+        first_segment_ms: outcome.first_segment_ms,
+        total_ms: outcome.total_ms,
+        final_pose: outcome.plan.as_ref().and_then(|p| p.knots.last()).map(|k| k.pose.to_array()),
+        goal: task.goal.pose.to_array(),
+        plan: outcome.plan,
+    })
+}
+
+/// A progress line.
+pub fn progress_line(s: &SegmentLine) -> String {
+    format!(
+        "segment {:>2} {:<14} {:<34} {:<12} {:>4} it {:>8.1} ms  ready at {:>8.1} ms{}",
+        s.index,
+        s.primitive,
+        s.transition,
+        s.status,
+        s.iterations,
+        s.solve_ms,
+        s.ready_ms,
+        if s.fallback { "  FALLBACK" } else { "" }
+    )
+}
+
+/// The summary in words.
+pub fn describe(s: &PlanSummary) -> String {
+    let mut out = format!("{}: {}", s.task, s.status);
+    if let Some(r) = &s.reason {
+        out += &format!(" — {r}");
+    }
+    out += &format!(
+        "\n{} segments, {} contact changes, horizon {:.2} s; graph {} nodes, {} searches ({} after deviations, {} rescues), {} fallbacks\nfirst segment after {:.1} ms, whole plan in {:.1} ms\n",
+        s.segments.len(),
+        s.contact_changes,
+        s.horizon,
+        s.graph_size,
+        s.searches,
+        s.deviations,
+        s.rescues,
+        s.fallbacks,
+        s.first_segment_ms,
+        s.total_ms
+    );
+    if let Some(p) = s.final_pose {
+        out += &format!(
+            "final pose x {:.3} m, z {:.3} m, φ {:.1}° (goal {:.3}, {:.3}, {:.1}°)\n",
+            p[0],
+            p[1],
+            p[2].to_degrees(),
+            s.goal[0],
+            s.goal[1],
+            s.goal[2].to_degrees()
+        );
+    }
+    out
+}

@@ -1,0 +1,58 @@
+//! `dcm plan`: the bilevel planner end to end — a structure found by the graph search, its
+//! segments solved in order, the goal reached; a goal no structure reaches reported as such.
+
+mod common;
+
+use common::dcm;
+
+fn json(out: &std::process::Output) -> serde_json::Value {
+    serde_json::from_slice(&out.stdout).expect("JSON")
+}
+
+#[test]
+fn the_planner_finds_a_structure_and_reaches_the_goal() {
+    for (scenario, changes) in [("box_translate_rotate", 1), ("dyadic_box_rotate_180", 2)] {
+        let out = dcm(&["plan", &format!("examples/scenarios/{scenario}.toml"), "--json"]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let s = json(&out);
+        assert_eq!(s["status"], "OK", "{scenario}: {}", s["reason"]);
+        assert!(s["contact_changes"].as_u64().expect("changes") >= changes, "{scenario}: {}", s["contact_changes"]);
+        assert_eq!(s["fallbacks"], 0, "{scenario}");
+        let (pose, goal) = (&s["final_pose"], &s["goal"]);
+        let at = |v: &serde_json::Value, i: usize| v[i].as_f64().expect("number");
+        assert!((at(pose, 0) - at(goal, 0)).hypot(at(pose, 1) - at(goal, 1)) < 0.05, "{scenario}: {pose} vs {goal}");
+        assert!((at(pose, 2) - at(goal, 2)).abs() < 2f64.to_radians(), "{scenario}: {pose} vs {goal}");
+        let plan: dcm_core::Plan = serde_json::from_value(s["plan"].clone()).expect("plan");
+        plan.validate().expect("valid plan");
+        assert_eq!(plan.segments.len(), s["segments"].as_array().expect("segments").len());
+        // Segments follow each other in time.
+        assert!(plan.segments.windows(2).all(|w| (w[0].end - w[1].start).abs() < 1e-9), "{scenario}");
+    }
+}
+
+#[test]
+fn progress_lines_come_one_per_segment_then_the_summary() {
+    let out = dcm(&["plan", "examples/scenarios/box_translate_rotate.toml"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let segments = text.lines().filter(|l| l.starts_with("segment")).count();
+    assert!(segments >= 3, "{text}");
+    assert!(text.contains("box_translate_rotate: OK") && text.contains("first segment after"), "{text}");
+}
+
+#[test]
+fn a_goal_no_structure_reaches_is_infeasible_with_the_reason() {
+    // Hands limited to 1 N cannot hold the 1 kg box in any grip: no discrete state is
+    // feasible, and the planner says so instead of inventing a plan.
+    let text = std::fs::read_to_string(common::repo_root().join("examples/scenarios/box_translate_rotate.toml"))
+        .expect("scenario")
+        .replace("max_force = 50.0", "max_force = 1.0");
+    let path = std::env::temp_dir().join(format!("dcm-plan-weak-{}.toml", std::process::id()));
+    std::fs::write(&path, text).expect("write");
+    let out = dcm(&["plan", path.to_str().expect("path"), "--json"]);
+    assert_eq!(out.status.code(), Some(1));
+    let s = json(&out);
+    assert_eq!(s["status"], "INFEASIBLE");
+    assert!(s["reason"].as_str().expect("reason").contains("no structure of the motion reaches"), "{}", s["reason"]);
+    assert!(s["plan"].is_null(), "{}", s["plan"]);
+}
