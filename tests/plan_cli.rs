@@ -56,3 +56,24 @@ fn a_goal_no_structure_reaches_is_infeasible_with_the_reason() {
     assert!(s["reason"].as_str().expect("reason").contains("no structure of the motion reaches"), "{}", s["reason"]);
     assert!(s["plan"].is_null(), "{}", s["plan"]);
 }
+
+#[test]
+fn a_switching_goal_is_replanned_mid_motion_and_reached() {
+    for scenario in ["goal_change_150_to_m55", "cylinder_90_to_180", "cylinder_m45_to_90"] {
+        let out = dcm(&["plan", &format!("examples/scenarios/{scenario}.toml"), "--json"]);
+        let s = json(&out);
+        assert!(out.status.success(), "{scenario}: {} {}", s["status"], s["reason"]);
+        let replans = s["replans"].as_array().expect("replans");
+        assert_eq!(replans.len(), 1, "{scenario}");
+        let r = &replans[0];
+        assert_eq!(r["status"], "OK", "{scenario}");
+        // The new plan takes over where the segment running at the switch ends: a segment
+        // boundary of the final plan.
+        let plan: dcm_core::Plan = serde_json::from_value(s["plan"].clone()).expect("plan");
+        let from = r["from"].as_f64().expect("from");
+        assert!(plan.segments.iter().any(|seg| (seg.end - from).abs() < 1e-9), "{scenario}: {from}");
+        assert!(r["first_segment_ms"].as_f64().expect("latency") > 0.0);
+        assert_eq!(s["reached_goal"], true, "{scenario}: {} vs {}", s["final_pose"], s["goal"]);
+        assert!((s["goal"][2].as_f64().expect("goal") - r["goal_deg"].as_f64().expect("deg").to_radians()).abs() < 1e-9);
+    }
+}

@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Vec2;
-use crate::model::{Pose, Side, Structure, Twist};
+use crate::model::{Pose, Side, Structure, StructureRow, Twist};
 
 /// Version of the plan's JSON form; bumped on incompatible changes.
 pub const PLAN_FORMAT_VERSION: u32 = 1;
@@ -230,6 +230,36 @@ impl Plan {
             s
         }));
         Ok(())
+    }
+
+    /// The plan up to the end of its first segment that ends at or after `t` (the segment in
+    /// execution at `t` runs to its end): knots, phases, structure columns and segments after
+    /// it are dropped. The whole plan if `t` is past its end.
+    pub fn up_to_segment_end_after(&self, t: f64) -> Plan {
+        let Some(end) = self.segments.iter().map(|s| s.end).find(|&e| e >= t - 1e-12) else {
+            return self.clone();
+        };
+        let keep_phases = self.phases.iter().take_while(|p| p.start < end - 1e-12).count();
+        Plan {
+            format_version: self.format_version,
+            task: self.task.clone(),
+            object: self.object.clone(),
+            end_effectors: self.end_effectors.clone(),
+            knots: self.knots.iter().filter(|k| k.t <= end + 1e-12).cloned().collect(),
+            phases: self.phases[..keep_phases].to_vec(),
+            structure: Structure {
+                rows: self
+                    .structure
+                    .rows
+                    .iter()
+                    .map(|r| StructureRow {
+                        end_effector: r.end_effector,
+                        in_contact: r.in_contact[..keep_phases.min(r.in_contact.len())].to_vec(),
+                    })
+                    .collect(),
+            },
+            segments: self.segments.iter().filter(|s| s.end <= end + 1e-12).cloned().collect(),
+        }
     }
 
     /// Parses and validates a plan from JSON.

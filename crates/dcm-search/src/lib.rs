@@ -14,10 +14,12 @@
 pub mod astar;
 pub mod bilevel;
 pub mod quasistatic;
+pub mod session;
 pub mod space;
 #[cfg(test)]
 mod tests;
 
 pub use astar::{SearchLimits, SearchOutcome, SearchProblem, SearchResult, astar};
 pub use bilevel::{PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport};
+pub use session::{Replan, Session, plan_with_switches};
 pub use space::{DiscreteState, GridSettings, SpaceError, StateSpace, Transition};

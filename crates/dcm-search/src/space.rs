@@ -19,8 +19,10 @@ pub struct GridSettings {
     /// Least distance between the two hands' contact points (m), rule (2).
     pub min_hand_distance: f64,
     /// Largest torque of the object's weight about a lone holding hand (N·m) while the other
-    /// changes its grip, rule (5): what the partner must counteract.
-    pub max_pivot_torque: f64,
+    /// changes its grip, rule (5): what the partner must counteract. `None`: the weight's
+    /// torque at three quarters of the object's bounding radius (a hand at the side of a round
+    /// object may not hold alone, one nearer below or above its centre may).
+    pub max_pivot_torque: Option<f64>,
     /// Whether both hands may change contact in one transition (rule ii allows it; the
     /// partner then carries the object alone for that transition).
     pub simultaneous_regrasp: bool,
@@ -32,7 +34,7 @@ impl Default for GridSettings {
             orientation_step_deg: 30.0,
             slots: 16,
             min_hand_distance: 0.1,
-            max_pivot_torque: 2.0,
+            max_pivot_torque: None,
             simultaneous_regrasp: false,
         }
     }
@@ -123,7 +125,7 @@ impl StateSpace {
         let non_negative = |v: f64| v >= 0.0; // false for NaN
         if !(non_negative(settings.min_hand_distance)
             && settings.min_hand_distance.is_finite()
-            && non_negative(settings.max_pivot_torque))
+            && settings.max_pivot_torque.is_none_or(non_negative))
         {
             return bad("grid", "the hand distance and the pivot torque must be non-negative".into());
         }
@@ -158,6 +160,7 @@ impl StateSpace {
         let step = settings.orientation_step_deg.to_radians();
         let steps_per_turn = (360.0 / settings.orientation_step_deg).round() as i32;
         let weight = task.object.mass * task.gravity.acceleration();
+        let max_pivot_torque = settings.max_pivot_torque.unwrap_or(0.75 * spline.max_radius() * weight);
         let cone = FrictionCone::new(task.object.friction);
         let n = settings.slots;
         let mut feasible = vec![false; steps_per_turn as usize * n * n];
@@ -170,7 +173,7 @@ impl StateSpace {
             for (s, c) in slots.iter().enumerate() {
                 // Rule (5): the weight's torque about the lone hand.
                 let torque = world(c).x.abs() * weight;
-                can_hold_alone[o as usize * n + s] = torque <= settings.max_pivot_torque;
+                can_hold_alone[o as usize * n + s] = torque <= max_pivot_torque + 1e-12;
             }
             for l in 0..n {
                 for r in 0..n {

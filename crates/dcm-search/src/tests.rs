@@ -47,10 +47,12 @@ fn the_rules_of_a_state() {
     // Both hands on the top face only push down: rule (4).
     assert!(!space.is_feasible(&DiscreteState { left: 5, right: 3, ..start }));
     // Rule (5): a hand under the centre holds alone (no pivot torque), one at the side of
-    // the box (0.18 m × 9.81 N = 1.8 N·m) does under 2 N·m, and not under 1 N·m.
+    // the box (0.18 m × 9.81 N = 1.8 N·m) does under the default (the weight at 3/4 of the
+    // box's 0.367 m radius: 2.7 N·m), and not under 1 N·m.
     assert!(space.holds_alone(0, 12));
     assert!(space.holds_alone(0, 0));
-    let strict = StateSpace::new(&task, GridSettings { max_pivot_torque: 1.0, ..Default::default() }).expect("space");
+    let strict =
+        StateSpace::new(&task, GridSettings { max_pivot_torque: Some(1.0), ..Default::default() }).expect("space");
     assert!(!strict.holds_alone(0, 0));
     // Rotating by 90° turns the side slots to the top and bottom.
     assert!(space.holds_alone(3, 0));
@@ -62,7 +64,7 @@ fn bad_settings_and_tasks_are_refused_with_the_field() {
     for (settings, field) in [
         (GridSettings { orientation_step_deg: 7.0, ..Default::default() }, "orientation_step_deg"),
         (GridSettings { slots: 2, ..Default::default() }, "slots"),
-        (GridSettings { max_pivot_torque: f64::NAN, ..Default::default() }, "grid"),
+        (GridSettings { max_pivot_torque: Some(f64::NAN), ..Default::default() }, "grid"),
     ] {
         let e = StateSpace::new(&task, settings).expect_err("refused");
         assert!(e.to_string().starts_with(field), "{e}");
@@ -130,7 +132,7 @@ fn an_orientation_no_structure_reaches_is_unreachable() {
     // cannot be turned far: the goal is unreachable and the search says so.
     let task = task("box_translate_rotate.toml");
     let mut space =
-        StateSpace::new(&task, GridSettings { max_pivot_torque: 0.0, ..Default::default() }).expect("space");
+        StateSpace::new(&task, GridSettings { max_pivot_torque: Some(0.0), ..Default::default() }).expect("space");
     space.set_goal(std::f64::consts::PI);
     let start = start_of(&space, &task);
     let r = astar(&space, start, SearchLimits::default());

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use dcm_core::Scenario;
-use dcm_search::{PlanStatus, Planner, PlannerSettings, SegmentReport};
+use dcm_search::{PlanStatus, PlannerSettings, SegmentReport, plan_with_switches};
 use serde::Serialize;
 
 use crate::solve::pick_task;
@@ -48,6 +48,23 @@ impl From<&SegmentReport> for SegmentLine {
     }
 }
 
+/// One replanning after a switch of goal or partner.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReplanLine {
+    /// When the switch came (s).
+    pub at: f64,
+    /// Where the new plan takes over (s).
+    pub from: f64,
+    /// The new goal's orientation (degrees).
+    pub goal_deg: f64,
+    /// Time to the new plan's first segment (ms).
+    pub first_segment_ms: f64,
+    /// Time for the rest (ms).
+    pub rest_ms: f64,
+    /// `OK` or `INFEASIBLE`.
+    pub status: String,
+}
+
 /// What `dcm plan` prints.
 #[derive(Clone, Debug, Serialize)]
 pub struct PlanSummary {
@@ -77,9 +94,13 @@ pub struct PlanSummary {
     pub first_segment_ms: f64,
     /// Total planning time (ms).
     pub total_ms: f64,
-    /// Final pose of the plan `[x, z, φ]` and the goal's.
+    /// Replannings after the scenario's switches.
+    pub replans: Vec<ReplanLine>,
+    /// Whether the plan ends within 5 cm and 5° of the (last) goal.
+    pub reached_goal: bool,
+    /// Final pose of the plan `[x, z, φ]`.
     pub final_pose: Option<[f64; 3]>,
-    /// The goal pose `[x, z, φ]`.
+    /// The (last) goal pose `[x, z, φ]`.
     pub goal: [f64; 3],
     /// The plan (JSON output only).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -100,29 +121,47 @@ pub fn plan(path: &Path, variant: Option<&str>, progress: &mut dyn FnMut(&Segmen
         },
         ..Default::default()
     };
-    let planner = Planner::new(task, settings).map_err(|e| format!("{}: {e}", task.full_name()))?;
-    let outcome = planner.plan(&mut |report, _| progress(&SegmentLine::from(report)));
-    let (status, reason) = match &outcome.status {
+    let mut on_segment = |report: &SegmentReport, _: &dcm_core::Plan| progress(&SegmentLine::from(report));
+    let (session, first) =
+        plan_with_switches(task, settings, &mut on_segment).map_err(|e| format!("{}: {e}", task.full_name()))?;
+    let status_of = |s: &PlanStatus| match s {
         PlanStatus::Ok => ("OK".to_string(), None),
         PlanStatus::Infeasible(why) => ("INFEASIBLE".to_string(), Some(why.clone())),
     };
+    let (status, reason) = status_of(session.status());
+    let legs = std::iter::once(&first).chain(session.replans().iter().map(|r| &r.outcome));
+    let plan = session.plan().cloned();
+    let sum = |f: fn(&dcm_search::PlanOutcome) -> usize| legs.clone().map(f).sum::<usize>();
     Ok(PlanSummary {
         task: task.full_name(),
         status,
         reason,
-        segments: outcome.segments.iter().map(SegmentLine::from).collect(),
-        contact_changes: outcome.contact_changes,
-        horizon: outcome.plan.as_ref().and_then(|p| p.span()).map_or(0.0, |(a, b)| b - a),
-        graph_size: outcome.graph_size,
-        searches: outcome.searches,
-        deviations: outcome.deviations,
-        rescues: outcome.rescues,
-        fallbacks: outcome.fallbacks,
-        first_segment_ms: outcome.first_segment_ms,
-        total_ms: outcome.total_ms,
-        final_pose: outcome.plan.as_ref().and_then(|p| p.knots.last()).map(|k| k.pose.to_array()),
-        goal: task.goal.pose.to_array(),
-        plan: outcome.plan,
+        segments: session.reports().iter().map(SegmentLine::from).collect(),
+        contact_changes: session.reports().iter().filter(|r| r.primitive.contains("Sw2Cnt")).count(),
+        horizon: plan.as_ref().and_then(|p| p.span()).map_or(0.0, |(a, b)| b - a),
+        graph_size: legs.clone().map(|o| o.graph_size).max().unwrap_or(0),
+        searches: sum(|o| o.searches),
+        deviations: sum(|o| o.deviations),
+        rescues: sum(|o| o.rescues),
+        fallbacks: sum(|o| o.fallbacks),
+        first_segment_ms: first.first_segment_ms,
+        total_ms: legs.clone().map(|o| o.total_ms).sum(),
+        replans: session
+            .replans()
+            .iter()
+            .map(|r| ReplanLine {
+                at: r.at,
+                from: r.from,
+                goal_deg: r.goal.phi.to_degrees(),
+                first_segment_ms: r.first_segment_ms,
+                rest_ms: r.rest_ms,
+                status: status_of(&r.outcome.status).0,
+            })
+            .collect(),
+        reached_goal: session.reached_goal(),
+        final_pose: plan.as_ref().and_then(|p| p.knots.last()).map(|k| k.pose.to_array()),
+        goal: session.goal().to_array(),
+        plan,
     })
 }
 
@@ -160,6 +199,12 @@ pub fn describe(s: &PlanSummary) -> String {
         s.first_segment_ms,
         s.total_ms
     );
+    for r in &s.replans {
+        out += &format!(
+            "replanned at {:.2} s (from {:.2} s) for φ = {:.0}°: {}; first segment {:.1} ms, the rest {:.1} ms\n",
+            r.at, r.from, r.goal_deg, r.status, r.first_segment_ms, r.rest_ms
+        );
+    }
     if let Some(p) = s.final_pose {
         out += &format!(
             "final pose x {:.3} m, z {:.3} m, φ {:.1}° (goal {:.3}, {:.3}, {:.1}°)\n",

@@ -1,0 +1,195 @@
+//! Replanning sessions (SPEC §5): a running plan takes a new goal or new partner parameters at
+//! time t and is replanned from the state it reaches at the end of the segment in execution
+//! at t (with both hands in contact); a scenario's switches are replayed this way.
+
+use dcm_core::model::PartnerParams;
+use dcm_core::transcription::{EndEffectorStart, SegmentStart};
+use dcm_core::{Plan, Pose, State, Task};
+
+use crate::bilevel::{PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport};
+
+/// One replanning.
+#[derive(Clone, Debug)]
+pub struct Replan {
+    /// When the change was requested (task time, s).
+    pub at: f64,
+    /// Where the new plan takes over (the end of the segment in execution, s).
+    pub from: f64,
+    /// The new goal.
+    pub goal: Pose,
+    /// Time to the new plan's first segment (ms).
+    pub first_segment_ms: f64,
+    /// Time for the rest of it (ms).
+    pub rest_ms: f64,
+    /// The new leg's outcome.
+    pub outcome: PlanOutcome,
+}
+
+/// A planning session for one task.
+pub struct Session {
+    task: Task,
+    settings: PlannerSettings,
+    goal: Pose,
+    plan: Option<Plan>,
+    status: PlanStatus,
+    replans: Vec<Replan>,
+    /// The reports of the plan's segments as it stands (executed prefixes and new legs).
+    reports: Vec<SegmentReport>,
+}
+
+impl Session {
+    /// Plans `task` to its first goal; `on_segment` sees every segment as it is ready.
+    pub fn start(
+        task: &Task,
+        settings: PlannerSettings,
+        on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
+    ) -> Result<(Self, PlanOutcome), PlannerError> {
+        let planner = Planner::new(task, settings.clone())?;
+        let outcome = planner.plan(on_segment);
+        let session = Self {
+            task: task.clone(),
+            settings,
+            goal: task.goal.pose,
+            plan: outcome.plan.clone(),
+            status: outcome.status.clone(),
+            replans: Vec::new(),
+            reports: outcome.segments.clone(),
+        };
+        Ok((session, outcome))
+    }
+
+    /// The plan as it stands.
+    pub fn plan(&self) -> Option<&Plan> {
+        self.plan.as_ref()
+    }
+
+    /// The status of the latest planning.
+    pub fn status(&self) -> &PlanStatus {
+        &self.status
+    }
+
+    /// The goal as it stands.
+    pub fn goal(&self) -> Pose {
+        self.goal
+    }
+
+    /// The reports of the plan's segments, in order.
+    pub fn reports(&self) -> &[SegmentReport] {
+        &self.reports
+    }
+
+    /// Replannings so far.
+    pub fn replans(&self) -> &[Replan] {
+        &self.replans
+    }
+
+    /// Replans at task time `at` towards `goal`, with `partner` from then on if given.
+    pub fn replan(
+        &mut self,
+        at: f64,
+        goal: Pose,
+        partner: Option<PartnerParams>,
+        on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
+    ) -> Result<&Replan, PlannerError> {
+        if let Some(params) = partner {
+            if let Some(p) = &mut self.task.partner {
+                p.switches.retain(|(t, _)| *t < at);
+                p.switches.push((at, params));
+            } else {
+                self.task.partner = Some(dcm_core::Partner { initial: params, switches: Vec::new() });
+            }
+        }
+        // The executed part: up to the end of the segment running at `at`, and on until both
+        // hands hold (a regrasp in progress completes).
+        let (prefix, start, from) = match &self.plan {
+            Some(plan) => {
+                let mut prefix = plan.up_to_segment_end_after(at);
+                while let Some(last) = prefix.knots.last()
+                    && !last.end_effectors.iter().all(|e| e.in_contact)
+                    && prefix.knots.len() < plan.knots.len()
+                {
+                    let end = prefix.span().map_or(at, |(_, e)| e);
+                    prefix = plan.up_to_segment_end_after(end + 1e-9);
+                }
+                let start = prefix.knots.last().map(|k| SegmentStart {
+                    state: State { pose: k.pose, velocity: k.velocity },
+                    end_effectors: k
+                        .end_effectors
+                        .iter()
+                        .map(|e| {
+                            let q = k.pose.to_object_frame(e.position);
+                            match (e.in_contact, e.contact_angle) {
+                                (true, Some(beta)) => EndEffectorStart::Contact { beta },
+                                _ => EndEffectorStart::Free { beta: q.z.atan2(q.x), rho: q.norm() },
+                            }
+                        })
+                        .collect(),
+                });
+                let from = prefix.span().map_or(0.0, |(_, e)| e);
+                (Some(prefix), start, from)
+            }
+            None => (None, None, 0.0),
+        };
+        let planner = Planner::new(&self.task, self.settings.clone())?;
+        let start = start.unwrap_or_else(|| planner.start());
+        let outcome = planner.plan_from(&start, from, goal, on_segment);
+        let kept = prefix.as_ref().map_or(0, |p| p.segments.len());
+        self.reports.truncate(kept);
+        self.reports.extend(outcome.segments.iter().cloned().map(|mut r| {
+            r.index += kept;
+            r
+        }));
+        let mut plan = prefix;
+        if let Some(leg) = outcome.plan.clone() {
+            match &mut plan {
+                Some(p) => {
+                    let _ = p.append(leg);
+                }
+                None => plan = Some(leg),
+            }
+        }
+        self.plan = plan;
+        self.status = outcome.status.clone();
+        self.goal = goal;
+        let replan = Replan {
+            at,
+            from,
+            goal,
+            first_segment_ms: outcome.first_segment_ms,
+            rest_ms: (outcome.total_ms - outcome.first_segment_ms).max(0.0),
+            outcome,
+        };
+        self.replans.push(replan);
+        Ok(self.replans.last().unwrap_or_else(|| unreachable!()))
+    }
+
+    /// Whether the plan ends within 5 cm and 5° of the goal.
+    pub fn reached_goal(&self) -> bool {
+        self.plan.as_ref().and_then(|p| p.knots.last()).is_some_and(|k| {
+            (k.pose.x - self.goal.x).hypot(k.pose.z - self.goal.z) < 0.05
+                && (k.pose.phi - self.goal.phi).abs() < 5f64.to_radians()
+        })
+    }
+}
+
+/// Plans `task` and replays its switches of goal and partner (the scenario's `[[switches]]`):
+/// the session after every replanning.
+pub fn plan_with_switches(
+    task: &Task,
+    settings: PlannerSettings,
+    on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
+) -> Result<(Session, PlanOutcome), PlannerError> {
+    let (mut session, first) = Session::start(task, settings, on_segment)?;
+    let mut times: Vec<f64> = task.goal_switches.iter().map(|(t, _)| *t).collect();
+    times.sort_by(f64::total_cmp);
+    times.dedup();
+    for t in times {
+        if session.status != PlanStatus::Ok {
+            break;
+        }
+        // The partner's switch at the same time is in the task already.
+        let goal = task.goal_at(t);
+        session.replan(t, goal, None, on_segment)?;
+    }
+    Ok((session, first))
+}
