@@ -74,6 +74,37 @@ fn a_switching_goal_is_replanned_mid_motion_and_reached() {
         assert!(plan.segments.iter().any(|seg| (seg.end - from).abs() < 1e-9), "{scenario}: {from}");
         assert!(r["first_segment_ms"].as_f64().expect("latency") > 0.0);
         assert_eq!(s["reached_goal"], true, "{scenario}: {} vs {}", s["final_pose"], s["goal"]);
-        assert!((s["goal"][2].as_f64().expect("goal") - r["goal_deg"].as_f64().expect("deg").to_radians()).abs() < 1e-9);
+        assert!(
+            (s["goal"][2].as_f64().expect("goal") - r["goal_deg"].as_f64().expect("deg").to_radians()).abs() < 1e-9
+        );
     }
+}
+
+#[test]
+fn bench_bilevel_reports_the_five_groups_and_the_goal_change() {
+    let out = dcm(&["bench", "bilevel", "--per-group", "2", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r = json(&out);
+    let groups = r["groups"].as_array().expect("groups");
+    let names: Vec<&str> = groups.iter().map(|g| g["group"].as_str().expect("name")).collect();
+    assert_eq!(names, ["i", "ii", "iii", "iv", "v"]);
+    for g in groups {
+        assert_eq!(g["tasks"], 2);
+        for key in ["success_rate", "graph_size", "first_segment_ms", "per_segment_ms", "full_path_ms"] {
+            assert!(g[key].as_f64().is_some_and(f64::is_finite), "{key}: {g}");
+        }
+        let rate = g["success_rate"].as_f64().expect("rate");
+        assert!((0.0..=1.0).contains(&rate));
+        // Failures are explained, one line per failed task.
+        let failed = g["failures"].as_array().expect("failures").len();
+        assert_eq!(failed, ((1.0 - rate) * 2.0).round() as usize, "{g}");
+    }
+    // Bigger rotations need more contact changes.
+    let changes = |i: usize| groups[i]["contact_changes"].as_f64().expect("changes");
+    assert!(changes(0) <= changes(4), "{} vs {}", changes(0), changes(4));
+    let c = &r["goal_change"];
+    for key in ["first_segment_ms", "rest_ms"] {
+        assert!(c[key].as_f64().is_some_and(f64::is_finite), "{key}: {c}");
+    }
+    assert_eq!(c["reached_goal"], true);
 }

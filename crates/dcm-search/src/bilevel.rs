@@ -85,6 +85,9 @@ pub struct SegmentReport {
     pub ready_ms: f64,
     /// The segment's motion duration (s).
     pub duration: f64,
+    /// Whether the segment ends exactly on its goal pose (a rotation solved with the goal as a
+    /// constraint) rather than near it (the goal in the cost).
+    pub exact_goal: bool,
 }
 
 /// The planner's result.
@@ -187,6 +190,25 @@ fn side_index(side: Side) -> usize {
     if side == Side::Left { 0 } else { 1 }
 }
 
+/// The state before a transition: the plan so far, where the robot is, the number of
+/// segments and contact changes, and the discrete node.
+type Snapshot = (Option<Plan>, SegmentStart, usize, usize, DiscreteState);
+
+/// What a segment aims for.
+#[derive(Clone, Copy, Debug)]
+struct Aim {
+    /// The last move of the path: its goal is the leg's goal itself.
+    last: bool,
+    /// Moves left on the path, this one included (the translation is shared among them).
+    remaining: usize,
+    /// Task time at the segment's start (s).
+    t0: f64,
+    /// The leg's goal.
+    target: Pose,
+    /// The goal as a constraint rather than in the cost.
+    exact: bool,
+}
+
 /// The bilevel planner for one task.
 pub struct Planner<'a> {
     task: &'a Task,
@@ -267,6 +289,9 @@ impl<'a> Planner<'a> {
         space.set_goal(goal.phi);
         let space = &space;
         let mut excluded: HashSet<(DiscreteState, Transition)> = HashSet::new();
+        // The transitions done so far, each with the state before it, for backing up.
+        let mut history: Vec<(Snapshot, (DiscreteState, Transition))> = Vec::new();
+        let mut settles = 0;
         let Some(mut node) = self.node_of(&current) else {
             outcome.status = PlanStatus::Infeasible("the start has a free hand".into());
             return outcome;
@@ -285,6 +310,17 @@ impl<'a> Planner<'a> {
             let (nodes, edges) = match result.outcome {
                 SearchOutcome::Found { nodes, edges, .. } => (nodes, edges),
                 SearchOutcome::Unreachable => {
+                    // Back up over the last transition and try another, if there is one.
+                    if let Some(((plan, start, segments, changes, from), edge)) = history.pop() {
+                        outcome.plan = plan;
+                        current = start;
+                        outcome.segments.truncate(segments);
+                        outcome.contact_changes = changes;
+                        excluded.insert(edge);
+                        outcome.rescues += 1;
+                        node = from;
+                        continue 'search;
+                    }
                     outcome.status = PlanStatus::Infeasible(format!(
                         "no structure of the motion reaches φ = {:.0}° from {:?}: all {} reachable discrete states explored",
                         goal.phi.to_degrees(),
@@ -307,17 +343,46 @@ impl<'a> Planner<'a> {
                 steps.push((Move::Rotate { to: node.phi }, Some(node), (node, Transition::Rotate { steps: 0 })));
             }
             let count = steps.len();
+            // Where the transition in progress started, to take it back if the inner level
+            // lands it where the search cannot go on from.
+            let mut snapshot =
+                (outcome.plan.clone(), current.clone(), outcome.segments.len(), outcome.contact_changes, node);
             for (k, (step, aimed, edge)) in steps.into_iter().enumerate() {
                 let last = k + 1 == count;
+                if !matches!(step, Move::Land { .. }) {
+                    let from = self.node_of(&current).unwrap_or(node);
+                    snapshot =
+                        (outcome.plan.clone(), current.clone(), outcome.segments.len(), outcome.contact_changes, from);
+                }
                 let t = t0 + outcome.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
-                let (spec, label) = self.spec_for(&current, step, last, count - k, t, goal);
-                let solved = Segment::new(spec.clone(), self.settings.transcription.clone())
-                    .map_err(|e| e.to_string())
-                    .and_then(|segment| {
-                        let solution =
-                            segment.solve(&Seed::Interpolated, &self.settings.solver).map_err(|e| e.to_string())?;
-                        Ok((segment.name(), solution))
-                    });
+                let attempt = |exact: bool| {
+                    let aim = Aim { last, remaining: count - k, t0: t, target: goal, exact };
+                    let (spec, label) = self.spec_for(&current, step, aim);
+                    let solved = Segment::new(spec.clone(), self.settings.transcription.clone())
+                        .map_err(|e| e.to_string())
+                        .and_then(|segment| {
+                            let solution =
+                                segment.solve(&Seed::Interpolated, &self.settings.solver).map_err(|e| e.to_string())?;
+                            Ok((segment.name(), solution))
+                        });
+                    (spec, label, solved)
+                };
+                let success = |s: &Result<(String, dcm_core::transcription::SegmentSolution), String>| {
+                    s.as_ref().is_ok_and(|(_, sol)| sol.plan.is_some())
+                };
+                // A rotation should end on the orientation the outer level aims for, exactly
+                // (with the goal only in the cost the inner level may stop short or overshoot
+                // into a state the search cannot continue from); if that cannot be solved, the
+                // goal in the cost is the second try. Regrasps keep the pose and the landing
+                // slot in the cost (an exact landing failed more often than it helped: measured
+                // on `dcm bench bilevel`, group v fell from 95 % to 75 %).
+                let (spec, label, solved) = match step {
+                    Move::Rotate { .. } => {
+                        let first = attempt(true);
+                        if success(&first.2) { first } else { attempt(false) }
+                    }
+                    Move::Release { .. } | Move::Land { .. } => attempt(false),
+                };
                 let mut ready = |outcome: &mut PlanOutcome, report: SegmentReport, plan: Plan| {
                     if outcome.segments.is_empty() {
                         outcome.first_segment_ms = report.ready_ms;
@@ -348,6 +413,7 @@ impl<'a> Planner<'a> {
                             fallback: false,
                             ready_ms: elapsed(),
                             duration: plan.span().map_or(0.0, |(a, b)| b - a),
+                            exact_goal: spec.goal.as_constraint,
                         };
                         if matches!(step, Move::Land { .. }) {
                             outcome.contact_changes += 1;
@@ -395,6 +461,7 @@ impl<'a> Planner<'a> {
                             fallback: true,
                             ready_ms: elapsed(),
                             duration: plan.span().map_or(0.0, |(a, b)| b - a),
+                            exact_goal: false,
                         };
                         outcome.fallbacks += 1;
                         if matches!(step, Move::Land { .. }) {
@@ -412,9 +479,33 @@ impl<'a> Planner<'a> {
                     && !last
                 {
                     outcome.deviations += 1;
-                    node = reached;
+                    let onward = astar(&Excluding { space, excluded: &excluded }, reached, self.settings.limits);
+                    if matches!(onward.outcome, SearchOutcome::Found { .. }) {
+                        node = reached;
+                    } else {
+                        // A dead end: take the transition back and look for another.
+                        let (plan, start, segments, changes, from) = snapshot.clone();
+                        outcome.plan = plan;
+                        current = start;
+                        outcome.segments.truncate(segments);
+                        outcome.contact_changes = changes;
+                        excluded.insert(edge);
+                        outcome.rescues += 1;
+                        node = from;
+                    }
                     continue 'search;
                 }
+            }
+            // The path is done; if the last segment stopped short of the goal, one more from
+            // where it ended (at most twice).
+            let end = current.state.pose;
+            if settles < 2
+                && ((end.x - goal.x).hypot(end.z - goal.z) > 0.02 || (end.phi - goal.phi).abs() > 2f64.to_radians())
+                && let Some(reached) = self.node_of(&current)
+            {
+                settles += 1;
+                node = reached;
+                continue 'search;
             }
             break;
         }
@@ -423,15 +514,8 @@ impl<'a> Planner<'a> {
     }
 
     /// The segment for `step` from `current`: structure, goal, contact target; and a label.
-    fn spec_for(
-        &self,
-        current: &SegmentStart,
-        step: Move,
-        last: bool,
-        remaining: usize,
-        t0: f64,
-        target: Pose,
-    ) -> (SegmentSpec, String) {
+    fn spec_for(&self, current: &SegmentStart, step: Move, aim: Aim) -> (SegmentSpec, String) {
+        let Aim { last, remaining, t0, target, exact } = aim;
         let task = self.task;
         let row =
             |side: Side, in_contact: [bool; 2]| StructureRow { end_effector: side, in_contact: in_contact.to_vec() };
@@ -487,7 +571,7 @@ impl<'a> Planner<'a> {
             structure,
             time: task.time,
             start: current.clone(),
-            goal: Goal { pose: goal, velocity: Twist::default(), as_constraint: false },
+            goal: Goal { pose: goal, velocity: Twist::default(), as_constraint: exact },
             contact_targets: targets,
         };
         (spec, label)

@@ -119,6 +119,25 @@ enum Command {
 
 #[derive(Debug, Subcommand)]
 enum BenchCommand {
+    /// The bilevel planner on SPEC §5's five task groups and the goal-change scenario, next
+    /// to the reference's table.
+    Bilevel {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Tasks per group.
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        per_group: u32,
+        /// Seed of the task set.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// The scenario whose task (object, agent, partner) the groups vary.
+        #[arg(long, default_value = "examples/scenarios/dyadic_box_rotate_180.toml")]
+        scenario: PathBuf,
+        /// The goal-change scenario.
+        #[arg(long, default_value = "examples/scenarios/goal_change_150_to_m55.toml")]
+        goal_change: PathBuf,
+    },
     /// SPEC §2's accuracy table: box_translate_rotate at 2, 4 and 8 knots per phase, played
     /// back open loop in rapier, RMSE per DoF next to the reference's.
     Accuracy {
@@ -217,6 +236,10 @@ pub fn run() -> ExitCode {
                 ..Default::default()
             };
             bench_holm(&options, json, export_tasks.as_deref())
+        }
+        Command::Bench { command: BenchCommand::Bilevel { json, per_group, seed, scenario, goal_change } } => {
+            let report = crate::bench::bilevel::run(&scenario, &goal_change, per_group as usize, seed);
+            print_report(report, json, crate::bench::bilevel::table)
         }
         Command::Bench { command: BenchCommand::Accuracy { json, scenario, backend } } => {
             let backends = match backend.as_str() {

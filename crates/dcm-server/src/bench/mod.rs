@@ -1,6 +1,7 @@
 //! `dcm bench …`: benchmarks that report medians and ratios (never assertions).
 
 pub mod accuracy;
+pub mod bilevel;
 pub mod holm;
 pub mod holm_export;
 pub mod scaling;
