@@ -7,9 +7,14 @@
 //!   (1)–(5) of SPEC §4 (the quasi-static checks in [`quasistatic`]) and the transition rules
 //!   (i)–(ii); movement-length edge costs and the angular-distance heuristic.
 //! - [`astar()`]: A* over any [`SearchProblem`], with the graph size and expansions it took.
+//! - [`Planner`]: the bilevel loop — the discrete path cut into HOLM segments solved in order,
+//!   re-search on deviation, alternative structures on failure, a marked fallback otherwise,
+//!   `Infeasible` with the reason when nothing reaches the goal; segments handed out as they
+//!   are solved.
+//! - [`Session`]: replanning from the state at a segment boundary when the goal or the
+//!   partner changes; [`plan_with_switches`] replays a scenario's switches.
 //!
-//! To come (issue "dcm-search"): the polynomial seeds, the bilevel loop over HOLM segments,
-//! alternative structures, replanning sessions and `dcm plan`.
+//! See `docs/search.md`.
 
 pub mod astar;
 pub mod bilevel;
