@@ -362,7 +362,7 @@ impl<'a> Planner<'a> {
                         .map_err(|e| e.to_string())
                         .and_then(|segment| {
                             let solution =
-                                segment.solve(&Seed::Interpolated, &self.settings.solver).map_err(|e| e.to_string())?;
+                                segment.solve(&Seed::Quintic, &self.settings.solver).map_err(|e| e.to_string())?;
                             Ok((segment.name(), solution))
                         });
                     (spec, label, solved)

@@ -147,6 +147,12 @@ pub enum Seed {
     Interpolated,
     /// A full vector of decision variables (a warm start from a previous solution).
     Vector(Vec<f64>),
+    /// Fifth-order polynomials in time between the start and the goal (SPEC §4's outer-level
+    /// trajectory): the object's pose, velocity and acceleration from a quintic time scaling
+    /// (at rest at both ends); a free end-effector lifted off the surface and carried round
+    /// to its landing target (`SegmentSpec::contact_targets`) along the same scaling; a
+    /// landing contact angle at its target.
+    Quintic,
 }
 
 /// Why a segment could not be set up.
@@ -744,6 +750,7 @@ impl Segment {
                 }
                 x.copy_from_slice(v);
             }
+            Seed::Quintic => self.quintic_seed(&mut x),
             Seed::Interpolated => {
                 let l = &self.layout;
                 let knots = l.knots();
@@ -761,6 +768,79 @@ impl Segment {
             }
         }
         Ok(x)
+    }
+
+    /// Fills `x` with the quintic outer-level trajectory (durations as they are in `x`).
+    fn quintic_seed(&self, x: &mut [f64]) {
+        let l = &self.layout;
+        let times = self.knot_times(x);
+        let total = times.last().copied().unwrap_or(1.0).max(1e-9);
+        // s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and its first two derivatives in time.
+        let scaling = |t: f64, span: f64| {
+            let u = (t / span).clamp(0.0, 1.0);
+            (
+                u * u * u * (10.0 - 15.0 * u + 6.0 * u * u),
+                30.0 * u * u * (1.0 - u) * (1.0 - u) / span,
+                60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (span * span),
+            )
+        };
+        let (a, b) = (self.spec.start.state.pose.to_array(), self.spec.goal.pose.to_array());
+        for kk in 1..l.knots() {
+            let (s, ds, dds) = scaling(times[kk], total);
+            for d in 0..3 {
+                x[l.pose[kk][d]] = a[d] + s * (b[d] - a[d]);
+                x[l.velocity[kk][d]] = ds * (b[d] - a[d]);
+                x[l.acceleration[kk][d]] = dds * (b[d] - a[d]);
+            }
+        }
+        for (e, runs) in l.runs.iter().enumerate() {
+            let target = self.spec.contact_targets.get(e).copied().flatten();
+            for (g, run) in runs.iter().enumerate() {
+                match run {
+                    Run::Contact { beta, .. } => {
+                        if let Some(t) = target
+                            && g + 1 == runs.len()
+                            && g > 0
+                        {
+                            x[*beta] = t;
+                        }
+                    }
+                    Run::Free { knots: (k0, k1), polar, .. } => {
+                        let (b0, r0) = (x[polar[0][0]], x[polar[0][1]]);
+                        let b1 = match (target, runs.get(g + 1)) {
+                            (Some(t), Some(Run::Contact { .. })) => t,
+                            _ => b0,
+                        };
+                        let span = (times[*k1] - times[*k0]).max(1e-9);
+                        let lift = 2.0 * self.spec.free_margin;
+                        for (i, q) in polar.iter().enumerate() {
+                            let t = times[k0 + i] - times[*k0];
+                            let (s, ds, _) = scaling(t, span);
+                            let beta = b0 + s * (b1 - b0);
+                            // Off the surface by the margin and more in mid-flight.
+                            let bump = 4.0 * s * (1.0 - s);
+                            let rho = self.spline.radius(beta)
+                                + lift * bump
+                                + (r0 - self.spline.radius(b0)).max(0.0) * (1.0 - s);
+                            if i > 0
+                                || !matches!(self.spec.start.end_effectors[e], EndEffectorStart::Free { .. })
+                                || *k0 > 0
+                            {
+                                x[q[0]] = beta;
+                                x[q[1]] = rho;
+                            }
+                            x[q[2]] = ds * (b1 - b0);
+                            x[q[3]] = lift * 4.0 * (1.0 - 2.0 * s) * ds;
+                        }
+                    }
+                }
+            }
+        }
+        // Within the variables' bounds.
+        let (lo, hi) = self.problem.variable_bounds();
+        for (i, v) in x.iter_mut().enumerate() {
+            *v = v.clamp(lo[i], hi[i]);
+        }
     }
 
     /// Solves from a seed with the given settings, by the method they name.

@@ -174,3 +174,36 @@ fn segments_refuse_one_knot_per_phase_and_bad_time_bounds() {
     bad.time.min_phase = 10.0;
     assert!(matches!(Segment::new(bad, TranscriptionOptions::default()), Err(TranscriptionError::Structure(_))));
 }
+
+/// The quintic seed: the object starts and ends at rest on the start and the goal, velocities
+/// and accelerations are the derivatives of the poses' scaling, every value is inside its
+/// bounds, a free hand is off the surface in mid-flight and lands on its target; and the
+/// interior point converges from it.
+#[test]
+fn the_quintic_seed_is_the_outer_level_trajectory() {
+    let goal = Pose::new(0.2, 0.1, 0.8);
+    let mut spec = spec_for(Primitive::parse("Sw2Cnt&Cnt").expect("primitive"), ReferenceObject::Box, goal);
+    let target = 2.5;
+    spec.contact_targets = vec![Some(target), None];
+    let segment = Segment::new(spec.clone(), TranscriptionOptions::default()).expect("segment");
+    let x = segment.seed(&Seed::Quintic).expect("seed");
+    let l = segment.layout();
+    let last = l.knots() - 1;
+    let (lo, hi) = segment.problem().variable_bounds();
+    assert!(x.iter().zip(lo).zip(hi).all(|((v, a), b)| v >= a && v <= b));
+    for d in 0..3 {
+        assert!((x[l.pose[last][d]] - goal.to_array()[d]).abs() < 1e-12);
+        assert!(x[l.velocity[last][d]].abs() < 1e-12 && x[l.velocity[0][d]].abs() < 1e-12);
+    }
+    // Mid-segment the object moves towards the goal with positive speed along it.
+    let mid = last / 2;
+    assert!(x[l.velocity[mid][2]] > 0.0 && x[l.pose[mid][2]] > 0.0 && x[l.pose[mid][2]] < goal.phi);
+    let Some(Run::Free { polar, .. }) = l.runs[0].first() else { panic!("the left hand starts free") };
+    let q = polar[polar.len() / 2];
+    let spline = spec.object.shape.spline();
+    assert!(x[q[1]] > spline.radius(x[q[0]]), "mid-flight off the surface");
+    let Some(Run::Contact { beta, .. }) = l.runs[0].last() else { panic!("the left hand lands") };
+    assert!((x[*beta] - target).abs() < 1e-12);
+    let solution = segment.solve(&Seed::Quintic, &Settings::default()).expect("solve");
+    assert!(solution.plan.is_some(), "{:?}", solution.result.status);
+}
