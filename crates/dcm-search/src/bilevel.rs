@@ -44,6 +44,15 @@ impl Default for PlannerSettings {
     }
 }
 
+impl PlannerSettings {
+    /// The defaults with the task's own knots per phase.
+    pub fn for_task(task: &Task) -> Self {
+        let mut s = Self::default();
+        s.transcription.knots_per_phase = task.knots_per_phase;
+        s
+    }
+}
+
 /// Why planning could not start.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum PlannerError {

@@ -114,13 +114,7 @@ pub fn plan(path: &Path, variant: Option<&str>, progress: &mut dyn FnMut(&Segmen
     if task.impact.is_some() {
         return Err(format!("{}: impact-aware tasks are not planned by `dcm plan` yet", task.full_name()));
     }
-    let settings = PlannerSettings {
-        transcription: dcm_core::transcription::TranscriptionOptions {
-            knots_per_phase: task.knots_per_phase,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
+    let settings = PlannerSettings::for_task(task);
     let mut on_segment = |report: &SegmentReport, _: &dcm_core::Plan| progress(&SegmentLine::from(report));
     let (session, first) =
         plan_with_switches(task, settings, &mut on_segment).map_err(|e| format!("{}: {e}", task.full_name()))?;

@@ -153,13 +153,7 @@ pub fn run(scenario: &Path, goal_change: &Path, per_group: usize, seed: u64) -> 
             if let Some(p) = &mut task.partner {
                 p.initial.goal = task.goal.pose;
             }
-            let settings = PlannerSettings {
-                transcription: dcm_core::transcription::TranscriptionOptions {
-                    knots_per_phase: task.knots_per_phase,
-                    ..Default::default()
-                },
-                ..Default::default()
-            };
+            let settings = PlannerSettings::for_task(&task);
             let planner = Planner::new(&task, settings).map_err(|e| e.to_string())?;
             let o = planner.plan(&mut |_, _| {});
             let reached = o.plan.as_ref().and_then(|p| p.knots.last()).is_some_and(|k| {
@@ -230,13 +224,7 @@ pub fn run(scenario: &Path, goal_change: &Path, per_group: usize, seed: u64) -> 
         });
     }
     let change_task = Scenario::load(goal_change).map_err(|e| e.to_string())?.base().clone();
-    let settings = PlannerSettings {
-        transcription: dcm_core::transcription::TranscriptionOptions {
-            knots_per_phase: change_task.knots_per_phase,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
+    let settings = PlannerSettings::for_task(&change_task);
     let (session, _) = plan_with_switches(&change_task, settings, &mut |_, _| {}).map_err(|e| e.to_string())?;
     let replan = session.replans().first().ok_or("the goal-change scenario has no switch")?;
     let goal_change = GoalChange {
