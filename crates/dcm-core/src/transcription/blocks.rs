@@ -269,6 +269,25 @@ impl Residual for ContactTargetCost {
     }
 }
 
+/// A knot's pose near a reference pose: `Σ w_d (y_d − y*_d)²` over `[y(3)]`.
+pub(crate) struct PoseTrackingCost {
+    pub reference: [f64; 3],
+    pub weights: [f64; 3],
+}
+
+impl Residual for PoseTrackingCost {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        let mut total = T::from(0.0);
+        for ((y, r), w) in x.iter().zip(self.reference).zip(self.weights) {
+            total += (*y - r).powi(2) * w;
+        }
+        out[0] = total;
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        Some((0..3).map(|d| (d, d)).collect())
+    }
+}
+
 /// Force regularisation `w (a₁² + a₂²)` over `[a₁, a₂]`.
 pub(crate) struct ForceCost {
     pub weight: f64,

@@ -75,6 +75,11 @@ pub struct CostWeights {
     pub free_path: f64,
     /// Distance of a last contact angle to its target (`SegmentSpec::contact_targets`), per rad².
     pub contact_target: f64,
+    /// Distance of each knot's pose to the straight line from the start to the goal (by knot
+    /// index), per m² (and per rad² times the object's radius squared): keeps the object on its
+    /// way instead of letting it drop into the partner's springs between start and goal. 0 (the
+    /// reference formulation's) by default; the bilevel planner sets it.
+    pub object_tracking: f64,
 }
 
 impl Default for CostWeights {
@@ -87,6 +92,7 @@ impl Default for CostWeights {
             object_path: 1e-2,
             free_path: 1e-2,
             contact_target: 10.0,
+            object_tracking: 0.0,
         }
     }
 }
@@ -661,6 +667,20 @@ impl Segment {
             );
         }
         let last = knots - 1;
+        if w.object_tracking > 0.0 {
+            let (a, g) = (spec.start.state.pose.to_array(), spec.goal.pose.to_array());
+            for kk in 1..last {
+                let s = kk as f64 / last as f64;
+                b.add_cost(
+                    &format!("object_tracking/{kk}"),
+                    &layout.pose[kk],
+                    PoseTrackingCost {
+                        reference: std::array::from_fn(|d| a[d] + s * (g[d] - a[d])),
+                        weights: [w.object_tracking, w.object_tracking, w.object_tracking * r_bar * r_bar],
+                    },
+                );
+            }
+        }
         let mut final_vars = layout.pose[last].to_vec();
         final_vars.extend(layout.velocity[last]);
         let g = spec.goal;

@@ -207,3 +207,28 @@ fn the_quintic_seed_is_the_outer_level_trajectory() {
     let solution = segment.solve(&Seed::Quintic, &Settings::default()).expect("solve");
     assert!(solution.plan.is_some(), "{:?}", solution.result.status);
 }
+
+/// With a weak partner and the goal only in the cost, the object may drop into the partner's
+/// springs between start and goal; the tracking cost keeps it near the straight path.
+#[test]
+fn object_tracking_keeps_the_object_on_its_way() {
+    let goal = Pose::new(0.0, 0.0, 1.2);
+    let mut spec = spec_for(Primitive::parse("Cnt&Cnt").expect("primitive"), ReferenceObject::Box, goal);
+    spec.partner = Some(PartnerParams {
+        goal,
+        goal_velocity: Twist::default(),
+        stiffness: [30.0, 30.0, 0.0],
+        damping: [10.0, 10.0, 0.0],
+    });
+    let sag = |tracking: f64| {
+        let mut options = TranscriptionOptions::default();
+        options.weights.object_tracking = tracking;
+        let segment = Segment::new(spec.clone(), options).expect("segment");
+        let solution = segment.solve(&Seed::Quintic, &Settings::default()).expect("solve");
+        let plan = solution.plan.expect("converged");
+        plan.knots.iter().map(|k| k.pose.x.hypot(k.pose.z)).fold(0.0, f64::max)
+    };
+    let (free, tracked) = (sag(0.0), sag(100.0));
+    println!("largest distance from the straight path: {free:.3} m without tracking, {tracked:.3} m with");
+    assert!(tracked < 0.5 * free && tracked < 0.05, "{free} vs {tracked}");
+}
