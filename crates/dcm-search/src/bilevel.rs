@@ -71,6 +71,8 @@ pub enum PlanStatus {
     Ok,
     /// No structure of the motion reaches the goal: the reason, in words.
     Infeasible(String),
+    /// A plan was made, but it ends away from the goal (more than 5 cm or 5°): by how much.
+    Incomplete(String),
 }
 
 /// One segment as the planner reports it.
@@ -517,6 +519,13 @@ impl<'a> Planner<'a> {
                 continue 'search;
             }
             break;
+        }
+        if outcome.status == PlanStatus::Ok {
+            let end = current.state.pose;
+            let (d, a) = ((end.x - goal.x).hypot(end.z - goal.z), (end.phi - goal.phi).abs().to_degrees());
+            if d > 0.05 || a > 5.0 {
+                outcome.status = PlanStatus::Incomplete(format!("the plan ends {d:.3} m and {a:.1}° from the goal"));
+            }
         }
         outcome.total_ms = elapsed();
         outcome

@@ -163,7 +163,7 @@ impl Session {
         Ok(self.replans.last().unwrap_or_else(|| unreachable!()))
     }
 
-    /// Whether the plan ends within 5 cm and 5° of the goal.
+    /// Whether the plan ends within 5 cm and 5° of the goal (the planner's `Ok`).
     pub fn reached_goal(&self) -> bool {
         self.plan.as_ref().and_then(|p| p.knots.last()).is_some_and(|k| {
             (k.pose.x - self.goal.x).hypot(k.pose.z - self.goal.z) < 0.05
@@ -184,7 +184,7 @@ pub fn plan_with_switches(
     times.sort_by(f64::total_cmp);
     times.dedup();
     for t in times {
-        if session.status != PlanStatus::Ok {
+        if matches!(session.status, PlanStatus::Infeasible(_)) && session.plan.is_none() {
             break;
         }
         // The partner's switch at the same time is in the task already.

@@ -70,9 +70,10 @@ pub struct ReplanLine {
 pub struct PlanSummary {
     /// Task.
     pub task: String,
-    /// `OK` or `INFEASIBLE`.
+    /// `OK`, `INFEASIBLE` (no structure reaches the goal) or `INCOMPLETE` (a plan that ends
+    /// away from the goal).
     pub status: String,
-    /// Why not, when infeasible.
+    /// Why not, when not OK.
     pub reason: Option<String>,
     /// Segments.
     pub segments: Vec<SegmentLine>,
@@ -121,6 +122,7 @@ pub fn plan(path: &Path, variant: Option<&str>, progress: &mut dyn FnMut(&Segmen
     let status_of = |s: &PlanStatus| match s {
         PlanStatus::Ok => ("OK".to_string(), None),
         PlanStatus::Infeasible(why) => ("INFEASIBLE".to_string(), Some(why.clone())),
+        PlanStatus::Incomplete(why) => ("INCOMPLETE".to_string(), Some(why.clone())),
     };
     let (status, reason) = status_of(session.status());
     let legs = std::iter::once(&first).chain(session.replans().iter().map(|r| &r.outcome));

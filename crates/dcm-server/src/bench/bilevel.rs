@@ -167,7 +167,7 @@ pub fn run(scenario: &Path, goal_change: &Path, per_group: usize, seed: u64) -> 
                     (PlanStatus::Infeasible(why), _) => {
                         format!("Δφ {:.0}°, slots {left}/{right}: INFEASIBLE: {why}", delta.to_degrees())
                     }
-                    (PlanStatus::Ok, Some(p)) => format!(
+                    (PlanStatus::Ok | PlanStatus::Incomplete(_), Some(p)) => format!(
                         "Δφ {:.0}°, slots {left}/{right}: ended at ({:.3}, {:.3}, {:.1}°), {} fallbacks; segments {}",
                         delta.to_degrees(),
                         p.x,
@@ -185,7 +185,9 @@ pub fn run(scenario: &Path, goal_change: &Path, per_group: usize, seed: u64) -> 
                             .collect::<Vec<_>>()
                             .join(", ")
                     ),
-                    (PlanStatus::Ok, None) => format!("Δφ {:.0}°: no plan", delta.to_degrees()),
+                    (PlanStatus::Ok | PlanStatus::Incomplete(_), None) => {
+                        format!("Δφ {:.0}°: no plan", delta.to_degrees())
+                    }
                 });
             }
             let per: Vec<f64> = o.segments.iter().filter(|s| !s.fallback).map(|s| s.solve_ms).collect();
