@@ -18,6 +18,7 @@ pub mod geometry;
 pub mod model;
 pub mod nlp;
 pub mod plan;
+pub mod rng;
 pub mod scalar;
 pub mod scenario;
 pub mod transcription;

@@ -76,7 +76,7 @@ pub enum PlanStatus {
 }
 
 /// One segment as the planner reports it.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct SegmentReport {
     /// Index in the plan.
     pub index: usize,
@@ -201,9 +201,40 @@ fn side_index(side: Side) -> usize {
     if side == Side::Left { 0 } else { 1 }
 }
 
-/// The state before a transition: the plan so far, where the robot is, the number of
-/// segments and contact changes, and the discrete node.
-type Snapshot = (Option<Plan>, SegmentStart, usize, usize, DiscreteState);
+/// The state before a transition, to take it back.
+#[derive(Clone)]
+struct Snapshot {
+    /// The plan so far.
+    plan: Option<Plan>,
+    /// Where the robot is.
+    start: SegmentStart,
+    /// Segments and contact changes so far.
+    segments: usize,
+    contact_changes: usize,
+    /// The discrete node.
+    node: DiscreteState,
+}
+
+impl Snapshot {
+    fn take(outcome: &PlanOutcome, current: &SegmentStart, node: DiscreteState) -> Self {
+        Self {
+            plan: outcome.plan.clone(),
+            start: current.clone(),
+            segments: outcome.segments.len(),
+            contact_changes: outcome.contact_changes,
+            node,
+        }
+    }
+
+    /// Puts the plan and the robot back; the node to search from.
+    fn restore(self, outcome: &mut PlanOutcome, current: &mut SegmentStart) -> DiscreteState {
+        outcome.plan = self.plan;
+        outcome.segments.truncate(self.segments);
+        outcome.contact_changes = self.contact_changes;
+        *current = self.start;
+        self.node
+    }
+}
 
 /// What a segment aims for.
 #[derive(Clone, Copy, Debug)]
@@ -300,8 +331,6 @@ impl<'a> Planner<'a> {
         space.set_goal(goal.phi);
         let space = &space;
         let mut excluded: HashSet<(DiscreteState, Transition)> = HashSet::new();
-        // The transitions done so far, each with the state before it, for backing up.
-        let mut history: Vec<(Snapshot, (DiscreteState, Transition))> = Vec::new();
         let mut settles = 0;
         let Some(mut node) = self.node_of(&current) else {
             outcome.status = PlanStatus::Infeasible("the start has a free hand".into());
@@ -321,17 +350,6 @@ impl<'a> Planner<'a> {
             let (nodes, edges) = match result.outcome {
                 SearchOutcome::Found { nodes, edges, .. } => (nodes, edges),
                 SearchOutcome::Unreachable => {
-                    // Back up over the last transition and try another, if there is one.
-                    if let Some(((plan, start, segments, changes, from), edge)) = history.pop() {
-                        outcome.plan = plan;
-                        current = start;
-                        outcome.segments.truncate(segments);
-                        outcome.contact_changes = changes;
-                        excluded.insert(edge);
-                        outcome.rescues += 1;
-                        node = from;
-                        continue 'search;
-                    }
                     outcome.status = PlanStatus::Infeasible(format!(
                         "no structure of the motion reaches φ = {:.0}° from {:?}: all {} reachable discrete states explored",
                         goal.phi.to_degrees(),
@@ -356,14 +374,11 @@ impl<'a> Planner<'a> {
             let count = steps.len();
             // Where the transition in progress started, to take it back if the inner level
             // lands it where the search cannot go on from.
-            let mut snapshot =
-                (outcome.plan.clone(), current.clone(), outcome.segments.len(), outcome.contact_changes, node);
+            let mut snapshot = Snapshot::take(&outcome, &current, node);
             for (k, (step, aimed, edge)) in steps.into_iter().enumerate() {
                 let last = k + 1 == count;
                 if !matches!(step, Move::Land { .. }) {
-                    let from = self.node_of(&current).unwrap_or(node);
-                    snapshot =
-                        (outcome.plan.clone(), current.clone(), outcome.segments.len(), outcome.contact_changes, from);
+                    snapshot = Snapshot::take(&outcome, &current, self.node_of(&current).unwrap_or(node));
                 }
                 let t = t0 + outcome.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
                 let attempt = |exact: bool| {
@@ -495,14 +510,9 @@ impl<'a> Planner<'a> {
                         node = reached;
                     } else {
                         // A dead end: take the transition back and look for another.
-                        let (plan, start, segments, changes, from) = snapshot.clone();
-                        outcome.plan = plan;
-                        current = start;
-                        outcome.segments.truncate(segments);
-                        outcome.contact_changes = changes;
                         excluded.insert(edge);
                         outcome.rescues += 1;
-                        node = from;
+                        node = snapshot.clone().restore(&mut outcome, &mut current);
                     }
                     continue 'search;
                 }

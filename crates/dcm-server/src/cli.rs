@@ -292,45 +292,20 @@ pub fn run() -> ExitCode {
 }
 
 fn plan(scenario: &Path, variant: Option<&str>, json: bool, out: Option<&Path>, plot: Option<&Path>) -> ExitCode {
-    let mut progress = |line: &crate::planning::SegmentLine| {
+    let mut progress = |line: &dcm_search::SegmentReport| {
         if !json {
             println!("{}", crate::planning::progress_line(line));
         }
     };
     let summary = match crate::planning::plan(scenario, variant, &mut progress) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::FAILURE;
-        }
+        Err(e) => return failure(e),
     };
-    let printed = if json {
-        print_json(&summary)
-    } else {
-        print!("{}", crate::planning::describe(&summary));
-        ExitCode::SUCCESS
-    };
-    if let Some(plan) = &summary.plan {
-        if let Some(path) = out {
-            if let Err(e) = std::fs::write(path, plan.to_json()) {
-                eprintln!("error: {}: {e}", path.display());
-                return ExitCode::FAILURE;
-            }
-            eprintln!("plan written to {}", path.display());
-        }
-        if let Some(path) = plot {
-            let drawn = dcm_core::Scenario::load(scenario)
-                .map_err(|e| e.to_string())
-                .and_then(|s| crate::solve::pick_task(&s, variant).map(|t| t.object.clone()))
-                .and_then(|object| crate::plot::hybrid_plan(plan, &object, path));
-            match drawn {
-                Ok(()) => eprintln!("plot written to {}", path.display()),
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::FAILURE;
-                }
-            }
-        }
+    let printed = print_result(&summary, json, crate::planning::describe);
+    if let Some(plan) = &summary.plan
+        && !(write_plan(plan, out) && draw_plan(plan, scenario, variant, plot))
+    {
+        return ExitCode::FAILURE;
     }
     if summary.status != "OK" {
         return ExitCode::FAILURE;
@@ -340,26 +315,14 @@ fn plan(scenario: &Path, variant: Option<&str>, json: bool, out: Option<&Path>, 
 
 fn sim(input: &Path, options: &crate::sim::SimOptions, json: bool, plot: Option<&Path>) -> ExitCode {
     let summary = match crate::sim::sim(input, options) {
-        Ok((summary, _, _)) => summary,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::FAILURE;
-        }
+        Ok(summary) => summary,
+        Err(e) => return failure(e),
     };
-    let printed = if json {
-        print_json(&summary)
-    } else {
-        print!("{}", crate::sim::describe(&summary));
-        ExitCode::SUCCESS
-    };
-    if let Some(path) = plot {
-        match crate::plot::sim_overlay(&summary, path) {
-            Ok(()) => eprintln!("plot written to {}", path.display()),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::FAILURE;
-            }
-        }
+    let printed = print_result(&summary, json, crate::sim::describe);
+    if let Some(path) = plot
+        && !written("plot", path, crate::plot::sim_overlay(&summary, path))
+    {
+        return ExitCode::FAILURE;
     }
     printed
 }
@@ -373,41 +336,62 @@ fn solve(
 ) -> ExitCode {
     let summary = match crate::solve::solve(scenario, options) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::FAILURE;
-        }
+        Err(e) => return failure(e),
     };
-    let printed = if json {
-        print_json(&summary)
-    } else {
-        print!("{}", crate::solve::describe(&summary));
-        ExitCode::SUCCESS
-    };
+    let printed = print_result(&summary, json, crate::solve::describe);
     let Some(plan) = &summary.plan else { return ExitCode::FAILURE };
-    if let Some(path) = out {
-        match std::fs::write(path, plan.to_json()) {
-            Ok(()) => eprintln!("plan written to {}", path.display()),
-            Err(e) => {
-                eprintln!("error: {}: {e}", path.display());
-                return ExitCode::FAILURE;
-            }
-        }
-    }
-    if let Some(path) = plot {
-        let drawn = dcm_core::Scenario::load(scenario).map_err(|e| e.to_string()).and_then(|s| {
-            let task = options.variant.as_deref().and_then(|v| s.variant(v)).unwrap_or(s.base());
-            crate::plot::hybrid_plan(plan, &task.object, path)
-        });
-        match drawn {
-            Ok(()) => eprintln!("plot written to {}", path.display()),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::FAILURE;
-            }
-        }
+    if !(write_plan(plan, out) && draw_plan(plan, scenario, options.variant.as_deref(), plot)) {
+        return ExitCode::FAILURE;
     }
     printed
+}
+
+/// Prints the error that stopped a command.
+fn failure(e: impl std::fmt::Display) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::FAILURE
+}
+
+/// Says on stderr that `what` was written to `path`, or why not; whether it was.
+fn written(what: &str, path: &Path, result: Result<(), String>) -> bool {
+    match result {
+        Ok(()) => {
+            eprintln!("{what} written to {}", path.display());
+            true
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            false
+        }
+    }
+}
+
+/// Writes the plan as JSON into `path`, if given.
+fn write_plan(plan: &dcm_core::Plan, path: Option<&Path>) -> bool {
+    path.is_none_or(|path| {
+        written("plan", path, std::fs::write(path, plan.to_json()).map_err(|e| format!("{}: {e}", path.display())))
+    })
+}
+
+/// Draws the hybrid-plan figure of `plan` for the scenario's task into `path`, if given.
+fn draw_plan(plan: &dcm_core::Plan, scenario: &Path, variant: Option<&str>, path: Option<&Path>) -> bool {
+    path.is_none_or(|path| {
+        let drawn = dcm_core::Scenario::load(scenario)
+            .map_err(|e| e.to_string())
+            .and_then(|s| crate::solve::pick_task(&s, variant).map(|t| t.object.clone()))
+            .and_then(|object| crate::plot::hybrid_plan(plan, &object, path));
+        written("plot", path, drawn)
+    })
+}
+
+/// Prints a summary as JSON or in words.
+fn print_result<T: serde::Serialize>(summary: &T, json: bool, describe: fn(&T) -> String) -> ExitCode {
+    if json {
+        print_json(summary)
+    } else {
+        print!("{}", describe(summary));
+        ExitCode::SUCCESS
+    }
 }
 
 /// Prints a report as JSON or as its table, or the error that stopped it.
@@ -417,15 +401,8 @@ fn print_report<T: serde::Serialize, E: std::fmt::Display>(
     table: fn(&T) -> String,
 ) -> ExitCode {
     match report {
-        Ok(report) if json => print_json(&report),
-        Ok(report) => {
-            print!("{}", table(&report));
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::FAILURE
-        }
+        Ok(report) => print_result(&report, json, table),
+        Err(e) => failure(e),
     }
 }
 

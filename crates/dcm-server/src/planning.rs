@@ -9,45 +9,6 @@ use serde::Serialize;
 
 use crate::solve::pick_task;
 
-/// One segment in the summary.
-#[derive(Clone, Debug, Serialize)]
-pub struct SegmentLine {
-    /// Index.
-    pub index: usize,
-    /// HOLM primitive.
-    pub primitive: String,
-    /// What it does.
-    pub transition: String,
-    /// Solver status or `fallback`.
-    pub status: String,
-    /// Iterations.
-    pub iterations: usize,
-    /// Solve time (ms).
-    pub solve_ms: f64,
-    /// Ready after (ms since planning started).
-    pub ready_ms: f64,
-    /// Motion duration (s).
-    pub duration: f64,
-    /// Whether it is the interpolated fallback.
-    pub fallback: bool,
-}
-
-impl From<&SegmentReport> for SegmentLine {
-    fn from(r: &SegmentReport) -> Self {
-        Self {
-            index: r.index,
-            primitive: r.primitive.clone(),
-            transition: r.transition.clone(),
-            status: r.status.clone(),
-            iterations: r.iterations,
-            solve_ms: r.solve_ms,
-            ready_ms: r.ready_ms,
-            duration: r.duration,
-            fallback: r.fallback,
-        }
-    }
-}
-
 /// One replanning after a switch of goal or partner.
 #[derive(Clone, Debug, Serialize)]
 pub struct ReplanLine {
@@ -76,7 +37,7 @@ pub struct PlanSummary {
     /// Why not, when not OK.
     pub reason: Option<String>,
     /// Segments.
-    pub segments: Vec<SegmentLine>,
+    pub segments: Vec<SegmentReport>,
     /// Contact changes.
     pub contact_changes: usize,
     /// Motion horizon (s).
@@ -109,14 +70,18 @@ pub struct PlanSummary {
 }
 
 /// Plans the scenario's task (or `variant`), printing a line per segment with `progress`.
-pub fn plan(path: &Path, variant: Option<&str>, progress: &mut dyn FnMut(&SegmentLine)) -> Result<PlanSummary, String> {
+pub fn plan(
+    path: &Path,
+    variant: Option<&str>,
+    progress: &mut dyn FnMut(&SegmentReport),
+) -> Result<PlanSummary, String> {
     let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
     let task = pick_task(&scenario, variant)?;
     if task.impact.is_some() {
         return Err(format!("{}: impact-aware tasks are not planned by `dcm plan` yet", task.full_name()));
     }
     let settings = PlannerSettings::for_task(task);
-    let mut on_segment = |report: &SegmentReport, _: &dcm_core::Plan| progress(&SegmentLine::from(report));
+    let mut on_segment = |report: &SegmentReport, _: &dcm_core::Plan| progress(report);
     let (session, first) =
         plan_with_switches(task, settings, &mut on_segment).map_err(|e| format!("{}: {e}", task.full_name()))?;
     let status_of = |s: &PlanStatus| match s {
@@ -132,7 +97,7 @@ pub fn plan(path: &Path, variant: Option<&str>, progress: &mut dyn FnMut(&Segmen
         task: task.full_name(),
         status,
         reason,
-        segments: session.reports().iter().map(SegmentLine::from).collect(),
+        segments: session.reports().to_vec(),
         contact_changes: session.reports().iter().filter(|r| r.primitive.contains("Sw2Cnt")).count(),
         horizon: plan.as_ref().and_then(|p| p.span()).map_or(0.0, |(a, b)| b - a),
         graph_size: legs.clone().map(|o| o.graph_size).max().unwrap_or(0),
@@ -162,7 +127,7 @@ pub fn plan(path: &Path, variant: Option<&str>, progress: &mut dyn FnMut(&Segmen
 }
 
 /// A progress line.
-pub fn progress_line(s: &SegmentLine) -> String {
+pub fn progress_line(s: &SegmentReport) -> String {
     format!(
         "segment {:>2} {:<14} {:<34} {:<12} {:>4} it {:>8.1} ms  ready at {:>8.1} ms{}",
         s.index,

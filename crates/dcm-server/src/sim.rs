@@ -108,14 +108,8 @@ fn plan_peak(plan: &Plan) -> f64 {
         .fold(0.0, f64::max)
 }
 
-fn load_task(path: &Path, variant: Option<&str>) -> Result<(Scenario, String), String> {
-    let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
-    let name = pick_task(&scenario, variant)?.full_name();
-    Ok((scenario, name))
-}
-
 /// Runs `dcm sim` on `input` (a `.json` plan or a `.toml` scenario).
-pub fn sim(input: &Path, options: &SimOptions) -> Result<(SimSummary, Plan, Task), String> {
+pub fn sim(input: &Path, options: &SimOptions) -> Result<SimSummary, String> {
     let is_plan = input.extension().is_some_and(|e| e == "json");
     let mut solve = None;
     let (plan, scenario_path, plan_source) = if is_plan {
@@ -134,7 +128,7 @@ pub fn sim(input: &Path, options: &SimOptions) -> Result<(SimSummary, Plan, Task
             summary.plan.ok_or_else(|| format!("{}: no plan to simulate ({})", summary.task, summary.message))?;
         (plan, input.to_path_buf(), status)
     };
-    let (scenario, _) = load_task(&scenario_path, options.variant.as_deref())?;
+    let scenario = Scenario::load(&scenario_path).map_err(|e| e.to_string())?;
     let task = pick_task(&scenario, options.variant.as_deref())?.clone();
     let gravity = task.gravity.acceleration();
     let mut partner = task.partner.clone().map(SimPartner::new);
@@ -168,7 +162,7 @@ pub fn sim(input: &Path, options: &SimOptions) -> Result<(SimSummary, Plan, Task
     let mut summary = summarise(&plan, &task, options, plan_source, &motion, peak, kept, force_rmse, sim_ms)?;
     summary.solve = solve;
     summary.contacts = contacts;
-    Ok((summary, plan, task))
+    Ok(summary)
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -1,6 +1,7 @@
 //! What both backends share: the world's interface, its set-up, the simulated partner, errors.
 
 use dcm_core::model::{Partner, PartnerParams};
+use dcm_core::rng::SplitMix64;
 use dcm_core::{Object, Pose, State, Twist, Vec2};
 
 /// Why a simulation cannot run.
@@ -233,7 +234,7 @@ pub struct SimPartner {
     pub partner: Partner,
     /// Noise, if any.
     pub noise: Option<PartnerNoise>,
-    rng: u64,
+    rng: SplitMix64,
     held: [f64; 3],
     held_until: f64,
 }
@@ -241,7 +242,7 @@ pub struct SimPartner {
 impl SimPartner {
     /// A partner with these parameters and switches, without noise.
     pub fn new(partner: Partner) -> Self {
-        Self { partner, noise: None, rng: 0, held: [0.0; 3], held_until: f64::NEG_INFINITY }
+        Self { partner, noise: None, rng: SplitMix64::new(0), held: [0.0; 3], held_until: f64::NEG_INFINITY }
     }
 
     /// A stationary partner.
@@ -251,7 +252,7 @@ impl SimPartner {
 
     /// With noise.
     pub fn with_noise(mut self, noise: PartnerNoise) -> Self {
-        self.rng = noise.seed;
+        self.rng = SplitMix64::new(noise.seed);
         self.noise = Some(noise);
         self
     }
@@ -297,18 +298,9 @@ impl SimPartner {
         w
     }
 
-    // SplitMix64 and Box–Muller: reproducible across platforms.
-    fn uniform(&mut self) -> f64 {
-        self.rng = self.rng.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.rng;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-
+    // Box–Muller on SplitMix64: reproducible across platforms.
     fn gaussian(&mut self) -> f64 {
-        let (u, v) = (self.uniform(), self.uniform());
+        let (u, v) = (self.rng.open_unit(), self.rng.open_unit());
         (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
     }
 }

@@ -144,15 +144,7 @@ fn the_same_input_gives_a_bitwise_identical_trajectory() {
 /// (x 0.027 m, z 0.013 m, φ 0.92°).
 #[test]
 fn playback_of_box_translate_rotate_is_within_the_reference_accuracy() {
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios/box_translate_rotate.toml");
-    let scenario = Scenario::load(&path).expect("scenario");
-    let task = scenario.base();
-    let spec = SegmentSpec::from_task(task, task.structure.as_ref().expect("structure")).expect("spec");
-    let options = TranscriptionOptions { knots_per_phase: task.knots_per_phase, ..Default::default() };
-    let segment = Segment::new(spec.clone(), options).expect("segment");
-    let solution = segment.solve(&Seed::Interpolated, &Settings::default()).expect("solve");
-    let plan = solution.plan.expect("converged");
+    let (plan, spec) = solved("examples/scenarios/box_translate_rotate.toml");
     for backend in Backend::ALL {
         let settings = PlaybackSettings { backend, ..Default::default() };
         let partner = spec.partner.map(SimPartner::stationary);

@@ -138,7 +138,7 @@ pub fn bench_partner(goal: Pose) -> PartnerParams {
 /// A seeded task set: `per_object` tasks for each reference object, translations of 0–1 m in
 /// any direction and rotations of 0–180°. The same seed gives the same tasks on every machine.
 pub fn bench_tasks(per_object: usize, seed: u64) -> Vec<PrimitiveTask> {
-    let mut rng = SplitMix64(seed);
+    let mut rng = crate::rng::SplitMix64::new(seed);
     let mut tasks = Vec::with_capacity(3 * per_object);
     for object in ReferenceObject::ALL {
         for _ in 0..per_object {
@@ -150,25 +150,6 @@ pub fn bench_tasks(per_object: usize, seed: u64) -> Vec<PrimitiveTask> {
         }
     }
     tasks
-}
-
-/// SplitMix64 (Steele, Lea, Flood 2014): enough for reproducible task sets, and the same
-/// numbers on every platform.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
 }
 
 impl Primitive {

@@ -68,7 +68,7 @@ pub fn run(scenario: &Path, backends: &[Backend]) -> Result<AccuracyReport, Stri
                 seed: 1,
                 solve: SolveOptions { max_iterations: 500, ..Default::default() },
             };
-            let (summary, _, _) = sim(scenario, &options)?;
+            let summary = sim(scenario, &options)?;
             let (iterations, ms) = summary.solve.unwrap_or((0, 0.0));
             let r = summary.rmse;
             rows.push(AccuracyRow {

@@ -101,19 +101,6 @@ struct TaskRun {
     rescues: usize,
 }
 
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// Peak resident set size (MB) from /proc, or NaN where there is none.
 pub fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
@@ -128,16 +115,16 @@ pub fn peak_rss_mb() -> f64 {
 pub fn run(scenario: &Path, goal_change: &Path, per_group: usize, seed: u64) -> Result<BilevelReport, String> {
     let base = Scenario::load(scenario).map_err(|e| e.to_string())?.base().clone();
     let grid = StateSpace::new(&base, GridSettings::default()).map_err(|e| e.to_string())?;
-    let mut rng = SplitMix64(seed);
+    let mut rng = dcm_core::rng::SplitMix64::new(seed);
     let mut groups = Vec::new();
     for &(name, lo, hi, ref_graph, ref_first, ref_per, ref_full) in &REFERENCE {
         let mut rows: Vec<TaskRun> = Vec::new();
         let mut failures = Vec::new();
         for _ in 0..per_group {
             // A rotation in the group's range, either way, and random feasible start contacts.
-            let delta = (lo + (hi - lo) * rng.next()).to_radians() * if rng.next() < 0.5 { -1.0 } else { 1.0 };
+            let delta = (lo + (hi - lo) * rng.unit()).to_radians() * if rng.unit() < 0.5 { -1.0 } else { 1.0 };
             let (left, right) = loop {
-                let (l, r) = ((rng.next() * 16.0) as u16 % 16, (rng.next() * 16.0) as u16 % 16);
+                let (l, r) = ((rng.unit() * 16.0) as u16 % 16, (rng.unit() * 16.0) as u16 % 16);
                 if grid.is_feasible(&dcm_search::DiscreteState { phi: 0, left: l, right: r }) {
                     break (l, r);
                 }
