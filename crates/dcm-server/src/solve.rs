@@ -123,8 +123,11 @@ pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String
         })?,
     };
     let spec = SegmentSpec::from_task(task, &structure).map_err(|e| format!("{}: {e}", task.full_name()))?;
-    let transcription =
-        TranscriptionOptions { knots_per_phase: knots.unwrap_or(task.knots_per_phase), ..Default::default() };
+    let transcription = TranscriptionOptions {
+        knots_per_phase: knots.unwrap_or(task.knots_per_phase),
+        object_corridor: task.corridor,
+        ..Default::default()
+    };
     let segment = Segment::new(spec.clone(), transcription).map_err(|e| format!("{}: {e}", task.full_name()))?;
     let convexification =
         if options.block_hessian { Convexification::BlockEigenvalues } else { Convexification::Exact };

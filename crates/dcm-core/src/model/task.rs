@@ -63,6 +63,19 @@ pub struct Goal {
     pub as_constraint: bool,
 }
 
+/// How far the object may stray from its way while it is carried: at every knot, within
+/// `half_width` of the straight line from where it starts to its goal, and its orientation
+/// within `angle_margin` beyond the range it turns through. Without one, an optimum may let the
+/// object fall into a soft partner's springs, or spin it round one hand, and bring it back.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Corridor {
+    /// Half-width round the straight line between the start and goal positions (m).
+    pub half_width: f64,
+    /// How far the orientation may go beyond the range between the start and goal orientations,
+    /// on either side (rad): the way back as well as past the goal.
+    pub angle_margin: f64,
+}
+
 /// Bounds on time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TimeBounds {
@@ -135,6 +148,8 @@ pub struct Task {
     pub time: TimeBounds,
     /// Knots per phase N_p.
     pub knots_per_phase: usize,
+    /// The corridor the object is carried in, if the task asks for one.
+    pub corridor: Option<Corridor>,
     /// A fixed structure of the motion, for fixed-structure solves.
     pub structure: Option<Structure>,
     /// Present for impact-aware tasks.
@@ -336,6 +351,14 @@ impl Task {
         positive("time.min_phase", t.min_phase, MAX_TIME)?;
         if t.min_phase >= t.max_contact_phase.min(t.max_free_phase) {
             return Err(FieldError::new("time.min_phase", "must be below both maximum phase durations"));
+        }
+
+        if let Some(c) = self.corridor {
+            positive("corridor.half_width", c.half_width, MAX_WORKSPACE)?;
+            let m = c.angle_margin.to_degrees();
+            if !(0.0..=180.0).contains(&m) {
+                return Err(FieldError::new("corridor.angle_margin_deg", format!("must be in [0, 180]°, got {m:.1}")));
+            }
         }
 
         if !(2..=MAX_KNOTS_PER_PHASE).contains(&self.knots_per_phase) {

@@ -188,6 +188,10 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
         goal_switches,
         time,
         knots_per_phase,
+        corridor: raw.corridor.map(|c| crate::model::Corridor {
+            half_width: c.half_width,
+            angle_margin: c.angle_margin_deg.to_radians(),
+        }),
         structure,
         impact,
     })

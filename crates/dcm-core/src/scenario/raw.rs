@@ -14,6 +14,7 @@ pub(crate) struct RawScenario {
     pub description: Option<String>,
     pub gravity: bool,
     pub knots_per_phase: Option<i64>,
+    pub corridor: Option<RawCorridor>,
     pub object: RawObject,
     pub agent: RawAgent,
     pub start: RawStart,
@@ -86,6 +87,13 @@ pub(crate) struct RawGoal {
     pub pose: RawPlanar,
     pub velocity: Option<RawPlanar>,
     pub constraint: Option<bool>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawCorridor {
+    pub half_width: f64,
+    pub angle_margin_deg: f64,
 }
 
 #[derive(Debug, Deserialize)]

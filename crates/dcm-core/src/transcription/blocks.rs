@@ -288,6 +288,40 @@ impl Residual for PoseTrackingCost {
     }
 }
 
+/// The object's pose inside a corridor round the straight segment from `a` to `b`: rows
+/// `t·(p − a)` (along, in `[−d, L + d]`), `n·(p − a)` (across, in `[−d, d]`) and `φ` (between
+/// the two ends' orientations, widened by a margin) over `[x, z, φ]`, with `t` the unit
+/// direction, `n` its normal and `L = |b − a|` (for `a = b`, `t` is the x axis: a square round
+/// the point). Linear.
+pub(crate) struct ObjectCorridor {
+    pub from: [f64; 2],
+    pub along: [f64; 2],
+}
+
+impl ObjectCorridor {
+    /// The corridor from pose `a` to pose `b` (`[x, z, φ]`), and its rows' bounds for
+    /// half-width `d` and angle margin `m`.
+    pub fn new(a: [f64; 3], b: [f64; 3], d: f64, m: f64) -> (Self, [f64; 3], [f64; 3]) {
+        let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
+        let length = dx.hypot(dz);
+        let along = if length > 1e-9 { [dx / length, dz / length] } else { [1.0, 0.0] };
+        (Self { from: [a[0], a[1]], along }, [-d, -d, a[2].min(b[2]) - m], [length + d, d, a[2].max(b[2]) + m])
+    }
+}
+
+impl Residual for ObjectCorridor {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        let (px, pz) = (x[0] - self.from[0], x[1] - self.from[1]);
+        let [tx, tz] = self.along;
+        out[0] = px * tx + pz * tz;
+        out[1] = pz * tx - px * tz;
+        out[2] = x[2];
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
 /// Force regularisation `w (a₁² + a₂²)` over `[a₁, a₂]`.
 pub(crate) struct ForceCost {
     pub weight: f64,

@@ -25,7 +25,9 @@ pub use primitive::{ArmPhases, Primitive, PrimitiveTask, bench_partner, bench_ta
 
 use crate::friction::FrictionCone;
 use crate::geometry::{PolarSpline, Vec2};
-use crate::model::{Goal, Object, PartnerParams, Pose, Side, State, Structure, Task, TimeBounds, Twist, Workspace};
+use crate::model::{
+    Corridor, Goal, Object, PartnerParams, Pose, Side, State, Structure, Task, TimeBounds, Twist, Workspace,
+};
 use crate::nlp::{InteriorPoint, Method, Problem, ProblemBuilder, ProblemError, Settings, SolveResult, Sqp};
 use crate::plan::{
     EndEffectorKnot, Knot, PLAN_FORMAT_VERSION, PhaseTiming, Plan, Segment as PlanSegment, SegmentOrigin, SolverStats,
@@ -123,6 +125,16 @@ pub struct TranscriptionOptions {
     /// 20 % in reserve `box_translate_rotate` executes to millimetres (docs/sim.md). The
     /// reference formulation has none; the HOLM bench sets 0 to match it.
     pub friction_margin: f64,
+    /// The corridor the object stays in at every knot (`None`: none, the reference
+    /// formulation), round the straight line from the segment's start to its goal, or round
+    /// `corridor_way`. With one, a structure that cannot carry the object along (one hand
+    /// holding it from above while the other moves) is infeasible, and the planner looks for
+    /// another (docs/search.md).
+    pub object_corridor: Option<Corridor>,
+    /// The line (start and end positions, m) the corridor is round, if not the segment's own
+    /// start and goal positions: a planner chaining segments gives the whole leg's, so that the
+    /// object cannot sink a little further in every segment.
+    pub corridor_way: Option<[[f64; 2]; 2]>,
 }
 
 /// The friction cone the forces are planned in.
@@ -139,6 +151,8 @@ impl Default for TranscriptionOptions {
             max_rate: 10.0,
             soft_switch: true,
             friction_margin: 0.2,
+            object_corridor: None,
+            corridor_way: None,
         }
     }
 }
@@ -403,6 +417,14 @@ impl Segment {
             return Err(TranscriptionError::Structure(format!(
                 "friction margin {} is not in [0, 1)",
                 options.friction_margin
+            )));
+        }
+        if let Some(c) = options.object_corridor
+            && !(c.half_width.is_finite() && c.half_width > 0.0 && c.angle_margin.is_finite() && c.angle_margin >= 0.0)
+        {
+            return Err(TranscriptionError::Structure(format!(
+                "object corridor: half-width {} must be positive and angle margin {} not negative",
+                c.half_width, c.angle_margin
             )));
         }
         if options.max_rate.is_nan() || options.max_rate <= 0.0 {
@@ -679,6 +701,15 @@ impl Segment {
                         weights: [w.object_tracking, w.object_tracking, w.object_tracking * r_bar * r_bar],
                     },
                 );
+            }
+        }
+        if let Some(c) = options.object_corridor {
+            let (a, g) = (spec.start.state.pose, spec.goal.pose);
+            let [from, to] = options.corridor_way.unwrap_or([[a.x, a.z], [g.x, g.z]]);
+            for kk in 1..knots {
+                let (corridor, lo, hi) =
+                    ObjectCorridor::new([from[0], from[1], a.phi], [to[0], to[1], g.phi], c.half_width, c.angle_margin);
+                b.add_constraint(&format!("object_corridor/{kk}"), &layout.pose[kk], &lo, &hi, corridor);
             }
         }
         let mut final_vars = layout.pose[last].to_vec();

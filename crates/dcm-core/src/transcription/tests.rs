@@ -232,3 +232,61 @@ fn object_tracking_keeps_the_object_on_its_way() {
     println!("largest distance from the straight path: {free:.3} m without tracking, {tracked:.3} m with");
     assert!(tracked < 0.5 * free && tracked < 0.05, "{free} vs {tracked}");
 }
+
+/// A weak partner who gives no rotational help (30 N/m, nothing on φ).
+fn unsupporting_partner(goal: Pose) -> PartnerParams {
+    PartnerParams { goal, goal_velocity: Twist::default(), stiffness: [30.0, 30.0, 0.0], damping: [10.0, 10.0, 0.0] }
+}
+
+/// The corridor holds at every knot: the object neither drops into the partner's springs nor
+/// turns further than the margin beyond its start and goal orientations.
+#[test]
+fn the_corridor_keeps_the_object_on_its_way() {
+    let goal = Pose::new(0.0, 0.0, 1.2);
+    let mut spec = spec_for(Primitive::parse("Cnt&Cnt").expect("primitive"), ReferenceObject::Box, goal);
+    spec.partner = Some(unsupporting_partner(goal));
+    let corridor = Corridor { half_width: 0.05, angle_margin: 10f64.to_radians() };
+    let run = |corridor: Option<Corridor>| {
+        let options = TranscriptionOptions { object_corridor: corridor, ..Default::default() };
+        let segment = Segment::new(spec.clone(), options).expect("segment");
+        let solution = segment.solve(&Seed::Quintic, &Settings::default()).expect("solve");
+        solution.plan.expect("converged")
+    };
+    let distance = |plan: &Plan| plan.knots.iter().map(|k| k.pose.x.abs().max(k.pose.z.abs())).fold(0.0, f64::max);
+    let (free, carried) = (run(None), run(Some(corridor)));
+    println!(
+        "largest distance from the way: {:.3} m without a corridor, {:.3} m with",
+        distance(&free),
+        distance(&carried)
+    );
+    assert!(distance(&free) > 0.1, "without a corridor the object sinks: {}", distance(&free));
+    assert!(distance(&carried) <= 0.05 + 1e-6);
+    for k in &carried.knots {
+        assert!(k.pose.phi >= -corridor.angle_margin - 1e-6 && k.pose.phi <= 1.2 + corridor.angle_margin + 1e-6);
+    }
+    let bad =
+        TranscriptionOptions { object_corridor: Some(Corridor { half_width: -1.0, ..corridor }), ..Default::default() };
+    assert!(matches!(Segment::new(spec, bad), Err(TranscriptionError::Structure(m)) if m.contains("corridor")));
+}
+
+/// With the object to be carried within 5 cm, one hand on the side of the box cannot hold it
+/// for half a second while the other lets go: the partner gives no torque and only 1.5 N at
+/// 5 cm. Without the corridor the same release converges by letting the object drop.
+#[test]
+fn a_hand_on_the_side_cannot_carry_the_object_alone_in_a_corridor() {
+    let mut spec = spec_for(Primitive::parse("Cnt2Sw&Cnt").expect("primitive"), ReferenceObject::Box, Pose::default());
+    spec.partner = Some(unsupporting_partner(Pose::default()));
+    spec.time.min_phase = 0.5;
+    let solve = |corridor: Option<Corridor>| {
+        let options = TranscriptionOptions { object_corridor: corridor, ..Default::default() };
+        let segment = Segment::new(spec.clone(), options).expect("segment");
+        segment.solve(&Seed::Quintic, &Settings::default()).expect("solve")
+    };
+    let free = solve(None);
+    let plan = free.plan.as_ref().expect("converges without a corridor");
+    let drop = plan.knots.iter().map(|k| -k.pose.z).fold(0.0, f64::max);
+    println!("without a corridor the object drops {drop:.2} m");
+    assert!(drop > 0.05);
+    let carried = solve(Some(Corridor { half_width: 0.05, angle_margin: 30f64.to_radians() }));
+    assert!(carried.plan.is_none(), "{:?}", carried.result.status);
+}
