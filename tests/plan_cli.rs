@@ -110,29 +110,30 @@ fn bench_bilevel_reports_the_five_groups_and_the_goal_change() {
 }
 
 /// A plan from the bilevel planner survives physics: executed in dcm-sim with impedance hands
-/// and real contacts, the object follows it (measured: RMSE x 1.1 cm, z 0.3 cm, φ 2.4°; contact
-/// kept 89 % of the time the plan pushes; peak 74.2 N against 74.7 N planned).
+/// and real contacts, the object follows it. Measured: `box_translate_rotate` RMSE x 1.1 cm,
+/// z 0.3 cm, φ 2.4°, contact kept 89 % of the time the plan pushes, peak 74.2 N against 74.7 N
+/// planned; `unsupported_rotation_90` (the box held on one hand from below while it turns away)
+/// 1.0 mm, 0.5 mm, 0.37°, contact kept 94 %, peak 14.0 N against 14.1 N.
 #[test]
 fn a_planned_path_executes_in_simulation() {
-    let path = std::env::temp_dir().join(format!("dcm-plan-exec-{}.json", std::process::id()));
-    let out = dcm(&["plan", "examples/scenarios/box_translate_rotate.toml", "--out", path.to_str().expect("path")]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let out = dcm(&[
-        "sim",
-        path.to_str().expect("path"),
-        "--scenario",
-        "examples/scenarios/box_translate_rotate.toml",
-        "--mode",
-        "execute",
-        "--json",
-    ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s = json(&out);
-    let rmse = &s["rmse"];
-    let get = |k: &str| rmse[k].as_f64().expect("rmse");
-    assert!(get("x") < 0.03 && get("z") < 0.02 && get("phi_deg") < 5.0, "{rmse}");
-    assert!(s["contact_kept"].as_f64().expect("kept") > 0.8, "{}", s["contact_kept"]);
-    let (peak, planned) =
-        (s["peak_contact_force"].as_f64().expect("peak"), s["planned_peak_contact_force"].as_f64().expect("planned"));
-    assert!(peak < 1.5 * planned, "{peak} vs {planned}");
+    for scenario in ["box_translate_rotate", "unsupported_rotation_90"] {
+        let scenario_path = format!("examples/scenarios/{scenario}.toml");
+        let path = std::env::temp_dir().join(format!("dcm-plan-exec-{scenario}-{}.json", std::process::id()));
+        let out = dcm(&["plan", &scenario_path, "--out", path.to_str().expect("path")]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let out =
+            dcm(&["sim", path.to_str().expect("path"), "--scenario", &scenario_path, "--mode", "execute", "--json"]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let s = json(&out);
+        let rmse = &s["rmse"];
+        let get = |k: &str| rmse[k].as_f64().expect("rmse");
+        assert!(get("x") < 0.03 && get("z") < 0.02 && get("phi_deg") < 5.0, "{scenario}: {rmse}");
+        assert!(s["contact_kept"].as_f64().expect("kept") > 0.8, "{scenario}: {}", s["contact_kept"]);
+        let (peak, planned) = (
+            s["peak_contact_force"].as_f64().expect("peak"),
+            s["planned_peak_contact_force"].as_f64().expect("planned"),
+        );
+        assert!(peak < 1.5 * planned, "{scenario}: {peak} vs {planned}");
+        let _ = std::fs::remove_file(&path);
+    }
 }

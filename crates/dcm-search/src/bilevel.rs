@@ -45,10 +45,11 @@ impl Default for PlannerSettings {
 }
 
 impl PlannerSettings {
-    /// The defaults with the task's own knots per phase.
+    /// The defaults with the task's own knots per phase and corridor.
     pub fn for_task(task: &Task) -> Self {
         let mut s = Self::default();
         s.transcription.knots_per_phase = task.knots_per_phase;
+        s.transcription.object_corridor = task.corridor;
         s
     }
 }
@@ -137,6 +138,16 @@ enum Move {
     Release { side: Side },
     /// `side` lands on `slot`, going counter-clockwise or not.
     Land { side: Side, slot: u16, ccw: bool },
+    /// `side` lands on `slot` while the other hand lets go (`Sw2Cnt&Cnt2Sw`).
+    Handover { side: Side, slot: u16, ccw: bool },
+}
+
+impl Move {
+    /// Whether the move ends or continues a regrasp begun before it (nothing to take back or
+    /// exclude at it alone: the hand is already off).
+    fn in_flight(self) -> bool {
+        matches!(self, Move::Land { .. } | Move::Handover { .. })
+    }
 }
 
 /// The discrete path as inner-level moves, each with the node it leads to (for the last move
@@ -167,9 +178,19 @@ fn moves(
                 out.push((Move::Release { side }, None, (from, *e)));
                 out.push((Move::Land { side, slot: b, ccw }, Some(to), (from, *e)));
             }
-            Transition::RegraspBoth { .. } => {
-                // Not split into HOLM primitives yet: the planner does not enable it.
-                out.push((Move::Rotate { to: to.phi }, Some(to), (from, *e)));
+            Transition::RegraspBoth { first, left, right } => {
+                let second = if first == Side::Left { Side::Right } else { Side::Left };
+                let slot = |side: Side, n: &DiscreteState| if side == Side::Left { n.left } else { n.right };
+                let target = |side: Side| if side == Side::Left { left } else { right };
+                // The first flies past the other's old slot, the second past the first's new one.
+                let ccw_first = space
+                    .regrasp_way(slot(first, &from), target(first), slot(second, &from))
+                    .is_none_or(|(_, ccw)| ccw);
+                let ccw_second =
+                    space.regrasp_way(slot(second, &from), target(second), target(first)).is_none_or(|(_, ccw)| ccw);
+                out.push((Move::Release { side: first }, None, (from, *e)));
+                out.push((Move::Handover { side: first, slot: target(first), ccw: ccw_first }, None, (from, *e)));
+                out.push((Move::Land { side: second, slot: target(second), ccw: ccw_second }, Some(to), (from, *e)));
             }
         }
     }
@@ -377,20 +398,22 @@ impl<'a> Planner<'a> {
             let mut snapshot = Snapshot::take(&outcome, &current, node);
             for (k, (step, aimed, edge)) in steps.into_iter().enumerate() {
                 let last = k + 1 == count;
-                if !matches!(step, Move::Land { .. }) {
+                if !step.in_flight() {
                     snapshot = Snapshot::take(&outcome, &current, self.node_of(&current).unwrap_or(node));
                 }
                 let t = t0 + outcome.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
                 let attempt = |exact: bool| {
                     let aim = Aim { last, remaining: count - k, t0: t, target: goal, exact };
                     let (spec, label) = self.spec_for(&current, step, aim);
-                    let solved = Segment::new(spec.clone(), self.settings.transcription.clone())
-                        .map_err(|e| e.to_string())
-                        .and_then(|segment| {
-                            let solution =
-                                segment.solve(&Seed::Quintic, &self.settings.solver).map_err(|e| e.to_string())?;
-                            Ok((segment.name(), solution))
-                        });
+                    let mut options = self.settings.transcription.clone();
+                    if options.object_corridor.is_some() {
+                        options.corridor_way = Some([[start.state.pose.x, start.state.pose.z], [goal.x, goal.z]]);
+                    }
+                    let solved = Segment::new(spec.clone(), options).map_err(|e| e.to_string()).and_then(|segment| {
+                        let solution =
+                            segment.solve(&Seed::Quintic, &self.settings.solver).map_err(|e| e.to_string())?;
+                        Ok((segment.name(), solution))
+                    });
                     (spec, label, solved)
                 };
                 let success = |s: &Result<(String, dcm_core::transcription::SegmentSolution), String>| {
@@ -407,7 +430,7 @@ impl<'a> Planner<'a> {
                         let first = attempt(true);
                         if success(&first.2) { first } else { attempt(false) }
                     }
-                    Move::Release { .. } | Move::Land { .. } => attempt(false),
+                    Move::Release { .. } | Move::Land { .. } | Move::Handover { .. } => attempt(false),
                 };
                 let mut ready = |outcome: &mut PlanOutcome, report: SegmentReport, plan: Plan| {
                     if outcome.segments.is_empty() {
@@ -441,7 +464,7 @@ impl<'a> Planner<'a> {
                             duration: plan.span().map_or(0.0, |(a, b)| b - a),
                             exact_goal: spec.goal.as_constraint,
                         };
-                        if matches!(step, Move::Land { .. }) {
+                        if step.in_flight() {
                             outcome.contact_changes += 1;
                         }
                         ready(&mut outcome, report, plan);
@@ -454,7 +477,7 @@ impl<'a> Planner<'a> {
                         };
                         // An alternative structure first: exclude the failed transition and
                         // search again from where the robot is, if nothing has moved yet.
-                        if !matches!(step, Move::Land { .. }) {
+                        if !step.in_flight() {
                             excluded.insert(edge);
                             if let Some(n) = self.node_of(&current) {
                                 let alternative = astar(
@@ -470,7 +493,7 @@ impl<'a> Planner<'a> {
                             }
                         }
                         // No alternative: the interpolated outer trajectory stands in.
-                        let (plan, end) = self.fallback(&current, &spec, step, &reason);
+                        let (plan, end) = self.fallback(&current, &spec, &reason);
                         let report = SegmentReport {
                             index: outcome.segments.len(),
                             primitive: plan.segments.first().map_or_else(String::new, |s| s.primitive.clone()),
@@ -490,7 +513,7 @@ impl<'a> Planner<'a> {
                             exact_goal: false,
                         };
                         outcome.fallbacks += 1;
-                        if matches!(step, Move::Land { .. }) {
+                        if step.in_flight() {
                             outcome.contact_changes += 1;
                         }
                         ready(&mut outcome, report, plan);
@@ -568,10 +591,11 @@ impl<'a> Planner<'a> {
                     .to_vec();
                 (Structure { rows }, towards, format!("{side} hand lets go"))
             }
-            Move::Land { side, slot, ccw } => {
-                let rows = [Side::Left, Side::Right]
-                    .map(|s| row(s, if s == side { [false, true] } else { [true, true] }))
-                    .to_vec();
+            Move::Land { side, slot, ccw } | Move::Handover { side, slot, ccw } => {
+                // The other hand keeps holding, or lets go as this one lands.
+                let other = if matches!(step, Move::Handover { .. }) { [true, false] } else { [true, true] };
+                let rows =
+                    [Side::Left, Side::Right].map(|s| row(s, if s == side { [false, true] } else { other })).to_vec();
                 let from = match current.end_effectors[side_index(side)] {
                     EndEffectorStart::Free { beta, .. } | EndEffectorStart::Contact { beta } => beta,
                 };
@@ -580,10 +604,14 @@ impl<'a> Planner<'a> {
                 let target =
                     if ccw { from + (target - from).rem_euclid(TAU) } else { from - (from - target).rem_euclid(TAU) };
                 targets[side_index(side)] = Some(target);
+                let then = if matches!(step, Move::Handover { .. }) { ", the other lets go" } else { "" };
                 (
                     Structure { rows },
                     towards,
-                    format!("{side} hand lands on slot {slot} ({:.1}°)", self.space.slot_angle(slot).to_degrees()),
+                    format!(
+                        "{side} hand lands on slot {slot} ({:.1}°){then}",
+                        self.space.slot_angle(slot).to_degrees()
+                    ),
                 )
             }
         };
@@ -607,21 +635,19 @@ impl<'a> Planner<'a> {
 
     /// The outer level's interpolated trajectory for `step` (fifth-order in time, no forces):
     /// a plan marked as a fallback, and where it ends.
-    fn fallback(&self, current: &SegmentStart, spec: &SegmentSpec, step: Move, reason: &str) -> (Plan, SegmentStart) {
+    fn fallback(&self, current: &SegmentStart, spec: &SegmentSpec, reason: &str) -> (Plan, SegmentStart) {
         let spline = self.task.object.shape.spline();
         let (a, b) = (current.state.pose, spec.goal.pose);
         let duration = 1.0;
         let n = 12;
         let quintic = |s: f64| s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
-        let moving = match step {
-            Move::Release { side } | Move::Land { side, .. } => Some(side_index(side)),
-            Move::Rotate { .. } => None,
-        };
+        // Each hand's contact in the segment's two phases: holding, lifting off or landing.
+        let rows: Vec<[bool; 2]> =
+            spec.structure.rows.iter().map(|r| [r.in_contact[0], r.in_contact[r.in_contact.len() - 1]]).collect();
         let polar = |e: usize| match current.end_effectors[e] {
             EndEffectorStart::Contact { beta } => (beta, spline.radius(beta)),
             EndEffectorStart::Free { beta, rho } => (beta, rho),
         };
-        let land_beta = spec.contact_targets.iter().flatten().next().copied();
         let mut knots = Vec::with_capacity(n + 1);
         for i in 0..=n {
             let s = quintic(i as f64 / n as f64);
@@ -629,12 +655,10 @@ impl<'a> Planner<'a> {
             let end_effectors = (0..2)
                 .map(|e| {
                     let (beta0, rho0) = polar(e);
-                    let (beta, rho, in_contact) = match (moving == Some(e), step) {
-                        (true, Move::Release { .. }) => {
-                            (beta0, spline.radius(beta0) + self.task.agent.free_margin * 2.0 * s, i == 0)
-                        }
-                        (true, Move::Land { .. }) => {
-                            let target = land_beta.unwrap_or(beta0);
+                    let (beta, rho, in_contact) = match rows[e] {
+                        [true, false] => (beta0, spline.radius(beta0) + self.task.agent.free_margin * 2.0 * s, i == 0),
+                        [false, true] => {
+                            let target = spec.contact_targets.get(e).copied().flatten().unwrap_or(beta0);
                             let beta = beta0 + s * (target - beta0);
                             let lift = (1.0 - s) * (rho0 - spline.radius(beta0)).max(0.0);
                             (beta, spline.radius(beta) + lift, i == n)
@@ -672,7 +696,7 @@ impl<'a> Planner<'a> {
             object: self.task.object.fingerprint(),
             end_effectors: spec.sides.clone(),
             knots,
-            phases: vec![PhaseTiming { start: 0.0, duration, in_contact: (0..2).map(|e| moving != Some(e)).collect() }],
+            phases: vec![PhaseTiming { start: 0.0, duration, in_contact: rows.iter().map(|r| r[0] && r[1]).collect() }],
             structure: Structure {
                 rows: spec
                     .structure

@@ -23,8 +23,10 @@ pub struct GridSettings {
     /// torque at three quarters of the object's bounding radius (a hand at the side of a round
     /// object may not hold alone, one nearer below or above its centre may).
     pub max_pivot_torque: Option<f64>,
-    /// Whether both hands may change contact in one transition (rule ii allows it; the
-    /// partner then carries the object alone for that transition).
+    /// Whether both hands may change contact in one transition (rule ii allows it). The two
+    /// flights overlap as HOLM primitives allow (SPEC §3: no phase with both hands free): the
+    /// first hand lets go, lands while the second lets go (`Sw2Cnt&Cnt2Sw`), and the second
+    /// lands; each holds alone in turn.
     pub simultaneous_regrasp: bool,
 }
 
@@ -69,8 +71,11 @@ pub enum Transition {
         /// To slot.
         to: u16,
     },
-    /// Both hands move at once (rule ii; only with `simultaneous_regrasp`).
+    /// Both hands move in one transition (rule ii; only with `simultaneous_regrasp`): `first`
+    /// lets go, lands as the other lets go, and the other lands.
     RegraspBoth {
+        /// The hand that moves first.
+        first: Side,
         /// Left's new slot.
         left: u16,
         /// Right's new slot.
@@ -323,11 +328,22 @@ impl SearchProblem for StateSpace {
                         continue;
                     }
                     let next = DiscreteState { phi: s.phi, left: l, right: r };
-                    if self.is_feasible(&next) {
-                        // Both travel; the partner holds alone meanwhile.
-                        let cost = self.regrasp_length(s.left, l, s.right).unwrap_or(self.perimeter)
-                            + self.regrasp_length(s.right, r, s.left).unwrap_or(self.perimeter);
-                        out.push((next, Transition::RegraspBoth { left: l, right: r }, cost));
+                    if !self.is_feasible(&next) {
+                        continue;
+                    }
+                    for first in [Side::Left, Side::Right] {
+                        // (old, new) slots of the hand that moves first and of the other.
+                        let ((a0, a1), (b0, b1)) =
+                            if first == Side::Left { ((s.left, l), (s.right, r)) } else { ((s.right, r), (s.left, l)) };
+                        // The other holds alone while the first flies, then the first (on its
+                        // new slot) while the other flies; neither passes the other.
+                        if !(self.holds_alone(s.phi, b0) && self.holds_alone(s.phi, a1)) {
+                            continue;
+                        }
+                        if let (Some(la), Some(lb)) = (self.regrasp_length(a0, a1, b0), self.regrasp_length(b0, b1, a1))
+                        {
+                            out.push((next, Transition::RegraspBoth { first, left: l, right: r }, la + lb));
+                        }
                     }
                 }
             }

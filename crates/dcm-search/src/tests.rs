@@ -138,3 +138,71 @@ fn an_orientation_no_structure_reaches_is_unreachable() {
     let r = astar(&space, start, SearchLimits::default());
     assert_eq!(r.outcome, SearchOutcome::Unreachable, "{:?}", r.outcome);
 }
+
+/// SPEC §5's unsupported rotation: the partner gives no torque and only part of the weight, so
+/// while the left hand moves the right one must hold the box from below. The outer level alone
+/// proposes a path that never turns away from the goal; the inner level turns the box the
+/// other way during the regrasp (which brings the right hand under it), and the outer level
+/// searches again from the orientation reached.
+#[test]
+fn an_unsupported_rotation_first_turns_the_object_away_from_the_goal() {
+    let task = task("unsupported_rotation_90.toml");
+    let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
+    let mut space = planner.space().clone();
+    space.set_goal(task.goal.pose.phi);
+    let start = start_of(&space, &task);
+    let SearchOutcome::Found { nodes, .. } = astar(&space, start, SearchLimits::default()).outcome else {
+        panic!("the outer level finds a path")
+    };
+    assert!(nodes.windows(2).all(|w| w[1].phi >= w[0].phi), "the outer level turns towards the goal only: {nodes:?}");
+
+    let outcome = planner.plan(&mut |_, _| {});
+    assert_eq!(outcome.status, PlanStatus::Ok);
+    assert_eq!(outcome.fallbacks, 0);
+    assert!(outcome.deviations >= 1, "the inner level ends the regrasp elsewhere than aimed");
+    let plan = outcome.plan.expect("plan");
+    let deg = f64::to_radians;
+    let first_turn = plan.knots.iter().find(|k| k.pose.phi.abs() > deg(10.0)).expect("the object turns");
+    let lowest = plan.knots.iter().map(|k| k.pose.phi).fold(f64::INFINITY, f64::min);
+    println!("first turn to {:.1}°, lowest {:.1}°", first_turn.pose.phi.to_degrees(), lowest.to_degrees());
+    assert!(first_turn.pose.phi < 0.0 && lowest < deg(-30.0), "turns away first");
+    let end = plan.knots.last().expect("knots").pose;
+    assert!(end.x.hypot(end.z) < 0.01 && (end.phi - task.goal.pose.phi).abs() < deg(1.0), "{end:?}");
+    // Carried: inside the scenario's corridor all the way.
+    let corridor = task.corridor.expect("the scenario's corridor");
+    assert!(plan.knots.iter().all(|k| k.pose.x.abs().max(k.pose.z.abs()) <= corridor.half_width + 1e-6));
+    // While the left hand is off, the turn brings the right hand's contact under the object's
+    // centre: its horizontal offset shrinks to under half of what it was at the release.
+    let offsets: Vec<f64> = plan
+        .knots
+        .iter()
+        .filter(|k| !k.end_effectors[0].in_contact)
+        .map(|k| (k.end_effectors[1].position.x - k.pose.x).abs())
+        .collect();
+    let (first, last) = (offsets.first().expect("a free run"), offsets.last().expect("a free run"));
+    println!("right hand's horizontal offset from the centre: {first:.3} m at the release, {last:.3} m at the landing");
+    assert!(last < &(0.5 * first), "{offsets:?}");
+}
+
+/// Both hands changing their grip in one transition (rule ii) become three HOLM segments:
+/// the first hand lets go, lands as the second lets go (`Cnt2Sw&Sw2Cnt` or its mirror), and
+/// the second lands; the plan reaches the goal with a hand on the object at every knot.
+#[test]
+fn a_simultaneous_regrasp_is_planned_as_a_handover() {
+    let task = task("dyadic_box_rotate_180.toml");
+    let mut settings = PlannerSettings::for_task(&task);
+    settings.grid.simultaneous_regrasp = true;
+    let planner = Planner::new(&task, settings).expect("planner");
+    let outcome = planner.plan(&mut |_, _| {});
+    let names: Vec<&str> = outcome.segments.iter().map(|s| s.primitive.as_str()).collect();
+    println!("{names:?}");
+    assert_eq!(outcome.status, PlanStatus::Ok);
+    assert_eq!(outcome.fallbacks, 0);
+    let handover = names.iter().position(|n| *n == "Cnt2Sw&Sw2Cnt" || *n == "Sw2Cnt&Cnt2Sw").expect("a handover");
+    assert!(handover >= 1 && handover + 1 < names.len(), "{names:?}");
+    let plan = outcome.plan.expect("plan");
+    assert!(plan.knots.iter().all(|k| k.end_effectors.iter().any(|e| e.in_contact)), "a hand holds at every knot");
+    let end = plan.knots.last().expect("knots").pose;
+    let goal = task.goal.pose;
+    assert!((end.x - goal.x).hypot(end.z - goal.z) < 0.02 && (end.phi - goal.phi).abs() < 2f64.to_radians());
+}

@@ -72,6 +72,10 @@ enum Command {
         /// Draw the hybrid-plan figure into this PNG file.
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
+        /// Let both hands change their grip in one transition (as a handover: the first lands
+        /// as the second lets go).
+        #[arg(long)]
+        simultaneous_regrasp: bool,
     },
     /// Simulate a plan (a `.json` plan file, or a `.toml` scenario solved first for its fixed
     /// structure) in rapier: feed-forward playback, or execution with impedance-controlled
@@ -137,6 +141,9 @@ enum BenchCommand {
         /// The goal-change scenario.
         #[arg(long, default_value = "examples/scenarios/goal_change_150_to_m55.toml")]
         goal_change: PathBuf,
+        /// Let both hands change their grip in one transition.
+        #[arg(long)]
+        simultaneous_regrasp: bool,
     },
     /// SPEC §2's accuracy table: box_translate_rotate at 2, 4 and 8 knots per phase, played
     /// back open loop in rapier, RMSE per DoF next to the reference's.
@@ -237,8 +244,11 @@ pub fn run() -> ExitCode {
             };
             bench_holm(&options, json, export_tasks.as_deref())
         }
-        Command::Bench { command: BenchCommand::Bilevel { json, per_group, seed, scenario, goal_change } } => {
-            let report = crate::bench::bilevel::run(&scenario, &goal_change, per_group as usize, seed);
+        Command::Bench {
+            command: BenchCommand::Bilevel { json, per_group, seed, scenario, goal_change, simultaneous_regrasp },
+        } => {
+            let grid = dcm_search::GridSettings { simultaneous_regrasp, ..Default::default() };
+            let report = crate::bench::bilevel::run(&scenario, &goal_change, per_group as usize, seed, grid);
             print_report(report, json, crate::bench::bilevel::table)
         }
         Command::Bench { command: BenchCommand::Accuracy { json, scenario, backend } } => {
@@ -254,8 +264,9 @@ pub fn run() -> ExitCode {
             let report = crate::bench::scaling::run(&scenario, iterations as usize, repeats as usize);
             print_report(report, json, crate::bench::scaling::table)
         }
-        Command::Plan { scenario, variant, json, out, plot } => {
-            plan(&scenario, variant.as_deref(), json, out.as_deref(), plot.as_deref())
+        Command::Plan { scenario, variant, json, out, plot, simultaneous_regrasp } => {
+            let grid = dcm_search::GridSettings { simultaneous_regrasp, ..Default::default() };
+            plan(&scenario, variant.as_deref(), grid, json, out.as_deref(), plot.as_deref())
         }
         Command::Sim { input, scenario, variant, mode, backend, step, stiffness, partner_noise, seed, json, plot } => {
             let partner_noise = match partner_noise.as_slice() {
@@ -291,13 +302,20 @@ pub fn run() -> ExitCode {
     }
 }
 
-fn plan(scenario: &Path, variant: Option<&str>, json: bool, out: Option<&Path>, plot: Option<&Path>) -> ExitCode {
+fn plan(
+    scenario: &Path,
+    variant: Option<&str>,
+    grid: dcm_search::GridSettings,
+    json: bool,
+    out: Option<&Path>,
+    plot: Option<&Path>,
+) -> ExitCode {
     let mut progress = |line: &dcm_search::SegmentReport| {
         if !json {
             println!("{}", crate::planning::progress_line(line));
         }
     };
-    let summary = match crate::planning::plan(scenario, variant, &mut progress) {
+    let summary = match crate::planning::plan(scenario, variant, grid, &mut progress) {
         Ok(s) => s,
         Err(e) => return failure(e),
     };

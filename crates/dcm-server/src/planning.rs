@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use dcm_core::Scenario;
-use dcm_search::{PlanStatus, PlannerSettings, SegmentReport, plan_with_switches};
+use dcm_search::{GridSettings, PlanStatus, PlannerSettings, SegmentReport, plan_with_switches};
 use serde::Serialize;
 
 use crate::solve::pick_task;
@@ -73,6 +73,7 @@ pub struct PlanSummary {
 pub fn plan(
     path: &Path,
     variant: Option<&str>,
+    grid: GridSettings,
     progress: &mut dyn FnMut(&SegmentReport),
 ) -> Result<PlanSummary, String> {
     let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
@@ -80,7 +81,7 @@ pub fn plan(
     if task.impact.is_some() {
         return Err(format!("{}: impact-aware tasks are not planned by `dcm plan` yet", task.full_name()));
     }
-    let settings = PlannerSettings::for_task(task);
+    let settings = PlannerSettings { grid, ..PlannerSettings::for_task(task) };
     let mut on_segment = |report: &SegmentReport, _: &dcm_core::Plan| progress(report);
     let (session, first) =
         plan_with_switches(task, settings, &mut on_segment).map_err(|e| format!("{}: {e}", task.full_name()))?;

@@ -112,7 +112,13 @@ pub fn peak_rss_mb() -> f64 {
 }
 
 /// Runs the bench: `per_group` tasks per group from `scenario`'s base task, seeded.
-pub fn run(scenario: &Path, goal_change: &Path, per_group: usize, seed: u64) -> Result<BilevelReport, String> {
+pub fn run(
+    scenario: &Path,
+    goal_change: &Path,
+    per_group: usize,
+    seed: u64,
+    grid_settings: GridSettings,
+) -> Result<BilevelReport, String> {
     let base = Scenario::load(scenario).map_err(|e| e.to_string())?.base().clone();
     let grid = StateSpace::new(&base, GridSettings::default()).map_err(|e| e.to_string())?;
     let mut rng = dcm_core::rng::SplitMix64::new(seed);
@@ -140,7 +146,7 @@ pub fn run(scenario: &Path, goal_change: &Path, per_group: usize, seed: u64) -> 
             if let Some(p) = &mut task.partner {
                 p.initial.goal = task.goal.pose;
             }
-            let settings = PlannerSettings::for_task(&task);
+            let settings = PlannerSettings { grid: grid_settings, ..PlannerSettings::for_task(&task) };
             let planner = Planner::new(&task, settings).map_err(|e| e.to_string())?;
             let o = planner.plan(&mut |_, _| {});
             let reached = o.plan.as_ref().and_then(|p| p.knots.last()).is_some_and(|k| {
@@ -213,7 +219,7 @@ pub fn run(scenario: &Path, goal_change: &Path, per_group: usize, seed: u64) -> 
         });
     }
     let change_task = Scenario::load(goal_change).map_err(|e| e.to_string())?.base().clone();
-    let settings = PlannerSettings::for_task(&change_task);
+    let settings = PlannerSettings { grid: grid_settings, ..PlannerSettings::for_task(&change_task) };
     let (session, _) = plan_with_switches(&change_task, settings, &mut |_, _| {}).map_err(|e| e.to_string())?;
     let replan = session.replans().first().ok_or("the goal-change scenario has no switch")?;
     let goal_change = GoalChange {
