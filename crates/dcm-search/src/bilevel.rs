@@ -6,6 +6,8 @@
 
 use std::collections::HashSet;
 use std::f64::consts::TAU;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use dcm_core::model::{Structure, StructureRow};
@@ -30,6 +32,31 @@ pub struct PlannerSettings {
     pub solver: Settings,
     /// How many times the outer level may search again (deviations and rescues together).
     pub max_searches: usize,
+    /// When to stop early: a cancel flag and a deadline, checked before every search and every
+    /// segment (a segment being solved finishes first).
+    pub stop: Stop,
+}
+
+/// A request to stop planning early.
+#[derive(Clone, Debug, Default)]
+pub struct Stop {
+    /// Set (by another thread) to cancel.
+    pub cancelled: Option<Arc<AtomicBool>>,
+    /// Stop when this instant has passed.
+    pub deadline: Option<Instant>,
+}
+
+impl Stop {
+    /// Why to stop now, if at all.
+    fn reason(&self) -> Option<PlanStatus> {
+        if self.cancelled.as_ref().is_some_and(|c| c.load(Ordering::Relaxed)) {
+            return Some(PlanStatus::Cancelled);
+        }
+        match self.deadline {
+            Some(d) if Instant::now() >= d => Some(PlanStatus::DeadlineExceeded),
+            _ => None,
+        }
+    }
 }
 
 impl Default for PlannerSettings {
@@ -40,6 +67,7 @@ impl Default for PlannerSettings {
             transcription: TranscriptionOptions::default(),
             solver: Settings::default(),
             max_searches: 50,
+            stop: Stop::default(),
         }
     }
 }
@@ -74,6 +102,10 @@ pub enum PlanStatus {
     Infeasible(String),
     /// A plan was made, but it ends away from the goal (more than 5 cm or 5°): by how much.
     Incomplete(String),
+    /// Stopped by the caller's cancel flag (`PlannerSettings::stop`); the plan so far is kept.
+    Cancelled,
+    /// Stopped at the caller's deadline; the plan so far is kept.
+    DeadlineExceeded,
 }
 
 /// One segment as the planner reports it.
@@ -358,6 +390,10 @@ impl<'a> Planner<'a> {
             return outcome;
         };
         'search: loop {
+            if let Some(stopped) = self.settings.stop.reason() {
+                outcome.status = stopped;
+                break;
+            }
             if outcome.searches >= self.settings.max_searches {
                 outcome.status = PlanStatus::Infeasible(format!(
                     "gave up after {} searches without reaching the goal",
@@ -397,6 +433,10 @@ impl<'a> Planner<'a> {
             // lands it where the search cannot go on from.
             let mut snapshot = Snapshot::take(&outcome, &current, node);
             for (k, (step, aimed, edge)) in steps.into_iter().enumerate() {
+                if let Some(stopped) = self.settings.stop.reason() {
+                    outcome.status = stopped;
+                    break 'search;
+                }
                 let last = k + 1 == count;
                 if !step.in_flight() {
                     snapshot = Snapshot::take(&outcome, &current, self.node_of(&current).unwrap_or(node));

@@ -25,6 +25,6 @@ pub mod space;
 mod tests;
 
 pub use astar::{SearchLimits, SearchOutcome, SearchProblem, SearchResult, astar};
-pub use bilevel::{PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport};
+pub use bilevel::{PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport, Stop};
 pub use session::{Replan, Session, plan_with_switches};
 pub use space::{DiscreteState, GridSettings, SpaceError, StateSpace, Transition};

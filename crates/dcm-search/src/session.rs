@@ -58,6 +58,16 @@ impl Session {
         Ok((session, outcome))
     }
 
+    /// The task as it stands (with the partner switches of replannings).
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// Sets when the next replannings stop early (a cancel flag, a deadline).
+    pub fn set_stop(&mut self, stop: crate::Stop) {
+        self.settings.stop = stop;
+    }
+
     /// The plan as it stands.
     pub fn plan(&self) -> Option<&Plan> {
         self.plan.as_ref()

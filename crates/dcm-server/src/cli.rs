@@ -77,6 +77,44 @@ enum Command {
         #[arg(long)]
         simultaneous_regrasp: bool,
     },
+    /// Serve plans: the planner daemon on an iceoryx2 request-response service (Plan, Replan,
+    /// Cancel, Health; segments stream as they are solved). Stops on SIGINT or SIGTERM.
+    Serve {
+        /// The iceoryx2 service name.
+        #[arg(long, default_value = crate::daemon::DEFAULT_SERVICE)]
+        service: String,
+        /// Worker threads that plan (Health and Cancel never wait for them).
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=256))]
+        workers: u32,
+    },
+    /// Ask a running daemon (`dcm serve`) for a plan of a scenario, showing the segments as
+    /// they stream in; exits non-zero unless the reply's status is OK.
+    Request {
+        /// Scenario file (not needed with --health).
+        #[arg(required_unless_present = "health")]
+        scenario: Option<PathBuf>,
+        /// The iceoryx2 service name.
+        #[arg(long, default_value = crate::daemon::DEFAULT_SERVICE)]
+        service: String,
+        /// Plan this variant of the scenario.
+        #[arg(long)]
+        variant: Option<String>,
+        /// Seconds the daemon may take (0: no deadline).
+        #[arg(long, default_value_t = 0.0)]
+        deadline: f64,
+        /// Let both hands change their grip in one transition.
+        #[arg(long)]
+        simultaneous_regrasp: bool,
+        /// Ask how the daemon is instead.
+        #[arg(long)]
+        health: bool,
+        /// Print JSON (with the plan) instead of progress lines and a summary.
+        #[arg(long)]
+        json: bool,
+        /// Write the plan as JSON into this file.
+        #[arg(long, value_name = "FILE.json")]
+        out: Option<PathBuf>,
+    },
     /// Simulate a plan (a `.json` plan file, or a `.toml` scenario solved first for its fixed
     /// structure) in rapier: feed-forward playback, or execution with impedance-controlled
     /// hands and real contacts, against the scenario's partner.
@@ -263,6 +301,58 @@ pub fn run() -> ExitCode {
         Command::Bench { command: BenchCommand::Scaling { json, scenario, iterations, repeats } } => {
             let report = crate::bench::scaling::run(&scenario, iterations as usize, repeats as usize);
             print_report(report, json, crate::bench::scaling::table)
+        }
+        Command::Serve { service, workers } => {
+            let options = crate::daemon::ServeOptions { service, workers: workers as usize, ..Default::default() };
+            let mut ready = |s: &crate::daemon::ServeSummary| {
+                eprintln!(
+                    "dcm serve: serving `{}` with {} workers (pid {}){}",
+                    options.service,
+                    options.workers,
+                    std::process::id(),
+                    if s.cleaned_dead_nodes > 0 {
+                        format!("; removed what {} dead processes left", s.cleaned_dead_nodes)
+                    } else {
+                        String::new()
+                    }
+                );
+            };
+            match crate::daemon::serve(&options, None, &mut ready) {
+                Ok(s) => {
+                    eprintln!("dcm serve: stopped after {:.1} s, {} requests", s.uptime_s, s.requests);
+                    ExitCode::SUCCESS
+                }
+                Err(e) => failure(e),
+            }
+        }
+        Command::Request { scenario, service, variant, deadline, simultaneous_regrasp, health, json, out } => {
+            let summary = if health {
+                crate::request::health(&service)
+            } else {
+                let options =
+                    crate::request::RequestOptions { service, variant, deadline_s: deadline, simultaneous_regrasp };
+                let mut progress = |line: &crate::request::SegmentLine| {
+                    if !json {
+                        println!("{}", crate::request::segment_line(line));
+                    }
+                };
+                let path = scenario.unwrap_or_else(|| unreachable!("clap requires a scenario without --health"));
+                crate::request::plan(&path, &options, &mut progress)
+            };
+            let summary = match summary {
+                Ok(s) => s,
+                Err(e) => return failure(e),
+            };
+            let printed = print_result(&summary, json, crate::request::describe);
+            if let Some(plan) = &summary.plan
+                && !write_plan(plan, out.as_deref())
+            {
+                return ExitCode::FAILURE;
+            }
+            if summary.status != "OK" {
+                return ExitCode::FAILURE;
+            }
+            printed
         }
         Command::Plan { scenario, variant, json, out, plot, simultaneous_regrasp } => {
             let grid = dcm_search::GridSettings { simultaneous_regrasp, ..Default::default() };

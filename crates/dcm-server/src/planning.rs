@@ -3,8 +3,8 @@
 
 use std::path::Path;
 
-use dcm_core::Scenario;
-use dcm_search::{GridSettings, PlanStatus, PlannerSettings, SegmentReport, plan_with_switches};
+use dcm_core::{Scenario, Task};
+use dcm_search::{GridSettings, PlanOutcome, PlanStatus, PlannerSettings, SegmentReport, Session, plan_with_switches};
 use serde::Serialize;
 
 use crate::solve::pick_task;
@@ -78,23 +78,43 @@ pub fn plan(
 ) -> Result<PlanSummary, String> {
     let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
     let task = pick_task(&scenario, variant)?;
+    let settings = PlannerSettings { grid, ..PlannerSettings::for_task(task) };
+    let mut on_segment = |report: &SegmentReport, _: &dcm_core::Plan| progress(report);
+    let (session, first) = plan_task(task, settings, &mut on_segment)?;
+    Ok(summarise(task, &session, &first))
+}
+
+/// Plans `task` (and replays its switches), calling `on_segment` with every segment as it is
+/// ready: the session and the first leg's outcome.
+pub fn plan_task(
+    task: &Task,
+    settings: PlannerSettings,
+    on_segment: &mut dyn FnMut(&SegmentReport, &dcm_core::Plan),
+) -> Result<(Session, PlanOutcome), String> {
     if task.impact.is_some() {
         return Err(format!("{}: impact-aware tasks are not planned by `dcm plan` yet", task.full_name()));
     }
-    let settings = PlannerSettings { grid, ..PlannerSettings::for_task(task) };
-    let mut on_segment = |report: &SegmentReport, _: &dcm_core::Plan| progress(report);
-    let (session, first) =
-        plan_with_switches(task, settings, &mut on_segment).map_err(|e| format!("{}: {e}", task.full_name()))?;
-    let status_of = |s: &PlanStatus| match s {
+    plan_with_switches(task, settings, on_segment).map_err(|e| format!("{}: {e}", task.full_name()))
+}
+
+/// The status's name (as on the wire) and its reason.
+pub fn status_of(s: &PlanStatus) -> (String, Option<String>) {
+    match s {
         PlanStatus::Ok => ("OK".to_string(), None),
         PlanStatus::Infeasible(why) => ("INFEASIBLE".to_string(), Some(why.clone())),
         PlanStatus::Incomplete(why) => ("INCOMPLETE".to_string(), Some(why.clone())),
-    };
+        PlanStatus::Cancelled => ("CANCELLED".to_string(), None),
+        PlanStatus::DeadlineExceeded => ("DEADLINE_EXCEEDED".to_string(), None),
+    }
+}
+
+/// The summary of a session after its first leg `first` (and any replannings).
+pub fn summarise(task: &Task, session: &Session, first: &PlanOutcome) -> PlanSummary {
     let (status, reason) = status_of(session.status());
-    let legs = std::iter::once(&first).chain(session.replans().iter().map(|r| &r.outcome));
+    let legs = std::iter::once(first).chain(session.replans().iter().map(|r| &r.outcome));
     let plan = session.plan().cloned();
     let sum = |f: fn(&dcm_search::PlanOutcome) -> usize| legs.clone().map(f).sum::<usize>();
-    Ok(PlanSummary {
+    PlanSummary {
         task: task.full_name(),
         status,
         reason,
@@ -124,7 +144,7 @@ pub fn plan(
         final_pose: plan.as_ref().and_then(|p| p.knots.last()).map(|k| k.pose.to_array()),
         goal: session.goal().to_array(),
         plan,
-    })
+    }
 }
 
 /// A progress line.

@@ -181,6 +181,9 @@ pub fn run(
                     (PlanStatus::Ok | PlanStatus::Incomplete(_), None) => {
                         format!("Δφ {:.0}°: no plan", delta.to_degrees())
                     }
+                    (PlanStatus::Cancelled | PlanStatus::DeadlineExceeded, _) => {
+                        format!("Δφ {:.0}°: stopped: {:?}", delta.to_degrees(), o.status)
+                    }
                 });
             }
             let per: Vec<f64> = o.segments.iter().filter(|s| !s.fallback).map(|s| s.solve_ms).collect();

@@ -1,0 +1,152 @@
+//! A client of the planner daemon: one iceoryx2 node and client port, requests sent as encoded
+//! [`pb::Request`]s, each answered by a stream of [`pb::Response`]s ending with one flagged
+//! `last`.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeWaitFailure;
+use iceoryx2::port::client::Client as ClientPort;
+use iceoryx2::prelude::*;
+use prost::Message;
+
+use super::protocol::{PROTOCOL_VERSION, pb};
+
+/// Why a request got no answer.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    /// No daemon serves the service.
+    #[error("no daemon serves `{0}` (start one with `dcm serve`)")]
+    NoDaemon(String),
+    /// The daemon went away before the last response.
+    #[error("the daemon went away before answering request {0}")]
+    Disconnected(u64),
+    /// No last response within the client's own timeout.
+    #[error("no answer to request {0} within {1:.1} s")]
+    Timeout(u64, f64),
+    /// A response that does not decode.
+    #[error("a response does not decode: {0}")]
+    Decode(String),
+    /// SIGINT or SIGTERM while waiting.
+    #[error("interrupted")]
+    Interrupted,
+    /// iceoryx2 refused.
+    #[error("iceoryx2: {0}")]
+    Ipc(String),
+}
+
+/// A connection to a daemon's service.
+pub struct Client {
+    service: String,
+    node: Node<ipc::Service>,
+    port: ClientPort<ipc::Service, [u8], (), [u8], ()>,
+    next_id: AtomicU64,
+    /// How long to wait for a request's last response.
+    pub timeout: Duration,
+}
+
+impl Client {
+    /// Opens the service `service` (it must exist: a daemon, or one that was there, made it).
+    pub fn connect(service: &str) -> Result<Self, ClientError> {
+        set_log_level(LogLevel::Error);
+        let ipc = |what: &'static str| move |e: &dyn std::fmt::Debug| ClientError::Ipc(format!("{what}: {e:?}"));
+        let node = NodeBuilder::new()
+            .name(&"dcm-client".try_into().map_err(|e| ipc("node name")(&e))?)
+            .create::<ipc::Service>()
+            .map_err(|e| ipc("node")(&e))?;
+        let name: ServiceName =
+            service.try_into().map_err(|e| ClientError::Ipc(format!("`{service}` is not a service name: {e:?}")))?;
+        let opened = node.service_builder(&name).request_response::<[u8], [u8]>().open();
+        let service_port = opened.map_err(|_| ClientError::NoDaemon(service.to_string()))?;
+        let port = service_port
+            .client_builder()
+            .initial_max_slice_len(16 * 1024)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| ipc("client port")(&e))?;
+        // Request ids unique across this process's clients.
+        let seed = u64::from(std::process::id()) << 32;
+        Ok(Self {
+            service: service.to_string(),
+            node,
+            port,
+            next_id: AtomicU64::new(seed + 1),
+            timeout: Duration::from_secs(600),
+        })
+    }
+
+    /// Sends `kind` and calls `on_response` with every response of its stream: the last one.
+    pub fn call(
+        &self,
+        kind: pb::request::Kind,
+        on_response: &mut dyn FnMut(&pb::Response),
+    ) -> Result<pb::Response, ClientError> {
+        let id = self.next_id.fetch_add(1, Ordering::Relaxed);
+        let request = pb::Request { version: PROTOCOL_VERSION, request_id: id, kind: Some(kind) };
+        self.call_raw(id, &request.encode_to_vec(), on_response)
+    }
+
+    /// Sends `bytes` as they are (for tests and fuzzing: anything, well-formed or not) and waits
+    /// for the stream's last response; `id` is only for messages.
+    pub fn call_raw(
+        &self,
+        id: u64,
+        bytes: &[u8],
+        on_response: &mut dyn FnMut(&pb::Response),
+    ) -> Result<pb::Response, ClientError> {
+        let slot = self.port.loan_slice_uninit(bytes.len()).map_err(|e| ClientError::Ipc(format!("loan: {e:?}")))?;
+        let pending = slot.write_from_slice(bytes).send().map_err(|e| ClientError::Ipc(format!("send: {e:?}")))?;
+        let started = Instant::now();
+        let mut spins = 0u32;
+        loop {
+            match pending.receive() {
+                Ok(Some(r)) => {
+                    spins = 0;
+                    let response = pb::Response::decode(r.payload()).map_err(|e| ClientError::Decode(e.to_string()))?;
+                    on_response(&response);
+                    if response.last {
+                        return Ok(response);
+                    }
+                    continue;
+                }
+                Ok(None) => {}
+                Err(e) => return Err(ClientError::Ipc(format!("receive: {e:?}"))),
+            }
+            if !pending.is_connected() {
+                // The daemon may have sent its last responses just before letting go.
+                if let Ok(Some(r)) = pending.receive() {
+                    let response = pb::Response::decode(r.payload()).map_err(|e| ClientError::Decode(e.to_string()))?;
+                    on_response(&response);
+                    if response.last {
+                        return Ok(response);
+                    }
+                    continue;
+                }
+                return Err(if pending.number_of_server_connections() == 0 {
+                    ClientError::NoDaemon(self.service.clone())
+                } else {
+                    ClientError::Disconnected(id)
+                });
+            }
+            if started.elapsed() > self.timeout {
+                return Err(ClientError::Timeout(id, self.timeout.as_secs_f64()));
+            }
+            // Spin (yielding) for the first milliseconds, then nap: a fast answer is seen at
+            // once, a long plan does not burn a core.
+            spins += 1;
+            let nap = if spins < 20_000 { Duration::ZERO } else { Duration::from_micros(500) };
+            if nap.is_zero() {
+                std::thread::yield_now();
+            }
+            match self.node.wait(nap) {
+                Ok(()) | Err(NodeWaitFailure::Interrupt) => {}
+                Err(NodeWaitFailure::TerminationRequest) => return Err(ClientError::Interrupted),
+            }
+        }
+    }
+
+    /// `Health`.
+    pub fn health(&self) -> Result<pb::Response, ClientError> {
+        self.call(pb::request::Kind::Health(pb::HealthRequest {}), &mut |_| {})
+    }
+}
