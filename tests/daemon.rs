@@ -5,6 +5,7 @@
 
 mod common;
 
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
@@ -22,15 +23,27 @@ struct Daemon {
 
 static COUNTER: AtomicUsize = AtomicUsize::new(0);
 
+fn unique_service() -> String {
+    format!("dcm/test/{}-{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed))
+}
+
 impl Daemon {
     fn start(workers: u32) -> Self {
-        let service = format!("dcm/test/{}-{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
-        Self::start_on(&service, workers)
+        Self::start_on(&unique_service(), workers)
     }
 
     fn start_on(service: &str, workers: u32) -> Self {
+        Self::start_recording(service, workers, None)
+    }
+
+    fn start_recording(service: &str, workers: u32, record: Option<&Path>) -> Self {
+        let mut args =
+            vec!["serve".to_string(), "--service".into(), service.into(), "--workers".into(), workers.to_string()];
+        if let Some(dir) = record {
+            args.extend(["--record".to_string(), dir.display().to_string()]);
+        }
         let child = Command::new(env!("CARGO_BIN_EXE_dcm"))
-            .args(["serve", "--service", service, "--workers", &workers.to_string()])
+            .args(&args)
             .current_dir(repo_root())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -292,4 +305,283 @@ fn sigterm_stops_cleanly_and_a_sigkilled_daemon_is_replaced_on_the_same_name() {
     let client = daemon.client();
     let reply = client.call(plan_request(scenario("box_translate_rotate.toml"), ""), &mut |_| {}).expect("plan");
     assert_eq!(reply.status, Status::Ok as i32, "{}", reply.message);
+}
+
+/// Resident memory of a process (kB), from /proc.
+fn resident_kb(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("/proc status");
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .expect("VmRSS")
+}
+
+#[test]
+fn concurrent_clients_get_their_own_replies_and_a_killed_client_changes_nothing() {
+    let daemon = Daemon::start(2);
+    // 8 clients × 50 requests, Plans (each client its own goal) between Health requests: every
+    // reply is for its own request and plans the goal its client asked for.
+    let base = scenario("box_translate_rotate.toml");
+    assert!(base.contains("phi_deg = 90.0 }"));
+    let clients: Vec<_> = (0..8)
+        .map(|k| {
+            let (service, base) = (daemon.service.clone(), base.clone());
+            std::thread::spawn(move || {
+                let client = Client::connect(&service).expect("connect");
+                let goal_deg = 60.0 + 5.0 * k as f64;
+                let text = base.replace("phi_deg = 90.0 }", &format!("phi_deg = {goal_deg:.1} }}"));
+                let mut plans = 0;
+                for i in 0..50u32 {
+                    if i.is_multiple_of(5) {
+                        let reply = client.call(plan_request(text.clone(), ""), &mut |_| {}).expect("plan");
+                        assert_eq!(reply.status, Status::Ok as i32, "client {k}: {}", reply.message);
+                        let Some(pb::response::Kind::Plan(p)) = reply.kind else { panic!("client {k}: a plan reply") };
+                        let goal = p.goal.expect("goal");
+                        assert!((goal.phi.to_degrees() - goal_deg).abs() < 1e-9, "client {k} got another's plan");
+                        plans += 1;
+                    } else {
+                        health_is_ok(&client);
+                    }
+                }
+                plans
+            })
+        })
+        .collect();
+    let plans: usize = clients.into_iter().map(|c| c.join().expect("client thread")).sum();
+    assert_eq!(plans, 80);
+
+    // A client killed in the middle of a long plan.
+    let mut victim = Command::new(env!("CARGO_BIN_EXE_dcm"))
+        .args([
+            "request",
+            "examples/scenarios/dyadic_box_rotate_180.toml",
+            "--variant",
+            "rotate_330",
+            "--service",
+            &daemon.service,
+        ])
+        .current_dir(repo_root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("client");
+    std::thread::sleep(Duration::from_millis(300));
+    victim.kill().expect("kill the client");
+    let _ = victim.wait();
+    let client = daemon.client();
+    health_is_ok(&client);
+    let reply = client.call(plan_request(base, ""), &mut |_| {}).expect("plan");
+    assert_eq!(reply.status, Status::Ok as i32, "{}", reply.message);
+}
+
+#[test]
+fn a_thousand_requests_leave_the_daemons_memory_flat() {
+    let daemon = Daemon::start(1);
+    let client = daemon.client();
+    let text = scenario("box_translate_rotate.toml");
+    // Every tenth request plans and keeps a session; the daemon holds at most 64, so the
+    // warm-up (70 plans) fills them before the thousand measured requests.
+    let request = |i: usize| {
+        if i.is_multiple_of(10) {
+            let reply = client.call(plan_request(text.clone(), ""), &mut |_| {}).expect("plan");
+            assert_eq!(reply.status, Status::Ok as i32, "{}", reply.message);
+        } else {
+            health_is_ok(&client);
+        }
+    };
+    for i in 0..700 {
+        request(i);
+    }
+    let before = resident_kb(daemon.child.id());
+    for i in 700..1700 {
+        request(i);
+    }
+    let after = resident_kb(daemon.child.id());
+    println!("daemon resident memory: {before} kB after 700 requests, {after} kB after 1 000 more");
+    assert!((after as f64) < 1.1 * before as f64, "{before} kB → {after} kB");
+}
+
+/// A Python with the reference MCAP reader (`tests/python/requirements.txt`), in a virtual
+/// environment under `target/` made on first use.
+fn python_with_mcap() -> PathBuf {
+    let root = repo_root();
+    let venv = root.join("target/test-venv");
+    let python = venv.join("bin/python");
+    let requirements = root.join("tests/python/requirements.txt");
+    let wanted = std::fs::read_to_string(&requirements).expect("requirements");
+    let stamp = venv.join(".requirements-installed");
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) && python.is_file() {
+        return python;
+    }
+    let run = |cmd: &mut Command| {
+        let out = cmd.output().expect("run");
+        assert!(out.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&out.stderr));
+    };
+    run(Command::new("python3").args(["-m", "venv"]).arg(&venv));
+    run(Command::new(&python).args(["-m", "pip", "install", "--quiet", "-r"]).arg(&requirements));
+    std::fs::write(&stamp, wanted).expect("stamp");
+    python
+}
+
+/// The reference reader's account of a recording.
+fn read_back(file: &Path) -> serde_json::Value {
+    let out = Command::new(python_with_mcap())
+        .arg(repo_root().join("tests/python/read_mcap.py"))
+        .arg(file)
+        .output()
+        .expect("python");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("JSON")
+}
+
+fn the_recording_in(dir: &Path) -> PathBuf {
+    let files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .expect("recording folder")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    files[0].clone()
+}
+
+/// What a client saw: requests sent, responses received, knots of the plans replied.
+#[derive(Default)]
+struct Seen {
+    requests: u64,
+    responses: u64,
+    knots: u64,
+}
+
+impl Seen {
+    fn call(&mut self, client: &Client, kind: pb::request::Kind) -> pb::Response {
+        self.requests += 1;
+        let mut n = 0;
+        let last = client.call(kind, &mut |_| n += 1).expect("answer");
+        self.responses += n;
+        if let Some(pb::response::Kind::Plan(p)) = &last.kind
+            && !p.plan_json.is_empty()
+        {
+            self.knots += dcm_core::Plan::from_json(&p.plan_json).expect("plan").knots.len() as u64;
+        }
+        last
+    }
+
+    /// A last Health request: the daemon's count of requests served tells the ones this test
+    /// did not send through `call` (the connection handshakes and the start-up check, Health
+    /// requests with one response each).
+    fn settle(&mut self, client: &Client) {
+        let last = self.call(client, pb::request::Kind::Health(pb::HealthRequest {}));
+        let Some(pb::response::Kind::Health(h)) = last.kind else { panic!("a health reply") };
+        let others = h.requests_served - self.requests;
+        self.requests += others;
+        self.responses += others;
+    }
+
+    fn check(&self, file: &Path, read: &serde_json::Value) {
+        let count = |topic: &str| read["counts"][topic].as_u64().unwrap_or(0);
+        assert_eq!(count("/dcm/requests"), self.requests, "{}: {read}", file.display());
+        assert_eq!(count("/dcm/responses"), self.responses, "{read}");
+        assert_eq!(count("/dcm/object"), self.knots, "{read}");
+        assert_eq!(count("/dcm/scene"), self.knots, "{read}");
+        assert_eq!(read["schemas"]["/dcm/object"], "foxglove.FrameTransform");
+        assert_eq!(read["schemas"]["/dcm/scene"], "foxglove.SceneUpdate");
+        assert_eq!(read["schemas"]["/dcm/responses"], "dcm.planner.v1.Response");
+    }
+}
+
+#[test]
+fn recordings_read_back_with_an_independent_reader_also_after_sigkill() {
+    let base = std::env::temp_dir().join(format!("dcm-record-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+
+    // A daemon stopped with SIGTERM: its recording is complete.
+    let dir = base.join("term");
+    let mut daemon = Daemon::start_recording(&unique_service(), 1, Some(&dir));
+    let client = daemon.client();
+    let mut seen = Seen::default();
+    let plan = seen.call(&client, plan_request(scenario("box_translate_rotate.toml"), ""));
+    let Some(pb::response::Kind::Plan(p)) = plan.kind else { panic!("a plan reply") };
+    seen.call(&client, pb::request::Kind::Health(pb::HealthRequest {}));
+    seen.call(&client, plan_request("name = ".into(), ""));
+    let goal = Some(pb::Pose { x: 0.0, z: 0.0, phi: 0.5 });
+    seen.call(
+        &client,
+        pb::request::Kind::Replan(pb::ReplanRequest { session_id: p.session_id, at: 0.3, goal, ..Default::default() }),
+    );
+    seen.settle(&client);
+    drop(client);
+    daemon.signal("-TERM");
+    assert!(daemon.child.wait().expect("wait").success());
+    let file = the_recording_in(&dir);
+    let read = read_back(&file);
+    assert_eq!(read["complete"], true, "{read}");
+    seen.check(&file, &read);
+    let total: u64 = read["counts"].as_object().expect("counts").values().map(|v| v.as_u64().unwrap_or(0)).sum();
+    assert_eq!(read["message_count"].as_u64(), Some(total));
+    // dcm inspect agrees.
+    let out = dcm(&["inspect", file.to_str().expect("path"), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let inspected: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!((inspected["messages"].as_u64(), inspected["complete"].as_bool()), (Some(total), Some(true)));
+    drop(daemon);
+
+    // A daemon killed with SIGKILL: its recording has no summary, but every reply it sent (and
+    // everything before it) is in a finished chunk.
+    let dir = base.join("kill");
+    let daemon = Daemon::start_recording(&unique_service(), 1, Some(&dir));
+    let client = daemon.client();
+    let mut seen = Seen::default();
+    seen.call(&client, plan_request(scenario("box_translate_rotate.toml"), ""));
+    seen.settle(&client);
+    daemon.signal("-KILL");
+    drop(client);
+    drop(daemon);
+    let file = the_recording_in(&dir);
+    let read = read_back(&file);
+    assert_eq!(read["complete"], false, "{read}");
+    seen.check(&file, &read);
+    let out = dcm(&["inspect", file.to_str().expect("path")]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("no summary"), "{}", String::from_utf8_lossy(&out.stdout));
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[test]
+fn dcm_demo_runs_the_whole_service_and_says_where_its_files_are() {
+    let out_dir = std::env::temp_dir().join(format!("dcm-demo-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out_dir);
+    let out = dcm(&["demo", "--out", out_dir.to_str().expect("path")]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.lines().filter(|l| l.trim_start().starts_with("segment")).count() >= 8, "{text}");
+    assert!(text.contains("replan through the daemon"), "{text}");
+    // The replanned plan, executed with a partner who changed their mind, reaches the new goal.
+    let end: f64 = text
+        .split("ends at φ = ")
+        .nth(1)
+        .and_then(|r| r.split('°').next())
+        .and_then(|v| v.trim().parse().ok())
+        .expect("the executed end");
+    assert!((end - 45.0).abs() < 2.0, "{text}");
+    for name in ["simulation.mcap", "replanned_plan.png", "replanned_plan.json"] {
+        assert!(out_dir.join(name).is_file(), "{name}: {text}");
+        assert!(text.contains(name), "{text}");
+    }
+    let recording = std::fs::read_dir(&out_dir)
+        .expect("out")
+        .map(|e| e.expect("entry").path())
+        .find(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("dcm-")))
+        .expect("the daemon's recording");
+    let out = dcm(&["inspect", recording.to_str().expect("path"), "--json"]);
+    let inspected: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(inspected["complete"], true);
+    let responses = inspected["channels"]
+        .as_array()
+        .expect("channels")
+        .iter()
+        .find(|c| c["topic"] == "/dcm/responses")
+        .expect("responses");
+    assert!(responses["messages"].as_u64().unwrap_or(0) >= 12, "{inspected}");
+    let _ = std::fs::remove_dir_all(&out_dir);
 }

@@ -77,6 +77,14 @@ enum Command {
         #[arg(long)]
         simultaneous_regrasp: bool,
     },
+    /// The whole service in one run: a daemon (recording to MCAP), catalogue plans streamed
+    /// from it, and a plan executed in dcm-sim against a partner whose goal switches mid-run,
+    /// replanned through the daemon; writes the recording, a plot and the simulation.
+    Demo {
+        /// Folder for what the demo writes.
+        #[arg(long, default_value = "dcm-demo", value_name = "DIR")]
+        out: PathBuf,
+    },
     /// Serve plans: the planner daemon on an iceoryx2 request-response service (Plan, Replan,
     /// Cancel, Health; segments stream as they are solved). Stops on SIGINT or SIGTERM.
     Serve {
@@ -86,6 +94,17 @@ enum Command {
         /// Worker threads that plan (Health and Cancel never wait for them).
         #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=256))]
         workers: u32,
+        /// Record requests, responses and plans (Foxglove scenes) into an MCAP file in DIR.
+        #[arg(long, value_name = "DIR")]
+        record: Option<PathBuf>,
+    },
+    /// Summarise an MCAP recording: channels, message counts, time range.
+    Inspect {
+        /// The recording.
+        file: PathBuf,
+        /// Print JSON instead.
+        #[arg(long)]
+        json: bool,
     },
     /// Ask a running daemon (`dcm serve`) for a plan of a scenario, showing the segments as
     /// they stream in; exits non-zero unless the reply's status is OK.
@@ -196,6 +215,19 @@ enum BenchCommand {
         #[arg(long, default_value = "both", value_parser = ["2d", "3d", "both"])]
         backend: String,
     },
+    /// What the daemon costs beyond planning: Health round trips, and Plan round trips of a
+    /// 12-segment plan less the planning time (an in-process daemon on iceoryx2).
+    Ipc {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Health requests timed.
+        #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+        health: u32,
+        /// Plan requests timed.
+        #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        plans: u32,
+    },
     /// The SQP solver on the Hock–Schittkowski collection and a constrained Rosenbrock.
     Nlp {
         /// Print JSON instead of a table.
@@ -267,6 +299,9 @@ pub fn run() -> ExitCode {
     match cli.command {
         Command::Scenario { command: ScenarioCommand::Check { files } } => scenario_check(&files),
         Command::Bench { command: BenchCommand::Nlp { json, repeats } } => bench_nlp(json, repeats as usize),
+        Command::Bench { command: BenchCommand::Ipc { json, health, plans } } => {
+            print_report(crate::bench::ipc::run(health as usize, plans as usize), json, crate::bench::ipc::table)
+        }
         Command::Bench {
             command:
                 BenchCommand::Holm { json, per_object, seed, primitives, knots, max_iterations, no_baseline, export_tasks },
@@ -302,14 +337,36 @@ pub fn run() -> ExitCode {
             let report = crate::bench::scaling::run(&scenario, iterations as usize, repeats as usize);
             print_report(report, json, crate::bench::scaling::table)
         }
-        Command::Serve { service, workers } => {
-            let options = crate::daemon::ServeOptions { service, workers: workers as usize, ..Default::default() };
+        Command::Demo { out } => {
+            let options = crate::demo::DemoOptions { out, ..Default::default() };
+            match crate::demo::run(&options, &mut |line| println!("{line}")) {
+                Ok(s) => {
+                    println!("written:");
+                    if let Some(r) = &s.recording {
+                        println!(
+                            "  {}  the daemon's recording (requests, replies, plans as Foxglove scenes; `dcm inspect` it)",
+                            r.display()
+                        );
+                    }
+                    println!("  {}  the executed motion (MCAP, Foxglove)", s.simulation.display());
+                    println!("  {}  the replanned plan's figure", s.plot.display());
+                    println!("  {}  the replanned plan (JSON, for `dcm sim`)", s.plan.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => failure(e),
+            }
+        }
+        Command::Inspect { file, json } => print_report(crate::record::inspect(&file), json, crate::record::describe),
+        Command::Serve { service, workers, record } => {
+            let options =
+                crate::daemon::ServeOptions { service, workers: workers as usize, record, ..Default::default() };
             let mut ready = |s: &crate::daemon::ServeSummary| {
                 eprintln!(
-                    "dcm serve: serving `{}` with {} workers (pid {}){}",
+                    "dcm serve: serving `{}` with {} workers (pid {}){}{}",
                     options.service,
                     options.workers,
                     std::process::id(),
+                    s.recording.as_ref().map_or_else(String::new, |p| format!(", recording to {}", p.display())),
                     if s.cleaned_dead_nodes > 0 {
                         format!("; removed what {} dead processes left", s.cleaned_dead_nodes)
                     } else {
@@ -319,7 +376,14 @@ pub fn run() -> ExitCode {
             };
             match crate::daemon::serve(&options, None, &mut ready) {
                 Ok(s) => {
-                    eprintln!("dcm serve: stopped after {:.1} s, {} requests", s.uptime_s, s.requests);
+                    eprintln!(
+                        "dcm serve: stopped after {:.1} s, {} requests{}",
+                        s.uptime_s,
+                        s.requests,
+                        s.recording
+                            .as_ref()
+                            .map_or_else(String::new, |p| format!("; recording closed: {}", p.display()))
+                    );
                     ExitCode::SUCCESS
                 }
                 Err(e) => failure(e),

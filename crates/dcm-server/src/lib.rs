@@ -8,8 +8,10 @@
 pub mod bench;
 pub mod cli;
 pub mod daemon;
+pub mod demo;
 pub mod planning;
 pub mod plot;
+pub mod record;
 pub mod request;
 pub mod sim;
 pub mod solve;

@@ -4,6 +4,7 @@ pub mod accuracy;
 pub mod bilevel;
 pub mod holm;
 pub mod holm_export;
+pub mod ipc;
 pub mod scaling;
 
 use std::time::Instant;

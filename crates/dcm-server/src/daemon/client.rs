@@ -27,6 +27,9 @@ pub enum ClientError {
     /// A response that does not decode.
     #[error("a response does not decode: {0}")]
     Decode(String),
+    /// A response for another request.
+    #[error("request {0} got a response for request {1}")]
+    Mismatch(u64, u64),
     /// SIGINT or SIGTERM while waiting.
     #[error("interrupted")]
     Interrupted,
@@ -66,13 +69,31 @@ impl Client {
             .map_err(|e| ipc("client port")(&e))?;
         // Request ids unique across this process's clients.
         let seed = u64::from(std::process::id()) << 32;
-        Ok(Self {
+        let client = Self {
             service: service.to_string(),
             node,
             port,
             next_id: AtomicU64::new(seed + 1),
             timeout: Duration::from_secs(600),
-        })
+        };
+        client.handshake()?;
+        Ok(client)
+    }
+
+    /// A Health round trip before the first real request. The first response to a new client
+    /// can be lost when it takes over the slot of a client that was killed (measured: about one
+    /// time in ten right after a kill; iceoryx2 0.10): the request arrives, its response does
+    /// not, and the stream ends. Health is harmless to repeat, so it absorbs that here.
+    fn handshake(&self) -> Result<(), ClientError> {
+        let mut tries = 0;
+        loop {
+            tries += 1;
+            match self.health() {
+                Ok(_) => return Ok(()),
+                Err(ClientError::Disconnected(_)) if tries < 5 => continue,
+                Err(e) => return Err(e),
+            }
+        }
     }
 
     /// Sends `kind` and calls `on_response` with every response of its stream: the last one.
@@ -83,7 +104,11 @@ impl Client {
     ) -> Result<pb::Response, ClientError> {
         let id = self.next_id.fetch_add(1, Ordering::Relaxed);
         let request = pb::Request { version: PROTOCOL_VERSION, request_id: id, kind: Some(kind) };
-        self.call_raw(id, &request.encode_to_vec(), on_response)
+        let last = self.call_raw(id, &request.encode_to_vec(), on_response)?;
+        if last.request_id != id {
+            return Err(ClientError::Mismatch(id, last.request_id));
+        }
+        Ok(last)
     }
 
     /// Sends `bytes` as they are (for tests and fuzzing: anything, well-formed or not) and waits
@@ -103,6 +128,12 @@ impl Client {
                 Ok(Some(r)) => {
                     spins = 0;
                     let response = pb::Response::decode(r.payload()).map_err(|e| ClientError::Decode(e.to_string()))?;
+                    // A response for another request (iceoryx2 may hand this client the stream
+                    // of a killed client's request whose slot it took over) is not ours; 0 is
+                    // the daemon's id for a request it could not read.
+                    if response.request_id != id && response.request_id != 0 {
+                        continue;
+                    }
                     on_response(&response);
                     if response.last {
                         return Ok(response);
@@ -116,6 +147,12 @@ impl Client {
                 // The daemon may have sent its last responses just before letting go.
                 if let Ok(Some(r)) = pending.receive() {
                     let response = pb::Response::decode(r.payload()).map_err(|e| ClientError::Decode(e.to_string()))?;
+                    // A response for another request (iceoryx2 may hand this client the stream
+                    // of a killed client's request whose slot it took over) is not ours; 0 is
+                    // the daemon's id for a request it could not read.
+                    if response.request_id != id && response.request_id != 0 {
+                        continue;
+                    }
                     on_response(&response);
                     if response.last {
                         return Ok(response);

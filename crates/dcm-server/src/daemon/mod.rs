@@ -14,4 +14,4 @@ pub mod server;
 
 pub use client::{Client, ClientError};
 pub use protocol::{DEFAULT_SERVICE, PROTOCOL_VERSION, pb};
-pub use server::{ServeError, ServeOptions, ServeSummary, serve};
+pub use server::{InProcess, ServeError, ServeOptions, ServeSummary, serve};

@@ -47,11 +47,13 @@ pub struct ServeOptions {
     pub workers: usize,
     /// Jobs that may wait for a worker; more are refused with UNAVAILABLE.
     pub max_queue: usize,
+    /// Record every request, response and plan into an MCAP file in this folder.
+    pub record: Option<PathBuf>,
 }
 
 impl Default for ServeOptions {
     fn default() -> Self {
-        Self { service: super::DEFAULT_SERVICE.into(), workers: 2, max_queue: 64 }
+        Self { service: super::DEFAULT_SERVICE.into(), workers: 2, max_queue: 64, record: None }
     }
 }
 
@@ -64,6 +66,8 @@ pub struct ServeSummary {
     pub cleaned_dead_nodes: u64,
     /// How long it served (s).
     pub uptime_s: f64,
+    /// The recording, if any.
+    pub recording: Option<PathBuf>,
 }
 
 /// Why the daemon could not serve.
@@ -75,6 +79,9 @@ pub enum ServeError {
     /// iceoryx2 refused (the service, a port).
     #[error("iceoryx2: {0}")]
     Ipc(String),
+    /// The recording.
+    #[error("--record: {0}")]
+    Record(#[from] crate::record::RecordError),
 }
 
 type Active = ActiveRequest<ipc::Service, [u8], (), [u8], ()>;
@@ -93,10 +100,12 @@ struct Job {
     work: Work,
 }
 
-/// A response for the request `key`.
+/// A response for the request `key` (with the plan and the object's outline, for the
+/// recording, when it is a plan's final reply).
 struct Outgoing {
     key: u64,
     response: pb::Response,
+    scene: Option<(Plan, Vec<dcm_core::Vec2>)>,
 }
 
 /// A request being answered.
@@ -147,6 +156,42 @@ impl Sessions {
 
 fn ipc(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> ServeError + '_ {
     move |e| ServeError::Ipc(format!("{what}: {e:?}"))
+}
+
+/// A daemon serving in a thread of this process (for `dcm demo` and `dcm bench ipc`).
+pub struct InProcess {
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<Result<ServeSummary, ServeError>>,
+}
+
+impl InProcess {
+    /// Starts a daemon with `options` and waits until it serves.
+    pub fn start(options: ServeOptions) -> Result<Self, String> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = mpsc::channel();
+        let thread = {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                serve(&options, Some(stop), &mut |_| {
+                    let _ = ready_tx.send(());
+                })
+            })
+        };
+        if ready_rx.recv().is_err() {
+            // The daemon ended before it served: its error says why.
+            return Err(match thread.join() {
+                Ok(Err(e)) => e.to_string(),
+                _ => "the daemon did not start".into(),
+            });
+        }
+        Ok(Self { stop, thread })
+    }
+
+    /// Stops it (as SIGTERM would) and waits for it: what it did.
+    pub fn stop(self) -> Result<ServeSummary, String> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.join().map_err(|_| "the daemon thread panicked".to_string())?.map_err(|e| e.to_string())
+    }
 }
 
 /// Serves plans on `options.service` until SIGINT or SIGTERM (or `stop` is set); `on_ready` is
@@ -214,8 +259,17 @@ pub fn serve(
     let mut next_key = 0u64;
     let next_session = AtomicU64::new(1);
     let mut last_activity = Instant::now();
+    let mut last_cleanup = Instant::now();
+    let mut recorder = options.record.as_deref().map(crate::record::Recorder::create).transpose()?;
+    summary.recording = recorder.as_ref().map(|r| r.path().to_path_buf());
+    let recorder_cell = std::cell::RefCell::new(&mut recorder);
     let send = |active: &Active, response: &pb::Response| -> bool {
         let bytes = response.encode_to_vec();
+        if let Some(r) = recorder_cell.borrow_mut().as_mut()
+            && let Err(e) = r.response(&bytes, response.last)
+        {
+            eprintln!("dcm serve: recording: {e}");
+        }
         match active.loan_slice_uninit(bytes.len()) {
             Ok(slot) => slot.write_from_slice(&bytes).send().is_ok(),
             Err(_) => false,
@@ -247,6 +301,11 @@ pub fn serve(
             };
             last_activity = Instant::now();
             summary.requests += 1;
+            if let Some(r) = recorder_cell.borrow_mut().as_mut()
+                && let Err(e) = r.request(active.payload())
+            {
+                eprintln!("dcm serve: recording: {e}");
+            }
             let request = match decode_request(active.payload()) {
                 Ok(r) => r,
                 Err(refusal) => {
@@ -378,12 +437,23 @@ pub fn serve(
             last_activity = Instant::now();
             if let Some(f) = in_flight.get(&out.key) {
                 send(&f.active, &out.response);
+                if let (Some((plan, outline)), Some(r)) = (&out.scene, recorder_cell.borrow_mut().as_mut())
+                    && let Err(e) = r.plan(plan, crate::record::now_ns(), outline)
+                {
+                    eprintln!("dcm serve: recording: {e}");
+                }
                 if out.response.last {
                     in_flight.remove(&out.key);
                 }
             }
         }
-        // Clients that went away: cancel their work, forget their requests.
+        // Clients that went away: cancel their work, forget their requests. A killed client
+        // never says so; removing dead nodes' resources (a few times a second) is what lets
+        // its requests show as disconnected.
+        if last_cleanup.elapsed() > Duration::from_millis(200) {
+            last_cleanup = Instant::now();
+            let _ = node.try_cleanup_dead_nodes();
+        }
         in_flight.retain(|_, f| {
             let connected = f.active.is_connected();
             if !connected {
@@ -415,6 +485,9 @@ pub fn serve(
     }
     for (_, f) in in_flight.drain() {
         send(&f.active, &response(f.request_id, pb::Status::Unavailable, "the daemon is shutting down", true));
+    }
+    if let Some(r) = recorder {
+        r.finish()?;
     }
     summary.uptime_s = started.elapsed().as_secs_f64();
     Ok(summary)
@@ -476,17 +549,24 @@ fn worker(jobs: &Mutex<mpsc::Receiver<Job>>, out: &mpsc::Sender<Outgoing>, share
         shared.queued.fetch_sub(1, Ordering::Relaxed);
         shared.busy.fetch_add(1, Ordering::Relaxed);
         let (key, id, session_id) = (job.key, job.request_id, job.session);
-        let reply =
-            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(job, out, shared))).unwrap_or_else(|_| {
-                response(id, pb::Status::Internal, format!("planning session {session_id} panicked"), true)
+        let started = Instant::now();
+        let (mut reply, scene) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(job, out, shared)))
+            .unwrap_or_else(|_| {
+                (response(id, pb::Status::Internal, format!("planning session {session_id} panicked"), true), None)
             });
+        if let Some(pb::response::Kind::Plan(p)) = &mut reply.kind {
+            p.worker_ms = started.elapsed().as_secs_f64() * 1e3;
+        }
         shared.busy.fetch_sub(1, Ordering::Relaxed);
-        let _ = out.send(Outgoing { key, response: reply });
+        let _ = out.send(Outgoing { key, response: reply, scene });
     }
 }
 
-/// Runs a job, streaming its segments; the final response.
-fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> pb::Response {
+/// A plan and its object's outline, for the recording.
+type Scene = Option<(Plan, Vec<dcm_core::Vec2>)>;
+
+/// Runs a job, streaming its segments; the final response (and the plan, for the recording).
+fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> (pb::Response, Scene) {
     let Job { key, request_id: id, session: session_id, stop, work } = job;
     let segment = |report: &SegmentReport, plan: &Plan| {
         let mut r = response(id, pb::Status::Ok, "", false);
@@ -503,13 +583,13 @@ fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> pb::Response 
             fallback: report.fallback,
             plan_json: serde_json::to_string(plan).unwrap_or_default(),
         }));
-        let _ = out.send(Outgoing { key, response: r });
+        let _ = out.send(Outgoing { key, response: r, scene: None });
     };
     match work {
         Work::Plan { request } => {
             let (task, grid) = match task_of(&request) {
                 Ok(t) => t,
-                Err(m) => return response(id, pb::Status::InvalidArgument, m, true),
+                Err(m) => return (response(id, pb::Status::InvalidArgument, m, true), None),
             };
             let settings = PlannerSettings { grid, stop, ..PlannerSettings::for_task(&task) };
             let stream = request.stream_segments;
@@ -519,20 +599,21 @@ fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> pb::Response 
                 }
             };
             match plan_task(&task, settings, &mut on_segment) {
-                Err(m) => response(id, pb::Status::InvalidArgument, m, true),
+                Err(m) => (response(id, pb::Status::InvalidArgument, m, true), None),
                 Ok((session, first)) => {
                     let summary = summarise(&task, &session, &first);
                     let reply = plan_reply(id, session_id, &summary);
+                    let scene = summary.plan.map(|p| (p, task.object.shape.spline().sample(96)));
                     if let Ok(mut s) = shared.sessions.lock() {
                         s.insert(session_id, session);
                     }
-                    reply
+                    (reply, scene)
                 }
             }
         }
         Work::Replan { session, at, goal, partner, stream } => {
             let Ok(mut session) = session.lock() else {
-                return response(id, pb::Status::Internal, format!("session {session_id} is poisoned"), true);
+                return (response(id, pb::Status::Internal, format!("session {session_id} is poisoned"), true), None);
             };
             session.set_stop(stop);
             let mut on_segment = |r: &SegmentReport, p: &Plan| {
@@ -541,14 +622,15 @@ fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> pb::Response 
                 }
             };
             match session.replan(at, goal, partner, &mut on_segment) {
-                Err(e) => response(id, pb::Status::InvalidArgument, format!("replan: {e}"), true),
+                Err(e) => (response(id, pb::Status::InvalidArgument, format!("replan: {e}"), true), None),
                 Ok(replan) => {
                     let first = replan.outcome.clone();
                     let task = session.task().clone();
                     let mut summary = summarise(&task, &session, &first);
                     summary.first_segment_ms = first.first_segment_ms;
                     summary.total_ms = first.total_ms;
-                    plan_reply(id, session_id, &summary)
+                    let reply = plan_reply(id, session_id, &summary);
+                    (reply, summary.plan.map(|p| (p, task.object.shape.spline().sample(96))))
                 }
             }
         }
@@ -562,7 +644,7 @@ fn task_of(request: &pb::PlanRequest) -> Result<(Task, GridSettings), String> {
     let scenario =
         Scenario::from_toml(&request.scenario_toml, Path::new(source), &base_dir).map_err(|e| e.to_string())?;
     let variant = (!request.variant.is_empty()).then_some(request.variant.as_str());
-    let task = pick_task(&scenario, variant)?.clone();
+    let task = pick_task(&scenario, variant).map_err(|e| e.replacen("--variant", "plan.variant", 1))?.clone();
     Ok((task, GridSettings { simultaneous_regrasp: request.simultaneous_regrasp, ..Default::default() }))
 }
 
@@ -597,6 +679,7 @@ fn plan_reply(id: u64, session_id: u64, s: &PlanSummary) -> pb::Response {
         final_pose: pose(s.final_pose),
         goal: pose(Some(s.goal)),
         reached_goal: s.reached_goal,
+        worker_ms: 0.0,
     }));
     r
 }

@@ -1,0 +1,217 @@
+//! `dcm demo`: the whole service in one run. A daemon starts in this process (recording to
+//! MCAP), catalogue plans are requested from it with their segments shown as they stream in,
+//! then a task whose partner changes their mind: planned, executed in dcm-sim against a
+//! simulated partner whose goal switches mid-run, replanned through the daemon at the switch,
+//! and the plan that results executed; the plan is drawn and the simulated motion recorded.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use dcm_core::{Plan, Scenario};
+use dcm_sim::{ExecuteSettings, SimPartner};
+
+use crate::daemon::protocol::{pb, status_name};
+use crate::daemon::{Client, InProcess, ServeOptions};
+use crate::record::{Recorder, now_ns};
+
+/// Where the demo reads and writes.
+#[derive(Clone, Debug)]
+pub struct DemoOptions {
+    /// Folder for the recording, the plot and the simulation's recording.
+    pub out: PathBuf,
+    /// Scenarios planned first, for their streamed segments.
+    pub catalogue: Vec<PathBuf>,
+    /// The task whose partner changes their mind.
+    pub switching: PathBuf,
+    /// When the partner's goal switches (s).
+    pub switch_at: f64,
+    /// The orientation it switches to (degrees).
+    pub switch_to_deg: f64,
+}
+
+impl Default for DemoOptions {
+    fn default() -> Self {
+        Self {
+            out: PathBuf::from("dcm-demo"),
+            catalogue: ["box_translate_rotate", "unsupported_rotation_90"]
+                .iter()
+                .map(|s| PathBuf::from(format!("examples/scenarios/{s}.toml")))
+                .collect(),
+            // Measured: its plans, before and after the switch, execute to millimetres; the
+            // catalogue's goal_change_150_to_m55 plans do not yet (docs/daemon.md).
+            switching: PathBuf::from("examples/scenarios/unsupported_rotation_90.toml"),
+            switch_at: 2.0,
+            switch_to_deg: 45.0,
+        }
+    }
+}
+
+/// What the demo wrote.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DemoSummary {
+    /// The daemon's recording (requests, responses, plans as Foxglove scenes).
+    pub recording: Option<PathBuf>,
+    /// The executed motion as an MCAP recording.
+    pub simulation: PathBuf,
+    /// The final plan's figure.
+    pub plot: PathBuf,
+    /// The final plan.
+    pub plan: PathBuf,
+}
+
+fn plan_request(path: &Path) -> Result<pb::PlanRequest, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    Ok(pb::PlanRequest {
+        scenario_toml: text,
+        stream_segments: true,
+        source: path.display().to_string(),
+        base_dir: path
+            .parent()
+            .and_then(|p| std::fs::canonicalize(p).ok())
+            .map(|p| p.display().to_string())
+            .unwrap_or_default(),
+        ..Default::default()
+    })
+}
+
+/// Sends `kind`, printing each streamed segment; the final reply and its plan.
+fn ask(client: &Client, kind: pb::request::Kind, say: &mut dyn FnMut(String)) -> Result<(pb::PlanReply, Plan), String> {
+    let started = Instant::now();
+    let reply = client
+        .call(kind, &mut |r| {
+            if let Some(pb::response::Kind::Segment(s)) = &r.kind {
+                say(format!(
+                    "  segment {:>2} {:<14} {:<36} {:<10} received at {:>7.1} ms",
+                    s.index,
+                    s.primitive,
+                    s.transition,
+                    s.solver_status,
+                    started.elapsed().as_secs_f64() * 1e3
+                ));
+            }
+        })
+        .map_err(|e| e.to_string())?;
+    let Some(pb::response::Kind::Plan(p)) = reply.kind else {
+        return Err(format!("{}: {}", status_name(reply.status), reply.message));
+    };
+    say(format!(
+        "  {}: {} segments, {} contact changes, horizon {:.1} s, planned in {:.1} ms, round trip {:.1} ms",
+        reply.message,
+        p.segments,
+        p.contact_changes,
+        p.horizon_s,
+        p.planning_ms,
+        started.elapsed().as_secs_f64() * 1e3
+    ));
+    if reply.status != pb::Status::Ok as i32 {
+        return Err(reply.message);
+    }
+    let plan = Plan::from_json(&p.plan_json).map_err(|e| format!("the reply's plan: {e}"))?;
+    Ok((p, plan))
+}
+
+/// Runs the demo, saying what happens line by line.
+pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSummary, String> {
+    std::fs::create_dir_all(&options.out).map_err(|e| format!("{}: {e}", options.out.display()))?;
+    let service = format!("dcm/demo-{}", std::process::id());
+    let daemon = InProcess::start(ServeOptions {
+        service: service.clone(),
+        workers: 2,
+        record: Some(options.out.clone()),
+        ..Default::default()
+    })?;
+    let result = (|| -> Result<(PathBuf, PathBuf, PathBuf), String> {
+        let client = Client::connect(&service).map_err(|e| e.to_string())?;
+        let health = client.health().map_err(|e| e.to_string())?;
+        if let Some(pb::response::Kind::Health(h)) = &health.kind {
+            say(format!(
+                "daemon `{service}` up: dcm {}, protocol {}, {} workers",
+                h.software_version, h.protocol_version, h.workers
+            ));
+        }
+        for path in &options.catalogue {
+            say(format!("plan {}", path.display()));
+            ask(&client, pb::request::Kind::Plan(plan_request(path)?), say)?;
+        }
+
+        // The partner changes their mind: planned for the scenario's goal, then at `switch_at`
+        // the partner's goal (and the task's) switches.
+        let scenario = Scenario::load(&options.switching).map_err(|e| e.to_string())?;
+        let mut task = scenario.base().clone();
+        let (at, new_goal) =
+            (options.switch_at, dcm_core::Pose { phi: options.switch_to_deg.to_radians(), ..task.goal.pose });
+        let partner = task
+            .partner
+            .as_mut()
+            .ok_or_else(|| format!("{}: has no partner to change their mind", options.switching.display()))?;
+        let partner_after = dcm_core::PartnerParams { goal: new_goal, ..partner.initial };
+        partner.switches.push((at, partner_after));
+        say(format!("plan {}, φ = {:.0}°", options.switching.display(), task.goal.pose.phi.to_degrees()));
+        let (first, first_plan) = ask(&client, pb::request::Kind::Plan(plan_request(&options.switching)?), say)?;
+        let gravity = task.gravity.acceleration();
+        let settings = ExecuteSettings::default();
+        let before = dcm_sim::execute(
+            &first_plan.up_to_segment_end_after(at),
+            &task.object,
+            gravity,
+            task.partner.clone().map(SimPartner::new),
+            &settings,
+        )
+        .map_err(|e| e.to_string())?;
+        let at_switch =
+            before.motion.trajectory.iter().rev().find(|(t, _)| *t <= at).map(|(_, p)| *p).unwrap_or_default();
+        say(format!(
+            "execute in dcm-sim: at t = {at:.1} s the partner switches to φ = {:.0}° (the object at φ = {:.1}°); replan through the daemon",
+            new_goal.phi.to_degrees(),
+            at_switch.phi.to_degrees()
+        ));
+        let replan = pb::request::Kind::Replan(pb::ReplanRequest {
+            session_id: first.session_id,
+            at,
+            goal: Some(new_goal.into()),
+            partner: Some(pb::PartnerParams {
+                goal: Some(partner_after.goal.into()),
+                goal_velocity: Some(pb::Pose {
+                    x: partner_after.goal_velocity.x,
+                    z: partner_after.goal_velocity.z,
+                    phi: partner_after.goal_velocity.phi,
+                }),
+                stiffness: partner_after.stiffness.to_vec(),
+                damping: partner_after.damping.to_vec(),
+            }),
+            stream_segments: true,
+            ..Default::default()
+        });
+        let (_, plan) = ask(&client, replan, say)?;
+        let trace =
+            dcm_sim::execute(&plan, &task.object, gravity, task.partner.clone().map(SimPartner::new), &settings)
+                .map_err(|e| e.to_string())?;
+        let end = trace.motion.trajectory.last().map(|(_, p)| *p).unwrap_or_default();
+        say(format!(
+            "executed the replanned plan ({:.1} s) with impedance hands and real contacts: RMSE x {:.1} mm, z {:.1} mm, φ {:.2}°; contact kept {:.0} %; peak contact force {:.1} N; ends at φ = {:.1}° (goal {:.0}°)",
+            plan.span().map_or(0.0, |(a, b)| b - a),
+            trace.motion.rmse.x * 1e3,
+            trace.motion.rmse.z * 1e3,
+            trace.motion.rmse.phi_deg,
+            trace.contact_kept * 100.0,
+            trace.peak_contact_force,
+            end.phi.to_degrees(),
+            new_goal.phi.to_degrees()
+        ));
+
+        let plot = options.out.join("replanned_plan.png");
+        crate::plot::hybrid_plan(&plan, &task.object, &plot)?;
+        let plan_path = options.out.join("replanned_plan.json");
+        std::fs::write(&plan_path, plan.to_json()).map_err(|e| format!("{}: {e}", plan_path.display()))?;
+        let sim_path = options.out.join("simulation.mcap");
+        let mut recorder = Recorder::create_at(&sim_path).map_err(|e| e.to_string())?;
+        recorder
+            .trajectory(&trace.motion.trajectory, now_ns(), &task.object.shape.spline().sample(96))
+            .map_err(|e| e.to_string())?;
+        recorder.finish().map_err(|e| e.to_string())?;
+        Ok((sim_path, plot, plan_path))
+    })();
+    let served = daemon.stop()?;
+    let (simulation, plot, plan) = result?;
+    Ok(DemoSummary { recording: served.recording, simulation, plot, plan })
+}

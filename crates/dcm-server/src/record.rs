@@ -1,0 +1,393 @@
+//! MCAP recordings (`dcm serve --record DIR`) and their summary (`dcm inspect FILE.mcap`).
+//!
+//! A recording is chunked, zstd-compressed and indexed. Channels:
+//! - `/dcm/requests`, `/dcm/responses`: every request and response as it went over the wire,
+//!   protobuf, with the protocol's own schema (`dcm.planner.v1.Request` / `Response`, from the
+//!   descriptor set `build.rs` keeps);
+//! - `/dcm/object` (`foxglove.FrameTransform`) and `/dcm/scene` (`foxglove.SceneUpdate`: the
+//!   object's outline, the hands as spheres, contact forces as arrows), JSON, at every knot of
+//!   each plan replied, so Foxglove shows the object and hands moving with no set-up. A plan's
+//!   knots are stamped from the time its reply was sent on.
+//!
+//! The chunk in progress is finished after every final reply, so a recording of a daemon that
+//! was killed is readable up to its last reply.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use dcm_core::Plan;
+use serde_json::json;
+
+use crate::daemon::protocol::DESCRIPTOR_SET;
+
+/// Why a recording could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The file system.
+    #[error("{0}: {1}")]
+    Io(String, std::io::Error),
+    /// The MCAP writer or reader.
+    #[error("{0}: {1}")]
+    Mcap(String, mcap::McapError),
+}
+
+/// Nanoseconds since the Unix epoch, now.
+pub fn now_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+struct Channels {
+    requests: u16,
+    responses: u16,
+    object: u16,
+    scene: u16,
+}
+
+/// An open recording.
+pub struct Recorder {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    channels: Channels,
+    sequence: u32,
+}
+
+/// A minimal JSON Schema naming the fields of a Foxglove message (Foxglove recognises the
+/// schema by its name).
+fn json_schema(properties: &[&str]) -> Vec<u8> {
+    let props: serde_json::Map<String, serde_json::Value> =
+        properties.iter().map(|p| ((*p).to_string(), json!({}))).collect();
+    serde_json::to_vec(&json!({ "type": "object", "properties": props })).unwrap_or_default()
+}
+
+impl Recorder {
+    /// Starts a recording in `dir` (created if needed), named after the time and process.
+    pub fn create(dir: &Path) -> Result<Self, RecordError> {
+        std::fs::create_dir_all(dir).map_err(|e| RecordError::Io(dir.display().to_string(), e))?;
+        Self::create_at(&dir.join(format!("dcm-{}-{}.mcap", now_ns() / 1_000_000, std::process::id())))
+    }
+
+    /// Starts a recording into the file `path`.
+    pub fn create_at(path: &Path) -> Result<Self, RecordError> {
+        let path = path.to_path_buf();
+        let name = path.display().to_string();
+        let file = File::create(&path).map_err(|e| RecordError::Io(name.clone(), e))?;
+        let mcap = |e| RecordError::Mcap(name.clone(), e);
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(256 * 1024))
+            .profile("dcm")
+            .library(concat!("dcm ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(mcap)?;
+        let none = BTreeMap::new();
+        let request = writer.add_schema("dcm.planner.v1.Request", "protobuf", DESCRIPTOR_SET).map_err(mcap)?;
+        let response = writer.add_schema("dcm.planner.v1.Response", "protobuf", DESCRIPTOR_SET).map_err(mcap)?;
+        let transform = writer
+            .add_schema(
+                "foxglove.FrameTransform",
+                "jsonschema",
+                &json_schema(&["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"]),
+            )
+            .map_err(mcap)?;
+        let scene = writer
+            .add_schema("foxglove.SceneUpdate", "jsonschema", &json_schema(&["deletions", "entities"]))
+            .map_err(mcap)?;
+        let channels = Channels {
+            requests: writer.add_channel(request, "/dcm/requests", "protobuf", &none).map_err(mcap)?,
+            responses: writer.add_channel(response, "/dcm/responses", "protobuf", &none).map_err(mcap)?,
+            object: writer.add_channel(transform, "/dcm/object", "json", &none).map_err(mcap)?,
+            scene: writer.add_channel(scene, "/dcm/scene", "json", &none).map_err(mcap)?,
+        };
+        Ok(Self { path, writer, channels, sequence: 0 })
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn write(&mut self, channel: u16, time: u64, data: &[u8]) -> Result<(), RecordError> {
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: self.sequence,
+            log_time: time,
+            publish_time: time,
+        };
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| RecordError::Mcap(self.path.display().to_string(), e))
+    }
+
+    /// A request as received.
+    pub fn request(&mut self, bytes: &[u8]) -> Result<(), RecordError> {
+        self.write(self.channels.requests, now_ns(), bytes)
+    }
+
+    /// A response as sent; `last` finishes the chunk (so a killed daemon's file keeps it).
+    pub fn response(&mut self, bytes: &[u8], last: bool) -> Result<(), RecordError> {
+        self.write(self.channels.responses, now_ns(), bytes)?;
+        if last {
+            self.writer.flush().map_err(|e| RecordError::Mcap(self.path.display().to_string(), e))?;
+        }
+        Ok(())
+    }
+
+    /// A motion (the object's pose over time, e.g. simulated) as the object's frame and outline,
+    /// from `start_ns` on.
+    pub fn trajectory(
+        &mut self,
+        motion: &[(f64, dcm_core::Pose)],
+        start_ns: u64,
+        outline: &[dcm_core::Vec2],
+    ) -> Result<(), RecordError> {
+        let points = outline_points(outline);
+        let t0 = motion.first().map_or(0.0, |(t, _)| *t);
+        for (t, pose) in motion {
+            let time = start_ns + ((t - t0).max(0.0) * 1e9) as u64;
+            let transform = frame_transform(time, pose).to_string();
+            let scene = json!({ "deletions": [], "entities": [outline_entity(time, &points)] }).to_string();
+            self.write(self.channels.object, time, transform.as_bytes())?;
+            self.write(self.channels.scene, time, scene.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// A plan as Foxglove messages: the object's frame and the scene at every knot, from
+    /// `start_ns` on; `outline` is the object's boundary in its own frame.
+    pub fn plan(&mut self, plan: &Plan, start_ns: u64, outline: &[dcm_core::Vec2]) -> Result<(), RecordError> {
+        let points = outline_points(outline);
+        let t0 = plan.knots.first().map_or(0.0, |k| k.t);
+        for k in &plan.knots {
+            let time = start_ns + ((k.t - t0).max(0.0) * 1e9) as u64;
+            let mut spheres = Vec::new();
+            let mut arrows = Vec::new();
+            for e in &k.end_effectors {
+                let at = json!({ "x": e.position.x, "y": 0.0, "z": e.position.z });
+                let colour = if e.in_contact { rgba(0.2, 0.8, 0.2, 1.0) } else { rgba(0.9, 0.6, 0.1, 1.0) };
+                spheres.push(json!({
+                    "pose": { "position": at, "orientation": quaternion(0.0) },
+                    "size": { "x": 0.04, "y": 0.04, "z": 0.04 },
+                    "color": colour,
+                }));
+                let magnitude = e.force.norm();
+                if e.in_contact && magnitude > 1e-6 {
+                    // An arrow along the force (1 cm per N) from the contact point: the arrow's
+                    // +x turned in the plane to the force's direction.
+                    arrows.push(json!({
+                        "pose": { "position": at, "orientation": quaternion(e.force.z.atan2(e.force.x)) },
+                        "shaft_length": 0.01 * magnitude,
+                        "shaft_diameter": 0.01,
+                        "head_length": 0.03,
+                        "head_diameter": 0.025,
+                        "color": rgba(0.9, 0.1, 0.1, 1.0),
+                    }));
+                }
+            }
+            let hands = entity(time, "hands", "world", json!({ "spheres": spheres, "arrows": arrows }));
+            let scene = json!({ "deletions": [], "entities": [outline_entity(time, &points), hands] }).to_string();
+            let transform = frame_transform(time, &k.pose).to_string();
+            self.write(self.channels.object, time, transform.as_bytes())?;
+            self.write(self.channels.scene, time, scene.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// Writes the summary and closes the file.
+    pub fn finish(mut self) -> Result<PathBuf, RecordError> {
+        let name = self.path.display().to_string();
+        self.writer.finish().map_err(|e| RecordError::Mcap(name.clone(), e))?;
+        Ok(self.path)
+    }
+}
+
+/// A Foxglove time.
+fn stamp(time: u64) -> serde_json::Value {
+    json!({ "sec": time / 1_000_000_000, "nsec": time % 1_000_000_000 })
+}
+
+fn rgba(r: f64, g: f64, b: f64, a: f64) -> serde_json::Value {
+    json!({ "r": r, "g": g, "b": b, "a": a })
+}
+
+/// The rotation by `angle` in the plane: the plane is x (horizontal) and z (up), and a positive
+/// angle turns x towards z, about −y.
+fn quaternion(angle: f64) -> serde_json::Value {
+    let (s, c) = (angle / 2.0).sin_cos();
+    json!({ "x": 0.0, "y": -s, "z": 0.0, "w": c })
+}
+
+/// The object's frame in the world at `pose`.
+fn frame_transform(time: u64, pose: &dcm_core::Pose) -> serde_json::Value {
+    json!({
+        "timestamp": stamp(time),
+        "parent_frame_id": "world",
+        "child_frame_id": "object",
+        "translation": { "x": pose.x, "y": 0.0, "z": pose.z },
+        "rotation": quaternion(pose.phi),
+    })
+}
+
+/// A scene entity with every primitive list present (empty unless `extra` fills it).
+fn entity(time: u64, id: &str, frame: &str, extra: serde_json::Value) -> serde_json::Value {
+    let mut e = json!({
+        "timestamp": stamp(time),
+        "frame_id": frame,
+        "id": id,
+        "lifetime": { "sec": 0, "nsec": 0 },
+        "frame_locked": frame == "object",
+        "metadata": [],
+        "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": [], "triangles": [], "texts": [], "models": [],
+    });
+    if let (Some(e), Some(extra)) = (e.as_object_mut(), extra.as_object()) {
+        e.extend(extra.clone());
+    }
+    e
+}
+
+/// A closed outline's points.
+fn outline_points(outline: &[dcm_core::Vec2]) -> Vec<serde_json::Value> {
+    let mut points: Vec<serde_json::Value> = outline.iter().map(|p| json!({ "x": p.x, "y": 0.0, "z": p.z })).collect();
+    if let Some(first) = points.first().cloned() {
+        points.push(first);
+    }
+    points
+}
+
+/// The object's outline as a line strip in its own frame.
+fn outline_entity(time: u64, points: &[serde_json::Value]) -> serde_json::Value {
+    entity(
+        time,
+        "object",
+        "object",
+        json!({ "lines": [{
+            "type": 0,
+            "pose": { "position": { "x": 0.0, "y": 0.0, "z": 0.0 }, "orientation": quaternion(0.0) },
+            "thickness": 0.01,
+            "scale_invariant": false,
+            "points": points,
+            "color": rgba(0.3, 0.5, 0.9, 1.0),
+            "colors": [],
+            "indices": [],
+        }] }),
+    )
+}
+
+/// One channel of a recording, as `dcm inspect` shows it.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ChannelSummary {
+    /// Topic.
+    pub topic: String,
+    /// Schema name.
+    pub schema: String,
+    /// Message encoding.
+    pub encoding: String,
+    /// Messages.
+    pub messages: u64,
+}
+
+/// What `dcm inspect` prints.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Inspection {
+    /// The file.
+    pub file: String,
+    /// Whether the file has its summary (it was closed) or was read record by record up to
+    /// where it ends (a killed writer).
+    pub complete: bool,
+    /// Channels.
+    pub channels: Vec<ChannelSummary>,
+    /// All messages.
+    pub messages: u64,
+    /// First and last log time (ns since the epoch).
+    pub start_ns: u64,
+    /// Last log time.
+    pub end_ns: u64,
+    /// Chunks.
+    pub chunks: u64,
+    /// Why reading stopped early, for an incomplete file.
+    pub stopped: Option<String>,
+}
+
+/// Summarises a recording: its channels, message counts and time range.
+pub fn inspect(path: &Path) -> Result<Inspection, RecordError> {
+    let name = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| RecordError::Io(name.clone(), e))?;
+    let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
+    let mut channels: BTreeMap<u16, (String, String, String)> = BTreeMap::new();
+    let (mut start, mut end, mut stopped) = (u64::MAX, 0u64, None);
+    let mut chunks = 0;
+    let complete = matches!(mcap::Summary::read(&bytes), Ok(Some(_)));
+    // Every message, record by record (also through a file whose end is missing).
+    let stream = mcap::MessageStream::new(&bytes).map_err(|e| RecordError::Mcap(name.clone(), e))?;
+    for message in stream {
+        match message {
+            Ok(m) => {
+                *counts.entry(m.channel.id).or_default() += 1;
+                channels.entry(m.channel.id).or_insert_with(|| {
+                    let schema = m.channel.schema.as_ref().map_or_else(String::new, |s| s.name.clone());
+                    (m.channel.topic.clone(), schema, m.channel.message_encoding.clone())
+                });
+                start = start.min(m.log_time);
+                end = end.max(m.log_time);
+            }
+            Err(e) => {
+                stopped = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
+        chunks = summary.chunk_indexes.len() as u64;
+        for (id, c) in &summary.channels {
+            channels.entry(*id).or_insert_with(|| {
+                let schema = c.schema.as_ref().map_or_else(String::new, |s| s.name.clone());
+                (c.topic.clone(), schema, c.message_encoding.clone())
+            });
+        }
+    }
+    let messages = counts.values().sum();
+    Ok(Inspection {
+        file: name,
+        complete,
+        channels: channels
+            .into_iter()
+            .map(|(id, (topic, schema, encoding))| ChannelSummary {
+                topic,
+                schema,
+                encoding,
+                messages: counts.get(&id).copied().unwrap_or(0),
+            })
+            .collect(),
+        messages,
+        start_ns: if messages == 0 { 0 } else { start },
+        end_ns: end,
+        chunks,
+        stopped: if complete { None } else { stopped },
+    })
+}
+
+/// The inspection for people.
+pub fn describe(i: &Inspection) -> String {
+    let mut out = format!(
+        "{}: {} messages on {} channels over {:.3} s{}\n",
+        i.file,
+        i.messages,
+        i.channels.len(),
+        (i.end_ns.saturating_sub(i.start_ns)) as f64 * 1e-9,
+        if i.complete {
+            format!(", {} chunks", i.chunks)
+        } else {
+            " (no summary: read up to where the file ends)".into()
+        }
+    );
+    for c in &i.channels {
+        out += &format!("  {:<16} {:<28} {:<9} {:>7} messages\n", c.topic, c.schema, c.encoding, c.messages);
+    }
+    if let Some(why) = &i.stopped {
+        out += &format!("  reading stopped: {why}\n");
+    }
+    out
+}
