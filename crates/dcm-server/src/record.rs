@@ -319,7 +319,8 @@ pub fn inspect(path: &Path) -> Result<Inspection, RecordError> {
     let mut channels: BTreeMap<u16, (String, String, String)> = BTreeMap::new();
     let (mut start, mut end, mut stopped) = (u64::MAX, 0u64, None);
     let mut chunks = 0;
-    let complete = matches!(mcap::Summary::read(&bytes), Ok(Some(_)));
+    let summary = mcap::Summary::read(&bytes).ok().flatten();
+    let complete = summary.is_some();
     // Every message, record by record (also through a file whose end is missing).
     let stream = mcap::MessageStream::new(&bytes).map_err(|e| RecordError::Mcap(name.clone(), e))?;
     for message in stream {
@@ -339,7 +340,7 @@ pub fn inspect(path: &Path) -> Result<Inspection, RecordError> {
             }
         }
     }
-    if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
+    if let Some(summary) = &summary {
         chunks = summary.chunk_indexes.len() as u64;
         for (id, c) in &summary.channels {
             channels.entry(*id).or_insert_with(|| {

@@ -69,31 +69,10 @@ pub struct RequestSummary {
     /// Whether the plan reaches the goal.
     pub reached_goal: bool,
     /// The daemon's health, for a Health request.
-    pub health: Option<HealthLine>,
+    pub health: Option<pb::HealthReply>,
     /// The plan.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plan: Option<dcm_core::Plan>,
-}
-
-/// A Health reply.
-#[derive(Clone, Debug, Serialize)]
-pub struct HealthLine {
-    /// Software version.
-    pub software_version: String,
-    /// Protocol version.
-    pub protocol_version: u32,
-    /// Workers, busy workers, queued jobs.
-    pub workers: u32,
-    /// Busy workers.
-    pub busy_workers: u32,
-    /// Jobs waiting.
-    pub queued: u32,
-    /// Requests served.
-    pub requests_served: u64,
-    /// Sessions kept.
-    pub sessions: u32,
-    /// Uptime (s).
-    pub uptime_s: f64,
 }
 
 fn summary_of(reply: &pb::Response, segments: Vec<SegmentLine>, round_trip_ms: f64) -> Result<RequestSummary, String> {
@@ -124,18 +103,7 @@ fn summary_of(reply: &pb::Response, segments: Vec<SegmentLine>, round_trip_ms: f
                 s.plan = Some(dcm_core::Plan::from_json(&p.plan_json).map_err(|e| format!("the reply's plan: {e}"))?);
             }
         }
-        Some(pb::response::Kind::Health(h)) => {
-            s.health = Some(HealthLine {
-                software_version: h.software_version.clone(),
-                protocol_version: h.protocol_version,
-                workers: h.workers,
-                busy_workers: h.busy_workers,
-                queued: h.queued,
-                requests_served: h.requests_served,
-                sessions: h.sessions,
-                uptime_s: h.uptime_s,
-            });
-        }
+        Some(pb::response::Kind::Health(h)) => s.health = Some(h.clone()),
         _ => {}
     }
     Ok(s)

@@ -9,7 +9,7 @@ use dcm_core::nlp::Settings;
 use dcm_core::transcription::{Primitive, PrimitiveTask, Seed, Segment, TranscriptionOptions, bench_tasks};
 use serde::{Deserialize, Serialize};
 
-use super::median;
+use super::{median, percentile};
 
 /// What to run.
 #[derive(Clone, Debug)]
@@ -124,15 +124,6 @@ pub enum HolmError {
     /// The transcription refused a task.
     #[error("{0}")]
     Transcription(String),
-}
-
-fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let rank = (q * (v.len() - 1) as f64).round() as usize;
-    v[rank.min(v.len() - 1)]
 }
 
 fn selected(options: &HolmOptions) -> Result<Vec<Primitive>, HolmError> {

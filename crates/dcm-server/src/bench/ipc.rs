@@ -23,10 +23,9 @@ pub struct Latency {
     pub min_us: f64,
 }
 
-fn latency(mut us: Vec<f64>) -> Latency {
-    us.sort_by(f64::total_cmp);
-    let at = |q: f64| us[((us.len() - 1) as f64 * q).round() as usize];
-    Latency { requests: us.len(), median_us: at(0.5), p99_us: at(0.99), min_us: us[0] }
+fn latency(us: Vec<f64>) -> Latency {
+    let at = |q| super::percentile(us.clone(), q);
+    Latency { requests: us.len(), median_us: at(0.5), p99_us: at(0.99), min_us: at(0.0) }
 }
 
 /// What `dcm bench ipc` reports.
@@ -116,12 +115,11 @@ pub fn run(health: usize, plans: usize) -> Result<IpcReport, String> {
             (segments, responses) = (p.segments, count);
             reply_bytes = prost::Message::encoded_len(&r);
         }
-        planning_ms.sort_by(f64::total_cmp);
         Ok(IpcReport {
             health_round_trip: latency(health_us),
             plan_transport: latency(transport_us),
             plan_overhead: latency(overhead_us),
-            planning_median_ms: planning_ms[planning_ms.len() / 2],
+            planning_median_ms: super::percentile(planning_ms, 0.5),
             segments,
             responses_per_plan: responses,
             reply_bytes,

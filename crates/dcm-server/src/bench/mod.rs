@@ -55,6 +55,16 @@ pub struct NlpReport {
     pub problems: Vec<NlpRow>,
 }
 
+/// The value at rank `q·(n − 1)` (rounded) of the sorted values; NaN for none.
+pub(crate) fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let rank = (q * (v.len() - 1) as f64).round() as usize;
+    v[rank.min(v.len() - 1)]
+}
+
 pub(crate) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();

@@ -145,18 +145,7 @@ impl Client {
             }
             if !pending.is_connected() {
                 // The daemon may have sent its last responses just before letting go.
-                if let Ok(Some(r)) = pending.receive() {
-                    let response = pb::Response::decode(r.payload()).map_err(|e| ClientError::Decode(e.to_string()))?;
-                    // A response for another request (iceoryx2 may hand this client the stream
-                    // of a killed client's request whose slot it took over) is not ours; 0 is
-                    // the daemon's id for a request it could not read.
-                    if response.request_id != id && response.request_id != 0 {
-                        continue;
-                    }
-                    on_response(&response);
-                    if response.last {
-                        return Ok(response);
-                    }
+                if pending.has_response() {
                     continue;
                 }
                 return Err(if pending.number_of_server_connections() == 0 {

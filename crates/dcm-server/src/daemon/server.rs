@@ -5,14 +5,14 @@
 
 use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use dcm_core::model::PartnerParams;
 use dcm_core::{Plan, Scenario, Task};
-use dcm_search::{GridSettings, PlannerSettings, SegmentReport, Session, Stop};
+use dcm_search::{GridSettings, PlanStatus, PlannerSettings, SegmentReport, Session, Stop};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::prelude::*;
@@ -20,6 +20,7 @@ use prost::Message;
 
 use super::protocol::{PROTOCOL_VERSION, decode_request, pb, response};
 use crate::planning::{PlanSummary, plan_task, summarise};
+use crate::record::Recorder;
 use crate::solve::pick_task;
 
 // The service's sizes. iceoryx2 sizes each client connection for all of them at once, and
@@ -257,24 +258,11 @@ pub fn serve(
     on_ready(&summary);
     let mut in_flight: HashMap<u64, InFlight> = HashMap::new();
     let mut next_key = 0u64;
-    let next_session = AtomicU64::new(1);
+    let mut next_session = 1u64;
     let mut last_activity = Instant::now();
     let mut last_cleanup = Instant::now();
-    let mut recorder = options.record.as_deref().map(crate::record::Recorder::create).transpose()?;
+    let mut recorder = options.record.as_deref().map(Recorder::create).transpose()?;
     summary.recording = recorder.as_ref().map(|r| r.path().to_path_buf());
-    let recorder_cell = std::cell::RefCell::new(&mut recorder);
-    let send = |active: &Active, response: &pb::Response| -> bool {
-        let bytes = response.encode_to_vec();
-        if let Some(r) = recorder_cell.borrow_mut().as_mut()
-            && let Err(e) = r.response(&bytes, response.last)
-        {
-            eprintln!("dcm serve: recording: {e}");
-        }
-        match active.loan_slice_uninit(bytes.len()) {
-            Ok(slot) => slot.write_from_slice(&bytes).send().is_ok(),
-            Err(_) => false,
-        }
-    };
     loop {
         // Hot after activity (yield, answer within microseconds), idle after 50 ms (1 ms naps).
         let nap =
@@ -301,7 +289,7 @@ pub fn serve(
             };
             last_activity = Instant::now();
             summary.requests += 1;
-            if let Some(r) = recorder_cell.borrow_mut().as_mut()
+            if let Some(r) = recorder.as_mut()
                 && let Err(e) = r.request(active.payload())
             {
                 eprintln!("dcm serve: recording: {e}");
@@ -309,12 +297,11 @@ pub fn serve(
             let request = match decode_request(active.payload()) {
                 Ok(r) => r,
                 Err(refusal) => {
-                    send(&active, &refusal);
+                    send(&active, &refusal, &mut recorder);
                     continue;
                 }
             };
             let id = request.request_id;
-            let queue_full = shared.queued.load(Ordering::Relaxed) >= options.max_queue;
             let refuse = |status: pb::Status, message: String| response(id, status, message, true);
             let deadline = |d: f64, field: &str| -> Result<Option<Instant>, String> {
                 if !(0.0..=1e6).contains(&d) {
@@ -322,6 +309,8 @@ pub fn serve(
                 }
                 Ok((d > 0.0).then(|| Instant::now() + Duration::from_secs_f64(d)))
             };
+            // A Plan (a new session) or a Replan (of the given session) for the workers.
+            let mut job: Option<(Active, Option<u64>, Option<Instant>, Work)> = None;
             match request.kind {
                 Some(pb::request::Kind::Health(_)) => {
                     let mut r = response(id, pb::Status::Ok, "serving", true);
@@ -335,7 +324,7 @@ pub fn serve(
                         sessions: shared.sessions.lock().map_or(0, |s| s.by_id.len() as u32),
                         uptime_s: started.elapsed().as_secs_f64(),
                     }));
-                    send(&active, &r);
+                    send(&active, &r, &mut recorder);
                 }
                 Some(pb::request::Kind::Cancel(c)) => {
                     let known = shared.sessions.lock().is_ok_and(|s| s.by_id.contains_key(&c.session_id));
@@ -345,13 +334,8 @@ pub fn serve(
                         cancelled = true;
                     }
                     if !known && !cancelled {
-                        send(
-                            &active,
-                            &refuse(
-                                pb::Status::InvalidArgument,
-                                format!("cancel.session_id: no session {}", c.session_id),
-                            ),
-                        );
+                        let message = format!("cancel.session_id: no session {}", c.session_id);
+                        send(&active, &refuse(pb::Status::InvalidArgument, message), &mut recorder);
                         continue;
                     }
                     let mut r = response(
@@ -364,88 +348,65 @@ pub fn serve(
                         session_id: c.session_id,
                         cancelled_work: cancelled,
                     }));
-                    send(&active, &r);
+                    send(&active, &r, &mut recorder);
                 }
-                Some(pb::request::Kind::Plan(p)) => {
-                    if queue_full {
-                        send(
-                            &active,
-                            &refuse(
-                                pb::Status::Unavailable,
-                                format!("the queue is full ({} jobs waiting)", options.max_queue),
-                            ),
-                        );
-                        continue;
+                Some(pb::request::Kind::Plan(p)) => match deadline(p.deadline_s, "plan.deadline_s") {
+                    Ok(d) => job = Some((active, None, d, Work::Plan { request: p })),
+                    Err(m) => {
+                        send(&active, &refuse(pb::Status::InvalidArgument, m), &mut recorder);
                     }
-                    let deadline = match deadline(p.deadline_s, "plan.deadline_s") {
-                        Ok(d) => d,
-                        Err(m) => {
-                            send(&active, &refuse(pb::Status::InvalidArgument, m));
-                            continue;
-                        }
-                    };
-                    let session = next_session.fetch_add(1, Ordering::Relaxed);
-                    let cancel = Arc::new(AtomicBool::new(false));
-                    let key = next_key;
-                    next_key += 1;
-                    let stop = Stop { cancelled: Some(cancel.clone()), deadline };
-                    shared.queued.fetch_add(1, Ordering::Relaxed);
-                    let _ = job_tx.send(Job { key, request_id: id, session, stop, work: Work::Plan { request: p } });
-                    in_flight.insert(key, InFlight { active, request_id: id, session: Some(session), cancel });
-                }
+                },
                 Some(pb::request::Kind::Replan(r)) => {
                     let checked = check_replan(&shared, &r).and_then(|(session, goal, partner)| {
                         let deadline = deadline(r.deadline_s, "replan.deadline_s")
                             .map_err(|m| (pb::Status::InvalidArgument, m))?;
                         Ok((session, goal, partner, deadline))
                     });
-                    let (session, goal, partner, deadline) = match checked {
-                        Ok(c) => c,
-                        Err((status, m)) => {
-                            send(&active, &refuse(status, m));
-                            continue;
+                    match checked {
+                        Ok((session, goal, partner, d)) => {
+                            let work = Work::Replan { session, at: r.at, goal, partner, stream: r.stream_segments };
+                            job = Some((active, Some(r.session_id), d, work));
                         }
-                    };
-                    if queue_full {
-                        send(
-                            &active,
-                            &refuse(
-                                pb::Status::Unavailable,
-                                format!("the queue is full ({} jobs waiting)", options.max_queue),
-                            ),
-                        );
-                        continue;
+                        Err((status, m)) => {
+                            send(&active, &refuse(status, m), &mut recorder);
+                        }
                     }
-                    // A replan preempts the work in flight for its session.
-                    for f in in_flight.values().filter(|f| f.session == Some(r.session_id)) {
-                        f.cancel.store(true, Ordering::Relaxed);
-                    }
-                    let cancel = Arc::new(AtomicBool::new(false));
-                    let key = next_key;
-                    next_key += 1;
-                    let stop = Stop { cancelled: Some(cancel.clone()), deadline };
-                    shared.queued.fetch_add(1, Ordering::Relaxed);
-                    let work = Work::Replan { session, at: r.at, goal, partner, stream: r.stream_segments };
-                    let _ = job_tx.send(Job { key, request_id: id, session: r.session_id, stop, work });
-                    in_flight.insert(key, InFlight { active, request_id: id, session: Some(r.session_id), cancel });
                 }
                 None => unreachable!("decode_request refuses an empty request"),
+            }
+            // Plan and Replan go to the workers, unless the queue is full.
+            if let Some((active, replanned, deadline, work)) = job {
+                if shared.queued.load(Ordering::Relaxed) >= options.max_queue {
+                    let message = format!("the queue is full ({} jobs waiting)", options.max_queue);
+                    send(&active, &response(id, pb::Status::Unavailable, message, true), &mut recorder);
+                    continue;
+                }
+                let session = match replanned {
+                    Some(session) => {
+                        // A replan preempts the work in flight for its session.
+                        for f in in_flight.values().filter(|f| f.session == Some(session)) {
+                            f.cancel.store(true, Ordering::Relaxed);
+                        }
+                        session
+                    }
+                    None => {
+                        next_session += 1;
+                        next_session - 1
+                    }
+                };
+                let cancel = Arc::new(AtomicBool::new(false));
+                let key = next_key;
+                next_key += 1;
+                let stop = Stop { cancelled: Some(cancel.clone()), deadline };
+                shared.queued.fetch_add(1, Ordering::Relaxed);
+                let _ = job_tx.send(Job { key, request_id: id, session, stop, work });
+                in_flight.insert(key, InFlight { active, request_id: id, session: Some(session), cancel });
             }
         }
         // Segments and replies from the workers.
         while let Ok(out) = out_rx.try_recv() {
             last_activity = Instant::now();
-            if let Some(f) = in_flight.get(&out.key) {
-                send(&f.active, &out.response);
-                if let (Some((plan, outline)), Some(r)) = (&out.scene, recorder_cell.borrow_mut().as_mut())
-                    && let Err(e) = r.plan(plan, crate::record::now_ns(), outline)
-                {
-                    eprintln!("dcm serve: recording: {e}");
-                }
-                if out.response.last {
-                    in_flight.remove(&out.key);
-                }
-            }
+            deliver(out, &mut in_flight, &mut recorder);
         }
         // Clients that went away: cancel their work, forget their requests. A killed client
         // never says so; removing dead nodes' resources (a few times a second) is what lets
@@ -471,26 +432,51 @@ pub fn serve(
     for w in workers {
         let _ = w.join();
     }
-    while let Ok(out) = out_rx.try_recv() {
-        if let Some(f) = in_flight.get(&out.key) {
-            let mut response = out.response;
-            if response.last && response.status == pb::Status::Cancelled as i32 {
-                response.message = "the daemon is shutting down".into();
-            }
-            send(&f.active, &response);
-            if response.last {
-                in_flight.remove(&out.key);
-            }
+    while let Ok(mut out) = out_rx.try_recv() {
+        if out.response.last && out.response.status == pb::Status::Cancelled as i32 {
+            out.response.message = "the daemon is shutting down".into();
         }
+        deliver(out, &mut in_flight, &mut recorder);
     }
     for (_, f) in in_flight.drain() {
-        send(&f.active, &response(f.request_id, pb::Status::Unavailable, "the daemon is shutting down", true));
+        let last = response(f.request_id, pb::Status::Unavailable, "the daemon is shutting down", true);
+        send(&f.active, &last, &mut recorder);
     }
     if let Some(r) = recorder {
         r.finish()?;
     }
     summary.uptime_s = started.elapsed().as_secs_f64();
     Ok(summary)
+}
+
+/// Writes `response` onto a request's stream, recording it first (so a killed daemon's file
+/// holds every response a client saw); whether it went out.
+fn send(active: &Active, response: &pb::Response, recorder: &mut Option<Recorder>) -> bool {
+    let bytes = response.encode_to_vec();
+    if let Some(r) = recorder.as_mut()
+        && let Err(e) = r.response(&bytes, response.last)
+    {
+        eprintln!("dcm serve: recording: {e}");
+    }
+    match active.loan_slice_uninit(bytes.len()) {
+        Ok(slot) => slot.write_from_slice(&bytes).send().is_ok(),
+        Err(_) => false,
+    }
+}
+
+/// Sends a worker's response on its request's stream (if the request is still there), records
+/// the plan of a final reply, and forgets the request after its last response.
+fn deliver(out: Outgoing, in_flight: &mut HashMap<u64, InFlight>, recorder: &mut Option<Recorder>) {
+    let Some(f) = in_flight.get(&out.key) else { return };
+    send(&f.active, &out.response, recorder);
+    if let (Some((plan, outline)), Some(r)) = (&out.scene, recorder.as_mut())
+        && let Err(e) = r.plan(plan, crate::record::now_ns(), outline)
+    {
+        eprintln!("dcm serve: recording: {e}");
+    }
+    if out.response.last {
+        in_flight.remove(&out.key);
+    }
 }
 
 /// A replan's session, its new goal and its partner's new parameters.
@@ -602,7 +588,7 @@ fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> (pb::Response
                 Err(m) => (response(id, pb::Status::InvalidArgument, m, true), None),
                 Ok((session, first)) => {
                     let summary = summarise(&task, &session, &first);
-                    let reply = plan_reply(id, session_id, &summary);
+                    let reply = plan_reply(id, session_id, session.status(), &summary);
                     let scene = summary.plan.map(|p| (p, task.object.shape.spline().sample(96)));
                     if let Ok(mut s) = shared.sessions.lock() {
                         s.insert(session_id, session);
@@ -629,7 +615,7 @@ fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> (pb::Response
                     let mut summary = summarise(&task, &session, &first);
                     summary.first_segment_ms = first.first_segment_ms;
                     summary.total_ms = first.total_ms;
-                    let reply = plan_reply(id, session_id, &summary);
+                    let reply = plan_reply(id, session_id, session.status(), &summary);
                     (reply, summary.plan.map(|p| (p, task.object.shape.spline().sample(96))))
                 }
             }
@@ -649,13 +635,13 @@ fn task_of(request: &pb::PlanRequest) -> Result<(Task, GridSettings), String> {
 }
 
 /// The final reply for a planned (or replanned) session.
-fn plan_reply(id: u64, session_id: u64, s: &PlanSummary) -> pb::Response {
-    let status = match s.status.as_str() {
-        "OK" => pb::Status::Ok,
-        "CANCELLED" => pb::Status::Cancelled,
-        "DEADLINE_EXCEEDED" => pb::Status::DeadlineExceeded,
+fn plan_reply(id: u64, session_id: u64, planned: &PlanStatus, s: &PlanSummary) -> pb::Response {
+    let status = match planned {
+        PlanStatus::Ok => pb::Status::Ok,
+        PlanStatus::Cancelled => pb::Status::Cancelled,
+        PlanStatus::DeadlineExceeded => pb::Status::DeadlineExceeded,
         // No structure reaches the goal, or the plan ends away from it.
-        _ => pb::Status::Infeasible,
+        PlanStatus::Infeasible(_) | PlanStatus::Incomplete(_) => pb::Status::Infeasible,
     };
     let message = match &s.reason {
         Some(why) => format!("{}: {}: {why}", s.task, s.status),
