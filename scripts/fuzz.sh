@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Runs one fuzz target for SECONDS (default 600): bash scripts/fuzz.sh decode_request|parse_scenario [SECONDS]
+# Runs one fuzz target for SECONDS (default 600): bash scripts/fuzz.sh decode_request|decode_plan|parse_scenario [SECONDS]
 # Needs a nightly toolchain and cargo-fuzz (cargo install cargo-fuzz). The scenario target starts
 # from the catalogue and the malformed scenarios; corpora and crashes stay under fuzz/ (ignored).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-target=${1:?target: decode_request or parse_scenario}
+target=${1:?target: decode_request, decode_plan or parse_scenario}
 seconds=${2:-600}
 corpus=fuzz/corpus/$target
 mkdir -p "$corpus"

@@ -124,7 +124,7 @@ fn plan_replan_cancel_and_health_round_trip() {
     let Some(pb::response::Kind::Plan(plan)) = reply.kind else { panic!("a plan reply") };
     assert!(plan.reached_goal && plan.segments >= 3, "{plan:?}");
     assert_eq!(streamed, (0..plan.segments).collect::<Vec<_>>(), "every segment streamed, in order");
-    let parsed = dcm_core::Plan::from_json(&plan.plan_json).expect("the plan parses");
+    let parsed = plan.plan.as_ref().expect("a plan").to_plan("plan").expect("the plan is valid");
     assert_eq!(parsed.segments.len(), plan.segments as usize);
 
     // Replan the session towards another orientation from t = 0.5 s.
@@ -266,6 +266,24 @@ fn dcm_request_prints_the_plan_and_fails_on_a_bad_status() {
     assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
     assert!(text.lines().filter(|l| l.starts_with("segment")).count() >= 3, "{text}");
     assert!(text.contains("box_translate_rotate: OK") && text.contains("session"), "{text}");
+    // The daemon executes the plan in dcm-sim when asked; this one is followed to millimetres
+    // (tests/plan_cli.rs measures the same plan executed by `dcm sim`).
+    let out = dcm(&[
+        "request",
+        "examples/scenarios/unsupported_rotation_90.toml",
+        "--service",
+        &daemon.service,
+        "--simulate",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let reply: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let execution = &reply["execution"];
+    assert_eq!(execution["error"], "", "{execution}");
+    let number = |name: &str| execution[name].as_f64().unwrap_or(f64::NAN);
+    assert!(number("rmse_x") < 0.005 && number("rmse_z") < 0.005 && number("rmse_phi_deg") < 2.0, "{execution}");
+    assert!(number("contact_kept") > 0.8 && number("peak_contact_force") > 1.0, "{execution}");
+    assert!(number("samples") > 100.0, "{execution}");
     let out = dcm(&["request", "--health", "--service", &daemon.service, "--json"]);
     let health: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     assert_eq!(health["status"], "OK");
@@ -451,6 +469,10 @@ struct Seen {
     requests: u64,
     responses: u64,
     knots: u64,
+    /// Segments of the plans replied whose solver ran.
+    solved_segments: u64,
+    /// Samples of the plans the daemon executed in dcm-sim.
+    simulated_samples: u64,
 }
 
 impl Seen {
@@ -460,9 +482,19 @@ impl Seen {
         let last = client.call(kind, &mut |_| n += 1).expect("answer");
         self.responses += n;
         if let Some(pb::response::Kind::Plan(p)) = &last.kind
-            && !p.plan_json.is_empty()
+            && let Some(plan) = &p.plan
         {
-            self.knots += dcm_core::Plan::from_json(&p.plan_json).expect("plan").knots.len() as u64;
+            if let Some(e) = &p.execution {
+                assert!(e.error.is_empty(), "{}", e.error);
+                self.simulated_samples += u64::from(e.samples);
+            }
+            let plan = plan.to_plan("plan").expect("plan");
+            self.knots += plan.knots.len() as u64;
+            self.solved_segments += plan
+                .segments
+                .iter()
+                .filter(|s| !matches!(s.origin, dcm_core::plan::SegmentOrigin::Fallback { stats: None, .. }))
+                .count() as u64;
         }
         last
     }
@@ -487,6 +519,11 @@ impl Seen {
         assert_eq!(read["schemas"]["/dcm/object"], "foxglove.FrameTransform");
         assert_eq!(read["schemas"]["/dcm/scene"], "foxglove.SceneUpdate");
         assert_eq!(read["schemas"]["/dcm/responses"], "dcm.planner.v1.Response");
+        assert!(self.solved_segments > 0);
+        assert_eq!(count("/dcm/solver"), self.solved_segments, "{read}");
+        assert_eq!(read["schemas"]["/dcm/solver"], "dcm.planner.v1.SolverStatistics");
+        assert_eq!(count("/dcm/sim/object"), self.simulated_samples, "{read}");
+        assert_eq!(count("/dcm/sim/scene"), self.simulated_samples, "{read}");
     }
 }
 
@@ -503,6 +540,13 @@ fn recordings_read_back_with_an_independent_reader_also_after_sigkill() {
     let plan = seen.call(&client, plan_request(scenario("box_translate_rotate.toml"), ""));
     let Some(pb::response::Kind::Plan(p)) = plan.kind else { panic!("a plan reply") };
     seen.call(&client, pb::request::Kind::Health(pb::HealthRequest {}));
+    let simulated = pb::request::Kind::Plan(pb::PlanRequest {
+        scenario_toml: scenario("unsupported_rotation_90.toml"),
+        simulate: true,
+        source: "test".into(),
+        ..Default::default()
+    });
+    seen.call(&client, simulated);
     seen.call(&client, plan_request("name = ".into(), ""));
     let goal = Some(pb::Pose { x: 0.0, z: 0.0, phi: 0.5 });
     seen.call(

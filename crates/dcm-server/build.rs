@@ -12,8 +12,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::path::PathBuf::from(std::env::var("OUT_DIR")?);
     std::fs::write(out.join("planner_descriptor.bin"), descriptors.encode_to_vec())?;
     prost_build::Config::new()
-        // `dcm request --health --json` prints the reply as it is.
+        // `dcm request --health --json` (and `--simulate --json`) print these as they are.
         .type_attribute(".dcm.planner.v1.HealthReply", "#[derive(serde::Serialize)]")
+        .type_attribute(".dcm.planner.v1.Execution", "#[derive(serde::Serialize)]")
         .compile_fds(descriptors)?;
     Ok(())
 }

@@ -291,40 +291,46 @@ impl Plan {
             return Err(PlanError::Empty);
         }
         let k = self.end_effectors.len();
-        let finite = |what: String, v: f64| {
-            if v.is_finite() { Ok(()) } else { Err(PlanError::NotFinite(what)) }
-        };
+        // The field's name is only written out for the error (a plan has thousands of values).
+        fn finite(v: f64, what: impl FnOnce() -> String) -> Result<(), PlanError> {
+            if v.is_finite() { Ok(()) } else { Err(PlanError::NotFinite(what())) }
+        }
         for (i, knot) in self.knots.iter().enumerate() {
-            finite(format!("knots[{i}].t"), knot.t)?;
+            finite(knot.t, || format!("knots[{i}].t"))?;
             if i > 0 && knot.t <= self.knots[i - 1].t {
                 return Err(PlanError::TimeOrder(i));
             }
             for (name, v) in [("pose", knot.pose.to_array()), ("velocity", knot.velocity.to_array())] {
                 for (j, x) in v.iter().enumerate() {
-                    finite(format!("knots[{i}].{name}[{j}]"), *x)?;
+                    finite(*x, || format!("knots[{i}].{name}[{j}]"))?;
                 }
             }
             if knot.end_effectors.len() != k {
                 return Err(PlanError::EndEffectorCount(format!("knots[{i}]")));
             }
             for (j, e) in knot.end_effectors.iter().enumerate() {
-                let at = format!("knots[{i}].end_effectors[{j}]");
+                let at = || format!("knots[{i}].end_effectors[{j}]");
                 for (name, v) in [("position", e.position), ("force", e.force)] {
-                    finite(format!("{at}.{name}.x"), v.x)?;
-                    finite(format!("{at}.{name}.z"), v.z)?;
+                    finite(v.x, || format!("{}.{name}.x", at()))?;
+                    finite(v.z, || format!("{}.{name}.z", at()))?;
                 }
                 for (name, v) in
                     [("contact_angle", e.contact_angle), ("stiffness", e.stiffness), ("damping", e.damping)]
                 {
                     if let Some(v) = v {
-                        finite(format!("{at}.{name}"), v)?;
+                        finite(v, || format!("{}.{name}", at()))?;
+                    }
+                }
+                if let Some(rates) = e.polar_rates {
+                    for (r, v) in rates.iter().enumerate() {
+                        finite(*v, || format!("{}.polar_rates[{r}]", at()))?;
                     }
                 }
             }
         }
         for (i, p) in self.phases.iter().enumerate() {
-            finite(format!("phases[{i}].start"), p.start)?;
-            finite(format!("phases[{i}].duration"), p.duration)?;
+            finite(p.start, || format!("phases[{i}].start"))?;
+            finite(p.duration, || format!("phases[{i}].duration"))?;
             if p.in_contact.len() != k {
                 return Err(PlanError::EndEffectorCount(format!("phases[{i}]")));
             }
@@ -342,8 +348,8 @@ impl Plan {
             )));
         }
         for (i, s) in self.segments.iter().enumerate() {
-            finite(format!("segments[{i}].start"), s.start)?;
-            finite(format!("segments[{i}].end"), s.end)?;
+            finite(s.start, || format!("segments[{i}].start"))?;
+            finite(s.end, || format!("segments[{i}].end"))?;
             if s.end < s.start {
                 return Err(PlanError::Inconsistent(format!("segments[{i}] ends before it starts")));
             }

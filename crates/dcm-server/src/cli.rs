@@ -124,6 +124,10 @@ enum Command {
         /// Let both hands change their grip in one transition.
         #[arg(long)]
         simultaneous_regrasp: bool,
+        /// Have the daemon execute the plan in dcm-sim (impedance-controlled hands, real
+        /// contacts, the scenario's partner) and report how closely it was followed.
+        #[arg(long)]
+        simulate: bool,
         /// Ask how the daemon is instead.
         #[arg(long)]
         health: bool,
@@ -389,12 +393,27 @@ pub fn run() -> ExitCode {
                 Err(e) => failure(e),
             }
         }
-        Command::Request { scenario, service, variant, deadline, simultaneous_regrasp, health, json, out } => {
+        Command::Request {
+            scenario,
+            service,
+            variant,
+            deadline,
+            simultaneous_regrasp,
+            simulate,
+            health,
+            json,
+            out,
+        } => {
             let summary = if health {
                 crate::request::health(&service)
             } else {
-                let options =
-                    crate::request::RequestOptions { service, variant, deadline_s: deadline, simultaneous_regrasp };
+                let options = crate::request::RequestOptions {
+                    service,
+                    variant,
+                    deadline_s: deadline,
+                    simultaneous_regrasp,
+                    simulate,
+                };
                 let mut progress = |line: &crate::request::SegmentLine| {
                     if !json {
                         println!("{}", crate::request::segment_line(line));

@@ -106,7 +106,7 @@ fn ask(client: &Client, kind: pb::request::Kind, say: &mut dyn FnMut(String)) ->
     if reply.status != pb::Status::Ok as i32 {
         return Err(reply.message);
     }
-    let plan = Plan::from_json(&p.plan_json).map_err(|e| format!("the reply's plan: {e}"))?;
+    let plan = p.plan.as_ref().ok_or("the reply has no plan")?.to_plan("plan_reply.plan")?;
     Ok((p, plan))
 }
 

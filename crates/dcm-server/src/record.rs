@@ -3,11 +3,16 @@
 //! A recording is chunked, zstd-compressed and indexed. Channels:
 //! - `/dcm/requests`, `/dcm/responses`: every request and response as it went over the wire,
 //!   protobuf, with the protocol's own schema (`dcm.planner.v1.Request` / `Response`, from the
-//!   descriptor set `build.rs` keeps);
+//!   descriptor set `build.rs` keeps); the responses hold the streamed segments and the plans;
+//! - `/dcm/solver` (`dcm.planner.v1.SolverStatistics`): per segment of each plan replied, what
+//!   the solver reported (status, iterations, time, objective, constraint violation, size);
 //! - `/dcm/object` (`foxglove.FrameTransform`) and `/dcm/scene` (`foxglove.SceneUpdate`: the
 //!   object's outline, the hands as spheres, contact forces as arrows), JSON, at every knot of
 //!   each plan replied, so Foxglove shows the object and hands moving with no set-up. A plan's
-//!   knots are stamped from the time its reply was sent on.
+//!   knots are stamped from the time its reply was sent on;
+//! - `/dcm/sim/object` and `/dcm/sim/scene`: likewise for a plan the request asked to execute
+//!   in dcm-sim, the simulated object (frame `simulated_object`) with the hands and the contact
+//!   forces measured, every 10 ms of the simulation.
 //!
 //! The chunk in progress is finished after every final reply, so a recording of a daemon that
 //! was killed is readable up to its last reply.
@@ -21,7 +26,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use dcm_core::Plan;
 use serde_json::json;
 
-use crate::daemon::protocol::DESCRIPTOR_SET;
+use crate::daemon::protocol::{DESCRIPTOR_SET, pb};
 
 /// Why a recording could not be written or read.
 #[derive(Debug, thiserror::Error)]
@@ -42,8 +47,11 @@ pub fn now_ns() -> u64 {
 struct Channels {
     requests: u16,
     responses: u16,
+    solver: u16,
     object: u16,
     scene: u16,
+    sim_object: u16,
+    sim_scene: u16,
 }
 
 /// An open recording.
@@ -85,6 +93,7 @@ impl Recorder {
         let none = BTreeMap::new();
         let request = writer.add_schema("dcm.planner.v1.Request", "protobuf", DESCRIPTOR_SET).map_err(mcap)?;
         let response = writer.add_schema("dcm.planner.v1.Response", "protobuf", DESCRIPTOR_SET).map_err(mcap)?;
+        let solver = writer.add_schema("dcm.planner.v1.SolverStatistics", "protobuf", DESCRIPTOR_SET).map_err(mcap)?;
         let transform = writer
             .add_schema(
                 "foxglove.FrameTransform",
@@ -98,8 +107,11 @@ impl Recorder {
         let channels = Channels {
             requests: writer.add_channel(request, "/dcm/requests", "protobuf", &none).map_err(mcap)?,
             responses: writer.add_channel(response, "/dcm/responses", "protobuf", &none).map_err(mcap)?,
+            solver: writer.add_channel(solver, "/dcm/solver", "protobuf", &none).map_err(mcap)?,
             object: writer.add_channel(transform, "/dcm/object", "json", &none).map_err(mcap)?,
             scene: writer.add_channel(scene, "/dcm/scene", "json", &none).map_err(mcap)?,
+            sim_object: writer.add_channel(transform, "/dcm/sim/object", "json", &none).map_err(mcap)?,
+            sim_scene: writer.add_channel(scene, "/dcm/sim/scene", "json", &none).map_err(mcap)?,
         };
         Ok(Self { path, writer, channels, sequence: 0 })
     }
@@ -148,8 +160,8 @@ impl Recorder {
         let t0 = motion.first().map_or(0.0, |(t, _)| *t);
         for (t, pose) in motion {
             let time = start_ns + ((t - t0).max(0.0) * 1e9) as u64;
-            let transform = frame_transform(time, pose).to_string();
-            let scene = json!({ "deletions": [], "entities": [outline_entity(time, &points)] }).to_string();
+            let transform = frame_transform(time, pose, "object").to_string();
+            let scene = json!({ "deletions": [], "entities": [outline_entity(time, &points, "object", rgba(0.3, 0.5, 0.9, 1.0))] }).to_string();
             self.write(self.channels.object, time, transform.as_bytes())?;
             self.write(self.channels.scene, time, scene.as_bytes())?;
         }
@@ -163,35 +175,63 @@ impl Recorder {
         let t0 = plan.knots.first().map_or(0.0, |k| k.t);
         for k in &plan.knots {
             let time = start_ns + ((k.t - t0).max(0.0) * 1e9) as u64;
-            let mut spheres = Vec::new();
-            let mut arrows = Vec::new();
-            for e in &k.end_effectors {
-                let at = json!({ "x": e.position.x, "y": 0.0, "z": e.position.z });
-                let colour = if e.in_contact { rgba(0.2, 0.8, 0.2, 1.0) } else { rgba(0.9, 0.6, 0.1, 1.0) };
-                spheres.push(json!({
-                    "pose": { "position": at, "orientation": quaternion(0.0) },
-                    "size": { "x": 0.04, "y": 0.04, "z": 0.04 },
-                    "color": colour,
-                }));
-                let magnitude = e.force.norm();
-                if e.in_contact && magnitude > 1e-6 {
-                    // An arrow along the force (1 cm per N) from the contact point: the arrow's
-                    // +x turned in the plane to the force's direction.
-                    arrows.push(json!({
-                        "pose": { "position": at, "orientation": quaternion(e.force.z.atan2(e.force.x)) },
-                        "shaft_length": 0.01 * magnitude,
-                        "shaft_diameter": 0.01,
-                        "head_length": 0.03,
-                        "head_diameter": 0.025,
-                        "color": rgba(0.9, 0.1, 0.1, 1.0),
-                    }));
-                }
-            }
-            let hands = entity(time, "hands", "world", json!({ "spheres": spheres, "arrows": arrows }));
-            let scene = json!({ "deletions": [], "entities": [outline_entity(time, &points), hands] }).to_string();
-            let transform = frame_transform(time, &k.pose).to_string();
+            let hands = k.end_effectors.iter().map(|e| (e.position, e.in_contact, e.force));
+            let hands = hands_entity(time, "hands", hands);
+            let scene = json!({ "deletions": [], "entities": [outline_entity(time, &points, "object", rgba(0.3, 0.5, 0.9, 1.0)), hands] }).to_string();
+            let transform = frame_transform(time, &k.pose, "object").to_string();
             self.write(self.channels.object, time, transform.as_bytes())?;
             self.write(self.channels.scene, time, scene.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// A plan's execution in dcm-sim, from `start_ns` on: the simulated object's frame
+    /// (`simulated_object`, next to the planned `object`) and a scene with its outline, the
+    /// hands and the contact forces measured, every recorded sample.
+    pub fn simulation(
+        &mut self,
+        trace: &dcm_sim::ExecutionTrace,
+        start_ns: u64,
+        outline: &[dcm_core::Vec2],
+    ) -> Result<(), RecordError> {
+        let points = outline_points(outline);
+        let t0 = trace.motion.trajectory.first().map_or(0.0, |(t, _)| *t);
+        let mut contacts = trace.contacts.iter().peekable();
+        for (t, pose) in &trace.motion.trajectory {
+            let time = start_ns + ((t - t0).max(0.0) * 1e9) as u64;
+            let mut entities = vec![outline_entity(time, &points, "simulated_object", rgba(0.6, 0.3, 0.8, 1.0))];
+            // The contact samples are taken at the same instants as the motion's.
+            while contacts.next_if(|c| c.t < t - 1e-9).is_some() {}
+            if let Some(c) = contacts.next_if(|c| (c.t - t).abs() <= 1e-9) {
+                let hands = c.hands.iter().zip(&c.measured).map(|(h, f)| (*h, f.norm() > 1e-6, *f));
+                entities.push(hands_entity(time, "simulated_hands", hands));
+            }
+            let scene = json!({ "deletions": [], "entities": entities }).to_string();
+            let transform = frame_transform(time, pose, "simulated_object").to_string();
+            self.write(self.channels.sim_object, time, transform.as_bytes())?;
+            self.write(self.channels.sim_scene, time, scene.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// The solver statistics of each of a plan's segments that ran the solver (one message
+    /// each, stamped at `time`, for the plan of `session`).
+    pub fn solver_statistics(&mut self, session: u64, plan: &Plan, time: u64) -> Result<(), RecordError> {
+        use dcm_core::plan::SegmentOrigin;
+        for (index, segment) in plan.segments.iter().enumerate() {
+            let (stats, fallback) = match &segment.origin {
+                SegmentOrigin::Solved { stats } => (stats, false),
+                SegmentOrigin::Fallback { stats: Some(stats), .. } => (stats, true),
+                SegmentOrigin::Fallback { stats: None, .. } => continue,
+            };
+            let message = pb::SolverStatistics {
+                session_id: session,
+                index: index as u32,
+                primitive: segment.primitive.clone(),
+                fallback,
+                ..pb::SolverStatistics::from(stats)
+            };
+            self.write(self.channels.solver, time, &prost::Message::encode_to_vec(&message))?;
         }
         Ok(())
     }
@@ -202,6 +242,39 @@ impl Recorder {
         self.writer.finish().map_err(|e| RecordError::Mcap(name.clone(), e))?;
         Ok(self.path)
     }
+}
+
+/// The hands as spheres (green in contact, orange free) and the forces they apply as red
+/// arrows, 1 cm per N, in the world frame.
+fn hands_entity(
+    time: u64,
+    id: &str,
+    hands: impl Iterator<Item = (dcm_core::Vec2, bool, dcm_core::Vec2)>,
+) -> serde_json::Value {
+    let mut spheres = Vec::new();
+    let mut arrows = Vec::new();
+    for (position, in_contact, force) in hands {
+        let at = json!({ "x": position.x, "y": 0.0, "z": position.z });
+        let colour = if in_contact { rgba(0.2, 0.8, 0.2, 1.0) } else { rgba(0.9, 0.6, 0.1, 1.0) };
+        spheres.push(json!({
+            "pose": { "position": at, "orientation": quaternion(0.0) },
+            "size": { "x": 0.04, "y": 0.04, "z": 0.04 },
+            "color": colour,
+        }));
+        let magnitude = force.norm();
+        if in_contact && magnitude > 1e-6 {
+            // The arrow's +x turned in the plane to the force's direction.
+            arrows.push(json!({
+                "pose": { "position": at, "orientation": quaternion(force.z.atan2(force.x)) },
+                "shaft_length": 0.01 * magnitude,
+                "shaft_diameter": 0.01,
+                "head_length": 0.03,
+                "head_diameter": 0.025,
+                "color": rgba(0.9, 0.1, 0.1, 1.0),
+            }));
+        }
+    }
+    entity(time, id, "world", json!({ "spheres": spheres, "arrows": arrows }))
 }
 
 /// A Foxglove time.
@@ -221,11 +294,11 @@ fn quaternion(angle: f64) -> serde_json::Value {
 }
 
 /// The object's frame in the world at `pose`.
-fn frame_transform(time: u64, pose: &dcm_core::Pose) -> serde_json::Value {
+fn frame_transform(time: u64, pose: &dcm_core::Pose, frame: &str) -> serde_json::Value {
     json!({
         "timestamp": stamp(time),
         "parent_frame_id": "world",
-        "child_frame_id": "object",
+        "child_frame_id": frame,
         "translation": { "x": pose.x, "y": 0.0, "z": pose.z },
         "rotation": quaternion(pose.phi),
     })
@@ -238,7 +311,7 @@ fn entity(time: u64, id: &str, frame: &str, extra: serde_json::Value) -> serde_j
         "frame_id": frame,
         "id": id,
         "lifetime": { "sec": 0, "nsec": 0 },
-        "frame_locked": frame == "object",
+        "frame_locked": frame != "world",
         "metadata": [],
         "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": [], "triangles": [], "texts": [], "models": [],
     });
@@ -257,19 +330,24 @@ fn outline_points(outline: &[dcm_core::Vec2]) -> Vec<serde_json::Value> {
     points
 }
 
-/// The object's outline as a line strip in its own frame.
-fn outline_entity(time: u64, points: &[serde_json::Value]) -> serde_json::Value {
+/// The object's outline as a line strip in its own frame (`frame`, also the entity's id).
+fn outline_entity(
+    time: u64,
+    points: &[serde_json::Value],
+    frame: &str,
+    colour: serde_json::Value,
+) -> serde_json::Value {
     entity(
         time,
-        "object",
-        "object",
+        frame,
+        frame,
         json!({ "lines": [{
             "type": 0,
             "pose": { "position": { "x": 0.0, "y": 0.0, "z": 0.0 }, "orientation": quaternion(0.0) },
             "thickness": 0.01,
             "scale_invariant": false,
             "points": points,
-            "color": rgba(0.3, 0.5, 0.9, 1.0),
+            "color": colour,
             "colors": [],
             "indices": [],
         }] }),

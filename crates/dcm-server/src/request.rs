@@ -20,6 +20,8 @@ pub struct RequestOptions {
     pub deadline_s: f64,
     /// Both hands may change grip in one transition.
     pub simultaneous_regrasp: bool,
+    /// Have the daemon execute the plan in dcm-sim.
+    pub simulate: bool,
 }
 
 /// One streamed segment.
@@ -70,6 +72,9 @@ pub struct RequestSummary {
     pub reached_goal: bool,
     /// The daemon's health, for a Health request.
     pub health: Option<pb::HealthReply>,
+    /// The plan executed in dcm-sim by the daemon, when asked.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub execution: Option<pb::Execution>,
     /// The plan.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plan: Option<dcm_core::Plan>,
@@ -89,6 +94,7 @@ fn summary_of(reply: &pb::Response, segments: Vec<SegmentLine>, round_trip_ms: f
         round_trip_ms,
         reached_goal: false,
         health: None,
+        execution: None,
         plan: None,
     };
     match &reply.kind {
@@ -99,8 +105,9 @@ fn summary_of(reply: &pb::Response, segments: Vec<SegmentLine>, round_trip_ms: f
             s.horizon = p.horizon_s;
             s.planning_ms = p.planning_ms;
             s.reached_goal = p.reached_goal;
-            if !p.plan_json.is_empty() {
-                s.plan = Some(dcm_core::Plan::from_json(&p.plan_json).map_err(|e| format!("the reply's plan: {e}"))?);
+            s.execution = p.execution.clone();
+            if let Some(plan) = &p.plan {
+                s.plan = Some(plan.to_plan("plan_reply.plan")?);
             }
         }
         Some(pb::response::Kind::Health(h)) => s.health = Some(h.clone()),
@@ -132,6 +139,7 @@ pub fn plan(
         simultaneous_regrasp: options.simultaneous_regrasp,
         source: path.display().to_string(),
         base_dir,
+        simulate: options.simulate,
     };
     let started = Instant::now();
     let mut segments = Vec::new();
@@ -203,6 +211,22 @@ pub fn describe(s: &RequestSummary) -> String {
         ));
     } else if s.status != "OK" {
         text = format!("{}: {}", s.status, s.message);
+    }
+    match &s.execution {
+        Some(e) if !e.error.is_empty() => text.push_str(&format!("\nnot executed: {}", e.error)),
+        Some(e) => text.push_str(&format!(
+            "\nexecuted in dcm-sim ({:.0} ms): RMSE x {:.1} mm, z {:.1} mm, φ {:.2}°; final error {:.1} mm, {:.2}°; contact kept {:.0} %; peak contact force {:.1} N (planned {:.1} N)",
+            e.sim_ms,
+            e.rmse_x * 1e3,
+            e.rmse_z * 1e3,
+            e.rmse_phi_deg,
+            e.final_position_error * 1e3,
+            e.final_angle_error_deg,
+            e.contact_kept * 100.0,
+            e.peak_contact_force,
+            e.planned_peak_contact_force
+        )),
+        None => {}
     }
     text + "\n"
 }

@@ -101,7 +101,8 @@ pub struct SimSummary {
     pub contacts: Vec<dcm_sim::ContactSample>,
 }
 
-fn plan_peak(plan: &Plan) -> f64 {
+/// The plan's largest contact force (N).
+pub(crate) fn plan_peak(plan: &Plan) -> f64 {
     plan.knots
         .iter()
         .flat_map(|k| k.end_effectors.iter().filter(|e| e.in_contact).map(|e| e.force.norm()))

@@ -1,7 +1,9 @@
 //! `dcm bench ipc`: what the daemon costs beyond planning. A daemon runs in this process (its
 //! own thread, its own iceoryx2 service) and a client sends it Health requests (the transport
 //! alone) and Plan requests for a 12-segment task with the segments streamed; a Plan's overhead
-//! is its round trip at the client less the planning time the daemon measured.
+//! is its round trip at the client (to the decoded reply) less the time the daemon's worker
+//! spent on it, and, beside it, what turning the reply's plan message into a `dcm_core::Plan`
+//! costs the client.
 
 use std::time::Instant;
 
@@ -38,6 +40,8 @@ pub struct IpcReport {
     pub plan_transport: Latency,
     /// Plan round trips less the planner's own time: everything the daemon adds.
     pub plan_overhead: Latency,
+    /// Turning the reply's plan message into a `dcm_core::Plan` at the client (checked).
+    pub plan_conversion: Latency,
     /// The daemon's planning time (median, ms).
     pub planning_median_ms: f64,
     /// Segments of the plan.
@@ -93,6 +97,7 @@ pub fn run(health: usize, plans: usize) -> Result<IpcReport, String> {
             ..Default::default()
         };
         let (mut overhead_us, mut transport_us, mut planning_ms) = (Vec::new(), Vec::new(), Vec::new());
+        let mut conversion_us = Vec::new();
         let (mut segments, mut responses, mut reply_bytes) = (0, 0, 0);
         for i in 0..plans + 2 {
             let mut count = 0;
@@ -107,7 +112,11 @@ pub fn run(health: usize, plans: usize) -> Result<IpcReport, String> {
             if r.status != pb::Status::Ok as i32 {
                 return Err(format!("plan: {}", r.message));
             }
+            let converted = Instant::now();
+            p.plan.as_ref().ok_or("plan: the reply has no plan")?.to_plan("plan_reply.plan")?;
+            let conversion = converted.elapsed().as_secs_f64() * 1e6;
             if i >= 2 {
+                conversion_us.push(conversion);
                 overhead_us.push(round_trip - p.planning_ms * 1e3);
                 transport_us.push(round_trip - p.worker_ms * 1e3);
                 planning_ms.push(p.planning_ms);
@@ -119,6 +128,7 @@ pub fn run(health: usize, plans: usize) -> Result<IpcReport, String> {
             health_round_trip: latency(health_us),
             plan_transport: latency(transport_us),
             plan_overhead: latency(overhead_us),
+            plan_conversion: latency(conversion_us),
             planning_median_ms: super::percentile(planning_ms, 0.5),
             segments,
             responses_per_plan: responses,
@@ -144,12 +154,13 @@ pub fn table(r: &IpcReport) -> String {
     out += &row("Health round trip", &r.health_round_trip);
     out += &row("Plan round trip − worker time", &r.plan_transport);
     out += &row("Plan round trip − planning", &r.plan_overhead);
+    out += &row("plan message → dcm_core::Plan", &r.plan_conversion);
     out += &format!(
         "planning itself: median {:.1} ms; target for a Plan's IPC overhead (round trip − worker time): median < {:.0} µs ({})\n",
         r.planning_median_ms,
         r.target_median_us,
         if r.plan_transport.median_us < r.target_median_us { "met" } else { "not met" }
     );
-    out += "(round trip − planning also counts the daemon reading the scenario and writing the plan's JSON)\n";
+    out += "(round trip − worker time: queueing, encoding, shared memory, wake-ups, decoding the reply; round trip − planning also counts the daemon reading the scenario and summing up the plan)\n";
     out
 }

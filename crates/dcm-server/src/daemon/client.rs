@@ -7,6 +7,8 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::client::Client as ClientPort;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use prost::Message;
 
@@ -38,11 +40,19 @@ pub enum ClientError {
     Ipc(String),
 }
 
+/// How long a client keeps looking for responses without sleeping, after its request and after
+/// each response.
+const SPIN_AFTER_RESPONSE: Duration = Duration::from_millis(1);
+
 /// A connection to a daemon's service.
 pub struct Client {
     service: String,
     node: Node<ipc::Service>,
     port: ClientPort<ipc::Service, [u8], (), [u8], ()>,
+    /// Wakes the daemon after a request is sent.
+    request_sent: Notifier<ipc::Service>,
+    /// Woken when the daemon has sent responses (to any client: each looks at its own).
+    responses: Listener<ipc::Service>,
     next_id: AtomicU64,
     /// How long to wait for a request's last response.
     pub timeout: Duration,
@@ -67,12 +77,27 @@ impl Client {
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
             .map_err(|e| ipc("client port")(&e))?;
+        let events = |name: String| -> Result<_, ClientError> {
+            let name: ServiceName =
+                name.as_str().try_into().map_err(|e| ClientError::Ipc(format!("`{name}`: {e:?}")))?;
+            node.service_builder(&name).event().open().map_err(|_| ClientError::NoDaemon(service.to_string()))
+        };
+        let request_sent = events(super::daemon_events(service))?
+            .notifier_builder()
+            .create()
+            .map_err(|e| ipc("notifier (more clients than the daemon admits?)")(&e))?;
+        let responses = events(super::client_events(service))?
+            .listener_builder()
+            .create()
+            .map_err(|e| ipc("listener (more clients than the daemon admits?)")(&e))?;
         // Request ids unique across this process's clients.
         let seed = u64::from(std::process::id()) << 32;
         let client = Self {
             service: service.to_string(),
             node,
             port,
+            request_sent,
+            responses,
             next_id: AtomicU64::new(seed + 1),
             timeout: Duration::from_secs(600),
         };
@@ -121,12 +146,13 @@ impl Client {
     ) -> Result<pb::Response, ClientError> {
         let slot = self.port.loan_slice_uninit(bytes.len()).map_err(|e| ClientError::Ipc(format!("loan: {e:?}")))?;
         let pending = slot.write_from_slice(bytes).send().map_err(|e| ClientError::Ipc(format!("send: {e:?}")))?;
+        let _ = self.request_sent.notify();
         let started = Instant::now();
-        let mut spins = 0u32;
+        let mut last_heard = Instant::now();
         loop {
             match pending.receive() {
                 Ok(Some(r)) => {
-                    spins = 0;
+                    last_heard = Instant::now();
                     let response = pb::Response::decode(r.payload()).map_err(|e| ClientError::Decode(e.to_string()))?;
                     // A response for another request (iceoryx2 may hand this client the stream
                     // of a killed client's request whose slot it took over) is not ours; 0 is
@@ -157,14 +183,17 @@ impl Client {
             if started.elapsed() > self.timeout {
                 return Err(ClientError::Timeout(id, self.timeout.as_secs_f64()));
             }
-            // Spin (yielding) for the first milliseconds, then nap: a fast answer is seen at
-            // once, a long plan does not burn a core.
-            spins += 1;
-            let nap = if spins < 20_000 { Duration::ZERO } else { Duration::from_micros(500) };
-            if nap.is_zero() {
+            // For a moment after the request and after each response, look again at once (a
+            // fast answer, or the reply that follows a plan's last segment, is seen without a
+            // wake-up, which costs tens of µs); then sleep until the daemon says it sent
+            // responses (the timeout only bounds how late a daemon that went away, or SIGINT,
+            // is noticed).
+            if last_heard.elapsed() < SPIN_AFTER_RESPONSE {
                 std::thread::yield_now();
+                continue;
             }
-            match self.node.wait(nap) {
+            let _ = self.responses.timed_wait(|_| {}, Duration::from_millis(10));
+            match self.node.wait(Duration::ZERO) {
                 Ok(()) | Err(NodeWaitFailure::Interrupt) => {}
                 Err(NodeWaitFailure::TerminationRequest) => return Err(ClientError::Interrupted),
             }

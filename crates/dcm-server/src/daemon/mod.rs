@@ -7,6 +7,11 @@
 //! The daemon's main thread owns the iceoryx2 ports: it decodes requests, answers `Health` and
 //! `Cancel` itself, and hands `Plan` and `Replan` to a pool of worker threads, so a long plan
 //! blocks neither health checks nor other clients. See `docs/daemon.md`.
+//!
+//! Nobody polls: two iceoryx2 event services next to the request-response one wake the side
+//! that has something to read. A client notifies [`daemon_events`] after sending a request (so
+//! do the daemon's workers when a segment or reply is ready), and the daemon notifies
+//! [`client_events`] after sending responses; each side sleeps in its listener until then.
 
 pub mod client;
 pub mod protocol;
@@ -15,3 +20,13 @@ pub mod server;
 pub use client::{Client, ClientError};
 pub use protocol::{DEFAULT_SERVICE, PROTOCOL_VERSION, pb};
 pub use server::{InProcess, ServeError, ServeOptions, ServeSummary, serve};
+
+/// The event service that wakes the daemon of `service` (requests sent, work done).
+pub fn daemon_events(service: &str) -> String {
+    format!("{service}/events/daemon")
+}
+
+/// The event service that wakes the clients of `service` (responses sent).
+pub fn client_events(service: &str) -> String {
+    format!("{service}/events/clients")
+}

@@ -1,11 +1,12 @@
-//! `dcm serve`: the planner daemon. The main thread owns the iceoryx2 server port and the
-//! requests in flight; `Plan` and `Replan` go to a pool of worker threads through a queue, and
-//! their segments and replies come back through a channel to be sent on the request's stream.
-//! `Health` and `Cancel` are answered by the main thread at once.
+//! `dcm serve`: the planner daemon. The main thread receives the requests and answers `Health`
+//! and `Cancel` at once; `Plan` and `Replan` go to a pool of worker threads through a queue,
+//! each job with its request's stream, on which the worker sends the segments and the reply
+//! itself (one thread fewer on the way out). The main thread keeps the requests in flight, to
+//! cancel, preempt, and notice departed clients.
 
 use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -36,6 +37,9 @@ pub(crate) const MAX_ACTIVE_REQUESTS_PER_CLIENT: usize = 2;
 /// Responses a client's buffer holds per request (a plan's segments stream in while the client
 /// reads them; a client that does not read loses its own, never blocks the daemon).
 pub(crate) const RESPONSE_BUFFER: usize = 32;
+/// How long the daemon's loop and an idle worker stay awake (spinning) after activity, so
+/// that a client's next request, or the next job, is picked up without a wake-up.
+const SPIN_AFTER_ACTIVITY: Duration = Duration::from_millis(1);
 /// Sessions kept for replanning; the least recently used is dropped beyond this.
 const MAX_SESSIONS: usize = 64;
 
@@ -85,44 +89,258 @@ pub enum ServeError {
     Record(#[from] crate::record::RecordError),
 }
 
-type Active = ActiveRequest<ipc::Service, [u8], (), [u8], ()>;
+// Thread-safe ports: a request's stream moves to the worker that answers it.
+type Active = ActiveRequest<ipc_threadsafe::Service, [u8], (), [u8], ()>;
+/// A request's stream, shared by the main thread (which watches it) and a worker (which answers).
+type Stream = Arc<Mutex<Active>>;
 
 /// Work for a worker.
 enum Work {
-    Plan { request: pb::PlanRequest },
-    Replan { session: Arc<Mutex<Session>>, at: f64, goal: dcm_core::Pose, partner: Option<PartnerParams>, stream: bool },
+    Plan {
+        request: pb::PlanRequest,
+    },
+    Replan {
+        session: Arc<Mutex<Session>>,
+        at: f64,
+        goal: dcm_core::Pose,
+        partner: Option<PartnerParams>,
+        stream: bool,
+        simulate: bool,
+    },
 }
 
 struct Job {
     key: u64,
+    stream: Stream,
     request_id: u64,
     session: u64,
     stop: Stop,
     work: Work,
 }
 
-/// A response for the request `key` (with the plan and the object's outline, for the
-/// recording, when it is a plan's final reply).
-struct Outgoing {
-    key: u64,
-    response: pb::Response,
-    scene: Option<(Plan, Vec<dcm_core::Vec2>)>,
-}
-
 /// A request being answered.
 struct InFlight {
-    active: Active,
+    stream: Stream,
     request_id: u64,
-    session: Option<u64>,
+    session: u64,
     cancel: Arc<AtomicBool>,
 }
 
-/// What the main thread and the workers share.
-#[derive(Default)]
+/// What the main thread and the workers share. Any of them takes requests from the server
+/// port: the main thread, and a worker that has just finished a job (for a moment, instead of
+/// sleeping), so that a client's next request is taken up by the thread that will plan it.
 struct Shared {
+    options: ServeOptions,
+    started: Instant,
+    server: Server,
     sessions: Mutex<Sessions>,
+    in_flight: Mutex<HashMap<u64, InFlight>>,
+    /// The queue of jobs for the workers (`None` once the daemon shuts down).
+    jobs: Mutex<Option<mpsc::Sender<Job>>>,
+    next_key: AtomicU64,
+    next_session: AtomicU64,
+    requests: AtomicU64,
     busy: AtomicUsize,
     queued: AtomicUsize,
+    /// A worker is looking for requests and jobs without sleeping (at most one at a time: on
+    /// few cores, more spinning threads slow everyone).
+    spinning: AtomicBool,
+    /// Set when the daemon is shutting down (a cancelled reply then says so).
+    shutting_down: AtomicBool,
+    recorder: Mutex<Option<Recorder>>,
+    /// Wakes the clients after responses are sent.
+    responses_sent: Notifier,
+}
+
+type Notifier = iceoryx2::port::notifier::Notifier<ipc_threadsafe::Service>;
+type Server = iceoryx2::port::server::Server<ipc_threadsafe::Service, [u8], (), [u8], ()>;
+
+impl Shared {
+    /// Writes `response` onto a request's stream (recording it first, so a killed daemon's
+    /// file holds every response a client saw) and wakes the clients; whether it went out.
+    fn send(&self, active: &Active, response: &pb::Response) -> bool {
+        let bytes = response.encode_to_vec();
+        if let Ok(mut recorder) = self.recorder.lock()
+            && let Some(r) = recorder.as_mut()
+            && let Err(e) = r.response(&bytes, response.last)
+        {
+            eprintln!("dcm serve: recording: {e}");
+        }
+        let sent = match active.loan_slice_uninit(bytes.len()) {
+            Ok(slot) => slot.write_from_slice(&bytes).send().is_ok(),
+            Err(_) => false,
+        };
+        let _ = self.responses_sent.notify();
+        sent
+    }
+
+    /// Takes every request waiting on the server port and answers or queues it; how many.
+    fn take_requests(&self) -> usize {
+        let mut taken = 0;
+        loop {
+            match self.server.receive() {
+                Ok(Some(active)) => {
+                    taken += 1;
+                    self.handle(active);
+                }
+                Ok(None) => return taken,
+                Err(e) => {
+                    eprintln!("dcm serve: receive failed: {e:?}");
+                    return taken;
+                }
+            }
+        }
+    }
+
+    /// One request: `Health` and `Cancel` answered at once, `Plan` and `Replan` queued for the
+    /// workers, anything malformed refused.
+    fn handle(&self, active: Active) {
+        self.requests.fetch_add(1, Ordering::Relaxed);
+        if let Ok(mut recorder) = self.recorder.lock()
+            && let Some(r) = recorder.as_mut()
+            && let Err(e) = r.request(active.payload())
+        {
+            eprintln!("dcm serve: recording: {e}");
+        }
+        let request = match decode_request(active.payload()) {
+            Ok(r) => r,
+            Err(refusal) => {
+                self.send(&active, &refusal);
+                return;
+            }
+        };
+        let id = request.request_id;
+        let refuse = |status: pb::Status, message: String| response(id, status, message, true);
+        let deadline = |d: f64, field: &str| -> Result<Option<Instant>, String> {
+            if !(0.0..=1e6).contains(&d) {
+                return Err(format!("{field}: must be a number of seconds in [0, 1e6] (0: none), got {d}"));
+            }
+            Ok((d > 0.0).then(|| Instant::now() + Duration::from_secs_f64(d)))
+        };
+        match request.kind {
+            Some(pb::request::Kind::Health(_)) => {
+                let mut r = response(id, pb::Status::Ok, "serving", true);
+                r.kind = Some(pb::response::Kind::Health(pb::HealthReply {
+                    software_version: env!("CARGO_PKG_VERSION").into(),
+                    protocol_version: PROTOCOL_VERSION,
+                    workers: self.options.workers as u32,
+                    busy_workers: self.busy.load(Ordering::Relaxed) as u32,
+                    queued: self.queued.load(Ordering::Relaxed) as u32,
+                    requests_served: self.requests.load(Ordering::Relaxed),
+                    sessions: self.sessions.lock().map_or(0, |s| s.by_id.len() as u32),
+                    uptime_s: self.started.elapsed().as_secs_f64(),
+                }));
+                self.send(&active, &r);
+            }
+            Some(pb::request::Kind::Cancel(c)) => {
+                let known = self.sessions.lock().is_ok_and(|s| s.by_id.contains_key(&c.session_id));
+                let cancelled = self.cancel_session(c.session_id);
+                if !known && !cancelled {
+                    let message = format!("cancel.session_id: no session {}", c.session_id);
+                    self.send(&active, &refuse(pb::Status::InvalidArgument, message));
+                    return;
+                }
+                let message = if cancelled { "work cancelled" } else { "nothing in flight" };
+                let mut r = response(id, pb::Status::Ok, message, true);
+                r.kind = Some(pb::response::Kind::Cancel(pb::CancelReply {
+                    session_id: c.session_id,
+                    cancelled_work: cancelled,
+                }));
+                self.send(&active, &r);
+            }
+            Some(pb::request::Kind::Plan(p)) => match deadline(p.deadline_s, "plan.deadline_s") {
+                Ok(d) => self.enqueue(active, id, None, d, Work::Plan { request: p }),
+                Err(m) => {
+                    self.send(&active, &refuse(pb::Status::InvalidArgument, m));
+                }
+            },
+            Some(pb::request::Kind::Replan(r)) => {
+                let checked = check_replan(self, &r).and_then(|(session, goal, partner)| {
+                    let deadline =
+                        deadline(r.deadline_s, "replan.deadline_s").map_err(|m| (pb::Status::InvalidArgument, m))?;
+                    Ok((session, goal, partner, deadline))
+                });
+                match checked {
+                    Ok((session, goal, partner, d)) => {
+                        let work = Work::Replan {
+                            session,
+                            at: r.at,
+                            goal,
+                            partner,
+                            stream: r.stream_segments,
+                            simulate: r.simulate,
+                        };
+                        self.enqueue(active, id, Some(r.session_id), d, work);
+                    }
+                    Err((status, m)) => {
+                        self.send(&active, &refuse(status, m));
+                    }
+                }
+            }
+            None => unreachable!("decode_request refuses an empty request"),
+        }
+    }
+
+    /// Cancels the work in flight for `session`; whether there was any.
+    fn cancel_session(&self, session: u64) -> bool {
+        let Ok(in_flight) = self.in_flight.lock() else { return false };
+        let mut cancelled = false;
+        for f in in_flight.values().filter(|f| f.session == session) {
+            f.cancel.store(true, Ordering::Relaxed);
+            cancelled = true;
+        }
+        cancelled
+    }
+
+    /// Queues a Plan (a new session) or a Replan (of `replanned`, preempting its work in
+    /// flight), unless the queue is full or the daemon shuts down.
+    fn enqueue(&self, active: Active, id: u64, replanned: Option<u64>, deadline: Option<Instant>, work: Work) {
+        if self.queued.load(Ordering::Relaxed) >= self.options.max_queue {
+            let message = format!("the queue is full ({} jobs waiting)", self.options.max_queue);
+            self.send(&active, &response(id, pb::Status::Unavailable, message, true));
+            return;
+        }
+        let session = match replanned {
+            Some(session) => {
+                self.cancel_session(session);
+                session
+            }
+            None => self.next_session.fetch_add(1, Ordering::Relaxed),
+        };
+        let cancel = Arc::new(AtomicBool::new(false));
+        let key = self.next_key.fetch_add(1, Ordering::Relaxed);
+        let stop = Stop { cancelled: Some(cancel.clone()), deadline };
+        let stream = Arc::new(Mutex::new(active));
+        let job = Job { key, stream: stream.clone(), request_id: id, session, stop, work };
+        let (Ok(jobs), Ok(mut in_flight)) = (self.jobs.lock(), self.in_flight.lock()) else { return };
+        let Some(jobs) = jobs.as_ref() else {
+            let last = response(id, pb::Status::Unavailable, "the daemon is shutting down", true);
+            if let Ok(active) = stream.lock() {
+                self.send(&active, &last);
+            }
+            return;
+        };
+        in_flight.insert(key, InFlight { stream, request_id: id, session, cancel });
+        self.queued.fetch_add(1, Ordering::Relaxed);
+        let _ = jobs.send(job);
+    }
+
+    /// Records a replied plan of `session`: its motion as Foxglove scenes, its segments'
+    /// solver statistics.
+    fn record_plan(&self, session: u64, scene: &Scene) {
+        if let Ok(mut recorder) = self.recorder.lock()
+            && let Some(r) = recorder.as_mut()
+        {
+            let now = crate::record::now_ns();
+            let written = r
+                .plan(&scene.plan, now, &scene.outline)
+                .and_then(|()| r.solver_statistics(session, &scene.plan, now))
+                .and_then(|()| scene.simulation.as_ref().map_or(Ok(()), |t| r.simulation(t, now, &scene.outline)));
+            if let Err(e) = written {
+                eprintln!("dcm serve: recording: {e}");
+            }
+        }
+    }
 }
 
 /// Planned sessions, least recently used first.
@@ -209,7 +427,7 @@ pub fn serve(
     let started = Instant::now();
     let node = NodeBuilder::new()
         .name(&"dcm-serve".try_into().map_err(|e| ipc("node name")(&e))?)
-        .create::<ipc::Service>()
+        .create::<ipc_threadsafe::Service>()
         .map_err(|e| ipc("node")(&e))?;
     // A daemon (or client) that was killed left its resources behind: remove them, so that the
     // service can be created again under the same name.
@@ -218,6 +436,29 @@ pub fn serve(
         options.service.as_str().try_into().map_err(|e| {
             ServeError::Options(format!("--service: `{}` is not a service name ({e:?})", options.service))
         })?;
+    // The wake-ups (created before the request-response service, so a client that finds the
+    // service finds them too).
+    let events = |name: String| -> Result<ServiceName, ServeError> {
+        name.as_str().try_into().map_err(|e| ServeError::Options(format!("--service: `{name}`: {e:?}")))
+    };
+    let daemon_events = node
+        .service_builder(&events(super::daemon_events(&options.service))?)
+        .event()
+        .max_notifiers(MAX_CLIENTS)
+        .max_listeners(1)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| ipc("daemon event service")(&e))?;
+    let woken = daemon_events.listener_builder().create().map_err(|e| ipc("daemon listener")(&e))?;
+    let client_events = node
+        .service_builder(&events(super::client_events(&options.service))?)
+        .event()
+        .max_notifiers(1)
+        .max_listeners(MAX_CLIENTS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| ipc("client event service")(&e))?;
+    let responses_sent = client_events.notifier_builder().create().map_err(|e| ipc("client notifier")(&e))?;
     let service = node
         .service_builder(&name)
         .request_response::<[u8], [u8]>()
@@ -239,174 +480,71 @@ pub fn serve(
         .create()
         .map_err(|e| ipc(&format!("server port on {} (is another daemon serving it?)", options.service))(&e))?;
 
-    let shared = Arc::new(Shared::default());
+    let recorder = options.record.as_deref().map(Recorder::create).transpose()?;
+    let mut summary = ServeSummary {
+        cleaned_dead_nodes: cleaned.cleanups,
+        recording: recorder.as_ref().map(|r| r.path().to_path_buf()),
+        ..Default::default()
+    };
     let (job_tx, job_rx) = mpsc::channel::<Job>();
+    let shared = Arc::new(Shared {
+        options: options.clone(),
+        started,
+        server,
+        sessions: Mutex::default(),
+        in_flight: Mutex::default(),
+        jobs: Mutex::new(Some(job_tx)),
+        next_key: AtomicU64::new(0),
+        next_session: AtomicU64::new(1),
+        requests: AtomicU64::new(0),
+        busy: AtomicUsize::new(0),
+        queued: AtomicUsize::new(0),
+        spinning: AtomicBool::new(false),
+        shutting_down: AtomicBool::new(false),
+        recorder: Mutex::new(recorder),
+        responses_sent,
+    });
     let job_rx = Arc::new(Mutex::new(job_rx));
-    let (out_tx, out_rx) = mpsc::channel::<Outgoing>();
     let workers: Vec<_> = (0..options.workers)
         .map(|i| {
-            let (rx, tx, shared) = (job_rx.clone(), out_tx.clone(), shared.clone());
+            let (rx, shared) = (job_rx.clone(), shared.clone());
             std::thread::Builder::new()
                 .name(format!("dcm-worker-{i}"))
-                .spawn(move || worker(&rx, &tx, &shared))
+                .spawn(move || worker(&rx, &shared))
                 .map_err(|e| ServeError::Ipc(format!("worker thread: {e}")))
         })
         .collect::<Result<_, _>>()?;
-    drop(out_tx);
 
-    let mut summary = ServeSummary { cleaned_dead_nodes: cleaned.cleanups, ..Default::default() };
     on_ready(&summary);
-    let mut in_flight: HashMap<u64, InFlight> = HashMap::new();
-    let mut next_key = 0u64;
-    let mut next_session = 1u64;
-    let mut last_activity = Instant::now();
     let mut last_cleanup = Instant::now();
-    let mut recorder = options.record.as_deref().map(Recorder::create).transpose()?;
-    summary.recording = recorder.as_ref().map(|r| r.path().to_path_buf());
+    let mut last_activity = Instant::now();
+    let mut last_signal_check = Instant::now();
     loop {
-        // Hot after activity (yield, answer within microseconds), idle after 50 ms (1 ms naps).
-        let nap =
-            if last_activity.elapsed() < Duration::from_millis(50) { Duration::ZERO } else { Duration::from_millis(1) };
-        if nap.is_zero() {
+        // Waking a sleeping thread costs tens of µs here (measured: 20–45 µs on the 2-core
+        // machine), so the loop spins (yielding) for a moment after a request, when the next
+        // is likely, unless a worker does. Otherwise it sleeps until a client wakes it, or
+        // 10 ms pass (the stop flag, departed clients and dead nodes are looked at between
+        // wake-ups too).
+        if last_activity.elapsed() < SPIN_AFTER_ACTIVITY && !shared.spinning.load(Ordering::Relaxed) {
             std::thread::yield_now();
-        }
-        match node.wait(nap) {
-            Ok(()) | Err(NodeWaitFailure::Interrupt) => {}
-            Err(NodeWaitFailure::TerminationRequest) => break,
+            if last_signal_check.elapsed() > Duration::from_millis(1) {
+                last_signal_check = Instant::now();
+                if let Err(NodeWaitFailure::TerminationRequest) = node.wait(Duration::ZERO) {
+                    break;
+                }
+            }
+        } else {
+            let _ = woken.timed_wait(|_| {}, Duration::from_millis(10));
+            match node.wait(Duration::ZERO) {
+                Ok(()) | Err(NodeWaitFailure::Interrupt) => {}
+                Err(NodeWaitFailure::TerminationRequest) => break,
+            }
         }
         if stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
             break;
         }
-        // New requests.
-        loop {
-            let active = match server.receive() {
-                Ok(Some(active)) => active,
-                Ok(None) => break,
-                Err(e) => {
-                    eprintln!("dcm serve: receive failed: {e:?}");
-                    break;
-                }
-            };
+        if shared.take_requests() > 0 {
             last_activity = Instant::now();
-            summary.requests += 1;
-            if let Some(r) = recorder.as_mut()
-                && let Err(e) = r.request(active.payload())
-            {
-                eprintln!("dcm serve: recording: {e}");
-            }
-            let request = match decode_request(active.payload()) {
-                Ok(r) => r,
-                Err(refusal) => {
-                    send(&active, &refusal, &mut recorder);
-                    continue;
-                }
-            };
-            let id = request.request_id;
-            let refuse = |status: pb::Status, message: String| response(id, status, message, true);
-            let deadline = |d: f64, field: &str| -> Result<Option<Instant>, String> {
-                if !(0.0..=1e6).contains(&d) {
-                    return Err(format!("{field}: must be a number of seconds in [0, 1e6] (0: none), got {d}"));
-                }
-                Ok((d > 0.0).then(|| Instant::now() + Duration::from_secs_f64(d)))
-            };
-            // A Plan (a new session) or a Replan (of the given session) for the workers.
-            let mut job: Option<(Active, Option<u64>, Option<Instant>, Work)> = None;
-            match request.kind {
-                Some(pb::request::Kind::Health(_)) => {
-                    let mut r = response(id, pb::Status::Ok, "serving", true);
-                    r.kind = Some(pb::response::Kind::Health(pb::HealthReply {
-                        software_version: env!("CARGO_PKG_VERSION").into(),
-                        protocol_version: PROTOCOL_VERSION,
-                        workers: options.workers as u32,
-                        busy_workers: shared.busy.load(Ordering::Relaxed) as u32,
-                        queued: shared.queued.load(Ordering::Relaxed) as u32,
-                        requests_served: summary.requests,
-                        sessions: shared.sessions.lock().map_or(0, |s| s.by_id.len() as u32),
-                        uptime_s: started.elapsed().as_secs_f64(),
-                    }));
-                    send(&active, &r, &mut recorder);
-                }
-                Some(pb::request::Kind::Cancel(c)) => {
-                    let known = shared.sessions.lock().is_ok_and(|s| s.by_id.contains_key(&c.session_id));
-                    let mut cancelled = false;
-                    for f in in_flight.values().filter(|f| f.session == Some(c.session_id)) {
-                        f.cancel.store(true, Ordering::Relaxed);
-                        cancelled = true;
-                    }
-                    if !known && !cancelled {
-                        let message = format!("cancel.session_id: no session {}", c.session_id);
-                        send(&active, &refuse(pb::Status::InvalidArgument, message), &mut recorder);
-                        continue;
-                    }
-                    let mut r = response(
-                        id,
-                        pb::Status::Ok,
-                        if cancelled { "work cancelled" } else { "nothing in flight" },
-                        true,
-                    );
-                    r.kind = Some(pb::response::Kind::Cancel(pb::CancelReply {
-                        session_id: c.session_id,
-                        cancelled_work: cancelled,
-                    }));
-                    send(&active, &r, &mut recorder);
-                }
-                Some(pb::request::Kind::Plan(p)) => match deadline(p.deadline_s, "plan.deadline_s") {
-                    Ok(d) => job = Some((active, None, d, Work::Plan { request: p })),
-                    Err(m) => {
-                        send(&active, &refuse(pb::Status::InvalidArgument, m), &mut recorder);
-                    }
-                },
-                Some(pb::request::Kind::Replan(r)) => {
-                    let checked = check_replan(&shared, &r).and_then(|(session, goal, partner)| {
-                        let deadline = deadline(r.deadline_s, "replan.deadline_s")
-                            .map_err(|m| (pb::Status::InvalidArgument, m))?;
-                        Ok((session, goal, partner, deadline))
-                    });
-                    match checked {
-                        Ok((session, goal, partner, d)) => {
-                            let work = Work::Replan { session, at: r.at, goal, partner, stream: r.stream_segments };
-                            job = Some((active, Some(r.session_id), d, work));
-                        }
-                        Err((status, m)) => {
-                            send(&active, &refuse(status, m), &mut recorder);
-                        }
-                    }
-                }
-                None => unreachable!("decode_request refuses an empty request"),
-            }
-            // Plan and Replan go to the workers, unless the queue is full.
-            if let Some((active, replanned, deadline, work)) = job {
-                if shared.queued.load(Ordering::Relaxed) >= options.max_queue {
-                    let message = format!("the queue is full ({} jobs waiting)", options.max_queue);
-                    send(&active, &response(id, pb::Status::Unavailable, message, true), &mut recorder);
-                    continue;
-                }
-                let session = match replanned {
-                    Some(session) => {
-                        // A replan preempts the work in flight for its session.
-                        for f in in_flight.values().filter(|f| f.session == Some(session)) {
-                            f.cancel.store(true, Ordering::Relaxed);
-                        }
-                        session
-                    }
-                    None => {
-                        next_session += 1;
-                        next_session - 1
-                    }
-                };
-                let cancel = Arc::new(AtomicBool::new(false));
-                let key = next_key;
-                next_key += 1;
-                let stop = Stop { cancelled: Some(cancel.clone()), deadline };
-                shared.queued.fetch_add(1, Ordering::Relaxed);
-                let _ = job_tx.send(Job { key, request_id: id, session, stop, work });
-                in_flight.insert(key, InFlight { active, request_id: id, session: Some(session), cancel });
-            }
-        }
-        // Segments and replies from the workers.
-        while let Ok(out) = out_rx.try_recv() {
-            last_activity = Instant::now();
-            deliver(out, &mut in_flight, &mut recorder);
         }
         // Clients that went away: cancel their work, forget their requests. A killed client
         // never says so; removing dead nodes' resources (a few times a second) is what lets
@@ -415,68 +553,46 @@ pub fn serve(
             last_cleanup = Instant::now();
             let _ = node.try_cleanup_dead_nodes();
         }
-        in_flight.retain(|_, f| {
-            let connected = f.active.is_connected();
-            if !connected {
-                f.cancel.store(true, Ordering::Relaxed);
-            }
-            connected
-        });
+        if let Ok(mut in_flight) = shared.in_flight.lock() {
+            in_flight.retain(|_, f| {
+                let connected = f.stream.lock().is_ok_and(|a| a.is_connected());
+                if !connected {
+                    f.cancel.store(true, Ordering::Relaxed);
+                }
+                connected
+            });
+        }
     }
 
-    // Shutting down: stop the work, let the workers finish, answer what is left.
-    for f in in_flight.values() {
-        f.cancel.store(true, Ordering::Relaxed);
+    // Shutting down: stop the work, close the queue, let the workers finish (they answer
+    // their jobs, also the queued ones, cancelled), answer what is left.
+    shared.shutting_down.store(true, Ordering::Relaxed);
+    if let Ok(in_flight) = shared.in_flight.lock() {
+        for f in in_flight.values() {
+            f.cancel.store(true, Ordering::Relaxed);
+        }
     }
-    drop(job_tx);
+    if let Ok(mut jobs) = shared.jobs.lock() {
+        jobs.take();
+    }
     for w in workers {
         let _ = w.join();
     }
-    while let Ok(mut out) = out_rx.try_recv() {
-        if out.response.last && out.response.status == pb::Status::Cancelled as i32 {
-            out.response.message = "the daemon is shutting down".into();
-        }
-        deliver(out, &mut in_flight, &mut recorder);
-    }
-    for (_, f) in in_flight.drain() {
+    let left: Vec<InFlight> =
+        shared.in_flight.lock().map(|mut m| m.drain().map(|(_, f)| f).collect()).unwrap_or_default();
+    for f in left {
         let last = response(f.request_id, pb::Status::Unavailable, "the daemon is shutting down", true);
-        send(&f.active, &last, &mut recorder);
+        if let Ok(active) = f.stream.lock() {
+            shared.send(&active, &last);
+        }
     }
+    summary.requests = shared.requests.load(Ordering::Relaxed);
+    let recorder = shared.recorder.lock().ok().and_then(|mut r| r.take());
     if let Some(r) = recorder {
         r.finish()?;
     }
     summary.uptime_s = started.elapsed().as_secs_f64();
     Ok(summary)
-}
-
-/// Writes `response` onto a request's stream, recording it first (so a killed daemon's file
-/// holds every response a client saw); whether it went out.
-fn send(active: &Active, response: &pb::Response, recorder: &mut Option<Recorder>) -> bool {
-    let bytes = response.encode_to_vec();
-    if let Some(r) = recorder.as_mut()
-        && let Err(e) = r.response(&bytes, response.last)
-    {
-        eprintln!("dcm serve: recording: {e}");
-    }
-    match active.loan_slice_uninit(bytes.len()) {
-        Ok(slot) => slot.write_from_slice(&bytes).send().is_ok(),
-        Err(_) => false,
-    }
-}
-
-/// Sends a worker's response on its request's stream (if the request is still there), records
-/// the plan of a final reply, and forgets the request after its last response.
-fn deliver(out: Outgoing, in_flight: &mut HashMap<u64, InFlight>, recorder: &mut Option<Recorder>) {
-    let Some(f) = in_flight.get(&out.key) else { return };
-    send(&f.active, &out.response, recorder);
-    if let (Some((plan, outline)), Some(r)) = (&out.scene, recorder.as_mut())
-        && let Err(e) = r.plan(plan, crate::record::now_ns(), outline)
-    {
-        eprintln!("dcm serve: recording: {e}");
-    }
-    if out.response.last {
-        in_flight.remove(&out.key);
-    }
 }
 
 /// A replan's session, its new goal and its partner's new parameters.
@@ -523,37 +639,130 @@ fn partner_params(p: &pb::PartnerParams, field: &str) -> Result<PartnerParams, S
 }
 
 /// A worker: takes jobs until the queue closes.
-fn worker(jobs: &Mutex<mpsc::Receiver<Job>>, out: &mpsc::Sender<Outgoing>, shared: &Shared) {
+fn worker(jobs: &Mutex<mpsc::Receiver<Job>>, shared: &Shared) {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut finished = None::<Instant>;
     loop {
-        let job = match jobs.lock() {
-            Ok(rx) => match rx.recv() {
-                Ok(job) => job,
-                Err(_) => return,
+        // Just after a job, while a core is free and no other worker does it, take requests
+        // and look for the next job without sleeping (a wake-up costs tens of µs); then sleep
+        // until a job comes.
+        let mut job = None;
+        if finished.is_some_and(|at| at.elapsed() < SPIN_AFTER_ACTIVITY)
+            && shared.busy.load(Ordering::Relaxed) + 1 < cores
+            && !shared.spinning.swap(true, Ordering::Relaxed)
+        {
+            while finished.is_some_and(|at| at.elapsed() < SPIN_AFTER_ACTIVITY) {
+                if shared.take_requests() > 0 {
+                    finished = Some(Instant::now());
+                }
+                // Another worker waiting on the queue gets the next job: stop looking then.
+                match jobs.try_lock().map(|rx| rx.try_recv()) {
+                    Ok(Ok(j)) => {
+                        job = Some(j);
+                        break;
+                    }
+                    Ok(Err(mpsc::TryRecvError::Empty)) => std::thread::yield_now(),
+                    _ => break,
+                }
+            }
+            shared.spinning.store(false, Ordering::Relaxed);
+        }
+        let job = match job {
+            Some(job) => job,
+            None => match jobs.lock().map(|rx| rx.recv()) {
+                Ok(Ok(job)) => job,
+                _ => return,
             },
-            Err(_) => return,
         };
         shared.queued.fetch_sub(1, Ordering::Relaxed);
         shared.busy.fetch_add(1, Ordering::Relaxed);
-        let (key, id, session_id) = (job.key, job.request_id, job.session);
+        let (key, id, session_id, stream) = (job.key, job.request_id, job.session, job.stream.clone());
         let started = Instant::now();
-        let (mut reply, scene) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(job, out, shared)))
+        let (mut reply, scene) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(job, shared)))
             .unwrap_or_else(|_| {
                 (response(id, pb::Status::Internal, format!("planning session {session_id} panicked"), true), None)
             });
         if let Some(pb::response::Kind::Plan(p)) = &mut reply.kind {
             p.worker_ms = started.elapsed().as_secs_f64() * 1e3;
         }
+        if reply.status == pb::Status::Cancelled as i32 && shared.shutting_down.load(Ordering::Relaxed) {
+            reply.message = "the daemon is shutting down".into();
+        }
         shared.busy.fetch_sub(1, Ordering::Relaxed);
-        let _ = out.send(Outgoing { key, response: reply, scene });
+        // The plan is recorded before its reply, whose recording finishes the chunk: a daemon
+        // killed after replying has both in its file.
+        if let Some(scene) = &scene {
+            shared.record_plan(session_id, scene);
+        }
+        if let Ok(active) = stream.lock() {
+            shared.send(&active, &reply);
+        }
+        if let Ok(mut in_flight) = shared.in_flight.lock() {
+            in_flight.remove(&key);
+        }
+        finished = Some(Instant::now());
     }
 }
 
-/// A plan and its object's outline, for the recording.
-type Scene = Option<(Plan, Vec<dcm_core::Vec2>)>;
+/// What a final reply leaves for the recording: the plan, its object's outline, and its
+/// execution in dcm-sim if one was asked for.
+struct Scene {
+    plan: Plan,
+    outline: Vec<dcm_core::Vec2>,
+    simulation: Option<dcm_sim::ExecutionTrace>,
+}
+
+/// The final reply of a planned (or replanned) session, with the plan executed in dcm-sim
+/// first when `simulate` asks for it.
+fn finish(
+    id: u64,
+    session_id: u64,
+    planned: &PlanStatus,
+    task: &Task,
+    summary: PlanSummary,
+    simulate: bool,
+) -> (pb::Response, Option<Scene>) {
+    let mut reply = plan_reply(id, session_id, planned, &summary);
+    let Some(plan) = summary.plan else { return (reply, None) };
+    let mut simulation = None;
+    if simulate {
+        let started = Instant::now();
+        let partner = task.partner.clone().map(dcm_sim::SimPartner::new);
+        let executed = dcm_sim::execute(
+            &plan,
+            &task.object,
+            task.gravity.acceleration(),
+            partner,
+            &dcm_sim::ExecuteSettings::default(),
+        );
+        let execution = match &executed {
+            Ok(t) => pb::Execution {
+                rmse_x: t.motion.rmse.x,
+                rmse_z: t.motion.rmse.z,
+                rmse_phi_deg: t.motion.rmse.phi_deg,
+                final_position_error: t.motion.final_error.0,
+                final_angle_error_deg: t.motion.final_error.1,
+                peak_contact_force: t.peak_contact_force,
+                planned_peak_contact_force: crate::sim::plan_peak(&plan),
+                contact_kept: t.contact_kept,
+                force_rmse: t.force_rmse,
+                sim_ms: started.elapsed().as_secs_f64() * 1e3,
+                samples: t.motion.trajectory.len() as u32,
+                error: String::new(),
+            },
+            Err(e) => pb::Execution { error: format!("dcm-sim: {e}"), ..Default::default() },
+        };
+        if let Some(pb::response::Kind::Plan(p)) = &mut reply.kind {
+            p.execution = Some(execution);
+        }
+        simulation = executed.ok();
+    }
+    (reply, Some(Scene { plan, outline: task.object.shape.spline().sample(96), simulation }))
+}
 
 /// Runs a job, streaming its segments; the final response (and the plan, for the recording).
-fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> (pb::Response, Scene) {
-    let Job { key, request_id: id, session: session_id, stop, work } = job;
+fn run(job: Job, shared: &Shared) -> (pb::Response, Option<Scene>) {
+    let Job { stream, request_id: id, session: session_id, stop, work, .. } = job;
     let segment = |report: &SegmentReport, plan: &Plan| {
         let mut r = response(id, pb::Status::Ok, "", false);
         r.kind = Some(pb::response::Kind::Segment(pb::Segment {
@@ -567,9 +776,11 @@ fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> (pb::Response
             ready_ms: report.ready_ms,
             duration_s: report.duration,
             fallback: report.fallback,
-            plan_json: serde_json::to_string(plan).unwrap_or_default(),
+            plan: Some(pb::Plan::from(plan)),
         }));
-        let _ = out.send(Outgoing { key, response: r, scene: None });
+        if let Ok(active) = stream.lock() {
+            shared.send(&active, &r);
+        }
     };
     match work {
         Work::Plan { request } => {
@@ -588,8 +799,7 @@ fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> (pb::Response
                 Err(m) => (response(id, pb::Status::InvalidArgument, m, true), None),
                 Ok((session, first)) => {
                     let summary = summarise(&task, &session, &first);
-                    let reply = plan_reply(id, session_id, session.status(), &summary);
-                    let scene = summary.plan.map(|p| (p, task.object.shape.spline().sample(96)));
+                    let (reply, scene) = finish(id, session_id, session.status(), &task, summary, request.simulate);
                     if let Ok(mut s) = shared.sessions.lock() {
                         s.insert(session_id, session);
                     }
@@ -597,7 +807,7 @@ fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> (pb::Response
                 }
             }
         }
-        Work::Replan { session, at, goal, partner, stream } => {
+        Work::Replan { session, at, goal, partner, stream, simulate } => {
             let Ok(mut session) = session.lock() else {
                 return (response(id, pb::Status::Internal, format!("session {session_id} is poisoned"), true), None);
             };
@@ -615,8 +825,7 @@ fn run(job: Job, out: &mpsc::Sender<Outgoing>, shared: &Shared) -> (pb::Response
                     let mut summary = summarise(&task, &session, &first);
                     summary.first_segment_ms = first.first_segment_ms;
                     summary.total_ms = first.total_ms;
-                    let reply = plan_reply(id, session_id, session.status(), &summary);
-                    (reply, summary.plan.map(|p| (p, task.object.shape.spline().sample(96))))
+                    finish(id, session_id, session.status(), &task, summary, simulate)
                 }
             }
         }
@@ -652,7 +861,6 @@ fn plan_reply(id: u64, session_id: u64, planned: &PlanStatus, s: &PlanSummary) -
     r.kind = Some(pb::response::Kind::Plan(pb::PlanReply {
         session_id,
         task: s.task.clone(),
-        plan_json: s.plan.as_ref().and_then(|p| serde_json::to_string(p).ok()).unwrap_or_default(),
         segments: s.segments.len() as u32,
         contact_changes: s.contact_changes as u32,
         fallbacks: s.fallbacks as u32,
@@ -666,6 +874,8 @@ fn plan_reply(id: u64, session_id: u64, planned: &PlanStatus, s: &PlanSummary) -
         goal: pose(Some(s.goal)),
         reached_goal: s.reached_goal,
         worker_ms: 0.0,
+        plan: s.plan.as_ref().map(pb::Plan::from),
+        execution: None,
     }));
     r
 }
