@@ -219,6 +219,19 @@ enum BenchCommand {
         #[arg(long, default_value = "both", value_parser = ["2d", "3d", "both"])]
         backend: String,
     },
+    /// The bilevel planner called from Rust, repeated on each scenario's task: the medians the
+    /// Python package's harness compares `dcm.plan` with.
+    Plan {
+        /// Scenario files.
+        #[arg(required = true)]
+        scenarios: Vec<PathBuf>,
+        /// Plans timed per scenario (after one warm-up).
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        repeat: u32,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// What the daemon costs beyond planning: Health round trips, and Plan round trips of a
     /// 12-segment plan less the planning time (an in-process daemon on iceoryx2).
     Ipc {
@@ -303,6 +316,9 @@ pub fn run() -> ExitCode {
     match cli.command {
         Command::Scenario { command: ScenarioCommand::Check { files } } => scenario_check(&files),
         Command::Bench { command: BenchCommand::Nlp { json, repeats } } => bench_nlp(json, repeats as usize),
+        Command::Bench { command: BenchCommand::Plan { scenarios, repeat, json } } => {
+            print_report(crate::bench::plan::run(&scenarios, repeat as usize), json, crate::bench::plan::table)
+        }
         Command::Bench { command: BenchCommand::Ipc { json, health, plans } } => {
             print_report(crate::bench::ipc::run(health as usize, plans as usize), json, crate::bench::ipc::table)
         }

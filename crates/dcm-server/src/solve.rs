@@ -104,11 +104,16 @@ pub fn pick_task<'a>(scenario: &'a Scenario, variant: Option<&str>) -> Result<&'
     }
 }
 
-/// Loads the scenario, solves its base task and returns the summary.
+/// Loads the scenario, solves its base task (or `options.variant`) and returns the summary.
 pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String> {
-    let (structure, knots, max_iterations) = (options.structure.as_deref(), options.knots, options.max_iterations);
     let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
     let task = pick_task(&scenario, options.variant.as_deref())?;
+    solve_task(task, options)
+}
+
+/// Solves `task` for its structure (or `options.structure`) and returns the summary.
+pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, String> {
+    let (structure, knots, max_iterations) = (options.structure.as_deref(), options.knots, options.max_iterations);
     if task.impact.is_some() {
         return Err(format!("{}: impact-aware tasks are not solved by `dcm solve` yet", task.full_name()));
     }

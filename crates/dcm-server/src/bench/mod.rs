@@ -5,6 +5,7 @@ pub mod bilevel;
 pub mod holm;
 pub mod holm_export;
 pub mod ipc;
+pub mod plan;
 pub mod scaling;
 
 use std::time::Instant;

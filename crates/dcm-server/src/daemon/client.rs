@@ -47,12 +47,12 @@ const SPIN_AFTER_RESPONSE: Duration = Duration::from_millis(1);
 /// A connection to a daemon's service.
 pub struct Client {
     service: String,
-    node: Node<ipc::Service>,
-    port: ClientPort<ipc::Service, [u8], (), [u8], ()>,
+    node: Node<ipc_threadsafe::Service>,
+    port: ClientPort<ipc_threadsafe::Service, [u8], (), [u8], ()>,
     /// Wakes the daemon after a request is sent.
-    request_sent: Notifier<ipc::Service>,
+    request_sent: Notifier<ipc_threadsafe::Service>,
     /// Woken when the daemon has sent responses (to any client: each looks at its own).
-    responses: Listener<ipc::Service>,
+    responses: Listener<ipc_threadsafe::Service>,
     next_id: AtomicU64,
     /// How long to wait for a request's last response.
     pub timeout: Duration,
@@ -65,7 +65,7 @@ impl Client {
         let ipc = |what: &'static str| move |e: &dyn std::fmt::Debug| ClientError::Ipc(format!("{what}: {e:?}"));
         let node = NodeBuilder::new()
             .name(&"dcm-client".try_into().map_err(|e| ipc("node name")(&e))?)
-            .create::<ipc::Service>()
+            .create::<ipc_threadsafe::Service>()
             .map_err(|e| ipc("node")(&e))?;
         let name: ServiceName =
             service.try_into().map_err(|e| ClientError::Ipc(format!("`{service}` is not a service name: {e:?}")))?;

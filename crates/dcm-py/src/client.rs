@@ -1,0 +1,363 @@
+//! `dcm.Client`: the planner daemon's client (Plan, Replan, Cancel, Health over iceoryx2), and
+//! a plan's segments as an iterator while they stream in.
+
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use dcm_server::daemon::protocol::{pb, status_name};
+use dcm_server::daemon::{Client, ClientError};
+use pyo3::prelude::*;
+
+use crate::errors::{error, invalid};
+use crate::plan::PyPlan;
+use crate::scenario::{PyTask, resolve};
+
+/// A connection to a planner daemon (`dcm serve`) on the iceoryx2 service `service`.
+#[pyclass(module = "dcm", name = "Client", frozen)]
+pub struct PyClient {
+    client: Arc<Client>,
+    service: String,
+}
+
+fn unavailable(py: Python<'_>, e: &ClientError) -> PyErr {
+    error(py, "UNAVAILABLE", e.to_string(), None)
+}
+
+/// A plan request for `task` (its scenario's text, its variant).
+fn plan_request(
+    task: &PyTask,
+    deadline: f64,
+    simultaneous_regrasp: bool,
+    simulate: bool,
+    stream: bool,
+) -> pb::PlanRequest {
+    pb::PlanRequest {
+        scenario_toml: task.text.clone(),
+        variant: task.variant.clone().unwrap_or_default(),
+        deadline_s: deadline,
+        stream_segments: stream,
+        simultaneous_regrasp,
+        source: task.task.name.clone(),
+        base_dir: std::fs::canonicalize(&task.base_dir).map(|p| p.display().to_string()).unwrap_or_default(),
+        simulate,
+    }
+}
+
+/// The plan of a final reply, or the exception for its status.
+fn reply_plan(py: Python<'_>, reply: &pb::Response, task: Option<dcm_core::Task>) -> PyResult<PyPlan> {
+    let status = status_name(reply.status);
+    let plan = match &reply.kind {
+        Some(pb::response::Kind::Plan(p)) => {
+            let plan = p.plan.as_ref().map(|m| m.to_plan("plan_reply.plan")).transpose().map_err(|e| invalid(py, e))?;
+            let report = serde_json::json!({
+                "task": p.task,
+                "segments": p.segments,
+                "contact_changes": p.contact_changes,
+                "fallbacks": p.fallbacks,
+                "rescues": p.rescues,
+                "searches": p.searches,
+                "graph_size": p.graph_size,
+                "horizon_s": p.horizon_s,
+                "first_segment_ms": p.first_segment_ms,
+                "planning_ms": p.planning_ms,
+                "worker_ms": p.worker_ms,
+                "reached_goal": p.reached_goal,
+                "final_pose": p.final_pose.as_ref().map(|q| [q.x, q.z, q.phi]),
+                "goal": p.goal.as_ref().map(|q| [q.x, q.z, q.phi]),
+                "message": reply.message,
+            });
+            plan.map(|plan| PyPlan {
+                plan,
+                task,
+                status: status.to_string(),
+                report: Some(report.to_string()),
+                session_id: Some(p.session_id),
+                execution: p.execution.as_ref().and_then(|e| serde_json::to_string(e).ok()),
+            })
+        }
+        _ => None,
+    };
+    if status == "OK" {
+        return plan.ok_or_else(|| error(py, "INTERNAL", format!("the reply has no plan: {}", reply.message), None));
+    }
+    Err(error(py, status, reply.message.clone(), plan))
+}
+
+fn pose_of(py: Python<'_>, value: &Bound<'_, PyAny>, field: &str) -> PyResult<pb::Pose> {
+    let (x, z, phi) = if let Ok(t) = value.extract::<(f64, f64, f64)>() {
+        t
+    } else {
+        let get = |name: &str| -> PyResult<f64> {
+            value.getattr(name).and_then(|v| v.extract()).map_err(|_| {
+                invalid(py, format!("{field}: a pose, (x, z, φ) or an object with x, z and phi, got {value}"))
+            })
+        };
+        (get("x")?, get("z")?, get("phi")?)
+    };
+    for (name, v) in [("x", x), ("z", z), ("phi", phi)] {
+        if !v.is_finite() {
+            return Err(invalid(py, format!("{field}.{name}: must be finite, got {v}")));
+        }
+    }
+    Ok(pb::Pose { x, z, phi })
+}
+
+#[pymethods]
+impl PyClient {
+    /// Connects to the daemon serving `service` (raises `dcm.Unavailable` when none does).
+    /// `timeout` (s) bounds how long a request waits for its last response.
+    #[new]
+    #[pyo3(signature = (service = "dcm/planner", timeout = 600.0))]
+    fn new(py: Python<'_>, service: &str, timeout: f64) -> PyResult<Self> {
+        if !(timeout.is_finite() && timeout > 0.0) {
+            return Err(invalid(py, format!("timeout: must be a positive number of seconds, got {timeout}")));
+        }
+        let name = service.to_string();
+        let mut client = py.detach(|| Client::connect(&name)).map_err(|e| unavailable(py, &e))?;
+        client.timeout = Duration::from_secs_f64(timeout);
+        Ok(Self { client: Arc::new(client), service: service.to_string() })
+    }
+
+    /// The service name.
+    #[getter]
+    fn service(&self) -> String {
+        self.service.clone()
+    }
+
+    /// The daemon's health: versions, workers (busy, queued), requests served, sessions,
+    /// uptime.
+    fn health<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let client = self.client.clone();
+        let reply = py.detach(move || client.health()).map_err(|e| unavailable(py, &e))?;
+        match &reply.kind {
+            Some(pb::response::Kind::Health(h)) => {
+                let text = serde_json::to_string(h).map_err(|e| error(py, "INTERNAL", e.to_string(), None))?;
+                py.import("json")?.call_method1("loads", (text,))
+            }
+            _ => Err(error(py, status_name(reply.status), reply.message.clone(), None)),
+        }
+    }
+
+    /// Plans `task` (a Task, a Scenario or a scenario file) in the daemon: the plan, with its
+    /// `session_id` for `replan` and `cancel`; with `simulate`, the daemon also executes it in
+    /// dcm-sim (`plan.execution`). Raises the exception of the reply's status.
+    #[pyo3(signature = (task, *, variant = None, deadline = 0.0, simultaneous_regrasp = false, simulate = false))]
+    fn plan(
+        &self,
+        py: Python<'_>,
+        task: &Bound<'_, PyAny>,
+        variant: Option<&str>,
+        deadline: f64,
+        simultaneous_regrasp: bool,
+        simulate: bool,
+    ) -> PyResult<PyPlan> {
+        let task = resolve(task, variant)?;
+        let request = pb::request::Kind::Plan(plan_request(&task, deadline, simultaneous_regrasp, simulate, false));
+        let client = self.client.clone();
+        let reply = py.detach(move || client.call(request, &mut |_| {})).map_err(|e| unavailable(py, &e))?;
+        reply_plan(py, &reply, Some(task.task))
+    }
+
+    /// Plans `task` in the daemon with its segments streamed: an iterator of `Segment`s as
+    /// they are solved; after it, `.reply` is the plan (or the iteration raises the reply's
+    /// exception).
+    #[pyo3(signature = (task, *, variant = None, deadline = 0.0, simultaneous_regrasp = false, simulate = false))]
+    fn segments(
+        &self,
+        _py: Python<'_>,
+        task: &Bound<'_, PyAny>,
+        variant: Option<&str>,
+        deadline: f64,
+        simultaneous_regrasp: bool,
+        simulate: bool,
+    ) -> PyResult<PySegmentStream> {
+        let task = resolve(task, variant)?;
+        let request = pb::request::Kind::Plan(plan_request(&task, deadline, simultaneous_regrasp, simulate, true));
+        Ok(PySegmentStream::start(self.client.clone(), request, Some(task.task)))
+    }
+
+    /// Replans the daemon's session `session_id` from time `at` (s) for a new `goal` (a pose,
+    /// `(x, z, φ)`) and optionally new partner parameters (`{"goal", "goal_velocity",
+    /// "stiffness", "damping"}`): the session's whole new plan.
+    #[pyo3(signature = (session_id, at, goal, *, partner = None, deadline = 0.0, simulate = false))]
+    #[allow(clippy::too_many_arguments)] // Python's keyword arguments
+    fn replan(
+        &self,
+        py: Python<'_>,
+        session_id: u64,
+        at: f64,
+        goal: &Bound<'_, PyAny>,
+        partner: Option<&Bound<'_, pyo3::types::PyDict>>,
+        deadline: f64,
+        simulate: bool,
+    ) -> PyResult<PyPlan> {
+        let goal = pose_of(py, goal, "goal")?;
+        let partner = partner
+            .map(|p| -> PyResult<pb::PartnerParams> {
+                let pose = |key: &str| -> PyResult<Option<pb::Pose>> {
+                    p.get_item(key)?.map(|v| pose_of(py, &v, &format!("partner.{key}"))).transpose()
+                };
+                let gains = |key: &str| -> PyResult<Vec<f64>> {
+                    p.get_item(key)?.map_or(Ok(Vec::new()), |v| {
+                        v.extract().map_err(|_| invalid(py, format!("partner.{key}: three numbers (x, z, φ)")))
+                    })
+                };
+                Ok(pb::PartnerParams {
+                    goal: pose("goal")?,
+                    goal_velocity: pose("goal_velocity")?,
+                    stiffness: gains("stiffness")?,
+                    damping: gains("damping")?,
+                })
+            })
+            .transpose()?;
+        let request = pb::request::Kind::Replan(pb::ReplanRequest {
+            session_id,
+            at,
+            goal: Some(goal),
+            partner,
+            deadline_s: deadline,
+            stream_segments: false,
+            simulate,
+        });
+        let client = self.client.clone();
+        let reply = py.detach(move || client.call(request, &mut |_| {})).map_err(|e| unavailable(py, &e))?;
+        reply_plan(py, &reply, None)
+    }
+
+    /// Cancels the work in flight for `session_id`: whether there was any.
+    fn cancel(&self, py: Python<'_>, session_id: u64) -> PyResult<bool> {
+        let client = self.client.clone();
+        let request = pb::request::Kind::Cancel(pb::CancelRequest { session_id });
+        let reply = py.detach(move || client.call(request, &mut |_| {})).map_err(|e| unavailable(py, &e))?;
+        match &reply.kind {
+            Some(pb::response::Kind::Cancel(c)) if reply.status == pb::Status::Ok as i32 => Ok(c.cancelled_work),
+            _ => Err(error(py, status_name(reply.status), reply.message.clone(), None)),
+        }
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Client({:?})", self.service)
+    }
+}
+
+/// One segment of a plan, as the daemon streamed it.
+#[pyclass(module = "dcm", name = "Segment", frozen, get_all)]
+pub struct PySegment {
+    /// Index in the plan.
+    pub index: u32,
+    /// The HOLM primitive solved, e.g. `Cnt&Sw2Cnt`.
+    pub primitive: String,
+    /// The outer level's transition it serves, in words.
+    pub transition: String,
+    /// The solver's status (or `fallback`).
+    pub solver_status: String,
+    /// Solver iterations.
+    pub iterations: u32,
+    /// Solve time (ms).
+    pub solve_ms: f64,
+    /// When it was ready, from the start of planning (ms).
+    pub ready_ms: f64,
+    /// Its motion's duration (s).
+    pub duration: f64,
+    /// Whether the interpolated outer trajectory stands in for it.
+    pub fallback: bool,
+    /// The segment's own plan.
+    pub plan: Option<Py<PyPlan>>,
+}
+
+#[pymethods]
+impl PySegment {
+    fn __repr__(&self) -> String {
+        format!(
+            "Segment({}, {:?}, {}, {:.1} ms{})",
+            self.index,
+            self.primitive,
+            self.solver_status,
+            self.solve_ms,
+            if self.fallback { ", fallback" } else { "" }
+        )
+    }
+}
+
+/// The responses of a streamed plan request, as they arrive.
+#[pyclass(module = "dcm", name = "SegmentStream", frozen)]
+pub struct PySegmentStream {
+    /// Taken out while a response is awaited (with the GIL released), put back after.
+    responses: Mutex<Option<mpsc::Receiver<Result<pb::Response, ClientError>>>>,
+    task: Option<dcm_core::Task>,
+    reply: Mutex<Option<Py<PyPlan>>>,
+}
+
+impl PySegmentStream {
+    fn start(client: Arc<Client>, request: pb::request::Kind, task: Option<dcm_core::Task>) -> Self {
+        let (tx, rx) = mpsc::channel();
+        // The request runs on its own thread (the client is thread-safe); its responses come
+        // through the channel as the daemon sends them.
+        std::thread::spawn(move || {
+            let streamed = tx.clone();
+            let last = client.call(request, &mut |r| {
+                if !r.last {
+                    let _ = streamed.send(Ok(r.clone()));
+                }
+            });
+            let _ = tx.send(last);
+        });
+        Self { responses: Mutex::new(Some(rx)), task, reply: Mutex::new(None) }
+    }
+}
+
+#[pymethods]
+impl PySegmentStream {
+    fn __iter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    fn __next__(&self, py: Python<'_>) -> PyResult<Option<PySegment>> {
+        let Some(rx) = self.responses.lock().ok().and_then(|mut r| r.take()) else { return Ok(None) };
+        let (rx, next) = py.detach(move || {
+            let next = rx.recv();
+            (rx, next)
+        });
+        if let Ok(mut slot) = self.responses.lock() {
+            *slot = Some(rx);
+        }
+        let Ok(next) = next else { return Ok(None) };
+        let response = next.map_err(|e| unavailable(py, &e))?;
+        if let Some(pb::response::Kind::Segment(s)) = &response.kind
+            && !response.last
+        {
+            let plan = s
+                .plan
+                .as_ref()
+                .map(|m| m.to_plan("segment.plan"))
+                .transpose()
+                .map_err(|e| invalid(py, e))?
+                .map(|p| Py::new(py, PyPlan::bare(p, self.task.clone())))
+                .transpose()?;
+            return Ok(Some(PySegment {
+                index: s.index,
+                primitive: s.primitive.clone(),
+                transition: s.transition.clone(),
+                solver_status: s.solver_status.clone(),
+                iterations: s.iterations,
+                solve_ms: s.solve_ms,
+                ready_ms: s.ready_ms,
+                duration: s.duration_s,
+                fallback: s.fallback,
+                plan,
+            }));
+        }
+        let plan = Py::new(py, reply_plan(py, &response, self.task.clone())?)?;
+        if let Ok(mut reply) = self.reply.lock() {
+            *reply = Some(plan);
+        }
+        Ok(None)
+    }
+
+    /// The final plan, once the segments have all come.
+    #[getter]
+    fn reply(&self, py: Python<'_>) -> Option<Py<PyPlan>> {
+        self.reply.lock().ok().and_then(|r| r.as_ref().map(|p| p.clone_ref(py)))
+    }
+}

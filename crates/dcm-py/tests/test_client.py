@@ -1,0 +1,96 @@
+"""dcm.Client against a real `dcm serve` process: Plan (with segments streamed), Replan,
+Cancel, Health, execution in the daemon's dcm-sim, and the errors of bad requests."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import dcm
+from conftest import scenario_path
+
+
+def test_health(daemon: str) -> None:
+    client = dcm.Client(daemon)
+    health = client.health()
+    assert health["protocol_version"] == dcm.PROTOCOL_VERSION and health["workers"] == 2
+    assert health["software_version"] == dcm.__version__
+    assert client.service == daemon and daemon in repr(client)
+
+
+def test_a_plan_from_the_daemon_equals_the_one_made_here(daemon: str, box: dcm.Scenario, box_plan: dcm.Plan) -> None:
+    client = dcm.Client(daemon)
+    plan = client.plan(box)
+    assert plan.status == "OK" and plan.session_id is not None
+    assert plan.report["reached_goal"] is True and plan.report["planning_ms"] > 0
+    # The same planner on the same task: the same plan, decoded from the wire.
+    np.testing.assert_allclose(plan.pose, box_plan.pose, atol=1e-9)
+    np.testing.assert_array_equal(plan.in_contact, box_plan.in_contact)
+    # Its task is known, so it simulates here too.
+    assert dcm.sim.playback(plan).rmse["x"] >= 0.0
+
+
+def test_segments_stream_in_as_an_iterator(daemon: str, box: dcm.Scenario) -> None:
+    stream = dcm.Client(daemon).segments(box)
+    assert isinstance(stream, dcm.SegmentStream) and stream.reply is None
+    segments = list(stream)
+    assert [s.index for s in segments] == list(range(len(segments))) and len(segments) >= 3
+    first = segments[0]
+    assert first.primitive and first.solver_status and first.iterations > 0 and first.solve_ms > 0
+    assert first.ready_ms > 0 and first.duration > 0 and first.fallback is False
+    assert first.transition and "Segment(" in repr(first)
+    assert isinstance(first.plan, dcm.Plan) and len(first.plan) > 1
+    reply = stream.reply
+    assert isinstance(reply, dcm.Plan) and len(reply.segments) == len(segments)
+    assert next(iter(stream), None) is None
+
+
+def test_replan_and_cancel(daemon: str, box: dcm.Scenario) -> None:
+    client = dcm.Client(daemon)
+    plan = client.plan(box)
+    goal = (0.353553, 0.353553, 0.0)
+    replanned = client.replan(plan.session_id, 0.5, goal)
+    assert replanned.session_id == plan.session_id
+    assert replanned.pose[-1] == pytest.approx(list(goal), abs=0.05)
+    assert replanned.report["goal"] == pytest.approx(list(goal))
+    # A goal given as an object with x, z and phi, and new partner parameters.
+    again = client.replan(plan.session_id, 0.5, dcm.Pose(0.353553, 0.353553, math.pi / 2),
+                          partner={"goal": (0.35, 0.35, 0.0), "stiffness": [0, 0, 0], "damping": [0, 0, 0]})
+    assert again.status == "OK"
+    assert client.cancel(plan.session_id) is False  # nothing in flight
+
+
+def test_the_daemon_executes_a_plan_when_asked(daemon: str) -> None:
+    plan = dcm.Client(daemon).plan(scenario_path("unsupported_rotation_90"), simulate=True)
+    execution = plan.execution
+    assert execution["error"] == ""
+    assert execution["rmse_x"] < 0.005 and execution["contact_kept"] > 0.8 and execution["samples"] > 100
+
+
+def test_bad_requests_raise_the_replys_exception(daemon: str, box: dcm.Scenario) -> None:
+    client = dcm.Client(daemon)
+    nan = dcm.Scenario.from_toml(box.to_toml(), source="x.toml")
+    with pytest.raises(dcm.InvalidArgument, match="variant"):
+        client.plan(nan, variant="no_such")
+    weak = dcm.Scenario.from_toml(box.to_toml().replace("max_force = 50.0", "max_force = 1.0"))
+    with pytest.raises(dcm.Infeasible, match="no structure"):
+        client.plan(weak)
+    with pytest.raises(dcm.DeadlineExceeded):
+        client.plan(scenario_path("dyadic_box_rotate_180"), deadline=1e-4)
+    with pytest.raises(dcm.InvalidArgument, match="replan.session_id"):
+        client.replan(10**12, 0.0, (0.0, 0.0, 0.0))
+    with pytest.raises(dcm.InvalidArgument, match="goal.x: must be finite"):
+        client.replan(1, 0.0, (float("nan"), 0.0, 0.0))
+    with pytest.raises(dcm.InvalidArgument, match="cancel.session_id"):
+        client.cancel(10**12)
+    with pytest.raises(dcm.InvalidArgument, match="^timeout: "):
+        dcm.Client(daemon, timeout=0.0)
+    # The daemon keeps serving.
+    assert client.health()["requests_served"] > 0
+
+
+def test_no_daemon_is_unavailable() -> None:
+    with pytest.raises(dcm.Unavailable, match="no daemon serves"):
+        dcm.Client("dcm/pytest/nobody-serves-this")

@@ -1,0 +1,67 @@
+"""dcm.sim: playback and execution of plans in rapier, as numpy arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dcm
+from conftest import scenario_path
+
+
+@pytest.fixture(scope="module")
+def turn() -> dcm.Plan:
+    """unsupported_rotation_90: measured to execute to ~1 mm (tests/plan_cli.rs)."""
+    return dcm.plan(scenario_path("unsupported_rotation_90"))
+
+
+def test_playback_follows_the_plan(box_plan: dcm.Plan) -> None:
+    trace = dcm.sim.playback(box_plan)
+    m = len(trace.time)
+    assert trace.mode == "playback" and m > 50
+    assert trace.pose.shape == (m, 3) and trace.planned_pose.shape == (m, 3)
+    assert trace.pose.dtype == np.float64
+    assert set(trace.rmse) == {"x", "z", "phi_deg"}
+    assert trace.peak_contact_force == pytest.approx(np.linalg.norm(box_plan.forces, axis=2)[box_plan.in_contact].max())
+    assert trace.contact_kept is None and trace.force_rmse is None
+    assert trace.measured_forces.shape == (0, 2, 2)
+    assert "SimTrace(playback" in repr(trace)
+
+
+def test_execution_with_impedance_hands_tracks_the_plan(turn: dcm.Plan) -> None:
+    trace = dcm.sim.execute(turn)
+    assert trace.mode == "execute"
+    assert trace.rmse["x"] < 0.005 and trace.rmse["z"] < 0.005 and trace.rmse["phi_deg"] < 2.0, trace.rmse
+    assert trace.contact_kept > 0.8 and trace.force_rmse >= 0.0
+    c = len(trace.contact_time)
+    assert c > 50
+    for array in (trace.measured_forces, trace.planned_forces, trace.hand_positions):
+        assert array.shape == (c, 2, 2) and array.dtype == np.float64
+    position, angle = trace.final_error
+    assert position < 0.02 and angle < 3.0
+    # A noisy partner, seeded: the same seed gives the same run.
+    a = dcm.sim.execute(turn, partner_noise=(2.0, 0.2), seed=7)
+    b = dcm.sim.execute(turn, partner_noise=(2.0, 0.2), seed=7)
+    np.testing.assert_array_equal(a.pose, b.pose)
+
+
+def test_a_plan_read_from_json_needs_its_task(box: dcm.Scenario, box_plan: dcm.Plan) -> None:
+    read = dcm.Plan.from_json(box_plan.to_json())
+    with pytest.raises(dcm.InvalidArgument, match="^task: "):
+        dcm.sim.playback(read)
+    trace = dcm.sim.playback(read, box)
+    np.testing.assert_allclose(trace.pose, dcm.sim.playback(box_plan).pose)
+
+
+def test_bad_simulation_options_are_refused(box_plan: dcm.Plan) -> None:
+    with pytest.raises(dcm.InvalidArgument, match="^backend: "):
+        dcm.sim.playback(box_plan, backend="4d")
+    with pytest.raises(dcm.InvalidArgument, match="^stiffness: "):
+        dcm.sim.execute(box_plan, stiffness=-1.0)
+    with pytest.raises(dcm.InvalidArgument, match="^partner_noise: .* has no partner"):
+        dcm.sim.execute(box_plan, partner_noise=(1.0, 0.1))
+    with pytest.raises(dcm.InvalidArgument, match="step"):
+        dcm.sim.playback(box_plan, step=-1.0)
+    # Another object's plan.
+    with pytest.raises(dcm.InvalidArgument):
+        dcm.sim.playback(box_plan, scenario_path("rotate_ball_bimanual"))
