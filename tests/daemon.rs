@@ -306,7 +306,31 @@ fn sigterm_stops_cleanly_and_a_sigkilled_daemon_is_replaced_on_the_same_name() {
     let mut daemon = Daemon::start(1);
     let service = daemon.service.clone();
     health_is_ok(&daemon.client());
+    // A long plan in flight when SIGTERM comes: its reply says the daemon is shutting down.
+    let (first_segment, segment_seen) = std::sync::mpsc::channel();
+    let planning = {
+        let service = service.clone();
+        std::thread::spawn(move || {
+            let client = Client::connect(&service).expect("connect");
+            let long = scenario("dyadic_box_rotate_180.toml");
+            client
+                .call(plan_request(long, ""), &mut |r| {
+                    if matches!(r.kind, Some(pb::response::Kind::Segment(_))) {
+                        let _ = first_segment.send(());
+                    }
+                })
+                .expect("a last response")
+        })
+    };
+    segment_seen.recv_timeout(std::time::Duration::from_secs(120)).expect("the plan's first segment");
     daemon.signal("-TERM");
+    let reply = planning.join().expect("the planning client");
+    assert!(
+        reply.status == Status::Cancelled as i32 && reply.message == "the daemon is shutting down",
+        "{} {}",
+        reply.status,
+        reply.message
+    );
     let status = daemon.child.wait().expect("wait");
     assert!(status.success(), "{status:?}");
     let mut stderr = String::new();

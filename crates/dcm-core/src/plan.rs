@@ -340,7 +340,10 @@ impl Plan {
         {
             return Err(PlanError::Inconsistent("structure rows do not match the plan's end-effectors".into()));
         }
-        if self.structure.phase_count() != self.phases.len() {
+        if self.end_effectors.iter().enumerate().any(|(i, s)| self.end_effectors[..i].contains(s)) {
+            return Err(PlanError::Inconsistent("an end-effector is listed twice".into()));
+        }
+        if self.structure.rows.iter().any(|r| r.in_contact.len() != self.phases.len()) {
             return Err(PlanError::Inconsistent(format!(
                 "structure has {} phases, the plan {}",
                 self.structure.phase_count(),

@@ -20,8 +20,58 @@ pub struct PyClient {
     service: String,
 }
 
+/// The exception for a request that got no answer: no daemon, or it went away, is
+/// UNAVAILABLE; no answer in time is DEADLINE_EXCEEDED; a response that makes no sense is
+/// INTERNAL.
 fn unavailable(py: Python<'_>, e: &ClientError) -> PyErr {
-    error(py, "UNAVAILABLE", e.to_string(), None)
+    let status = match e {
+        ClientError::Timeout(..) => "DEADLINE_EXCEEDED",
+        ClientError::Decode(_) | ClientError::Mismatch(..) => "INTERNAL",
+        ClientError::NoDaemon(_) | ClientError::Disconnected(_) | ClientError::Interrupted | ClientError::Ipc(_) => {
+            "UNAVAILABLE"
+        }
+    };
+    error(py, status, e.to_string(), None)
+}
+
+/// Sends `request` and waits for its last response on a thread of its own, looking at
+/// Python's signals every 50 ms meanwhile (so Ctrl-C interrupts the wait; the request itself
+/// is left to the daemon).
+fn call(py: Python<'_>, client: &Arc<Client>, request: pb::request::Kind) -> PyResult<pb::Response> {
+    let (tx, rx) = mpsc::channel();
+    let client = client.clone();
+    std::thread::spawn(move || {
+        let _ = tx.send(client.call(request, &mut |_| {}));
+    });
+    let mut rx = rx;
+    loop {
+        let (back, next) = py.detach(move || {
+            let next = rx.recv_timeout(Duration::from_millis(50));
+            (rx, next)
+        });
+        rx = back;
+        match next {
+            Ok(reply) => return reply.map_err(|e| unavailable(py, &e)),
+            Err(mpsc::RecvTimeoutError::Timeout) => py.check_signals()?,
+            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(error(py, "INTERNAL", "the request's thread ended without an answer", None));
+            }
+        }
+    }
+}
+
+/// A deadline in seconds (`None`: none) as the protocol's `deadline_s` (0: none).
+fn deadline_s(py: Python<'_>, deadline: Option<f64>) -> PyResult<f64> {
+    match deadline {
+        None => Ok(0.0),
+        Some(d) if d.is_finite() && d > 0.0 && d <= 1e6 => Ok(d),
+        Some(d) => Err(invalid(py, format!("deadline: must be a number of seconds in (0, 1e6] (or None), got {d}"))),
+    }
+}
+
+/// A plan the daemon sent that does not read is the daemon's fault (or a version mismatch).
+fn received_plan(py: Python<'_>, message: &pb::Plan, field: &str) -> PyResult<dcm_core::Plan> {
+    message.to_plan(field).map_err(|e| error(py, "INTERNAL", format!("the daemon's plan does not read: {e}"), None))
 }
 
 /// A plan request for `task` (its scenario's text, its variant).
@@ -39,7 +89,7 @@ fn plan_request(
         stream_segments: stream,
         simultaneous_regrasp,
         source: task.task.name.clone(),
-        base_dir: std::fs::canonicalize(&task.base_dir).map(|p| p.display().to_string()).unwrap_or_default(),
+        base_dir: std::fs::canonicalize(&task.base_dir).unwrap_or_else(|_| task.base_dir.clone()).display().to_string(),
         simulate,
     }
 }
@@ -49,7 +99,7 @@ fn reply_plan(py: Python<'_>, reply: &pb::Response, task: Option<dcm_core::Task>
     let status = status_name(reply.status);
     let plan = match &reply.kind {
         Some(pb::response::Kind::Plan(p)) => {
-            let plan = p.plan.as_ref().map(|m| m.to_plan("plan_reply.plan")).transpose().map_err(|e| invalid(py, e))?;
+            let plan = p.plan.as_ref().map(|m| received_plan(py, m, "plan_reply.plan")).transpose()?;
             let report = serde_json::json!({
                 "task": p.task,
                 "segments": p.segments,
@@ -87,6 +137,21 @@ fn reply_plan(py: Python<'_>, reply: &pb::Response, task: Option<dcm_core::Task>
 fn pose_of(py: Python<'_>, value: &Bound<'_, PyAny>, field: &str) -> PyResult<pb::Pose> {
     let (x, z, phi) = if let Ok(t) = value.extract::<(f64, f64, f64)>() {
         t
+    } else if let Ok(d) = value.cast::<pyo3::types::PyDict>() {
+        let get = |name: &str| -> PyResult<f64> {
+            d.get_item(name)?
+                .ok_or_else(|| invalid(py, format!("{field}.{name}: missing")))?
+                .extract()
+                .map_err(|_| invalid(py, format!("{field}.{name}: must be a number")))
+        };
+        if let Some(key) = d
+            .keys()
+            .iter()
+            .find_map(|k| k.extract::<String>().ok().filter(|k| !["x", "z", "phi"].contains(&k.as_str())))
+        {
+            return Err(invalid(py, format!("{field}.{key}: not a field of a pose (x, z, phi)")));
+        }
+        (get("x")?, get("z")?, get("phi")?)
     } else {
         let get = |name: &str| -> PyResult<f64> {
             value.getattr(name).and_then(|v| v.extract()).map_err(|_| {
@@ -110,11 +175,13 @@ impl PyClient {
     #[new]
     #[pyo3(signature = (service = "dcm/planner", timeout = 600.0))]
     fn new(py: Python<'_>, service: &str, timeout: f64) -> PyResult<Self> {
-        if !(timeout.is_finite() && timeout > 0.0) {
-            return Err(invalid(py, format!("timeout: must be a positive number of seconds, got {timeout}")));
+        if !(timeout.is_finite() && timeout > 0.0 && timeout <= 1e6) {
+            return Err(invalid(py, format!("timeout: must be a number of seconds in (0, 1e6], got {timeout}")));
         }
         let name = service.to_string();
-        let mut client = py.detach(|| Client::connect(&name)).map_err(|e| unavailable(py, &e))?;
+        // Python handles SIGINT itself: iceoryx2 must not take it over.
+        let connected = py.detach(|| Client::connect_with(&name, dcm_server::daemon::SignalHandlingMode::Disabled));
+        let mut client = connected.map_err(|e| unavailable(py, &e))?;
         client.timeout = Duration::from_secs_f64(timeout);
         Ok(Self { client: Arc::new(client), service: service.to_string() })
     }
@@ -128,8 +195,7 @@ impl PyClient {
     /// The daemon's health: versions, workers (busy, queued), requests served, sessions,
     /// uptime.
     fn health<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let client = self.client.clone();
-        let reply = py.detach(move || client.health()).map_err(|e| unavailable(py, &e))?;
+        let reply = call(py, &self.client, pb::request::Kind::Health(pb::HealthRequest {}))?;
         match &reply.kind {
             Some(pb::response::Kind::Health(h)) => {
                 let text = serde_json::to_string(h).map_err(|e| error(py, "INTERNAL", e.to_string(), None))?;
@@ -142,37 +208,38 @@ impl PyClient {
     /// Plans `task` (a Task, a Scenario or a scenario file) in the daemon: the plan, with its
     /// `session_id` for `replan` and `cancel`; with `simulate`, the daemon also executes it in
     /// dcm-sim (`plan.execution`). Raises the exception of the reply's status.
-    #[pyo3(signature = (task, *, variant = None, deadline = 0.0, simultaneous_regrasp = false, simulate = false))]
+    #[pyo3(signature = (task, *, variant = None, deadline = None, simultaneous_regrasp = false, simulate = false))]
     fn plan(
         &self,
         py: Python<'_>,
         task: &Bound<'_, PyAny>,
         variant: Option<&str>,
-        deadline: f64,
+        deadline: Option<f64>,
         simultaneous_regrasp: bool,
         simulate: bool,
     ) -> PyResult<PyPlan> {
         let task = resolve(task, variant)?;
+        let deadline = deadline_s(py, deadline)?;
         let request = pb::request::Kind::Plan(plan_request(&task, deadline, simultaneous_regrasp, simulate, false));
-        let client = self.client.clone();
-        let reply = py.detach(move || client.call(request, &mut |_| {})).map_err(|e| unavailable(py, &e))?;
+        let reply = call(py, &self.client, request)?;
         reply_plan(py, &reply, Some(task.task))
     }
 
     /// Plans `task` in the daemon with its segments streamed: an iterator of `Segment`s as
     /// they are solved; after it, `.reply` is the plan (or the iteration raises the reply's
     /// exception).
-    #[pyo3(signature = (task, *, variant = None, deadline = 0.0, simultaneous_regrasp = false, simulate = false))]
+    #[pyo3(signature = (task, *, variant = None, deadline = None, simultaneous_regrasp = false, simulate = false))]
     fn segments(
         &self,
-        _py: Python<'_>,
+        py: Python<'_>,
         task: &Bound<'_, PyAny>,
         variant: Option<&str>,
-        deadline: f64,
+        deadline: Option<f64>,
         simultaneous_regrasp: bool,
         simulate: bool,
     ) -> PyResult<PySegmentStream> {
         let task = resolve(task, variant)?;
+        let deadline = deadline_s(py, deadline)?;
         let request = pb::request::Kind::Plan(plan_request(&task, deadline, simultaneous_regrasp, simulate, true));
         Ok(PySegmentStream::start(self.client.clone(), request, Some(task.task)))
     }
@@ -180,7 +247,7 @@ impl PyClient {
     /// Replans the daemon's session `session_id` from time `at` (s) for a new `goal` (a pose,
     /// `(x, z, φ)`) and optionally new partner parameters (`{"goal", "goal_velocity",
     /// "stiffness", "damping"}`): the session's whole new plan.
-    #[pyo3(signature = (session_id, at, goal, *, partner = None, deadline = 0.0, simulate = false))]
+    #[pyo3(signature = (session_id, at, goal, *, partner = None, deadline = None, simulate = false))]
     #[allow(clippy::too_many_arguments)] // Python's keyword arguments
     fn replan(
         &self,
@@ -188,13 +255,31 @@ impl PyClient {
         session_id: u64,
         at: f64,
         goal: &Bound<'_, PyAny>,
-        partner: Option<&Bound<'_, pyo3::types::PyDict>>,
-        deadline: f64,
+        partner: Option<&Bound<'_, PyAny>>,
+        deadline: Option<f64>,
         simulate: bool,
     ) -> PyResult<PyPlan> {
         let goal = pose_of(py, goal, "goal")?;
+        let deadline = deadline_s(py, deadline)?;
+        // A dict, or a `dcm.Partner` (its table).
         let partner = partner
+            .map(|p| if p.hasattr("to_scenario")? { p.call_method0("to_scenario") } else { Ok(p.clone()) })
+            .transpose()?;
+        let partner = partner
+            .as_ref()
             .map(|p| -> PyResult<pb::PartnerParams> {
+                let p = p.cast::<pyo3::types::PyDict>().map_err(|_| {
+                    invalid(py, "partner: a dict of goal, goal_velocity, stiffness and damping, or a dcm.Partner")
+                })?;
+                for key in p.keys() {
+                    let key: String = key.extract().unwrap_or_default();
+                    if !["goal", "goal_velocity", "stiffness", "damping"].contains(&key.as_str()) {
+                        return Err(invalid(
+                            py,
+                            format!("partner.{key}: not a partner parameter (goal, goal_velocity, stiffness, damping)"),
+                        ));
+                    }
+                }
                 let pose = |key: &str| -> PyResult<Option<pb::Pose>> {
                     p.get_item(key)?.map(|v| pose_of(py, &v, &format!("partner.{key}"))).transpose()
                 };
@@ -220,16 +305,13 @@ impl PyClient {
             stream_segments: false,
             simulate,
         });
-        let client = self.client.clone();
-        let reply = py.detach(move || client.call(request, &mut |_| {})).map_err(|e| unavailable(py, &e))?;
+        let reply = call(py, &self.client, request)?;
         reply_plan(py, &reply, None)
     }
 
     /// Cancels the work in flight for `session_id`: whether there was any.
     fn cancel(&self, py: Python<'_>, session_id: u64) -> PyResult<bool> {
-        let client = self.client.clone();
-        let request = pb::request::Kind::Cancel(pb::CancelRequest { session_id });
-        let reply = py.detach(move || client.call(request, &mut |_| {})).map_err(|e| unavailable(py, &e))?;
+        let reply = call(py, &self.client, pb::request::Kind::Cancel(pb::CancelRequest { session_id }))?;
         match &reply.kind {
             Some(pb::response::Kind::Cancel(c)) if reply.status == pb::Status::Ok as i32 => Ok(c.cancelled_work),
             _ => Err(error(py, status_name(reply.status), reply.message.clone(), None)),
@@ -330,9 +412,8 @@ impl PySegmentStream {
             let plan = s
                 .plan
                 .as_ref()
-                .map(|m| m.to_plan("segment.plan"))
-                .transpose()
-                .map_err(|e| invalid(py, e))?
+                .map(|m| received_plan(py, m, "segment.plan"))
+                .transpose()?
                 .map(|p| Py::new(py, PyPlan::bare(p, self.task.clone())))
                 .transpose()?;
             return Ok(Some(PySegment {

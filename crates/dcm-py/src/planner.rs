@@ -41,8 +41,9 @@ fn deadline_of(py: Python<'_>, seconds: Option<f64>) -> PyResult<Option<Instant>
 /// contact states and orientations), each segment solved as a HOLM primitive, switches of
 /// goal or partner replanned. Returns the plan; raises `dcm.Infeasible` (no structure
 /// reaches the goal, or the plan ends away from it; `.plan` holds what was planned),
-/// `dcm.DeadlineExceeded`, `dcm.InvalidArgument`. `on_segment(dict)` is called as each
-/// segment is ready (an exception in it cancels planning and is raised).
+/// `dcm.DeadlineExceeded` (`deadline`: seconds, `None` for none), `dcm.InvalidArgument`.
+/// `on_segment(dict)` is called as each segment is ready; an exception in it, or Ctrl-C,
+/// cancels planning and is raised.
 #[pyfunction]
 #[pyo3(signature = (task, *, variant = None, simultaneous_regrasp = false, deadline = None, on_segment = None))]
 pub fn plan(
@@ -63,13 +64,17 @@ pub fn plan(
     };
     let planned = py.detach(|| {
         let mut raised: Option<PyErr> = None;
+        // Between segments: Python's signals (Ctrl-C cancels planning) and the callback.
         let mut callback = |r: &SegmentReport, _: &dcm_core::Plan| {
-            let Some(cb) = &on_segment else { return };
             if raised.is_some() {
                 return;
             }
             Python::attach(|py| {
-                if let Err(e) = segment_dict(py, r).and_then(|d| cb.call1(py, (d,))) {
+                let called = py.check_signals().and_then(|()| match &on_segment {
+                    Some(cb) => segment_dict(py, r).and_then(|d| cb.call1(py, (d,))).map(|_| ()),
+                    None => Ok(()),
+                });
+                if let Err(e) = called {
                     raised = Some(e);
                     cancelled.store(true, Ordering::Relaxed);
                 }

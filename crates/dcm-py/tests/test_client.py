@@ -59,6 +59,14 @@ def test_replan_and_cancel(daemon: str, box: dcm.Scenario) -> None:
     again = client.replan(plan.session_id, 0.5, dcm.Pose(0.353553, 0.353553, math.pi / 2),
                           partner={"goal": (0.35, 0.35, 0.0), "stiffness": [0, 0, 0], "damping": [0, 0, 0]})
     assert again.status == "OK"
+    # The same with a goal as a dict and the partner as a builder.
+    builder = dcm.Partner(stiffness=(0, 0, 0), damping=(0, 0, 0), goal=dcm.Pose(0.35, 0.35, 0.0))
+    third = client.replan(plan.session_id, 0.5, {"x": 0.353553, "z": 0.353553, "phi": math.pi / 2}, partner=builder, deadline=30.0)
+    np.testing.assert_allclose(third.pose, again.pose)
+    with pytest.raises(dcm.InvalidArgument, match="partner.goal_velocty: not a partner parameter"):
+        client.replan(plan.session_id, 0.5, goal, partner={"goal_velocty": (0, 0, 0)})
+    with pytest.raises(dcm.InvalidArgument, match="goal.psi: not a field of a pose"):
+        client.replan(plan.session_id, 0.5, {"x": 0, "z": 0, "phi": 0, "psi": 1})
     assert client.cancel(plan.session_id) is False  # nothing in flight
 
 
@@ -87,6 +95,13 @@ def test_bad_requests_raise_the_replys_exception(daemon: str, box: dcm.Scenario)
         client.cancel(10**12)
     with pytest.raises(dcm.InvalidArgument, match="^timeout: "):
         dcm.Client(daemon, timeout=0.0)
+    with pytest.raises(dcm.InvalidArgument, match="^timeout: "):
+        dcm.Client(daemon, timeout=1e20)
+    with pytest.raises(dcm.InvalidArgument, match="^deadline: "):
+        client.plan(box, deadline=0.0)
+    # No answer within the client's own timeout is DEADLINE_EXCEEDED.
+    with pytest.raises(dcm.DeadlineExceeded, match="no answer"):
+        dcm.Client(daemon, timeout=0.001).plan(scenario_path("dyadic_box_rotate_180"))
     # The daemon keeps serving.
     assert client.health()["requests_served"] > 0
 
@@ -94,3 +109,32 @@ def test_bad_requests_raise_the_replys_exception(daemon: str, box: dcm.Scenario)
 def test_no_daemon_is_unavailable() -> None:
     with pytest.raises(dcm.Unavailable, match="no daemon serves"):
         dcm.Client("dcm/pytest/nobody-serves-this")
+
+
+def test_ctrl_c_interrupts_a_wait_on_the_daemon_and_planning_here(daemon: str) -> None:
+    import os
+    import signal
+    import threading
+
+    long = scenario_path("dyadic_box_rotate_180")
+    segments = len(dcm.plan(long).segments)
+
+    def interrupt_soon():
+        timer = threading.Timer(0.1, lambda: os.kill(os.getpid(), signal.SIGINT))
+        timer.start()
+        return timer
+
+    # In-process: planning stops at the next segment.
+    seen = []
+    timer = interrupt_soon()
+    with pytest.raises(KeyboardInterrupt):
+        dcm.plan(long, on_segment=seen.append)
+    timer.join()
+    assert len(seen) < segments, (len(seen), segments)
+    # Waiting on the daemon: the wait ends while the daemon is still planning.
+    client = dcm.Client(daemon)
+    timer = interrupt_soon()
+    with pytest.raises(KeyboardInterrupt):
+        client.plan(long)
+    timer.join()
+    assert client.health()["busy_workers"] >= 1

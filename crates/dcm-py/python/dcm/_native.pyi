@@ -3,7 +3,7 @@
 
 from os import PathLike
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -55,7 +55,7 @@ class Task:
         workspace: Any = None,
         partner: Any = None,
         time: Any = None,
-        structure: Optional[Mapping[str, Union[str, Sequence[Union[int, bool]]]]] = None,
+        structure: Optional[Dict[str, Union[str, Sequence[Union[int, bool]]]]] = None,
         gravity: bool = True,
         knots_per_phase: Optional[int] = None,
         corridor: Any = None,
@@ -157,7 +157,7 @@ def plan(
 
 def solve(
     task: _TaskLike,
-    structure: Optional[Union[str, Mapping[str, Union[str, Sequence[Union[int, bool]]]]]] = None,
+    structure: Optional[Union[str, Dict[str, Union[str, Sequence[Union[int, bool]]]]]] = None,
     *,
     variant: Optional[str] = None,
     knots_per_phase: Optional[int] = None,
@@ -167,18 +167,28 @@ def solve(
     """Solves a task for a fixed structure with the hybrid trajectory optimisation."""
 
 class Segment:
-    """One segment of a plan, as the daemon streamed it."""
+    """One segment of a plan, as the daemon streamed it (read-only)."""
 
-    index: int
-    primitive: str
-    transition: str
-    solver_status: str
-    iterations: int
-    solve_ms: float
-    ready_ms: float
-    duration: float
-    fallback: bool
-    plan: Optional[Plan]
+    @property
+    def index(self) -> int: ...
+    @property
+    def primitive(self) -> str: ...
+    @property
+    def transition(self) -> str: ...
+    @property
+    def solver_status(self) -> str: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def solve_ms(self) -> float: ...
+    @property
+    def ready_ms(self) -> float: ...
+    @property
+    def duration(self) -> float: ...
+    @property
+    def fallback(self) -> bool: ...
+    @property
+    def plan(self) -> Optional[Plan]: ...
 
 class SegmentStream(Iterator[Segment]):
     """The segments of a streamed plan as they arrive; then ``reply`` is the plan."""
@@ -200,7 +210,7 @@ class Client:
         task: _TaskLike,
         *,
         variant: Optional[str] = None,
-        deadline: float = 0.0,
+        deadline: Optional[float] = None,
         simultaneous_regrasp: bool = False,
         simulate: bool = False,
     ) -> Plan: ...
@@ -209,7 +219,7 @@ class Client:
         task: _TaskLike,
         *,
         variant: Optional[str] = None,
-        deadline: float = 0.0,
+        deadline: Optional[float] = None,
         simultaneous_regrasp: bool = False,
         simulate: bool = False,
     ) -> SegmentStream: ...
@@ -219,8 +229,8 @@ class Client:
         at: float,
         goal: _PoseLike,
         *,
-        partner: Optional[Mapping[str, Any]] = None,
-        deadline: float = 0.0,
+        partner: Optional[Union[Dict[str, Any], Any]] = None,
+        deadline: Optional[float] = None,
         simulate: bool = False,
     ) -> Plan: ...
     def cancel(self, session_id: int) -> bool: ...

@@ -59,11 +59,19 @@ pub struct Client {
 }
 
 impl Client {
-    /// Opens the service `service` (it must exist: a daemon, or one that was there, made it).
+    /// Opens the service `service` (it must exist: a daemon, or one that was there, made it);
+    /// SIGINT and SIGTERM end a wait with [`ClientError::Interrupted`].
     pub fn connect(service: &str) -> Result<Self, ClientError> {
+        Self::connect_with(service, SignalHandlingMode::HandleTerminationRequests)
+    }
+
+    /// [`Client::connect`], with `signals` saying whether iceoryx2 takes SIGINT and SIGTERM
+    /// (`Disabled` in a host that handles them itself, as Python does).
+    pub fn connect_with(service: &str, signals: SignalHandlingMode) -> Result<Self, ClientError> {
         set_log_level(LogLevel::Error);
         let ipc = |what: &'static str| move |e: &dyn std::fmt::Debug| ClientError::Ipc(format!("{what}: {e:?}"));
         let node = NodeBuilder::new()
+            .signal_handling_mode(signals)
             .name(&"dcm-client".try_into().map_err(|e| ipc("node name")(&e))?)
             .create::<ipc_threadsafe::Service>()
             .map_err(|e| ipc("node")(&e))?;

@@ -18,6 +18,8 @@ pub mod protocol;
 pub mod server;
 
 pub use client::{Client, ClientError};
+/// Whether iceoryx2 takes SIGINT and SIGTERM in a client ([`Client::connect_with`]).
+pub use iceoryx2::prelude::SignalHandlingMode;
 pub use protocol::{DEFAULT_SERVICE, PROTOCOL_VERSION, pb};
 pub use server::{InProcess, ServeError, ServeOptions, ServeSummary, serve};
 

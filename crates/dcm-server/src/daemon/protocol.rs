@@ -9,8 +9,9 @@ pub mod pb {
     include!(concat!(env!("OUT_DIR"), "/dcm.planner.v1.rs"));
 }
 
-/// The protocol version this build speaks.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// The protocol version this build speaks. 2: plans are `Plan` messages (version 1 carried
+/// them as JSON text in fields now reserved).
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// The iceoryx2 service name clients and the daemon meet on by default.
 pub const DEFAULT_SERVICE: &str = "dcm/planner";
@@ -154,14 +155,14 @@ struct Column<'a>(&'a [u8]);
 
 impl<'a> Column<'a> {
     fn of(bytes: &'a [u8], expected: usize, field: &str) -> Result<Self, String> {
-        if bytes.len() != 8 * expected {
-            return Err(format!(
+        match expected.checked_mul(8) {
+            Some(len) if bytes.len() == len => Ok(Self(bytes)),
+            _ => Err(format!(
                 "{field}: needs {expected} float64 values ({} bytes), got {} bytes",
-                8 * expected,
+                expected.saturating_mul(8),
                 bytes.len()
-            ));
+            )),
         }
-        Ok(Self(bytes))
     }
 
     fn at(self, i: usize) -> f64 {

@@ -8,7 +8,7 @@ use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use dcm_core::model::PartnerParams;
@@ -160,8 +160,7 @@ impl Shared {
     /// file holds every response a client saw) and wakes the clients; whether it went out.
     fn send(&self, active: &Active, response: &pb::Response) -> bool {
         let bytes = response.encode_to_vec();
-        if let Ok(mut recorder) = self.recorder.lock()
-            && let Some(r) = recorder.as_mut()
+        if let Some(r) = locked(&self.recorder).as_mut()
             && let Err(e) = r.response(&bytes, response.last)
         {
             eprintln!("dcm serve: recording: {e}");
@@ -196,8 +195,7 @@ impl Shared {
     /// workers, anything malformed refused.
     fn handle(&self, active: Active) {
         self.requests.fetch_add(1, Ordering::Relaxed);
-        if let Ok(mut recorder) = self.recorder.lock()
-            && let Some(r) = recorder.as_mut()
+        if let Some(r) = locked(&self.recorder).as_mut()
             && let Err(e) = r.request(active.payload())
         {
             eprintln!("dcm serve: recording: {e}");
@@ -227,13 +225,13 @@ impl Shared {
                     busy_workers: self.busy.load(Ordering::Relaxed) as u32,
                     queued: self.queued.load(Ordering::Relaxed) as u32,
                     requests_served: self.requests.load(Ordering::Relaxed),
-                    sessions: self.sessions.lock().map_or(0, |s| s.by_id.len() as u32),
+                    sessions: locked(&self.sessions).by_id.len() as u32,
                     uptime_s: self.started.elapsed().as_secs_f64(),
                 }));
                 self.send(&active, &r);
             }
             Some(pb::request::Kind::Cancel(c)) => {
-                let known = self.sessions.lock().is_ok_and(|s| s.by_id.contains_key(&c.session_id));
+                let known = locked(&self.sessions).by_id.contains_key(&c.session_id);
                 let cancelled = self.cancel_session(c.session_id);
                 if !known && !cancelled {
                     let message = format!("cancel.session_id: no session {}", c.session_id);
@@ -283,7 +281,7 @@ impl Shared {
 
     /// Cancels the work in flight for `session`; whether there was any.
     fn cancel_session(&self, session: u64) -> bool {
-        let Ok(in_flight) = self.in_flight.lock() else { return false };
+        let in_flight = locked(&self.in_flight);
         let mut cancelled = false;
         for f in in_flight.values().filter(|f| f.session == session) {
             f.cancel.store(true, Ordering::Relaxed);
@@ -312,12 +310,10 @@ impl Shared {
         let stop = Stop { cancelled: Some(cancel.clone()), deadline };
         let stream = Arc::new(Mutex::new(active));
         let job = Job { key, stream: stream.clone(), request_id: id, session, stop, work };
-        let (Ok(jobs), Ok(mut in_flight)) = (self.jobs.lock(), self.in_flight.lock()) else { return };
+        let (jobs, mut in_flight) = (locked(&self.jobs), locked(&self.in_flight));
         let Some(jobs) = jobs.as_ref() else {
             let last = response(id, pb::Status::Unavailable, "the daemon is shutting down", true);
-            if let Ok(active) = stream.lock() {
-                self.send(&active, &last);
-            }
+            self.send(&locked(&stream), &last);
             return;
         };
         in_flight.insert(key, InFlight { stream, request_id: id, session, cancel });
@@ -328,9 +324,7 @@ impl Shared {
     /// Records a replied plan of `session`: its motion as Foxglove scenes, its segments'
     /// solver statistics.
     fn record_plan(&self, session: u64, scene: &Scene) {
-        if let Ok(mut recorder) = self.recorder.lock()
-            && let Some(r) = recorder.as_mut()
-        {
+        if let Some(r) = locked(&self.recorder).as_mut() {
             let now = crate::record::now_ns();
             let written = r
                 .plan(&scene.plan, now, &scene.outline)
@@ -371,6 +365,12 @@ impl Sessions {
         self.order.retain(|&o| o != id);
         self.order.push_back(id);
     }
+}
+
+/// A lock, also after a panic elsewhere while it was held (a bug, which must not also stop the
+/// daemon serving everyone else).
+fn locked<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
 fn ipc(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> ServeError + '_ {
@@ -553,41 +553,45 @@ pub fn serve(
             last_cleanup = Instant::now();
             let _ = node.try_cleanup_dead_nodes();
         }
-        if let Ok(mut in_flight) = shared.in_flight.lock() {
-            in_flight.retain(|_, f| {
-                let connected = f.stream.lock().is_ok_and(|a| a.is_connected());
-                if !connected {
-                    f.cancel.store(true, Ordering::Relaxed);
-                }
-                connected
-            });
+        // The streams are looked at outside the map's lock: a worker holds its stream while it
+        // sends (and records) a response.
+        let watched: Vec<(u64, Stream, Arc<AtomicBool>)> =
+            locked(&shared.in_flight).iter().map(|(k, f)| (*k, f.stream.clone(), f.cancel.clone())).collect();
+        let gone: Vec<u64> = watched
+            .into_iter()
+            .filter(|(_, stream, _)| !locked(stream).is_connected())
+            .map(|(key, _, cancel)| {
+                cancel.store(true, Ordering::Relaxed);
+                key
+            })
+            .collect();
+        if !gone.is_empty() {
+            let mut in_flight = locked(&shared.in_flight);
+            for key in gone {
+                in_flight.remove(&key);
+            }
         }
     }
 
-    // Shutting down: stop the work, close the queue, let the workers finish (they answer
-    // their jobs, also the queued ones, cancelled), answer what is left.
+    // Shutting down: close the queue (a request queued from now on is answered UNAVAILABLE),
+    // then cancel the work, let the workers finish (they answer their jobs, also the queued
+    // ones, cancelled), answer the requests still waiting on the port, and what is left.
     shared.shutting_down.store(true, Ordering::Relaxed);
-    if let Ok(in_flight) = shared.in_flight.lock() {
-        for f in in_flight.values() {
-            f.cancel.store(true, Ordering::Relaxed);
-        }
-    }
-    if let Ok(mut jobs) = shared.jobs.lock() {
-        jobs.take();
+    locked(&shared.jobs).take();
+    for f in locked(&shared.in_flight).values() {
+        f.cancel.store(true, Ordering::Relaxed);
     }
     for w in workers {
         let _ = w.join();
     }
-    let left: Vec<InFlight> =
-        shared.in_flight.lock().map(|mut m| m.drain().map(|(_, f)| f).collect()).unwrap_or_default();
+    shared.take_requests();
+    let left: Vec<InFlight> = locked(&shared.in_flight).drain().map(|(_, f)| f).collect();
     for f in left {
         let last = response(f.request_id, pb::Status::Unavailable, "the daemon is shutting down", true);
-        if let Ok(active) = f.stream.lock() {
-            shared.send(&active, &last);
-        }
+        shared.send(&locked(&f.stream), &last);
     }
     summary.requests = shared.requests.load(Ordering::Relaxed);
-    let recorder = shared.recorder.lock().ok().and_then(|mut r| r.take());
+    let recorder = locked(&shared.recorder).take();
     if let Some(r) = recorder {
         r.finish()?;
     }
@@ -601,11 +605,8 @@ type ReplanTarget = (Arc<Mutex<Session>>, dcm_core::Pose, Option<PartnerParams>)
 /// What a replan asks for, or why not.
 fn check_replan(shared: &Shared, r: &pb::ReplanRequest) -> Result<ReplanTarget, (pb::Status, String)> {
     let invalid = |m: String| (pb::Status::InvalidArgument, m);
-    let session = shared
-        .sessions
-        .lock()
-        .ok()
-        .and_then(|mut s| s.get(r.session_id))
+    let session = locked(&shared.sessions)
+        .get(r.session_id)
         .ok_or_else(|| invalid(format!("replan.session_id: no session {}", r.session_id)))?;
     if !r.at.is_finite() || r.at < 0.0 {
         return Err(invalid(format!("replan.at: must be a time ≥ 0 s, got {}", r.at)));
@@ -652,7 +653,9 @@ fn worker(jobs: &Mutex<mpsc::Receiver<Job>>, shared: &Shared) {
             && !shared.spinning.swap(true, Ordering::Relaxed)
         {
             while finished.is_some_and(|at| at.elapsed() < SPIN_AFTER_ACTIVITY) {
-                if shared.take_requests() > 0 {
+                // A panic taking a request (a bug) must not end this worker.
+                let taken = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| shared.take_requests()));
+                if taken.unwrap_or(0) > 0 {
                     finished = Some(Instant::now());
                 }
                 // Another worker waiting on the queue gets the next job: stop looking then.
@@ -669,9 +672,9 @@ fn worker(jobs: &Mutex<mpsc::Receiver<Job>>, shared: &Shared) {
         }
         let job = match job {
             Some(job) => job,
-            None => match jobs.lock().map(|rx| rx.recv()) {
-                Ok(Ok(job)) => job,
-                _ => return,
+            None => match locked(jobs).recv() {
+                Ok(job) => job,
+                Err(_) => return,
             },
         };
         shared.queued.fetch_sub(1, Ordering::Relaxed);
@@ -692,14 +695,14 @@ fn worker(jobs: &Mutex<mpsc::Receiver<Job>>, shared: &Shared) {
         // The plan is recorded before its reply, whose recording finishes the chunk: a daemon
         // killed after replying has both in its file.
         if let Some(scene) = &scene {
-            shared.record_plan(session_id, scene);
+            let recorded =
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| shared.record_plan(session_id, scene)));
+            if recorded.is_err() {
+                eprintln!("dcm serve: recording the plan of session {session_id} panicked");
+            }
         }
-        if let Ok(active) = stream.lock() {
-            shared.send(&active, &reply);
-        }
-        if let Ok(mut in_flight) = shared.in_flight.lock() {
-            in_flight.remove(&key);
-        }
+        shared.send(&locked(&stream), &reply);
+        locked(&shared.in_flight).remove(&key);
         finished = Some(Instant::now());
     }
 }
@@ -778,9 +781,7 @@ fn run(job: Job, shared: &Shared) -> (pb::Response, Option<Scene>) {
             fallback: report.fallback,
             plan: Some(pb::Plan::from(plan)),
         }));
-        if let Ok(active) = stream.lock() {
-            shared.send(&active, &r);
-        }
+        shared.send(&locked(&stream), &r);
     };
     match work {
         Work::Plan { request } => {
@@ -800,9 +801,7 @@ fn run(job: Job, shared: &Shared) -> (pb::Response, Option<Scene>) {
                 Ok((session, first)) => {
                     let summary = summarise(&task, &session, &first);
                     let (reply, scene) = finish(id, session_id, session.status(), &task, summary, request.simulate);
-                    if let Ok(mut s) = shared.sessions.lock() {
-                        s.insert(session_id, session);
-                    }
+                    locked(&shared.sessions).insert(session_id, session);
                     (reply, scene)
                 }
             }
