@@ -40,6 +40,8 @@ pub(crate) const RESPONSE_BUFFER: usize = 32;
 /// How long the daemon's loop and an idle worker stay awake (spinning) after activity, so
 /// that a client's next request, or the next job, is picked up without a wake-up.
 const SPIN_AFTER_ACTIVITY: Duration = Duration::from_millis(1);
+/// How long a stopping daemon waits for clients to read their last answers.
+const SHUTDOWN_LINGER: Duration = Duration::from_secs(1);
 /// Sessions kept for replanning; the least recently used is dropped beyond this.
 const MAX_SESSIONS: usize = 64;
 
@@ -147,6 +149,9 @@ struct Shared {
     spinning: AtomicBool,
     /// Set when the daemon is shutting down (a cancelled reply then says so).
     shutting_down: AtomicBool,
+    /// Requests answered while shutting down, kept until their clients have read the answer
+    /// (a response still unread when the daemon's ports go is lost with them).
+    answered: Mutex<Vec<Stream>>,
     recorder: Mutex<Option<Recorder>>,
     /// Wakes the clients after responses are sent.
     responses_sent: Notifier,
@@ -501,6 +506,7 @@ pub fn serve(
         queued: AtomicUsize::new(0),
         spinning: AtomicBool::new(false),
         shutting_down: AtomicBool::new(false),
+        answered: Mutex::default(),
         recorder: Mutex::new(recorder),
         responses_sent,
     });
@@ -589,6 +595,14 @@ pub fn serve(
     for f in left {
         let last = response(f.request_id, pb::Status::Unavailable, "the daemon is shutting down", true);
         shared.send(&locked(&f.stream), &last);
+        locked(&shared.answered).push(f.stream);
+    }
+    // Give the clients of the last answers a moment to read them (measured: without this, a
+    // client could find the daemon gone with its CANCELLED reply unread).
+    let answered = std::mem::take(&mut *locked(&shared.answered));
+    let lingering = Instant::now();
+    while answered.iter().any(|s| locked(s).is_connected()) && lingering.elapsed() < SHUTDOWN_LINGER {
+        std::thread::sleep(Duration::from_millis(2));
     }
     summary.requests = shared.requests.load(Ordering::Relaxed);
     let recorder = locked(&shared.recorder).take();
@@ -703,6 +717,9 @@ fn worker(jobs: &Mutex<mpsc::Receiver<Job>>, shared: &Shared) {
         }
         shared.send(&locked(&stream), &reply);
         locked(&shared.in_flight).remove(&key);
+        if shared.shutting_down.load(Ordering::Relaxed) {
+            locked(&shared.answered).push(stream);
+        }
         finished = Some(Instant::now());
     }
 }
