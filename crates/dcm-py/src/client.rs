@@ -62,11 +62,7 @@ fn call(py: Python<'_>, client: &Arc<Client>, request: pb::request::Kind) -> PyR
 
 /// A deadline in seconds (`None`: none) as the protocol's `deadline_s` (0: none).
 fn deadline_s(py: Python<'_>, deadline: Option<f64>) -> PyResult<f64> {
-    match deadline {
-        None => Ok(0.0),
-        Some(d) if d.is_finite() && d > 0.0 && d <= 1e6 => Ok(d),
-        Some(d) => Err(invalid(py, format!("deadline: must be a number of seconds in (0, 1e6] (or None), got {d}"))),
-    }
+    Ok(crate::planner::deadline_seconds(py, deadline)?.unwrap_or(0.0))
 }
 
 /// A plan the daemon sent that does not read is the daemon's fault (or a version mismatch).

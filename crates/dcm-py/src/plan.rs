@@ -10,7 +10,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::errors::{error, invalid};
+use crate::errors::invalid;
 
 /// A hybrid plan: N knots of the object's state and, per end-effector (K of them, in
 /// `end_effectors` order), position, contact, force and impedance.
@@ -300,9 +300,4 @@ impl PyPlan {
             self.status
         )
     }
-}
-
-/// The exception for a plan that did not come out OK, with the plan so far.
-pub(crate) fn refused(py: Python<'_>, status: &str, message: String, plan: Option<PyPlan>) -> PyErr {
-    error(py, status, message, plan)
 }

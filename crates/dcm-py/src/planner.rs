@@ -10,8 +10,8 @@ use dcm_search::{GridSettings, PlannerSettings, SegmentReport, Stop};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::errors::invalid;
-use crate::plan::{PyPlan, refused};
+use crate::errors::{error, invalid};
+use crate::plan::PyPlan;
 use crate::scenario::resolve;
 
 fn segment_dict<'py>(py: Python<'py>, r: &SegmentReport) -> PyResult<Bound<'py, PyDict>> {
@@ -28,12 +28,13 @@ fn segment_dict<'py>(py: Python<'py>, r: &SegmentReport) -> PyResult<Bound<'py, 
     Ok(d)
 }
 
-/// A deadline in seconds from now, checked.
-fn deadline_of(py: Python<'_>, seconds: Option<f64>) -> PyResult<Option<Instant>> {
+/// A deadline in seconds (`None`: none), checked: the seconds.
+pub(crate) fn deadline_seconds(py: Python<'_>, seconds: Option<f64>) -> PyResult<Option<f64>> {
     match seconds {
-        None => Ok(None),
-        Some(s) if s.is_finite() && s > 0.0 && s <= 1e6 => Ok(Some(Instant::now() + Duration::from_secs_f64(s))),
-        Some(s) => Err(invalid(py, format!("deadline: must be a number of seconds in (0, 1e6], got {s}"))),
+        Some(s) if !(s.is_finite() && s > 0.0 && s <= 1e6) => {
+            Err(invalid(py, format!("deadline: must be a number of seconds in (0, 1e6] (or None), got {s}")))
+        }
+        checked => Ok(checked),
     }
 }
 
@@ -56,7 +57,8 @@ pub fn plan(
 ) -> PyResult<PyPlan> {
     let task = resolve(task, variant)?.task;
     let cancelled = Arc::new(AtomicBool::new(false));
-    let stop = Stop { cancelled: Some(cancelled.clone()), deadline: deadline_of(py, deadline)? };
+    let deadline = deadline_seconds(py, deadline)?.map(|s| Instant::now() + Duration::from_secs_f64(s));
+    let stop = Stop { cancelled: Some(cancelled.clone()), deadline };
     let settings = PlannerSettings {
         grid: GridSettings { simultaneous_regrasp, ..Default::default() },
         stop,
@@ -97,9 +99,9 @@ pub fn plan(
         None => format!("{}: {}", summary.task, summary.status),
     };
     match summary.status.as_str() {
-        "OK" => made.ok_or_else(|| refused(py, "INTERNAL", format!("{message}, but no plan"), None)),
-        "INFEASIBLE" | "INCOMPLETE" => Err(refused(py, "INFEASIBLE", message, made)),
-        other => Err(refused(py, other, message, made)),
+        "OK" => made.ok_or_else(|| error(py, "INTERNAL", format!("{message}, but no plan"), None)),
+        "INFEASIBLE" | "INCOMPLETE" => Err(error(py, "INFEASIBLE", message, made)),
+        other => Err(error(py, other, message, made)),
     }
 }
 
@@ -174,11 +176,11 @@ pub fn solve(
     let status = if converged { "OK" } else { "INFEASIBLE" };
     let made = plan.map(|p| PyPlan { status: status.into(), report, ..PyPlan::bare(p, Some(task.clone())) });
     if converged {
-        return made.ok_or_else(|| refused(py, "INTERNAL", format!("{}: converged, but no plan", summary.task), None));
+        return made.ok_or_else(|| error(py, "INTERNAL", format!("{}: converged, but no plan", summary.task), None));
     }
     let message = format!(
         "{}: the solver did not converge: {} after {} iterations ({})",
         summary.task, summary.status, summary.iterations, summary.message
     );
-    Err(refused(py, "INFEASIBLE", message, made))
+    Err(error(py, "INFEASIBLE", message, made))
 }

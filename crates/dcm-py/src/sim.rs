@@ -184,11 +184,7 @@ pub fn sim_playback(
 ) -> PyResult<PySimTrace> {
     let (plan, task) = plan_and_task(py, plan, task)?;
     let settings = PlaybackSettings { step, backend: backend_of(py, backend)?, ..Default::default() };
-    let peak = plan
-        .knots
-        .iter()
-        .flat_map(|k| k.end_effectors.iter().filter(|e| e.in_contact).map(|e| e.force.norm()))
-        .fold(0.0, f64::max);
+    let peak = dcm_server::sim::plan_peak(&plan);
     let hands = plan.end_effectors.len();
     let motion = py
         .detach(|| {

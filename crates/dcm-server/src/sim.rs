@@ -102,7 +102,7 @@ pub struct SimSummary {
 }
 
 /// The plan's largest contact force (N).
-pub(crate) fn plan_peak(plan: &Plan) -> f64 {
+pub fn plan_peak(plan: &Plan) -> f64 {
     plan.knots
         .iter()
         .flat_map(|k| k.end_effectors.iter().filter(|e| e.in_contact).map(|e| e.force.norm()))
