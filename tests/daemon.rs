@@ -653,3 +653,31 @@ fn dcm_demo_runs_the_whole_service_and_says_where_its_files_are() {
     assert!(responses["messages"].as_u64().unwrap_or(0) >= 12, "{inspected}");
     let _ = std::fs::remove_dir_all(&out_dir);
 }
+
+#[test]
+fn impact_aware_plans_are_served_and_simulated() {
+    let daemon = Daemon::start(1);
+    let client = daemon.client();
+    let request = pb::request::Kind::Plan(pb::PlanRequest {
+        scenario_toml: scenario("halt_moving_object.toml"),
+        variant: "short_workspace".into(),
+        simulate: true,
+        source: "test".into(),
+        ..Default::default()
+    });
+    let reply = client.call(request, &mut |_| {}).expect("answer");
+    assert_eq!(reply.status, Status::Ok as i32, "{}", reply.message);
+    let Some(pb::response::Kind::Plan(plan)) = reply.kind else { panic!("not a plan reply") };
+    let wire = plan.plan.expect("plan");
+    let plan_core = wire.to_plan("plan").expect("a valid plan");
+    assert_eq!(plan_core.segments[0].primitive, "impact_aware");
+    // The stiffness profile travels with it: soft while absorbing, stiff while holding.
+    let stiffness: Vec<f64> = plan_core.knots.iter().filter_map(|k| k.end_effectors[0].stiffness).collect();
+    assert!(stiffness.first().expect("contact knots") < &1000.0 && stiffness.last().expect("contact knots") > &7000.0);
+    let execution = plan.execution.expect("execution");
+    assert!(execution.error.is_empty(), "{}", execution.error);
+    // In dcm-sim the peak is the planned one, far below the hundreds of newtons of an impact.
+    assert!(execution.peak_contact_force < 2.0 * execution.planned_peak_contact_force);
+    assert!(execution.peak_contact_force < 40.0, "{}", execution.peak_contact_force);
+    health_is_ok(&client);
+}

@@ -15,6 +15,7 @@
 pub mod dynamics;
 pub mod friction;
 pub mod geometry;
+pub mod impact;
 pub mod model;
 pub mod nlp;
 pub mod plan;

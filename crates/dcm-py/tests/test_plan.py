@@ -133,8 +133,18 @@ def test_planning_errors_map_to_their_exceptions(box: dcm.Scenario) -> None:
         dcm.plan(42)
     with pytest.raises(dcm.InvalidArgument, match="^variant: "):
         dcm.plan(box.task(), variant="knots_2")
-    with pytest.raises(dcm.InvalidArgument, match="impact"):
-        dcm.plan(scenario_path("halt_moving_object"))
+
+
+def test_an_impact_task_gets_an_impact_aware_plan_with_its_stiffness() -> None:
+    plan = dcm.plan(scenario_path("halt_moving_object"), variant="fast")
+    assert plan.segments[0]["primitive"] == "impact_aware"
+    contact = plan.in_contact[:, 0]
+    assert not contact[0] and contact[-1]
+    # K = α² M in contact, none set in the free approach; the object ends at rest.
+    assert np.all(np.isnan(plan.stiffness[~contact, 0]))
+    assert np.all((plan.stiffness[contact, 0] >= 0.5**2 * 20.0 - 1e-9) & (plan.stiffness[contact, 0] <= 20.0**2 * 20.0 + 1e-6))
+    assert abs(plan.velocity[0, 0] + 0.88) < 1e-9 and abs(plan.velocity[-1, 0]) < 1e-6
+    assert np.max(np.linalg.norm(plan.forces[:, 0, :], axis=1)) < 40.0
 
 
 def test_a_path_and_a_variant_are_planned_too() -> None:

@@ -48,7 +48,7 @@ pub struct Stop {
 
 impl Stop {
     /// Why to stop now, if at all.
-    fn reason(&self) -> Option<PlanStatus> {
+    pub(crate) fn reason(&self) -> Option<PlanStatus> {
         if self.cancelled.as_ref().is_some_and(|c| c.load(Ordering::Relaxed)) {
             return Some(PlanStatus::Cancelled);
         }
@@ -91,6 +91,12 @@ pub enum PlannerError {
     /// The task has no start contact for a hand.
     #[error("start.contacts: {0}")]
     Start(String),
+    /// An impact task that cannot be planned as one.
+    #[error(transparent)]
+    Impact(#[from] dcm_core::impact::ImpactError),
+    /// A replanning of an impact task (its plan is one solve from the arrival of the object).
+    #[error("replan: an impact task's session cannot be replanned; plan the task again")]
+    ImpactReplan,
 }
 
 /// How planning ended.

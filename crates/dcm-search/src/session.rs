@@ -44,6 +44,19 @@ impl Session {
         settings: PlannerSettings,
         on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
     ) -> Result<(Self, PlanOutcome), PlannerError> {
+        if task.impact.is_some() {
+            let outcome = impact_outcome(task, &settings, on_segment)?;
+            let session = Self {
+                task: task.clone(),
+                settings,
+                goal: task.goal.pose,
+                plan: outcome.plan.clone(),
+                status: outcome.status.clone(),
+                replans: Vec::new(),
+                reports: outcome.segments.clone(),
+            };
+            return Ok((session, outcome));
+        }
         let planner = Planner::new(task, settings.clone())?;
         let outcome = planner.plan(on_segment);
         let session = Self {
@@ -101,6 +114,9 @@ impl Session {
         partner: Option<PartnerParams>,
         on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
     ) -> Result<&Replan, PlannerError> {
+        if self.task.impact.is_some() {
+            return Err(PlannerError::ImpactReplan);
+        }
         if let Some(params) = partner {
             if let Some(p) = &mut self.task.partner {
                 p.switches.retain(|(t, _)| *t < at);
@@ -173,13 +189,90 @@ impl Session {
         Ok(self.replans.last().unwrap_or_else(|| unreachable!()))
     }
 
-    /// Whether the plan ends within 5 cm and 5° of the goal (the planner's `Ok`).
+    /// Whether the plan ends within 5 cm and 5° of the goal (the planner's `Ok`); for an impact
+    /// task, whether its solve converged (its goal is the object at rest, or pushed to the
+    /// target, wherever the solve puts it).
     pub fn reached_goal(&self) -> bool {
+        if self.task.impact.is_some() {
+            return self.status == PlanStatus::Ok;
+        }
         self.plan.as_ref().and_then(|p| p.knots.last()).is_some_and(|k| {
             (k.pose.x - self.goal.x).hypot(k.pose.z - self.goal.z) < 0.05
                 && (k.pose.phi - self.goal.phi).abs() < 5f64.to_radians()
         })
     }
+}
+
+/// An impact task (SPEC §6) planned by the impact-aware transcription: one segment, one
+/// solve. A solve that does not converge leaves its last iterate as the plan and says so.
+fn impact_outcome(
+    task: &Task,
+    settings: &PlannerSettings,
+    on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
+) -> Result<PlanOutcome, PlannerError> {
+    use dcm_core::impact::{ImpactMethod, ImpactSettings, plan_impact};
+    let empty = |status| PlanOutcome {
+        status,
+        plan: None,
+        segments: Vec::new(),
+        searches: 0,
+        deviations: 0,
+        rescues: 0,
+        fallbacks: 0,
+        contact_changes: 0,
+        graph_size: 0,
+        first_segment_ms: 0.0,
+        total_ms: 0.0,
+    };
+    if let Some(stop) = settings.stop.reason() {
+        return Ok(empty(stop));
+    }
+    let mut impact = ImpactSettings::for_task(task, ImpactMethod::Aware);
+    impact.solver = settings.solver.clone();
+    // A deadline bounds the solve itself.
+    if let Some(deadline) = settings.stop.deadline {
+        let left = deadline.saturating_duration_since(std::time::Instant::now()).as_secs_f64();
+        impact.solver.max_time = impact.solver.max_time.min(left);
+    }
+    impact.solver.max_iterations = impact.solver.max_iterations.max(300);
+    let planned = plan_impact(task, &impact)?;
+    let converged = planned.converged();
+    let result = &planned.result;
+    let report = SegmentReport {
+        index: 0,
+        primitive: ImpactMethod::Aware.name().to_string(),
+        transition: "approach → absorb (l = −1) → push (l = +1)".to_string(),
+        status: result.status.name().to_string(),
+        iterations: result.iteration_count(),
+        solve_ms: result.solve_ms,
+        fallback: !converged,
+        ready_ms: planned.plan_ms,
+        duration: planned.plan.span().map_or(0.0, |(a, b)| b - a),
+        exact_goal: converged,
+    };
+    on_segment(&report, &planned.plan);
+    let status = match result.status {
+        _ if converged => PlanStatus::Ok,
+        dcm_core::nlp::Status::TimeLimit if settings.stop.deadline.is_some() => PlanStatus::DeadlineExceeded,
+        dcm_core::nlp::Status::Infeasible => {
+            PlanStatus::Infeasible(format!("the impact-aware solve: {}", result.message))
+        }
+        s => PlanStatus::Incomplete(format!(
+            "the impact-aware solve did not converge ({}): {}",
+            s.name(),
+            result.message
+        )),
+    };
+    Ok(PlanOutcome {
+        status,
+        plan: Some(planned.plan),
+        segments: vec![report],
+        fallbacks: usize::from(!converged),
+        contact_changes: 1,
+        first_segment_ms: planned.plan_ms,
+        total_ms: planned.plan_ms,
+        ..empty(PlanStatus::Ok)
+    })
 }
 
 /// Plans `task` and replays its switches of goal and partner (the scenario's `[[switches]]`):

@@ -245,6 +245,22 @@ enum BenchCommand {
         #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u32).range(1..=10_000))]
         plans: u32,
     },
+    /// SPEC §6: halting a box arriving at speed in dcm-sim by pure compliance, the
+    /// impact-agnostic plan and the impact-aware plan; the halt-and-push sweep.
+    Impact {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// The halting scenario (its variants are compared too).
+        #[arg(long, default_value = "examples/scenarios/halt_moving_object.toml")]
+        halt: PathBuf,
+        /// The halt-and-push scenario (its variants are the sweep).
+        #[arg(long, default_value = "examples/scenarios/halt_and_push.toml")]
+        push: PathBuf,
+        /// Solves per planning time (the median is reported).
+        #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        repeat: u32,
+    },
     /// The SQP solver on the Hock–Schittkowski collection and a constrained Rosenbrock.
     Nlp {
         /// Print JSON instead of a table.
@@ -315,6 +331,9 @@ pub fn run() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Scenario { command: ScenarioCommand::Check { files } } => scenario_check(&files),
+        Command::Bench { command: BenchCommand::Impact { json, halt, push, repeat } } => {
+            print_report(crate::bench::impact::run(&halt, &push, repeat as usize), json, crate::bench::impact::table)
+        }
         Command::Bench { command: BenchCommand::Nlp { json, repeats } } => bench_nlp(json, repeats as usize),
         Command::Bench { command: BenchCommand::Plan { scenarios, repeat, json } } => {
             print_report(crate::bench::plan::run(&scenarios, repeat as usize), json, crate::bench::plan::table)

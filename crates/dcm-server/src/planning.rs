@@ -91,9 +91,6 @@ pub fn plan_task(
     settings: PlannerSettings,
     on_segment: &mut dyn FnMut(&SegmentReport, &dcm_core::Plan),
 ) -> Result<(Session, PlanOutcome), String> {
-    if task.impact.is_some() {
-        return Err(format!("{}: impact-aware tasks are not planned by `dcm plan` yet", task.full_name()));
-    }
     plan_with_switches(task, settings, on_segment).map_err(|e| format!("{}: {e}", task.full_name()))
 }
 

@@ -11,6 +11,15 @@ use serde::Serialize;
 
 use crate::solve::{SolveOptions, pick_task};
 
+/// The execution settings the daemon simulates a plan of `task` with: the defaults, or for an
+/// impact task those of the impact comparison ([`crate::bench::impact::execution_settings`]).
+pub fn execution_settings_for(task: &Task) -> ExecuteSettings {
+    match dcm_core::impact::Approach::of(task) {
+        Ok(approach) if task.impact.is_some() => crate::bench::impact::execution_settings(&approach),
+        _ => ExecuteSettings::default(),
+    }
+}
+
 /// How the plan is simulated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {

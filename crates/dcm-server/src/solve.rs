@@ -115,7 +115,10 @@ pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String
 pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, String> {
     let (structure, knots, max_iterations) = (options.structure.as_deref(), options.knots, options.max_iterations);
     if task.impact.is_some() {
-        return Err(format!("{}: impact-aware tasks are not solved by `dcm solve` yet", task.full_name()));
+        return Err(format!(
+            "{}: impact-aware tasks are not a fixed-structure solve: plan them with `dcm plan`",
+            task.full_name()
+        ));
     }
     let sides = task.agent.sides();
     let structure = match structure {

@@ -85,6 +85,9 @@ pub struct ExecuteSettings {
     pub contact_threshold: f64,
     /// Least distance (m) of a free hand's surface from the object's between knots.
     pub free_clearance: f64,
+    /// How long (s) to simulate on after the plan's end, the hands holding its last targets
+    /// with its last gains (to see whether what the plan left stays where it was left).
+    pub settle: f64,
 }
 
 impl Default for ExecuteSettings {
@@ -102,6 +105,7 @@ impl Default for ExecuteSettings {
             damping: None,
             contact_threshold: 0.05,
             free_clearance: 0.01,
+            settle: 0.0,
         }
     }
 }
@@ -117,6 +121,8 @@ pub struct ContactSample {
     pub planned: Vec<Vec2>,
     /// Per hand: the hand's centre.
     pub hands: Vec<Vec2>,
+    /// The simulated object's pose.
+    pub object: dcm_core::Pose,
 }
 
 /// The outcome of an execution.
@@ -132,6 +138,46 @@ pub struct ExecutionTrace {
     pub contact_kept: f64,
     /// RMSE of measured against planned force over the steps where the plan pushes (N).
     pub force_rmse: f64,
+    /// When each hand first touched the object, how long it touched it, and whether it still
+    /// does at the end; the object's final state.
+    pub touch: Touch,
+}
+
+/// Contact as measured, whatever the plan said: per hand, when it first touched the object,
+/// for how long in all, and whether it touches it at the end.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Touch {
+    /// Per hand: time of the first step with a measured force above the threshold (s).
+    pub first: Vec<Option<f64>>,
+    /// Per hand: total time with a measured force above the threshold (s).
+    pub duration: Vec<f64>,
+    /// Per hand: whether the last step measured a force above the threshold.
+    pub at_end: Vec<bool>,
+    /// The object's state at the end.
+    pub final_state: State,
+}
+
+impl Touch {
+    pub(crate) fn new(hands: usize) -> Self {
+        Self {
+            first: vec![None; hands],
+            duration: vec![0.0; hands],
+            at_end: vec![false; hands],
+            final_state: State::default(),
+        }
+    }
+
+    /// Counts one step of `dt` ending at `t` with the measured forces.
+    pub(crate) fn observe(&mut self, t: f64, dt: f64, measured: &[Vec2], threshold: f64) {
+        for (i, f) in measured.iter().enumerate() {
+            let touching = f.norm() > threshold;
+            if touching {
+                self.first[i].get_or_insert(t);
+                self.duration[i] += dt;
+            }
+            self.at_end[i] = touching;
+        }
+    }
 }
 
 /// Where hand `i`'s centre should be at `sample`: the planned end-effector point (carried
@@ -227,7 +273,15 @@ pub fn execute(
     };
     let mut world = settings.backend.world(&setup)?;
     let dt = settings.step;
+    if !(settings.settle >= 0.0 && settings.settle <= 600.0) {
+        return Err(SimError::Setting {
+            field: "settle",
+            problem: format!("must be in [0, 600] s, got {}", settings.settle),
+        });
+    }
     let steps = ((t_end - t0) / dt).round() as usize;
+    let settle_steps = (settings.settle / dt).round() as usize;
+    let mut touch = Touch::new(k);
     let mut recorder = Recorder::new(plan, settings.record_every);
     let mut contacts = Vec::new();
     let mut next_record = t0;
@@ -238,10 +292,12 @@ pub fn execute(
         let e = &plan.knots[j].end_effectors[i];
         if damping { e.damping } else { e.stiffness }
     };
-    for step in 0..=steps {
+    for step in 0..=steps + settle_steps {
         let t = t0 + step as f64 * dt;
-        recorder.observe(t, dt, world.pose());
-        if step == steps {
+        if step <= steps {
+            recorder.observe(t, dt, world.pose());
+        }
+        if step == steps + settle_steps {
             break;
         }
         let (now, ahead, behind) = (at(t)?, at(t + dt)?, at(t - dt)?);
@@ -277,11 +333,12 @@ pub fn execute(
             commands.push(HandCommand { force, torque });
         }
         let measured = world.step(&[], &commands);
+        touch.observe(t + dt, dt, &measured, settings.contact_threshold);
         for (i, &f) in measured.iter().enumerate() {
             peak = peak.max(f.norm());
             // Contact is expected where the plan pushes (not at make and break knots, where
             // its force is zero by design).
-            if now.in_contact[i] && now.forces[i].norm() > settings.contact_threshold {
+            if step < steps && now.in_contact[i] && now.forces[i].norm() > settings.contact_threshold {
                 planned_steps += 1;
                 if f.norm() > settings.contact_threshold {
                     kept_steps += 1;
@@ -296,12 +353,14 @@ pub fn execute(
                 measured: measured.clone(),
                 planned: now.forces.clone(),
                 hands: (0..k).map(|i| world.hand(i).position).collect(),
+                object: world.pose(),
             });
             next_record += settings.record_every;
         }
     }
+    touch.final_state = State { pose: world.pose(), velocity: world.velocity() };
     let motion = recorder.finish(world.pose());
     let contact_kept = if planned_steps == 0 { 1.0 } else { kept_steps as f64 / planned_steps as f64 };
     let force_rmse = if planned_steps == 0 { 0.0 } else { (force_sq / planned_steps as f64).sqrt() };
-    Ok(ExecutionTrace { motion, contacts, peak_contact_force: peak, contact_kept, force_rmse })
+    Ok(ExecutionTrace { motion, contacts, peak_contact_force: peak, contact_kept, force_rmse, touch })
 }

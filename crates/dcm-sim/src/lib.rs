@@ -9,6 +9,8 @@
 //! - [`execute`]: hands as rapier bodies tracking the planned end-effector motion through an
 //!   impedance controller (constant or scheduled K(t), D(t), or the plan's own), real
 //!   contacts with friction μ, contact forces measured from the solver's impulses.
+//! - [`comply`]: pure compliance control, a hand held still under a constant impedance that
+//!   the object runs into (the baseline of the impact comparison, SPEC §6).
 //! - [`SimPartner`]: SPEC §1's spring-damper partner with switches of goal or gains and
 //!   optional noise.
 //!
@@ -16,6 +18,7 @@
 //! range with a [`SimError`] naming the field.
 
 mod common;
+mod comply;
 pub mod d2;
 pub mod d3;
 mod execute;
@@ -27,5 +30,6 @@ pub use common::{
     Backend, BodyForce, HandCommand, HandSetup, HandState, ObjectWorld, PartnerNoise, SimError, SimPartner, WorldSetup,
     convex_outline, wrap_angle,
 };
-pub use execute::{ContactSample, ExecuteSettings, ExecutionTrace, Profile, execute};
+pub use comply::{Compliance, ComplianceTrace, comply};
+pub use execute::{ContactSample, ExecuteSettings, ExecutionTrace, Profile, Touch, execute};
 pub use playback::{PlaybackSettings, PlaybackTrace, Rmse, playback};

@@ -306,6 +306,9 @@ fn bad_plans_and_settings_are_refused() {
     let bad_gain = ExecuteSettings { stiffness: Profile::Schedule(vec![(0.0, 1.0), (0.0, 2.0)]), ..Default::default() };
     let refused = execute(&plan, &spec.object, 9.81, None, &bad_gain).expect_err("refused");
     assert!(matches!(refused, SimError::Setting { field: "stiffness", .. }), "{refused}");
+    let bad_settle = ExecuteSettings { settle: -1.0, ..Default::default() };
+    let refused = execute(&plan, &spec.object, 9.81, None, &bad_settle).expect_err("refused");
+    assert!(matches!(refused, SimError::Setting { field: "settle", .. }), "{refused}");
     let noisy = SimPartner::stationary(spec.partner.unwrap_or(PartnerParams {
         goal: Pose::default(),
         goal_velocity: Twist::default(),
@@ -375,4 +378,55 @@ fn execution_with_a_switching_noisy_partner_is_reproducible() {
     let alone = run(None);
     println!("final error alone {:?}, with the switching partner {:?}", alone.motion.final_error, a.motion.final_error);
     assert!(a.motion.final_error.0 > 5.0 * alone.motion.final_error.0.max(1e-4), "{:?}", a.motion.final_error);
+}
+
+/// Pure compliance against the closed form: a mass M at v₀ into a critically damped
+/// spring-damper (K = α²M, D = 2αM) held still pushes it in by at most v₀/(αe), loses contact at
+/// t = 2/α when the damper would have to pull, and leaves at e⁻²·v₀ (the hand's 0.5 kg adds its
+/// own small collision).
+#[test]
+fn a_hand_held_still_under_compliance_bounces_the_object_back_as_the_closed_form_says() {
+    let (mass, v0, alpha) = (20.0, 0.65, 20.0);
+    let object = Object::new(dcm_core::Shape::rectangle(0.4, 0.4, None).expect("shape"), mass, 0.5, None);
+    let settings = ExecuteSettings { step: 2.5e-4, contact_threshold: 0.5, ..ExecuteSettings::default() };
+    for backend in Backend::ALL {
+        let settings = ExecuteSettings { backend, ..settings.clone() };
+        let compliance = Compliance {
+            position: Vec2::new(0.78, 0.0),
+            stiffness: alpha * alpha * mass,
+            damping: 2.0 * alpha * mass,
+            duration: 1.5,
+        };
+        let start = State { pose: Pose { x: 1.2, z: 0.0, phi: 0.0 }, velocity: Twist { x: -v0, z: 0.0, phi: 0.0 } };
+        let run = comply(&object, 0.0, start, &compliance, &settings).expect("runs");
+        let rebound = run.touch.final_state.velocity.x;
+        assert!(
+            (rebound - v0 * (-2.0f64).exp()).abs() < 0.2 * v0 * (-2.0f64).exp(),
+            "{}: rebound {rebound}",
+            backend.name()
+        );
+        let touch = run.touch.duration[0];
+        assert!((touch - 2.0 / alpha).abs() < 0.02, "{}: contact for {touch} s", backend.name());
+        assert!(!run.touch.at_end[0]);
+        // The hand arrives 0.38 m / 0.65 m/s after the start.
+        let first = run.touch.first[0].expect("touched");
+        assert!((first - 0.2 / v0).abs() < 0.01, "{}: first touch at {first}", backend.name());
+        assert!(
+            run.peak_contact_force > 2.0 * mass * v0 * alpha * 0.9,
+            "{}: {}",
+            backend.name(),
+            run.peak_contact_force
+        );
+        let deepest = run.contacts.iter().map(|c| c.hands[0].x).fold(f64::INFINITY, f64::min);
+        assert!((0.78 - deepest - v0 / (alpha * std::f64::consts::E)).abs() < 0.005, "{}: {deepest}", backend.name());
+    }
+    let bad = |c: Compliance| match comply(&object, 0.0, State::default(), &c, &settings) {
+        Err(SimError::Setting { field, .. }) => field,
+        other => panic!("expected a setting error, got {other:?}"),
+    };
+    let ok = Compliance { position: Vec2::new(0.78, 0.0), stiffness: 1.0, damping: 1.0, duration: 1.0 };
+    assert_eq!(bad(Compliance { stiffness: -1.0, ..ok }), "stiffness");
+    assert_eq!(bad(Compliance { damping: f64::NAN, ..ok }), "damping");
+    assert_eq!(bad(Compliance { duration: 0.0, ..ok }), "duration");
+    assert_eq!(bad(Compliance { position: Vec2::new(f64::INFINITY, 0.0), ..ok }), "position");
 }

@@ -40,7 +40,7 @@ mod qp;
 mod settings;
 mod sqp;
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
 
 pub use interior::InteriorPoint;
 pub use problem::{NonFinite, Problem, ProblemBuilder, ProblemError, Residual, VarRange};

@@ -151,7 +151,7 @@ fn bad_problems_are_refused_when_built() {
 
 /// Every block of the collection: AD Jacobian and weighted Hessian against central finite
 /// differences at random points.
-fn check_block_derivatives(p: &Problem, x: &[f64], weights: &[f64]) -> Result<(), String> {
+pub(crate) fn check_block_derivatives(p: &Problem, x: &[f64], weights: &[f64]) -> Result<(), String> {
     let n = p.num_variables();
     let m = p.num_constraints();
     let h = 1e-6;

@@ -4,6 +4,7 @@ pub mod accuracy;
 pub mod bilevel;
 pub mod holm;
 pub mod holm_export;
+pub mod impact;
 pub mod ipc;
 pub mod plan;
 pub mod scaling;

@@ -753,7 +753,7 @@ fn finish(
             &task.object,
             task.gravity.acceleration(),
             partner,
-            &dcm_sim::ExecuteSettings::default(),
+            &crate::sim::execution_settings_for(task),
         );
         let execution = match &executed {
             Ok(t) => pb::Execution {
