@@ -205,23 +205,28 @@ pub fn sim_playback(
 }
 
 /// Executes a plan in dcm-sim: impedance-controlled hands (stiffness `stiffness` N/m unless
-/// the plan sets one, critically damped) making real contacts, against the task's partner,
-/// optionally noisy (`partner_noise=(force_std N, torque_std N·m)`, seeded).
+/// the plan sets one, critically damped for the hand) making real contacts, against the task's
+/// partner, optionally noisy (`partner_noise=(force_std N, torque_std N·m)`, seeded). `step`
+/// and `stiffness` left out: 1 ms and 2000 N/m, or for an impact task the settings of the
+/// impact comparison (0.25 ms, its stiff gains where the plan sets none, 1.5 s simulated after
+/// the plan).
 #[pyfunction]
-#[pyo3(signature = (plan, task = None, *, backend = "2d", step = 0.001, stiffness = 2000.0, partner_noise = None, seed = 0))]
+#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 0))]
 #[allow(clippy::too_many_arguments)]
 pub fn sim_execute(
     py: Python<'_>,
     plan: &PyPlan,
     task: Option<&Bound<'_, PyAny>>,
     backend: &str,
-    step: f64,
-    stiffness: f64,
+    step: Option<f64>,
+    stiffness: Option<f64>,
     partner_noise: Option<(f64, f64)>,
     seed: u64,
 ) -> PyResult<PySimTrace> {
     let (plan, task) = plan_and_task(py, plan, task)?;
-    if !(stiffness.is_finite() && stiffness > 0.0) {
+    if let Some(stiffness) = stiffness
+        && !(stiffness.is_finite() && stiffness > 0.0)
+    {
         return Err(invalid(py, format!("stiffness: must be positive (N/m), got {stiffness}")));
     }
     let mut partner = task.partner.clone().map(SimPartner::new);
@@ -236,12 +241,14 @@ pub fn sim_execute(
             partner.take().ok_or_else(|| invalid(py, format!("partner_noise: {} has no partner", task.full_name())))?;
         partner = Some(p.with_noise(PartnerNoise { force_std, torque_std, hold: 0.05, seed }));
     }
-    let settings = ExecuteSettings {
-        step,
-        backend: backend_of(py, backend)?,
-        stiffness: Profile::Constant(stiffness),
-        ..Default::default()
-    };
+    let mut settings =
+        ExecuteSettings { backend: backend_of(py, backend)?, ..dcm_server::sim::execution_settings_for(&task) };
+    if let Some(step) = step {
+        settings.step = step;
+    }
+    if let Some(stiffness) = stiffness {
+        (settings.stiffness, settings.damping) = (Profile::Constant(stiffness), None);
+    }
     let hands = plan.end_effectors.len();
     let trace = py
         .detach(|| dcm_sim::execute(&plan, &task.object, task.gravity.acceleration(), partner, &settings))

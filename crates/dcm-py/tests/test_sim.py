@@ -65,3 +65,18 @@ def test_bad_simulation_options_are_refused(box_plan: dcm.Plan) -> None:
     # Another object's plan.
     with pytest.raises(dcm.InvalidArgument):
         dcm.sim.playback(box_plan, scenario_path("rotate_ball_bimanual"))
+
+
+def test_an_impact_plan_executes_with_the_impact_settings() -> None:
+    scenario = dcm.Scenario.load(scenario_path("halt_moving_object"))
+    plan = dcm.plan(scenario)
+    trace = dcm.sim.execute(plan)
+    # The hand meets the box at its speed: the measured peak is the planned one, and the box
+    # is where the plan leaves it.
+    planned_peak = float(np.max(np.linalg.norm(plan.forces[:, 0, :], axis=1)))
+    assert abs(trace.peak_contact_force - planned_peak) < 0.1 * planned_peak
+    assert trace.peak_contact_force < 20.0
+    assert trace.final_error[0] < 0.005
+    # Coarser steps and a given stiffness are the caller's to choose.
+    coarse = dcm.sim.execute(plan, step=0.001, stiffness=500.0)
+    assert coarse.peak_contact_force > 0.0

@@ -156,12 +156,13 @@ enum Command {
         /// `2d` (rapier2d) or `3d` (rapier3d, the object extruded, out-of-plane motion locked).
         #[arg(long, default_value = "2d", value_parser = ["2d", "3d"])]
         backend: String,
-        /// Simulation step (s).
-        #[arg(long, default_value_t = 1e-3)]
-        step: f64,
-        /// Execution: the hands' impedance stiffness (N/m), unless the plan sets one.
-        #[arg(long, default_value_t = 2000.0)]
-        stiffness: f64,
+        /// Simulation step (s) [default: 0.001; 0.00025 for an impact task].
+        #[arg(long)]
+        step: Option<f64>,
+        /// Execution: the hands' impedance stiffness (N/m), unless the plan sets one
+        /// [default: 2000; an impact task's stiff gains, K = α_max² M].
+        #[arg(long)]
+        stiffness: Option<f64>,
         /// Noise on the partner's wrench: `FORCE_STD[,TORQUE_STD]` (N, N·m; held 50 ms).
         #[arg(long, value_name = "N[,N·m]", value_delimiter = ',', num_args = 1..=2)]
         partner_noise: Vec<f64>,

@@ -5,13 +5,21 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use dcm_core::impact::{ImpactMethod, ImpactSettings, plan_impact};
 use dcm_core::{Plan, Scenario, Task};
 use dcm_sim::{Backend, ExecuteSettings, PartnerNoise, PlaybackSettings, PlaybackTrace, Profile, Rmse, SimPartner};
 use serde::Serialize;
 
 use crate::solve::{SolveOptions, pick_task};
 
-/// The execution settings the daemon simulates a plan of `task` with: the defaults, or for an
+/// The task of `path` (a scenario) when it is an impact task.
+fn impact_task(path: &Path, variant: Option<&str>) -> Result<Option<Task>, String> {
+    let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
+    let task = pick_task(&scenario, variant)?;
+    Ok(task.impact.is_some().then(|| task.clone()))
+}
+
+/// The execution settings the daemon and `dcm sim` simulate a plan of `task` with: the defaults, or for an
 /// impact task those of the impact comparison ([`crate::bench::impact::execution_settings`]).
 pub fn execution_settings_for(task: &Task) -> ExecuteSettings {
     match dcm_core::impact::Approach::of(task) {
@@ -40,10 +48,11 @@ pub struct SimOptions {
     pub mode: Mode,
     /// rapier2d or rapier3d.
     pub backend: Backend,
-    /// Simulation step (s).
-    pub step: f64,
-    /// Impedance stiffness (N/m) in execution, unless the plan sets one.
-    pub stiffness: f64,
+    /// Simulation step (s); `None`: 1 ms, or for an impact task the impact comparison's 0.25 ms.
+    pub step: Option<f64>,
+    /// Impedance stiffness (N/m) in execution, unless the plan sets one (damping then critical
+    /// for the hand); `None`: 2000 N/m, or for an impact task its stiff gains.
+    pub stiffness: Option<f64>,
     /// Partner noise: force and torque standard deviations (N, N·m).
     pub partner_noise: Option<(f64, f64)>,
     /// Seed of the partner noise.
@@ -129,6 +138,15 @@ pub fn sim(input: &Path, options: &SimOptions) -> Result<SimSummary, String> {
             format!("{}: a plan file needs --scenario FILE.toml for the object, gravity and partner", input.display())
         })?;
         (plan, scenario, input.display().to_string())
+    } else if let Some(task) = impact_task(input, options.variant.as_deref())? {
+        // An impact task is planned by the impact-aware transcription, not solved for a
+        // structure.
+        let settings = ImpactSettings::for_task(&task, ImpactMethod::Aware);
+        let planned = plan_impact(&task, &settings).map_err(|e| format!("{}: {e}", task.full_name()))?;
+        let r = &planned.result;
+        let status = format!("planned (impact-aware): {} after {} iterations", r.status.name(), r.iteration_count());
+        solve = Some((r.iteration_count(), r.solve_ms));
+        (planned.plan, input.to_path_buf(), status)
     } else {
         let summary =
             crate::solve::solve(input, &SolveOptions { variant: options.variant.clone(), ..options.solve.clone() })?;
@@ -150,18 +168,23 @@ pub fn sim(input: &Path, options: &SimOptions) -> Result<SimSummary, String> {
     let mut contacts = Vec::new();
     let (motion, peak, kept, force_rmse) = match options.mode {
         Mode::Playback => {
-            let settings = PlaybackSettings { step: options.step, backend: options.backend, ..Default::default() };
+            let settings = PlaybackSettings {
+                step: options.step.unwrap_or(PlaybackSettings::default().step),
+                backend: options.backend,
+                ..Default::default()
+            };
             let trace =
                 dcm_sim::playback(&plan, &task.object, gravity, partner, &settings).map_err(|e| e.to_string())?;
             (trace, plan_peak(&plan), None, None)
         }
         Mode::Execute => {
-            let settings = ExecuteSettings {
-                step: options.step,
-                backend: options.backend,
-                stiffness: Profile::Constant(options.stiffness),
-                ..Default::default()
-            };
+            let mut settings = ExecuteSettings { backend: options.backend, ..execution_settings_for(&task) };
+            if let Some(step) = options.step {
+                settings.step = step;
+            }
+            if let Some(k) = options.stiffness {
+                (settings.stiffness, settings.damping) = (Profile::Constant(k), None);
+            }
             let trace =
                 dcm_sim::execute(&plan, &task.object, gravity, partner, &settings).map_err(|e| e.to_string())?;
             contacts = trace.contacts;

@@ -271,8 +271,8 @@ def sim_execute(
     task: Optional[_TaskLike] = None,
     *,
     backend: str = "2d",
-    step: float = 0.001,
-    stiffness: float = 2000.0,
+    step: Optional[float] = None,
+    stiffness: Optional[float] = None,
     partner_noise: Optional[Tuple[float, float]] = None,
     seed: int = 0,
 ) -> SimTrace: ...
