@@ -229,12 +229,11 @@ fn impact_outcome(
     }
     let mut impact = ImpactSettings::for_task(task, ImpactMethod::Aware);
     impact.solver = settings.solver.clone();
-    // A deadline bounds the solve itself.
+    // A deadline bounds the whole plan (both solves of a halt-and-push).
     if let Some(deadline) = settings.stop.deadline {
         let left = deadline.saturating_duration_since(std::time::Instant::now()).as_secs_f64();
         impact.solver.max_time = impact.solver.max_time.min(left);
     }
-    impact.solver.max_iterations = impact.solver.max_iterations.max(300);
     let planned = plan_impact(task, &impact)?;
     let converged = planned.converged();
     let result = &planned.result;

@@ -408,7 +408,7 @@ fn a_hand_held_still_under_compliance_bounces_the_object_back_as_the_closed_form
         let touch = run.touch.duration[0];
         assert!((touch - 2.0 / alpha).abs() < 0.02, "{}: contact for {touch} s", backend.name());
         assert!(!run.touch.at_end[0]);
-        // The hand arrives 0.38 m / 0.65 m/s after the start.
+        // The face (at 1.0 m) reaches the hand's surface (at 0.8 m) 0.2 m / 0.65 m/s after the start.
         let first = run.touch.first[0].expect("touched");
         assert!((first - 0.2 / v0).abs() < 0.01, "{}: first touch at {first}", backend.name());
         assert!(

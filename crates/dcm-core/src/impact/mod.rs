@@ -272,6 +272,10 @@ pub struct Approach {
     pub max_force: f64,
     /// Bounds on α.
     pub alpha_bounds: [f64; 2],
+    /// The task's bound on the whole plan's duration (s).
+    pub max_total: f64,
+    /// The task's least phase duration (s).
+    pub min_phase: f64,
     /// `Halt`, or the target on the line for `HaltAndPush`.
     pub push_target: Option<f64>,
     /// The end-effector.
@@ -300,6 +304,13 @@ impl Approach {
         }
         if task.start.velocity.phi.abs() > 1e-9 {
             return Err(task_error("start.velocity.phi_deg", "the object must arrive without turning"));
+        }
+        let (min_phase, max_total) = (task.time.min_phase, task.time.max_total);
+        if max_total <= 3.0 * min_phase {
+            return Err(task_error(
+                "time.max_total",
+                format!("{max_total} s leaves no room for three phases of at least time.min_phase = {min_phase} s"),
+            ));
         }
         let axis = v.scale(-1.0 / speed);
         let pose = task.start.pose;
@@ -378,6 +389,8 @@ impl Approach {
             max_acceleration,
             max_force: effector.max_force,
             alpha_bounds: impact.alpha_bounds,
+            max_total,
+            min_phase,
             push_target,
             side: effector.side,
         })
@@ -412,7 +425,8 @@ pub struct ImpactPlan {
     pub impact_velocity: f64,
     /// When contact is made (s).
     pub contact_time: Option<f64>,
-    /// Planned contact time until the object is at rest, or the plan's end (s).
+    /// Planned contact (s): from the make knot until the object is at rest (halt) or released
+    /// at the target (push); the baseline's from its first to its last knot with a force.
     pub contact_duration: f64,
     /// Largest planned contact force (N).
     pub peak_force: f64,
@@ -445,16 +459,24 @@ pub fn plan_impact(task: &Task, settings: &ImpactSettings) -> Result<ImpactPlan,
         ImpactMethod::Agnostic => agnostic(&approach, task, settings),
     };
     let problem = builder.build()?;
-    let solve = |x0: &[f64]| match settings.solver.method {
-        Method::InteriorPoint => InteriorPoint::new(&problem, settings.solver.clone()).solve_from(x0),
-        Method::Sqp => Sqp::new(&problem, settings.solver.clone()).solve_from(x0, None),
+    let solve = |x0: &[f64], max_time: f64| {
+        let solver = Settings { max_time, ..settings.solver.clone() };
+        match solver.method {
+            Method::InteriorPoint => InteriorPoint::new(&problem, solver).solve_from(x0),
+            Method::Sqp => Sqp::new(&problem, solver).solve_from(x0, None),
+        }
     };
     // Where to bring the object to rest before a push is a choice the local solver does not
     // revisit: as deep into the workspace as the seed goes (a long, soft absorption and a long
-    // push), or at the target (no push). Both are solved and the cheaper kept.
-    let mut result = solve(&layout.seed(&approach, HaltDepth::Deep));
-    if settings.method == ImpactMethod::Aware && approach.push_target.is_some() {
-        let other = solve(&layout.seed(&approach, HaltDepth::AtTarget));
+    // push), or at the target when it is on the way in (no push). Both are solved and the
+    // cheaper kept.
+    let mut result = solve(&layout.seed(&approach, HaltDepth::Deep), settings.solver.max_time);
+    if settings.method == ImpactMethod::Aware
+        && let Some(seed) = layout.seed_at_target(&approach)
+    {
+        // The time limit is for the whole plan: the second solve gets what the first left.
+        let left = settings.solver.max_time - clock.elapsed().as_secs_f64();
+        let other = solve(&seed, left.max(0.0));
         let better = match (other.status.is_success(), result.status.is_success()) {
             (true, false) => true,
             (true, true) => other.objective < result.objective,
@@ -481,6 +503,21 @@ pub(crate) fn problem_of(
     };
     let seed = layout.seed(&approach, HaltDepth::Deep);
     Ok((builder.build()?, seed))
+}
+
+/// Where the seeds meet the object: the face position and time at which an end-effector
+/// leaving `s_max` at rest at half its acceleration bound reaches the object's speed (at least
+/// halfway into the workspace).
+fn meeting(ap: &Approach) -> (f64, f64) {
+    let [s_lo, s_hi] = ap.workspace;
+    let match_distance = ap.speed * ap.speed / ap.max_acceleration;
+    let meet = (s_hi - match_distance).max(s_lo + 0.5 * (s_hi - s_lo));
+    (meet, (-ap.half_width - meet) / ap.speed)
+}
+
+/// The deep seed's stroke: most of the way through the workspace from the meeting point.
+fn deep_stroke(ap: &Approach) -> f64 {
+    0.8 * (meeting(ap).0 - ap.workspace[0])
 }
 
 /// Where a seed brings the object to rest.
@@ -512,7 +549,7 @@ struct Layout {
     f: VarRange,
     df: Option<VarRange>,
     /// Set-point per contact interval (aware).
-    target: Option<VarRange>,
+    setpoint: Option<VarRange>,
     /// The make knot (aware).
     make: Option<usize>,
 }
@@ -608,7 +645,8 @@ fn aware(ap: &Approach, task: &Task, settings: &ImpactSettings) -> (ProblemBuild
     let f = b.add_variables("force", &f_lo, &f_hi, &constant(m, 0.0));
     let df = b.add_variables("force rate", &df_lo, &df_hi, &constant(m, 0.0));
     // The set-point is the controller's command: the arm's acceleration bound, either way.
-    let target = b.add_variables("set-point", &constant(m - 1, -f_max), &constant(m - 1, f_max), &constant(m - 1, 0.0));
+    let setpoint =
+        b.add_variables("set-point", &constant(m - 1, -f_max), &constant(m - 1, f_max), &constant(m - 1, 0.0));
     let fk = |kk: usize| f.at(kk - make);
     let dfk = |kk: usize| df.at(kk - make);
     for i in 0..n {
@@ -643,7 +681,7 @@ fn aware(ap: &Approach, task: &Task, settings: &ImpactSettings) -> (ProblemBuild
                 &[0.0; 2],
                 Integration { knots },
             );
-            let set = target.at(i - make);
+            let set = setpoint.at(i - make);
             b.add_equality(
                 "force transmission",
                 &[t, stage, set, fk(i), dfk(i), fk(i + 1), dfk(i + 1)],
@@ -675,7 +713,7 @@ fn aware(ap: &Approach, task: &Task, settings: &ImpactSettings) -> (ProblemBuild
         u,
         f,
         df: Some(df),
-        target: Some(target),
+        setpoint: Some(setpoint),
         make: Some(make),
     };
     (b, layout)
@@ -760,7 +798,7 @@ fn agnostic(ap: &Approach, task: &Task, settings: &ImpactSettings) -> (ProblemBu
         u,
         f,
         df: None,
-        target: None,
+        setpoint: None,
         make: None,
     };
     (b, layout)
@@ -770,27 +808,35 @@ impl Layout {
     /// A starting point that is physical but not optimal: the end-effector gives way to meet the
     /// object at its speed a little inside the workspace, the object is brought to rest by a
     /// smooth force over most of the rest of the workspace, then held or pushed.
+    /// The seed that halts the object at the push target, when that differs from the deep one
+    /// (the target is on the object's way in, short of the deep seed's stroke).
+    fn seed_at_target(&self, ap: &Approach) -> Option<Vec<f64>> {
+        let target = ap.push_target?;
+        let (meet, _) = meeting(ap);
+        let stroke = meet - (target - ap.half_width);
+        (stroke > 1e-3 && (stroke - deep_stroke(ap)).abs() > 1e-3).then(|| self.seed(ap, HaltDepth::AtTarget))
+    }
+
     fn seed(&self, ap: &Approach, depth: HaltDepth) -> Vec<f64> {
         let mut x = vec![0.0; self.initial_len()];
-        let [s_lo, s_hi] = ap.workspace;
+        let [_, s_hi] = ap.workspace;
         let v0 = ap.speed;
-        // Meeting point: where an end-effector leaving s_max at rest with half its acceleration
-        // bound reaches the object's speed.
-        let match_distance = v0 * v0 / ap.max_acceleration;
-        let meet = (s_hi - match_distance).max(s_lo + 0.5 * (s_hi - s_lo));
-        let t_meet = (-ap.half_width - meet) / v0;
+        let (meet, t_meet) = meeting(ap);
+        let t_meet = t_meet.max(ap.min_phase);
         let stroke = match (depth, ap.push_target) {
             (HaltDepth::AtTarget, Some(target)) if target - ap.half_width < meet => meet - (target - ap.half_width),
-            _ => 0.8 * (meet - s_lo),
+            _ => deep_stroke(ap),
         };
-        let t_absorb = 2.0 * stroke / v0;
-        // A halt holds briefly; a push is gentle: the same force shape over a few seconds.
-        let hold = if ap.push_target.is_some() { 3.0 } else { 0.5 };
+        // Within the time the task allows: the absorption at the mean speed v0/2 (at most 60 %
+        // of what is left), then a brief hold, or a gentle push over what remains (≤ 3 s).
+        let left = ap.max_total - t_meet;
+        let t_absorb = (2.0 * stroke / v0).min(0.6 * left).max(ap.min_phase);
+        let hold = if ap.push_target.is_some() { (left - t_absorb).min(3.0) } else { 0.5 }.max(ap.min_phase);
         let n = self.knots() - 1;
         match (self.alpha, self.make) {
             (Some(alpha), Some(make)) => {
                 let [na, nb, nc] = self.intervals;
-                x[self.durations.at(0)] = t_meet.max(0.1);
+                x[self.durations.at(0)] = t_meet;
                 x[self.durations.at(1)] = t_absorb;
                 x[self.durations.at(2)] = hold;
                 let [lo, hi] = ap.alpha_bounds;
@@ -802,9 +848,10 @@ impl Layout {
                     x[self.y.at(kk)] = -v0 * t;
                     x[self.v.at(kk)] = -v0;
                     // Waits at s_max, then gives way at half its acceleration bound so as to
-                    // reach the object's speed at the meeting point.
-                    let a = 0.5 * ap.max_acceleration;
-                    let go = t_meet - v0 / a;
+                    // reach the object's speed at the meeting point (at once, if the object
+                    // is too close to wait).
+                    let a = (0.5 * ap.max_acceleration).max(v0 / t_meet);
+                    let go = (t_meet - v0 / a).max(0.0);
                     let (c, w, u) =
                         if t < go { (s_hi, 0.0, 0.0) } else { (s_hi - 0.5 * a * (t - go).powi(2), -a * (t - go), -a) };
                     x[self.c.at(kk)] = c;
@@ -852,9 +899,9 @@ impl Layout {
                             + ((2.0 * phase).cos() - 1.0) * hold * hold
                                 / (std::f64::consts::TAU * std::f64::consts::TAU));
                 }
-                if let Some(target) = self.target {
-                    for i in 0..target.len {
-                        x[target.at(i)] = x[self.f.at(i)];
+                if let Some(setpoint) = self.setpoint {
+                    for i in 0..setpoint.len {
+                        x[setpoint.at(i)] = x[self.f.at(i)];
                     }
                 }
             }
@@ -901,7 +948,7 @@ impl Layout {
             Some(self.u),
             Some(self.f),
             self.df,
-            self.target,
+            self.setpoint,
         ]
         .into_iter()
         .flatten()
@@ -941,7 +988,10 @@ impl Layout {
                 None => {
                     let gap = yk - ap.half_width - x[self.c.at(kk)];
                     let fk = x[self.f.at(kk)];
-                    (x[self.c.at(kk)], x[self.w.at(kk)], fk, (gap <= 1e-4 && fk * mass > 1e-3) || gap <= 1e-6, None)
+                    // Contact where the force acts (the relaxed complementarity lets a small
+                    // force act across a small gap: it is in the plan all the same) or the gap
+                    // is closed.
+                    (x[self.c.at(kk)], x[self.w.at(kk)], fk, fk * mass > 0.05 || gap <= 1e-6, None)
                 }
             };
             rows.push(row);
@@ -1035,23 +1085,27 @@ impl Layout {
             segments: vec![Segment { primitive: method.name().to_string(), start: 0.0, end, origin }],
         };
         let first = rows.iter().position(|r| r.3);
+        // The relative velocity where contact is made: the aware plan's pre-impact velocity at
+        // the make knot; the baseline's at the knot before its first contact (at the contact
+        // knot its force has already slowed the object over half an interval).
         let (impact_velocity, contact_time) = match (self.make, first) {
             (Some(make), _) => (x[self.w.at(make)] - x[self.v.at(make)], Some(times[make])),
-            (None, Some(kk)) => (x[self.w.at(kk)] - x[self.v.at(kk)], Some(times[kk])),
+            (None, Some(kk)) => {
+                let before = kk.saturating_sub(1);
+                (x[self.w.at(before)] - x[self.v.at(before)], Some(times[kk]))
+            }
             (None, None) => (0.0, None),
         };
-        // Contact until the object is at rest (a halt holds it afterwards) or the plan's end.
-        let contact_duration = match contact_time {
-            None => 0.0,
-            Some(t0) => {
-                let t_rest = match self.make {
-                    Some(make) if ap.push_target.is_none() => times[make + self.intervals[1]],
-                    _ => {
-                        let forced: Vec<usize> = (0..=n).filter(|&kk| rows[kk].3 && rows[kk].2 * mass > 0.05).collect();
-                        forced.last().map_or(t0, |&kk| times[kk])
-                    }
-                };
-                (t_rest - t0).max(0.0)
+        // Planned contact: from the make knot to the object at rest (a halt then only holds
+        // it) or to the release at the target; the baseline's from its first contact knot to
+        // the last one with a force.
+        let contact_duration = match (self.make, contact_time) {
+            (_, None) => 0.0,
+            (Some(make), Some(t0)) if ap.push_target.is_none() => times[make + self.intervals[1]] - t0,
+            (Some(_), Some(t0)) => times[n] - t0,
+            (None, Some(t0)) => {
+                let last = (0..=n).rev().find(|&kk| rows[kk].3 && rows[kk].2 * mass > 0.05);
+                last.map_or(0.0, |kk| (times[kk] - t0).max(0.0))
             }
         };
         let peak_force = rows.iter().filter(|r| r.3).map(|r| r.2 * mass).fold(0.0, f64::max);

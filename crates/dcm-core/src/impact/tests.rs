@@ -97,15 +97,20 @@ fn an_aware_halt_is_a_consistent_plan() {
             .map(|w| 0.5 * (w[0].end_effectors[0].force.x + w[1].end_effectors[0].force.x) * (w[1].t - w[0].t))
             .sum();
         assert!((impulse - mass * (last.velocity.x - knots[0].velocity.x)).abs() < 1e-4 * mass, "{label}: {impulse}");
-        // Soft to absorb, stiff to hold.
-        let [absorb, push] = p.alpha.expect("α");
-        assert!(absorb < 10.0 && push > 19.9, "{label}: α = {absorb}, {push}");
+        // Soft to absorb. (What α₊₁ a halt holds with is only the push-stiffness preference's:
+        // the hold carries no force.)
+        let [absorb, _] = p.alpha.expect("α");
+        assert!(absorb < 10.0 && absorb > ap.alpha_bounds[0], "{label}: α₋₁ = {absorb}");
     }
 }
 
 #[test]
 fn a_shorter_workspace_or_a_faster_object_needs_a_stiffer_absorption() {
-    let alpha = |v: Option<&str>| plan(&task("halt_moving_object", v), ImpactMethod::Aware).alpha.expect("α")[0];
+    let alpha = |v: Option<&str>| {
+        let p = plan(&task("halt_moving_object", v), ImpactMethod::Aware);
+        assert!(p.converged(), "{v:?}: {}", p.result.message);
+        p.alpha.expect("α")[0]
+    };
     let (base, short, fast, both) =
         (alpha(None), alpha(Some("short_workspace")), alpha(Some("fast")), alpha(Some("fast_short_workspace")));
     assert!(base < short && base < fast && short < both && fast < both, "{base} {short} {fast} {both}");
@@ -116,8 +121,11 @@ fn the_agnostic_baseline_stops_the_object_with_an_impulse() {
     let t = task("halt_moving_object", None);
     let (aware, agnostic) = (plan(&t, ImpactMethod::Aware), plan(&t, ImpactMethod::Agnostic));
     assert!(agnostic.converged(), "{}", agnostic.result.message);
+    // Every constraint holds at the solution, the relaxed complementarity among them.
+    assert!(agnostic.result.kkt.primal < 1e-6, "{}", agnostic.result.kkt.primal);
     agnostic.plan.validate().expect("valid plan");
-    // Complementarity at every knot, no stiffness anywhere, no transmission: the force jumps.
+    // In the plan: the complementarity at every knot (every force above 0.05 N is a contact
+    // knot's), no stiffness anywhere, no transmission: the force jumps.
     let settings = ImpactSettings::default();
     for k in &agnostic.plan.knots {
         let e = &k.end_effectors[0];
@@ -158,7 +166,9 @@ fn the_halt_and_push_sweep_follows_the_reference_trends() {
     }
     let targets = [None, Some("target_0.7"), Some("target_0.6"), Some("target_0.5"), Some("target_0.4")].map(run);
     for w in targets.windows(2) {
-        assert!(w[1].peak_force < w[0].peak_force - 1e-3, "peak {} then {}", w[0].peak_force, w[1].peak_force);
+        // Strictly (beyond the solver's tolerance), though by little once the push no longer
+        // eats into the time budget (docs/impact.md).
+        assert!(w[1].peak_force < w[0].peak_force - 1e-6, "peak {} then {}", w[0].peak_force, w[1].peak_force);
     }
     for p in limits.iter().chain(&targets) {
         assert!(p.alpha.expect("α")[1] > 0.999 * 20.0, "α₊₁ = {}", p.alpha.expect("α")[1]);
@@ -195,6 +205,9 @@ fn tasks_it_cannot_plan_get_a_typed_error_naming_the_field() {
     t = task("halt_and_push", None);
     t.impact = Some(ImpactTask { objective: ImpactObjective::HaltAndPush { target: 1.5 }, alpha_bounds: [0.5, 20.0] });
     assert_eq!(field(&t), "impact.push_target");
+    t = base.clone();
+    t.time.max_total = 0.1;
+    assert_eq!(field(&t), "time.max_total");
     let mut settings = ImpactSettings::default();
     settings.knots.absorb = 1;
     assert!(matches!(plan_impact(&base, &settings), Err(ImpactError::Setting { field: "knots.absorb", .. })));

@@ -424,8 +424,8 @@ impl Task {
                 return Err(FieldError::new("agent.max_acceleration", "impact-aware tasks need a bound on it"));
             }
             if let ImpactObjective::HaltAndPush { target } = imp.objective {
-                // The object is pushed away and slides on: its target may lie beyond the reach
-                // of the end-effector's workspace.
+                // Whether the end-effector can reach it is the impact planner's to check (it
+                // knows the line of approach).
                 bounded("impact.push_target", target, MAX_WORKSPACE)?;
             }
         }
