@@ -77,6 +77,19 @@ def test_the_daemon_executes_a_plan_when_asked(daemon: str) -> None:
     assert execution["rmse_x"] < 0.005 and execution["contact_kept"] > 0.8 and execution["samples"] > 100
 
 
+def test_the_daemon_plans_an_impact_task_with_its_stiffness_and_executes_it(daemon: str) -> None:
+    client = dcm.Client(daemon)
+    plan = client.plan(scenario_path("halt_moving_object"), variant="short_workspace", simulate=True)
+    assert plan.segments[0]["primitive"] == "impact_aware"
+    here = dcm.plan(scenario_path("halt_moving_object"), variant="short_workspace")
+    np.testing.assert_allclose(plan.stiffness, here.stiffness, rtol=1e-9, atol=1e-9)
+    # Executed with the impact settings: the box meets the hand at the hand's speed.
+    execution = plan.execution
+    assert execution["error"] == "" and execution["peak_contact_force"] < 2.0 * execution["planned_peak_contact_force"]
+    with pytest.raises(dcm.InvalidArgument, match="cannot be replanned"):
+        client.replan(plan.session_id, 0.5, (0.3, 0.0, 0.0))
+
+
 def test_bad_requests_raise_the_replys_exception(daemon: str, box: dcm.Scenario) -> None:
     client = dcm.Client(daemon)
     nan = dcm.Scenario.from_toml(box.to_toml(), source="x.toml")
