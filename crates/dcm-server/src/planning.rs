@@ -116,7 +116,12 @@ pub fn summarise(task: &Task, session: &Session, first: &PlanOutcome) -> PlanSum
         status,
         reason,
         segments: session.reports().to_vec(),
-        contact_changes: session.reports().iter().filter(|r| r.primitive.contains("Sw2Cnt")).count(),
+        // A regrasp lands in a `…Sw2Cnt` segment; an impact plan makes its one contact.
+        contact_changes: session
+            .reports()
+            .iter()
+            .filter(|r| r.primitive.contains("Sw2Cnt") || r.primitive == dcm_core::impact::ImpactMethod::Aware.name())
+            .count(),
         horizon: plan.as_ref().and_then(|p| p.span()).map_or(0.0, |(a, b)| b - a),
         graph_size: legs.clone().map(|o| o.graph_size).max().unwrap_or(0),
         searches: sum(|o| o.searches),

@@ -86,7 +86,8 @@ pub struct ExecuteSettings {
     /// Least distance (m) of a free hand's surface from the object's between knots.
     pub free_clearance: f64,
     /// How long (s) to simulate on after the plan's end, the hands holding its last targets
-    /// with its last gains (to see whether what the plan left stays where it was left).
+    /// with its last gains (to see whether what the plan left stays where it was left); the
+    /// recorded trajectory and contacts cover it too, the RMSE and final error do not.
     pub settle: f64,
 }
 
@@ -294,9 +295,9 @@ pub fn execute(
     };
     for step in 0..=steps + settle_steps {
         let t = t0 + step as f64 * dt;
-        if step <= steps {
-            recorder.observe(t, dt, world.pose());
-        }
+        // The knots are all observed by the plan's end; the trajectory goes on through the
+        // settling.
+        recorder.observe(t, dt, world.pose());
         if step == steps + settle_steps {
             break;
         }
