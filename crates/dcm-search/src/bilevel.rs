@@ -167,6 +167,25 @@ pub struct PlanOutcome {
     pub total_ms: f64,
 }
 
+impl PlanOutcome {
+    /// Nothing planned yet, with `status`.
+    pub(crate) fn empty(status: PlanStatus) -> Self {
+        Self {
+            status,
+            plan: None,
+            segments: Vec::new(),
+            searches: 0,
+            deviations: 0,
+            rescues: 0,
+            fallbacks: 0,
+            contact_changes: 0,
+            graph_size: 0,
+            first_segment_ms: 0.0,
+            total_ms: 0.0,
+        }
+    }
+}
+
 /// A step of the inner level: one HOLM segment.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Move {
@@ -372,19 +391,7 @@ impl<'a> Planner<'a> {
     ) -> PlanOutcome {
         let started = Instant::now();
         let elapsed = || started.elapsed().as_secs_f64() * 1e3;
-        let mut outcome = PlanOutcome {
-            status: PlanStatus::Ok,
-            plan: None,
-            segments: Vec::new(),
-            searches: 0,
-            deviations: 0,
-            rescues: 0,
-            fallbacks: 0,
-            contact_changes: 0,
-            graph_size: 0,
-            first_segment_ms: 0.0,
-            total_ms: 0.0,
-        };
+        let mut outcome = PlanOutcome::empty(PlanStatus::Ok);
         let mut current = start.clone();
         let mut space = self.space.clone();
         space.set_goal(goal.phi);

@@ -44,21 +44,11 @@ impl Session {
         settings: PlannerSettings,
         on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
     ) -> Result<(Self, PlanOutcome), PlannerError> {
-        if task.impact.is_some() {
-            let outcome = impact_outcome(task, &settings, on_segment)?;
-            let session = Self {
-                task: task.clone(),
-                settings,
-                goal: task.goal.pose,
-                plan: outcome.plan.clone(),
-                status: outcome.status.clone(),
-                replans: Vec::new(),
-                reports: outcome.segments.clone(),
-            };
-            return Ok((session, outcome));
-        }
-        let planner = Planner::new(task, settings.clone())?;
-        let outcome = planner.plan(on_segment);
+        let outcome = if task.impact.is_some() {
+            impact_outcome(task, &settings, on_segment)?
+        } else {
+            Planner::new(task, settings.clone())?.plan(on_segment)
+        };
         let session = Self {
             task: task.clone(),
             settings,
@@ -211,21 +201,8 @@ fn impact_outcome(
     on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
 ) -> Result<PlanOutcome, PlannerError> {
     use dcm_core::impact::{ImpactMethod, ImpactSettings, plan_impact};
-    let empty = |status| PlanOutcome {
-        status,
-        plan: None,
-        segments: Vec::new(),
-        searches: 0,
-        deviations: 0,
-        rescues: 0,
-        fallbacks: 0,
-        contact_changes: 0,
-        graph_size: 0,
-        first_segment_ms: 0.0,
-        total_ms: 0.0,
-    };
     if let Some(stop) = settings.stop.reason() {
-        return Ok(empty(stop));
+        return Ok(PlanOutcome::empty(stop));
     }
     let mut impact = ImpactSettings::for_task(task, ImpactMethod::Aware);
     impact.solver = settings.solver.clone();
@@ -270,7 +247,7 @@ fn impact_outcome(
         contact_changes: 1,
         first_segment_ms: planned.plan_ms,
         total_ms: planned.plan_ms,
-        ..empty(PlanStatus::Ok)
+        ..PlanOutcome::empty(PlanStatus::Ok)
     })
 }
 

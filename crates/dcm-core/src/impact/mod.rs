@@ -588,6 +588,52 @@ fn constant(n: usize, v: f64) -> Vec<f64> {
     vec![v; n]
 }
 
+/// The object's position and velocity at knots `0..=n`: starting where and as the task says,
+/// ending at rest (halt) or at the target moving away (push); `more` adds a transcription's own
+/// bounds to `(y_lo, y_hi, v_lo, v_hi)`.
+fn object_variables(
+    b: &mut ProblemBuilder,
+    ap: &Approach,
+    n: usize,
+    more: impl FnOnce(&mut [f64], &mut [f64], &mut [f64], &mut [f64]),
+) -> (VarRange, VarRange) {
+    let inf = f64::INFINITY;
+    let (mut y_lo, mut y_hi, mut v_lo, mut v_hi) =
+        (constant(n + 1, -inf), constant(n + 1, inf), constant(n + 1, -inf), constant(n + 1, inf));
+    more(&mut y_lo, &mut y_hi, &mut v_lo, &mut v_hi);
+    (y_lo[0], y_hi[0], v_lo[0], v_hi[0]) = (0.0, 0.0, -ap.speed, -ap.speed);
+    match ap.push_target {
+        None => (v_lo[n], v_hi[n]) = (0.0, 0.0),
+        Some(s) => {
+            (y_lo[n], y_hi[n]) = (s, s);
+            v_lo[n] = 0.0;
+        }
+    }
+    let y = b.add_variables("object position", &y_lo, &y_hi, &constant(n + 1, 0.0));
+    let v = b.add_variables("object velocity", &v_lo, &v_hi, &constant(n + 1, 0.0));
+    (y, v)
+}
+
+/// The free end-effector's position (in the workspace), velocity and acceleration (bounded)
+/// at `knots` knots, waiting at rest at its start.
+fn end_effector_variables(b: &mut ProblemBuilder, ap: &Approach, knots: usize) -> (VarRange, VarRange, VarRange) {
+    let [s_lo, s_hi] = ap.workspace;
+    let inf = f64::INFINITY;
+    let (mut c_lo, mut c_hi, mut w_lo, mut w_hi) =
+        (constant(knots, s_lo), constant(knots, s_hi), constant(knots, -inf), constant(knots, inf));
+    (c_lo[0], c_hi[0], w_lo[0], w_hi[0]) = (ap.start, ap.start, 0.0, 0.0);
+    let c = b.add_variables("end-effector position", &c_lo, &c_hi, &constant(knots, 0.0));
+    let w = b.add_variables("end-effector velocity", &w_lo, &w_hi, &constant(knots, 0.0));
+    let a_max = ap.max_acceleration;
+    let u = b.add_variables(
+        "end-effector acceleration",
+        &constant(knots, -a_max),
+        &constant(knots, a_max),
+        &constant(knots, 0.0),
+    );
+    (c, w, u)
+}
+
 /// The multi-mode transcription.
 fn aware(ap: &Approach, task: &Task, settings: &ImpactSettings) -> (ProblemBuilder, Layout) {
     let k = settings.knots;
@@ -605,36 +651,15 @@ fn aware(ap: &Approach, task: &Task, settings: &ImpactSettings) -> (ProblemBuild
     let alpha = b.add_variables("alpha", &[a_lo; 2], &[a_hi; 2], &[(a_lo * a_hi).sqrt(), a_hi]);
     // Object: starts where and as the task says; in contact its face is where the end-effector
     // is, so inside the workspace; at the end of the absorbing stage it is at rest.
-    let (mut y_lo, mut y_hi, mut v_lo, mut v_hi) =
-        (constant(n + 1, -inf), constant(n + 1, inf), constant(n + 1, -inf), constant(n + 1, inf));
-    for kk in make..=n {
-        y_lo[kk] = s_lo + h;
-        y_hi[kk] = s_hi + h;
-    }
-    (y_lo[0], y_hi[0], v_lo[0], v_hi[0]) = (0.0, 0.0, -ap.speed, -ap.speed);
-    (v_lo[rest], v_hi[rest]) = (0.0, 0.0);
-    match ap.push_target {
-        None => (v_lo[n], v_hi[n]) = (0.0, 0.0),
-        Some(s) => {
-            (y_lo[n], y_hi[n]) = (s, s);
-            v_lo[n] = 0.0;
+    let (y, v) = object_variables(&mut b, ap, n, |y_lo, y_hi, v_lo, v_hi| {
+        for kk in make..=n {
+            y_lo[kk] = s_lo + h;
+            y_hi[kk] = s_hi + h;
         }
-    }
-    let y = b.add_variables("object position", &y_lo, &y_hi, &constant(n + 1, 0.0));
-    let v = b.add_variables("object velocity", &v_lo, &v_hi, &constant(n + 1, 0.0));
+        (v_lo[rest], v_hi[rest]) = (0.0, 0.0);
+    });
     // End-effector in free motion, waiting at rest at the start.
-    let (mut c_lo, mut c_hi, mut w_lo, mut w_hi) =
-        (constant(make + 1, s_lo), constant(make + 1, s_hi), constant(make + 1, -inf), constant(make + 1, inf));
-    (c_lo[0], c_hi[0], w_lo[0], w_hi[0]) = (ap.start, ap.start, 0.0, 0.0);
-    let c = b.add_variables("end-effector position", &c_lo, &c_hi, &constant(make + 1, 0.0));
-    let wv = b.add_variables("end-effector velocity", &w_lo, &w_hi, &constant(make + 1, 0.0));
-    let a_max = ap.max_acceleration;
-    let u = b.add_variables(
-        "end-effector acceleration",
-        &constant(make + 1, -a_max),
-        &constant(make + 1, a_max),
-        &constant(make + 1, 0.0),
-    );
+    let (c, wv, u) = end_effector_variables(&mut b, ap, make + 1);
     // Force (as f/M) and its rate in contact: from zero at the make knot, back to zero at the
     // end (a halt leaves the object at rest; a push lets go of it at the target).
     let m = n - make + 1;
@@ -724,33 +749,10 @@ fn agnostic(ap: &Approach, task: &Task, settings: &ImpactSettings) -> (ProblemBu
     let n = settings.knots.total();
     let w = settings.weights;
     let (inf, h) = (f64::INFINITY, ap.half_width);
-    let [s_lo, s_hi] = ap.workspace;
     let mut b = ProblemBuilder::new();
     let durations = b.add_variables("duration", &[task.time.min_phase], &[task.time.max_total], &[2.0]);
-    let (mut y_lo, mut y_hi, mut v_lo, mut v_hi) =
-        (constant(n + 1, -inf), constant(n + 1, inf), constant(n + 1, -inf), constant(n + 1, inf));
-    (y_lo[0], y_hi[0], v_lo[0], v_hi[0]) = (0.0, 0.0, -ap.speed, -ap.speed);
-    match ap.push_target {
-        None => (v_lo[n], v_hi[n]) = (0.0, 0.0),
-        Some(s) => {
-            (y_lo[n], y_hi[n]) = (s, s);
-            v_lo[n] = 0.0;
-        }
-    }
-    let y = b.add_variables("object position", &y_lo, &y_hi, &constant(n + 1, 0.0));
-    let v = b.add_variables("object velocity", &v_lo, &v_hi, &constant(n + 1, 0.0));
-    let (mut c_lo, mut c_hi, mut w_lo, mut w_hi) =
-        (constant(n + 1, s_lo), constant(n + 1, s_hi), constant(n + 1, -inf), constant(n + 1, inf));
-    (c_lo[0], c_hi[0], w_lo[0], w_hi[0]) = (ap.start, ap.start, 0.0, 0.0);
-    let c = b.add_variables("end-effector position", &c_lo, &c_hi, &constant(n + 1, 0.0));
-    let wv = b.add_variables("end-effector velocity", &w_lo, &w_hi, &constant(n + 1, 0.0));
-    let a_max = ap.max_acceleration;
-    let u = b.add_variables(
-        "end-effector acceleration",
-        &constant(n + 1, -a_max),
-        &constant(n + 1, a_max),
-        &constant(n + 1, 0.0),
-    );
+    let (y, v) = object_variables(&mut b, ap, n, |_, _, _, _| {});
+    let (c, wv, u) = end_effector_variables(&mut b, ap, n + 1);
     // The force is bounded by the agent's force bound only: nothing in this model ties it to
     // the end-effector's motion.
     let mut f_hi = constant(n + 1, ap.max_force / ap.mass);
