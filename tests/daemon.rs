@@ -284,6 +284,13 @@ fn dcm_request_prints_the_plan_and_fails_on_a_bad_status() {
     assert!(number("rmse_x") < 0.005 && number("rmse_z") < 0.005 && number("rmse_phi_deg") < 2.0, "{execution}");
     assert!(number("contact_kept") > 0.8 && number("peak_contact_force") > 1.0, "{execution}");
     assert!(number("samples") > 100.0, "{execution}");
+    // The verdict follows the tolerances of `dcm plan --verify`, and a no says why.
+    let within = number("goal_position_error") <= 0.02
+        && number("goal_angle_error_deg") <= 2.0
+        && number("contact_kept") >= 0.95
+        && number("peak_contact_force") <= 1.5 * number("planned_peak_contact_force") + 10.0;
+    assert_eq!(execution["verified"].as_bool(), Some(within), "{execution}");
+    assert_eq!(execution["verification_reason"].as_str().is_some_and(str::is_empty), within, "{execution}");
     let out = dcm(&["request", "--health", "--service", &daemon.service, "--json"]);
     let health: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     assert_eq!(health["status"], "OK");

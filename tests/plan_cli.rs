@@ -137,3 +137,74 @@ fn a_planned_path_executes_in_simulation() {
         let _ = std::fs::remove_file(&path);
     }
 }
+
+/// `dcm plan --verify` executes the plan in dcm-sim and reports the executed figures beside
+/// the planned ones; the exit code follows the verdict, and a verdict of no says why.
+#[test]
+fn a_verified_plan_reports_its_execution_and_the_verdict() {
+    for variant in [None, Some("goal_60")] {
+        let mut args = vec!["plan", "examples/scenarios/partner_goal_swing.toml", "--verify", "--json"];
+        if let Some(v) = variant {
+            args.extend(["--variant", v]);
+        }
+        let out = dcm(&args);
+        let s = json(&out);
+        let v = &s["verification"];
+        let verified = v["verified"].as_bool().expect("verified");
+        assert_eq!(out.status.success(), s["status"] == "OK" && verified, "{variant:?}: {v}");
+        let (d, a) =
+            (v["final_position_error_m"].as_f64().expect("m"), v["final_angle_error_deg"].as_f64().expect("°"));
+        let kept = v["contact_kept"].as_f64().expect("kept");
+        let (peak, planned) = (v["peak_force"].as_f64().expect("N"), v["planned_peak_force"].as_f64().expect("N"));
+        let within = d <= 0.02 && a <= 2.0 && kept >= 0.95 && peak <= 1.5 * planned + 10.0;
+        assert_eq!(verified, within, "{variant:?}: {v}");
+        assert_eq!(v["reason"].is_null(), verified, "{variant:?}: {v}");
+        for field in ["max_deviation_m", "duration_s", "planned_final_position_error_m", "sim_ms"] {
+            assert!(v[field].as_f64().is_some_and(f64::is_finite), "{field}: {v}");
+        }
+        for dof in ["x", "z", "phi_deg"] {
+            assert!(v["rmse"][dof].as_f64().is_some_and(|e| e >= 0.0), "{dof}: {v}");
+        }
+    }
+}
+
+/// `dcm bench execution`: one row per non-impact task with the contract's fields, an ok that
+/// follows the tolerances, an ok rate that counts them; a one-arm task is refused with the
+/// reason, not planned; an unknown `--only` name is an error.
+#[test]
+fn bench_execution_plans_executes_and_judges_every_task() {
+    let out = dcm(&["bench", "execution", "--only", "partner_goal_swing,push_box_single_arm", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r = json(&out);
+    let rows = r["scenarios"].as_array().expect("rows");
+    assert_eq!(rows.len(), 4, "three swing variants and the push");
+    for row in rows {
+        for field in ["scenario", "variant", "status", "max_deviation_m", "duration_s", "rmse", "peak_force"] {
+            assert!(row.get(field).is_some(), "{field} missing: {row}");
+        }
+        for field in ["planned_peak_force", "contact_kept", "final_position_error_m", "final_angle_error_deg", "ok"] {
+            assert!(row.get(field).is_some(), "{field} missing: {row}");
+        }
+        let ok = row["ok"].as_bool().expect("ok");
+        if row["scenario"] == "push_box_single_arm" {
+            assert_eq!(row["status"], "INVALID_ARGUMENT", "{row}");
+            assert!(row["reason"].as_str().expect("reason").contains("agent.end_effectors"), "{row}");
+            assert!(!ok && row["peak_force"].is_null());
+            continue;
+        }
+        let f = |k: &str| row[k].as_f64().expect(k);
+        let within = f("final_position_error_m") <= 0.02
+            && f("final_angle_error_deg") <= 2.0
+            && f("contact_kept") >= 0.95
+            && f("peak_force") <= 1.5 * f("planned_peak_force") + 10.0;
+        assert_eq!(ok, row["status"] == "OK" && within, "{row}");
+        assert!(f("duration_s") <= f("max_total_s") + 1e-6 || row["status"] != "OK", "{row}");
+    }
+    let ok = rows.iter().filter(|r| r["ok"] == true).count();
+    assert_eq!(r["summary"]["scenarios"], 4);
+    assert!((r["summary"]["ok_rate"].as_f64().expect("rate") - ok as f64 / 4.0).abs() < 1e-12);
+
+    let out = dcm(&["bench", "execution", "--only", "no_such_scenario"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no_such_scenario"));
+}

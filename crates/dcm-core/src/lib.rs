@@ -28,9 +28,9 @@ pub use dynamics::{AppliedForce, ObjectAcceleration, object_acceleration};
 pub use friction::FrictionCone;
 pub use geometry::{BoundaryPoint, PolarSpline, Shape, ShapeError, ShapeKind, Vec2};
 pub use model::{
-    Agent, ContactAngle, Corridor, EndEffector, FieldError, Goal, Gravity, ImpactObjective, ImpactTask, Object,
-    Partner, PartnerParams, Pose, ReferenceObject, Side, State, Structure, StructureRow, Task, TimeBounds, Twist,
-    Workspace,
+    Agent, Carrying, ContactAngle, Corridor, EndEffector, FieldError, Goal, Gravity, ImpactObjective, ImpactTask,
+    Object, Partner, PartnerParams, Pose, ReferenceObject, Side, State, Structure, StructureRow, Task, TimeBounds,
+    Twist, Workspace,
 };
 pub use plan::{Plan, PlanError, PlanSample};
 pub use scalar::Scalar;

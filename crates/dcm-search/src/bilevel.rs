@@ -73,12 +73,9 @@ impl Default for PlannerSettings {
 }
 
 impl PlannerSettings {
-    /// The defaults with the task's own knots per phase and corridor.
+    /// The defaults with the task's transcription (knots per phase, corridor, carrying limits).
     pub fn for_task(task: &Task) -> Self {
-        let mut s = Self::default();
-        s.transcription.knots_per_phase = task.knots_per_phase;
-        s.transcription.object_corridor = task.corridor;
-        s
+        Self { transcription: TranscriptionOptions::for_task(task), ..Self::default() }
     }
 }
 
@@ -327,6 +324,8 @@ struct Aim {
     target: Pose,
     /// The goal as a constraint rather than in the cost.
     exact: bool,
+    /// Longest the segment may take (s).
+    budget: f64,
 }
 
 /// The bilevel planner for one task.
@@ -455,12 +454,24 @@ impl<'a> Planner<'a> {
                     snapshot = Snapshot::take(&outcome, &current, self.node_of(&current).unwrap_or(node));
                 }
                 let t = t0 + outcome.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
+                // `time.max_total` holds for the whole plan: this segment may take what is left
+                // less the shortest the moves after it can be.
+                let time = self.task.time;
+                let budget = time.max_total - t - (count - k - 1) as f64 * 2.0 * time.min_phase;
+                if budget < 2.0 * time.min_phase {
+                    outcome.status = PlanStatus::Incomplete(format!(
+                        "time.max_total: {:.1} s are not enough; at {t:.1} s {} more segments were needed",
+                        time.max_total,
+                        count - k
+                    ));
+                    break 'search;
+                }
                 let attempt = |exact: bool| {
-                    let aim = Aim { last, remaining: count - k, t0: t, target: goal, exact };
+                    let aim = Aim { last, remaining: count - k, t0: t, target: goal, exact, budget };
                     let (spec, label) = self.spec_for(&current, step, aim);
                     let mut options = self.settings.transcription.clone();
                     if options.object_corridor.is_some() {
-                        options.corridor_way = Some([[start.state.pose.x, start.state.pose.z], [goal.x, goal.z]]);
+                        options.corridor_way = Some([start.state.pose.to_array(), goal.to_array()]);
                     }
                     let solved = Segment::new(spec.clone(), options).map_err(|e| e.to_string()).and_then(|segment| {
                         let solution =
@@ -532,6 +543,17 @@ impl<'a> Planner<'a> {
                         // search again from where the robot is, if nothing has moved yet.
                         if !step.in_flight() {
                             excluded.insert(edge);
+                            // A release that cannot be solved fails whatever the slot the hand
+                            // was to land on: every regrasp of that hand from here is excluded.
+                            if let Move::Release { side } = step {
+                                let mut next = Vec::new();
+                                space.successors(&edge.0, &mut next);
+                                excluded.extend(next.into_iter().filter_map(|(_, e, _)| match e {
+                                    Transition::Regrasp { side: s, .. } if s == side => Some((edge.0, e)),
+                                    Transition::RegraspBoth { first, .. } if first == side => Some((edge.0, e)),
+                                    _ => None,
+                                }));
+                            }
                             if let Some(n) = self.node_of(&current) {
                                 let alternative = astar(
                                     &Excluding { space: &self.space, excluded: &excluded },
@@ -609,8 +631,14 @@ impl<'a> Planner<'a> {
         if outcome.status == PlanStatus::Ok {
             let end = current.state.pose;
             let (d, a) = ((end.x - goal.x).hypot(end.z - goal.z), (end.phi - goal.phi).abs().to_degrees());
+            let end_time = t0 + outcome.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
             if d > 0.05 || a > 5.0 {
                 outcome.status = PlanStatus::Incomplete(format!("the plan ends {d:.3} m and {a:.1}° from the goal"));
+            } else if end_time > self.task.time.max_total + 1e-6 {
+                outcome.status = PlanStatus::Incomplete(format!(
+                    "time.max_total: the plan ends at {end_time:.1} s, after the {:.1} s allowed",
+                    self.task.time.max_total
+                ));
             }
         }
         outcome.total_ms = elapsed();
@@ -619,7 +647,7 @@ impl<'a> Planner<'a> {
 
     /// The segment for `step` from `current`: structure, goal, contact target; and a label.
     fn spec_for(&self, current: &SegmentStart, step: Move, aim: Aim) -> (SegmentSpec, String) {
-        let Aim { last, remaining, t0, target, exact } = aim;
+        let Aim { last, remaining, t0, target, exact, budget } = aim;
         let task = self.task;
         let row =
             |side: Side, in_contact: [bool; 2]| StructureRow { end_effector: side, in_contact: in_contact.to_vec() };
@@ -678,7 +706,7 @@ impl<'a> Planner<'a> {
             max_force: task.agent.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min),
             sides: vec![Side::Left, Side::Right],
             structure,
-            time: task.time,
+            time: dcm_core::TimeBounds { max_total: budget.min(task.time.max_total), ..task.time },
             start: current.clone(),
             goal: Goal { pose: goal, velocity: Twist::default(), as_constraint: exact },
             contact_targets: targets,
@@ -691,7 +719,8 @@ impl<'a> Planner<'a> {
     fn fallback(&self, current: &SegmentStart, spec: &SegmentSpec, reason: &str) -> (Plan, SegmentStart) {
         let spline = self.task.object.shape.spline();
         let (a, b) = (current.state.pose, spec.goal.pose);
-        let duration = 1.0;
+        // A second, or what the time bound leaves this segment.
+        let duration = spec.time.max_total.min(1.0);
         let n = 12;
         let quintic = |s: f64| s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
         // Each hand's contact in the segment's two phases: holding, lifting off or landing.

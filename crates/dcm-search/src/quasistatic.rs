@@ -116,6 +116,71 @@ fn lp_can_hold(a: &[[f64; 4]; 3], b: &[f64; 3], max_force: f64) -> bool {
     matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved)
 }
 
+/// The partner's wrench on the object while a hand holds alone, as bounds per component
+/// (world frame: N, N, N·m; infinite where nothing bounds it). With SPEC §1's spring-damper at
+/// rest this is `K_p ⊙ (y* − y)` over the poses the object may take (its corridor round the
+/// node): an interval that need not contain zero, since the partner pulls towards its own goal
+/// whether or not that helps the lone hand.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PartnerWrench {
+    /// Least λ_x, λ_z (N), λ_τ (N·m).
+    pub lower: [f64; 3],
+    /// Largest.
+    pub upper: [f64; 3],
+}
+
+/// Whether one hand at `contact` (world frame: point from the centre of mass and outward
+/// normal) can hold the object against `load` (the force needed, world frame, e.g. the
+/// weight's opposite) with its force in the vertex form of `cone`, `0 ≤ aᵢ ≤ max_force`, the
+/// partner's wrench anywhere within `partner`, and no torque left about the centre: a
+/// feasibility LP in (a₁, a₂, λ_x, λ_z, λ_τ), solved by Clarabel. (A building block for a
+/// stricter rule (5); the planner does not use it yet: docs/search.md.)
+pub fn one_hand_can_hold(
+    contact: Contact,
+    cone: FrictionCone,
+    max_force: f64,
+    load: Vec2,
+    partner: PartnerWrench,
+) -> bool {
+    let edges = cone.edges(contact.normal);
+    // Equality rows: force x, force z, torque; columns a₁, a₂, λ_x, λ_z, λ_τ.
+    let mut columns: Vec<Vec<(usize, f64)>> =
+        edges.iter().map(|v| vec![(0, v.x), (1, v.z), (2, contact.point.cross(*v))]).collect();
+    columns.extend((0..3).map(|d| vec![(d, 1.0)]));
+    let mut h = vec![load.x, load.z, 0.0];
+    // Inequality rows s = h − G x ≥ 0: −x ≤ −lower and x ≤ upper, where finite.
+    let mut row = 3;
+    for (i, column) in columns.iter_mut().enumerate() {
+        let (lower, upper) = if i < 2 { (0.0, max_force) } else { (partner.lower[i - 2], partner.upper[i - 2]) };
+        if lower.is_finite() {
+            column.push((row, -1.0));
+            h.push(-lower);
+            row += 1;
+        }
+        if upper.is_finite() {
+            column.push((row, 1.0));
+            h.push(upper);
+            row += 1;
+        }
+    }
+    let mut colptr = vec![0usize];
+    let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+    for column in &columns {
+        for &(r, v) in column {
+            rowval.push(r);
+            nzval.push(v);
+        }
+        colptr.push(rowval.len());
+    }
+    let g = CscMatrix::new(row, 5, colptr, rowval, nzval);
+    let p = CscMatrix::zeros((5, 5));
+    let cones = [SupportedConeT::ZeroConeT(3), SupportedConeT::NonnegativeConeT(row - 3)];
+    let Ok(settings) = DefaultSettingsBuilder::default().verbose(false).build() else { return false };
+    let Ok(mut solver) = DefaultSolver::new(&p, &[0.0; 5], &g, &h, &cones, settings) else { return false };
+    solver.solve();
+    matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -139,6 +204,42 @@ mod tests {
         let over = |x: f64| Contact { point: Vec2::new(x, 0.32), normal: Vec2::new(0.0, 1.0) };
         assert!(two_hands_can_hold([under(-0.1), under(0.1)], cone, 50.0, Vec2::new(0.0, 9.81)));
         assert!(!two_hands_can_hold([over(-0.1), over(0.1)], cone, 50.0, Vec2::new(0.0, 9.81)));
+    }
+
+    #[test]
+    fn one_hand_holds_from_below_but_not_from_the_side_unless_the_partner_carries_enough() {
+        let cone = FrictionCone::new(0.5);
+        let weight = Vec2::new(0.0, 9.81);
+        let within = |b: [f64; 3]| PartnerWrench { lower: b.map(|v| -v), upper: b };
+        let weak = within([3.6, 3.6, 1.0]);
+        let under = Contact { point: Vec2::new(0.0, -0.32), normal: Vec2::new(0.0, -1.0) };
+        assert!(one_hand_can_hold(under, cone, 50.0, weight, weak));
+        // Off centre below: the partner's 1 N·m and a sideways friction force (its torque about
+        // the centre, 0.32 m above, balanced by the partner's 3.6 N) take a lever of 0.1 m or
+        // 0.2 m of the weight, not 0.4 m.
+        let off = |x: f64| Contact { point: Vec2::new(x, -0.32), normal: Vec2::new(0.0, -1.0) };
+        assert!(one_hand_can_hold(off(0.1), cone, 50.0, weight, weak));
+        assert!(one_hand_can_hold(off(0.2), cone, 50.0, weight, weak));
+        assert!(!one_hand_can_hold(off(0.4), cone, 50.0, weight, weak));
+        // On the side, friction carries at most μ times a normal force the partner must
+        // balance: a weak partner cannot; an unbounded one can.
+        assert!(!one_hand_can_hold(side(0.18), cone, 50.0, weight, weak));
+        let strong = within([f64::INFINITY; 3]);
+        assert!(one_hand_can_hold(side(0.18), cone, 50.0, weight, strong));
+        // On top a hand only pushes down.
+        let over = Contact { point: Vec2::new(0.0, 0.32), normal: Vec2::new(0.0, 1.0) };
+        assert!(!one_hand_can_hold(over, cone, 50.0, weight, weak));
+        // No partner at all: only a hand right under the centre holds.
+        let none = within([0.0; 3]);
+        assert!(one_hand_can_hold(under, cone, 50.0, weight, none));
+        assert!(!one_hand_can_hold(off(0.05), cone, 50.0, weight, none));
+        // A partner pulling the object round (2 N·m/rad towards a goal 90° on): a hand 20 cm
+        // under the centre resists that torque only with a sideways force the partner's
+        // 3.6 N cannot balance; a sixth of it, it can.
+        let pulling = |tau: f64| PartnerWrench { lower: [-3.6, -3.6, tau - 0.1], upper: [3.6, 3.6, tau + 0.1] };
+        let low = Contact { point: Vec2::new(0.0, -0.2), normal: Vec2::new(0.0, -1.0) };
+        assert!(!one_hand_can_hold(low, cone, 50.0, weight, pulling(std::f64::consts::PI)));
+        assert!(one_hand_can_hold(low, cone, 50.0, weight, pulling(0.5)));
     }
 
     proptest! {

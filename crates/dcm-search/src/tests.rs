@@ -1,7 +1,7 @@
 //! The state space on catalogue tasks: the rules, the heuristic's admissibility and
 //! consistency, and A* paths.
 
-use dcm_core::{Scenario, Task};
+use dcm_core::{Plan, Scenario, Task};
 use proptest::prelude::*;
 
 use super::*;
@@ -205,4 +205,28 @@ fn a_simultaneous_regrasp_is_planned_as_a_handover() {
     let end = plan.knots.last().expect("knots").pose;
     let goal = task.goal.pose;
     assert!((end.x - goal.x).hypot(end.z - goal.z) < 0.02 && (end.phi - goal.phi).abs() < 2f64.to_radians());
+}
+
+/// `time.max_total` holds for the whole plan, not per segment: a budget that the plan cannot
+/// meet gives `Incomplete` with the reason, and a plan reported OK ends within it.
+#[test]
+fn the_time_bound_holds_for_the_whole_plan() {
+    let mut task = task("dyadic_box_rotate_180.toml");
+    let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
+    let outcome = planner.plan(&mut |_, _| {});
+    let (_, end) = outcome.plan.as_ref().and_then(Plan::span).expect("a plan");
+    println!("{:?}: {end:.1} s of {:.1} s", outcome.status, task.time.max_total);
+    if outcome.status == PlanStatus::Ok {
+        assert!(end <= task.time.max_total + 1e-6);
+    }
+    // Two contact phases per segment at least: 8 segments cannot fit in 1 s.
+    task.time.max_total = 1.0;
+    let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
+    let outcome = planner.plan(&mut |_, _| {});
+    match &outcome.status {
+        PlanStatus::Incomplete(why) => assert!(why.contains("time.max_total"), "{why}"),
+        other => panic!("expected Incomplete, got {other:?}"),
+    }
+    let planned = outcome.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
+    assert!(planned <= 1.0 + 1e-6, "what was planned stays within the bound: {planned} s");
 }

@@ -76,6 +76,11 @@ enum Command {
         /// as the second lets go).
         #[arg(long)]
         simultaneous_regrasp: bool,
+        /// Execute the plan in dcm-sim (impedance hands, real contacts, the partner) and report
+        /// the executed figures beside the planned ones; exit 1 if they miss the tolerances
+        /// (2 cm and 2° from the goal, contact kept 95 %, peak ≤ 1.5 × planned + 10 N).
+        #[arg(long)]
+        verify: bool,
     },
     /// The whole service in one run: a daemon (recording to MCAP), catalogue plans streamed
     /// from it, and a plan executed in dcm-sim against a partner whose goal switches mid-run,
@@ -206,6 +211,23 @@ enum BenchCommand {
         /// Let both hands change their grip in one transition.
         #[arg(long)]
         simultaneous_regrasp: bool,
+    },
+    /// Every non-impact catalogue scenario and variant planned by the bilevel planner and
+    /// executed in dcm-sim (impedance hands, real contacts, the partner): deviation, duration,
+    /// RMSE, peak force against planned, contact kept, final error against the goal, ok.
+    Execution {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Scenario files, or directories of them.
+        #[arg(default_value = "examples/scenarios")]
+        scenarios: Vec<PathBuf>,
+        /// Only the scenarios of these names (comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Plan every task with the default corridor and carrying limits where it sets none.
+        #[arg(long)]
+        carrying: bool,
     },
     /// SPEC §2's accuracy table: box_translate_rotate at 2, 4 and 8 knots per phase, played
     /// back open loop in rapier, RMSE per DoF next to the reference's.
@@ -364,6 +386,10 @@ pub fn run() -> ExitCode {
             let report = crate::bench::bilevel::run(&scenario, &goal_change, per_group as usize, seed, grid);
             print_report(report, json, crate::bench::bilevel::table)
         }
+        Command::Bench { command: BenchCommand::Execution { json, scenarios, only, carrying } } => {
+            let report = crate::bench::execution::run(&scenarios, &only, carrying);
+            print_report(report, json, crate::bench::execution::table)
+        }
         Command::Bench { command: BenchCommand::Accuracy { json, scenario, backend } } => {
             let backends = match backend.as_str() {
                 "2d" => vec![dcm_sim::Backend::TwoD],
@@ -473,9 +499,9 @@ pub fn run() -> ExitCode {
             }
             printed
         }
-        Command::Plan { scenario, variant, json, out, plot, simultaneous_regrasp } => {
+        Command::Plan { scenario, variant, json, out, plot, simultaneous_regrasp, verify } => {
             let grid = dcm_search::GridSettings { simultaneous_regrasp, ..Default::default() };
-            plan(&scenario, variant.as_deref(), grid, json, out.as_deref(), plot.as_deref())
+            plan(&scenario, variant.as_deref(), grid, verify, json, out.as_deref(), plot.as_deref())
         }
         Command::Sim { input, scenario, variant, mode, backend, step, stiffness, partner_noise, seed, json, plot } => {
             let partner_noise = match partner_noise.as_slice() {
@@ -515,6 +541,7 @@ fn plan(
     scenario: &Path,
     variant: Option<&str>,
     grid: dcm_search::GridSettings,
+    verify: bool,
     json: bool,
     out: Option<&Path>,
     plot: Option<&Path>,
@@ -524,7 +551,7 @@ fn plan(
             println!("{}", crate::planning::progress_line(line));
         }
     };
-    let summary = match crate::planning::plan(scenario, variant, grid, &mut progress) {
+    let summary = match crate::planning::plan(scenario, variant, grid, verify, &mut progress) {
         Ok(s) => s,
         Err(e) => return failure(e),
     };
@@ -534,7 +561,7 @@ fn plan(
     {
         return ExitCode::FAILURE;
     }
-    if summary.status != "OK" {
+    if summary.status != "OK" || summary.verification.as_ref().is_some_and(|v| !v.verified) {
         return ExitCode::FAILURE;
     }
     printed

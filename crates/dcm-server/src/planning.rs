@@ -64,16 +64,21 @@ pub struct PlanSummary {
     pub final_pose: Option<[f64; 3]>,
     /// The (last) goal pose `[x, z, φ]`.
     pub goal: [f64; 3],
+    /// The plan executed in dcm-sim and held to the tolerances (`dcm plan --verify`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub verification: Option<crate::verify::Verification>,
     /// The plan (JSON output only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plan: Option<dcm_core::Plan>,
 }
 
-/// Plans the scenario's task (or `variant`), printing a line per segment with `progress`.
+/// Plans the scenario's task (or `variant`), printing a line per segment with `progress`; with
+/// `verify`, executes the plan in dcm-sim and holds it to the default tolerances.
 pub fn plan(
     path: &Path,
     variant: Option<&str>,
     grid: GridSettings,
+    verify: bool,
     progress: &mut dyn FnMut(&SegmentReport),
 ) -> Result<PlanSummary, String> {
     let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
@@ -81,7 +86,11 @@ pub fn plan(
     let settings = PlannerSettings { grid, ..PlannerSettings::for_task(task) };
     let mut on_segment = |report: &SegmentReport, _: &dcm_core::Plan| progress(report);
     let (session, first) = plan_task(task, settings, &mut on_segment)?;
-    Ok(summarise(task, &session, &first))
+    let mut summary = summarise(task, &session, &first);
+    if verify && let Some(plan) = &summary.plan {
+        summary.verification = Some(crate::verify::verify(task, plan, &crate::verify::Tolerances::default())?);
+    }
+    Ok(summary)
 }
 
 /// Plans `task` (and replays its switches), calling `on_segment` with every segment as it is
@@ -145,6 +154,7 @@ pub fn summarise(task: &Task, session: &Session, first: &PlanOutcome) -> PlanSum
         reached_goal: session.reached_goal(),
         final_pose: plan.as_ref().and_then(|p| p.knots.last()).map(|k| k.pose.to_array()),
         goal: session.goal().to_array(),
+        verification: None,
         plan,
     }
 }
@@ -199,6 +209,9 @@ pub fn describe(s: &PlanSummary) -> String {
             s.goal[1],
             s.goal[2].to_degrees()
         );
+    }
+    if let Some(v) = &s.verification {
+        out += &crate::verify::describe(v);
     }
     out
 }

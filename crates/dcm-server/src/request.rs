@@ -214,7 +214,7 @@ pub fn describe(s: &RequestSummary) -> String {
     }
     match &s.execution {
         Some(e) if !e.error.is_empty() => text.push_str(&format!("\nnot executed: {}", e.error)),
-        Some(e) => text.push_str(&format!(
+        Some(e) => text.push_str(&(format!(
             "\nexecuted in dcm-sim ({:.0} ms): RMSE x {:.1} mm, z {:.1} mm, φ {:.2}°; final error {:.1} mm, {:.2}°; contact kept {:.0} %; peak contact force {:.1} N (planned {:.1} N)",
             e.sim_ms,
             e.rmse_x * 1e3,
@@ -225,7 +225,11 @@ pub fn describe(s: &RequestSummary) -> String {
             e.contact_kept * 100.0,
             e.peak_contact_force,
             e.planned_peak_contact_force
-        )),
+        ) + &if e.verified {
+            "\nverified: within the tolerances".to_string()
+        } else {
+            format!("\nnot verified: {}", e.verification_reason)
+        })),
         None => {}
     }
     text + "\n"

@@ -12,13 +12,6 @@ use serde::Serialize;
 
 use crate::solve::{SolveOptions, pick_task};
 
-/// The task of `path` (a scenario) when it is an impact task.
-fn impact_task(path: &Path, variant: Option<&str>) -> Result<Option<Task>, String> {
-    let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
-    let task = pick_task(&scenario, variant)?;
-    Ok(task.impact.is_some().then(|| task.clone()))
-}
-
 /// The execution settings the daemon and `dcm sim` simulate a plan of `task` with: the defaults, or for an
 /// impact task those of the impact comparison ([`crate::bench::impact::execution_settings`]).
 pub fn execution_settings_for(task: &Task) -> ExecuteSettings {
@@ -129,35 +122,48 @@ pub fn plan_peak(plan: &Plan) -> f64 {
 
 /// Runs `dcm sim` on `input` (a `.json` plan or a `.toml` scenario).
 pub fn sim(input: &Path, options: &SimOptions) -> Result<SimSummary, String> {
-    let is_plan = input.extension().is_some_and(|e| e == "json");
-    let mut solve = None;
-    let (plan, scenario_path, plan_source) = if is_plan {
+    if input.extension().is_some_and(|e| e == "json") {
         let text = std::fs::read_to_string(input).map_err(|e| format!("{}: {e}", input.display()))?;
         let plan = Plan::from_json(&text).map_err(|e| format!("{}: {e}", input.display()))?;
-        let scenario = options.scenario.clone().ok_or_else(|| {
+        let path = options.scenario.clone().ok_or_else(|| {
             format!("{}: a plan file needs --scenario FILE.toml for the object, gravity and partner", input.display())
         })?;
-        (plan, scenario, input.display().to_string())
-    } else if let Some(task) = impact_task(input, options.variant.as_deref())? {
+        let scenario = Scenario::load(&path).map_err(|e| e.to_string())?;
+        let task = pick_task(&scenario, options.variant.as_deref())?;
+        return simulate(plan, task, options, input.display().to_string(), None);
+    }
+    let scenario = Scenario::load(input).map_err(|e| e.to_string())?;
+    sim_task(pick_task(&scenario, options.variant.as_deref())?, options)
+}
+
+/// Plans `task` (impact-aware for an impact task, else solved for its fixed structure) and
+/// simulates the plan.
+pub fn sim_task(task: &Task, options: &SimOptions) -> Result<SimSummary, String> {
+    if task.impact.is_some() {
         // An impact task is planned by the impact-aware transcription, not solved for a
         // structure.
-        let settings = ImpactSettings::for_task(&task, ImpactMethod::Aware);
-        let planned = plan_impact(&task, &settings).map_err(|e| format!("{}: {e}", task.full_name()))?;
+        let settings = ImpactSettings::for_task(task, ImpactMethod::Aware);
+        let planned = plan_impact(task, &settings).map_err(|e| format!("{}: {e}", task.full_name()))?;
         let r = &planned.result;
         let status = format!("planned (impact-aware): {} after {} iterations", r.status.name(), r.iteration_count());
-        solve = Some((r.iteration_count(), r.solve_ms));
-        (planned.plan, input.to_path_buf(), status)
-    } else {
-        let summary =
-            crate::solve::solve(input, &SolveOptions { variant: options.variant.clone(), ..options.solve.clone() })?;
-        let status = format!("solved: {} after {} iterations", summary.status, summary.iterations);
-        solve = Some((summary.iterations, summary.solve_ms));
-        let plan =
-            summary.plan.ok_or_else(|| format!("{}: no plan to simulate ({})", summary.task, summary.message))?;
-        (plan, input.to_path_buf(), status)
-    };
-    let scenario = Scenario::load(&scenario_path).map_err(|e| e.to_string())?;
-    let task = pick_task(&scenario, options.variant.as_deref())?.clone();
+        let solve = Some((r.iteration_count(), r.solve_ms));
+        return simulate(planned.plan, task, options, status, solve);
+    }
+    let summary = crate::solve::solve_task(task, &options.solve)?;
+    let status = format!("solved: {} after {} iterations", summary.status, summary.iterations);
+    let solve = Some((summary.iterations, summary.solve_ms));
+    let plan = summary.plan.ok_or_else(|| format!("{}: no plan to simulate ({})", summary.task, summary.message))?;
+    simulate(plan, task, options, status, solve)
+}
+
+/// Simulates `plan` against `task`'s object, gravity and partner.
+fn simulate(
+    plan: Plan,
+    task: &Task,
+    options: &SimOptions,
+    plan_source: String,
+    solve: Option<(usize, f64)>,
+) -> Result<SimSummary, String> {
     let gravity = task.gravity.acceleration();
     let mut partner = task.partner.clone().map(SimPartner::new);
     if let Some((force_std, torque_std)) = options.partner_noise {
@@ -178,7 +184,7 @@ pub fn sim(input: &Path, options: &SimOptions) -> Result<SimSummary, String> {
             (trace, plan_peak(&plan), None, None)
         }
         Mode::Execute => {
-            let mut settings = ExecuteSettings { backend: options.backend, ..execution_settings_for(&task) };
+            let mut settings = ExecuteSettings { backend: options.backend, ..execution_settings_for(task) };
             if let Some(step) = options.step {
                 settings.step = step;
             }
@@ -192,7 +198,7 @@ pub fn sim(input: &Path, options: &SimOptions) -> Result<SimSummary, String> {
         }
     };
     let sim_ms = started.elapsed().as_secs_f64() * 1e3;
-    let mut summary = summarise(&plan, &task, options, plan_source, &motion, peak, kept, force_rmse, sim_ms)?;
+    let mut summary = summarise(&plan, task, options, plan_source, &motion, peak, kept, force_rmse, sim_ms)?;
     summary.solve = solve;
     summary.contacts = contacts;
     Ok(summary)

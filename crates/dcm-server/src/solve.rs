@@ -133,8 +133,7 @@ pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, S
     let spec = SegmentSpec::from_task(task, &structure).map_err(|e| format!("{}: {e}", task.full_name()))?;
     let transcription = TranscriptionOptions {
         knots_per_phase: knots.unwrap_or(task.knots_per_phase),
-        object_corridor: task.corridor,
-        ..Default::default()
+        ..TranscriptionOptions::for_task(task)
     };
     let segment = Segment::new(spec.clone(), transcription).map_err(|e| format!("{}: {e}", task.full_name()))?;
     let convexification =

@@ -135,6 +135,8 @@ pub struct ExecutionTrace {
     pub contacts: Vec<ContactSample>,
     /// Largest measured contact force of any hand at any step (N).
     pub peak_contact_force: f64,
+    /// When the peak was measured (s) and at which hand.
+    pub peak_at: (f64, usize),
     /// Fraction of the time the plan pushes (over hands) with a measured contact.
     pub contact_kept: f64,
     /// RMSE of measured against planned force over the steps where the plan pushes (N).
@@ -287,6 +289,7 @@ pub fn execute(
     let mut contacts = Vec::new();
     let mut next_record = t0;
     let (mut peak, mut planned_steps, mut kept_steps, mut force_sq) = (0.0f64, 0usize, 0usize, 0.0f64);
+    let mut peak_at = (t0, 0);
     // The plan's own stiffness and damping per end-effector, where it sets them.
     let planned_gain = |t: f64, i: usize, damping: bool| -> Option<f64> {
         let j = plan.knots.partition_point(|kn| kn.t <= t).saturating_sub(1);
@@ -336,7 +339,9 @@ pub fn execute(
         let measured = world.step(&[], &commands);
         touch.observe(t + dt, dt, &measured, settings.contact_threshold);
         for (i, &f) in measured.iter().enumerate() {
-            peak = peak.max(f.norm());
+            if f.norm() > peak {
+                (peak, peak_at) = (f.norm(), (t + dt, i));
+            }
             // Contact is expected where the plan pushes (not at make and break knots, where
             // its force is zero by design).
             if step < steps && now.in_contact[i] && now.forces[i].norm() > settings.contact_threshold {
@@ -363,5 +368,5 @@ pub fn execute(
     let motion = recorder.finish(world.pose());
     let contact_kept = if planned_steps == 0 { 1.0 } else { kept_steps as f64 / planned_steps as f64 };
     let force_rmse = if planned_steps == 0 { 0.0 } else { (force_sq / planned_steps as f64).sqrt() };
-    Ok(ExecutionTrace { motion, contacts, peak_contact_force: peak, contact_kept, force_rmse, touch })
+    Ok(ExecutionTrace { motion, contacts, peak_contact_force: peak, peak_at, contact_kept, force_rmse, touch })
 }

@@ -18,6 +18,6 @@ pub use partner::{Partner, PartnerParams};
 pub use pose::{Pose, State, Twist};
 pub use structure::{Structure, StructureRow};
 pub use task::{
-    ContactAngle, Corridor, FieldError, Goal, Gravity, ImpactObjective, ImpactTask, MAX_KNOTS_PER_PHASE, MAX_PHASES,
-    STANDARD_GRAVITY, Task, TimeBounds,
+    Carrying, ContactAngle, Corridor, FieldError, Goal, Gravity, ImpactObjective, ImpactTask, MAX_KNOTS_PER_PHASE,
+    MAX_PHASES, STANDARD_GRAVITY, Task, TimeBounds,
 };

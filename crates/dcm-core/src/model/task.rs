@@ -76,6 +76,61 @@ pub struct Corridor {
     pub angle_margin: f64,
 }
 
+impl Corridor {
+    /// The default corridor for an object whose bounding radius is `radius` (m): half of it
+    /// round the way (at least 5 cm), and 30° beyond the range the object turns through. A
+    /// person carrying their end expects the object near the straight way; half the object's
+    /// size leaves room for the turns a regrasp needs (a hand on the side of a box cannot hold
+    /// it alone, so the box tilts onto the hand under it) without letting it fall into the
+    /// partner's springs.
+    pub fn for_radius(radius: f64) -> Self {
+        Self { half_width: (0.5 * radius).max(0.05), angle_margin: 30f64.to_radians() }
+    }
+}
+
+/// How a person expects an object they carry with the robot to move: limits on its speed and
+/// turning rate, and what the plan pays for its duration and for abrupt changes of
+/// acceleration. People carry and turn large objects at up to about 0.5 m/s and
+/// 60°/s with smooth, bell-shaped velocity profiles (point-to-point motion close to minimum
+/// jerk); plans faster than that, or that throw the object about between knots, are neither
+/// comfortable for the partner nor tracked by an impedance controller. `None` on a task is the
+/// reference formulation: no limits but the transcription's rate bound, no duration cost.
+/// Opt-in for now (`[carrying]` in a scenario): with them on every task, the inner level fails
+/// too many segments for the bilevel planner (docs/search.md, "Plans that survive physics").
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Carrying {
+    /// Bound on each component of the object's linear velocity (m/s).
+    pub max_speed: f64,
+    /// Bound on its angular velocity (rad/s).
+    pub max_turn_rate: f64,
+    /// Least duration of a phase in which a hand is free (s): long enough for an impedance
+    /// controller to lift the hand off and land it (with the duration in the cost, flights
+    /// otherwise shrink to the least phase the task allows).
+    pub min_free_phase: f64,
+    /// Cost per second of the plan's duration (a plan is not slower than it needs to be).
+    pub duration_weight: f64,
+    /// Cost per (m/s²)² of the change of the object's acceleration between knots (and per
+    /// (rad/s²)² times the object's radius squared): smooth accelerations.
+    pub smoothness_weight: f64,
+}
+
+impl Default for Carrying {
+    /// 0.5 m/s, 60°/s, flights of at least 0.3 s; 0.05 per second of motion, 0.01 per (m/s²)² of acceleration change
+    /// (docs/search.md says how they were chosen). Accelerations are shaped by the smoothness
+    /// cost, not bounded: hard bounds on them beside the speed bounds and an exact goal left the
+    /// interior point without a regular step (measured: a 60° turn against the partner's torque
+    /// failed with either bound alone converging).
+    fn default() -> Self {
+        Self {
+            max_speed: 0.5,
+            max_turn_rate: 60f64.to_radians(),
+            min_free_phase: 0.3,
+            duration_weight: 0.05,
+            smoothness_weight: 0.01,
+        }
+    }
+}
+
 /// Bounds on time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TimeBounds {
@@ -148,8 +203,13 @@ pub struct Task {
     pub time: TimeBounds,
     /// Knots per phase N_p.
     pub knots_per_phase: usize,
-    /// The corridor the object is carried in, if the task asks for one.
+    /// The corridor the object is carried in, if the task asks for one (a scenario's
+    /// `[corridor]`, with [`Corridor::for_radius`] of the object for what it leaves out).
     pub corridor: Option<Corridor>,
+    /// Limits and costs of a motion a partner can live with, if the task asks for them (a
+    /// scenario's `[carrying]`, with [`Carrying::default`] for what it leaves out); `None`: the
+    /// reference formulation.
+    pub carrying: Option<Carrying>,
     /// A fixed structure of the motion, for fixed-structure solves.
     pub structure: Option<Structure>,
     /// Present for impact-aware tasks.
@@ -358,6 +418,25 @@ impl Task {
             let m = c.angle_margin.to_degrees();
             if !(0.0..=180.0).contains(&m) {
                 return Err(FieldError::new("corridor.angle_margin_deg", format!("must be in [0, 180]°, got {m:.1}")));
+            }
+        }
+
+        if let Some(c) = self.carrying {
+            positive("carrying.max_speed", c.max_speed, MAX_SPEED)?;
+            positive("carrying.max_turn_rate_deg", c.max_turn_rate.to_degrees(), MAX_SPEED.to_degrees())?;
+            non_negative("carrying.min_free_phase", c.min_free_phase, MAX_TIME)?;
+            non_negative("carrying.duration_weight", c.duration_weight, 1e6)?;
+            non_negative("carrying.smoothness_weight", c.smoothness_weight, 1e6)?;
+            let v = self.start.velocity;
+            if self.impact.is_none() && (v.x.abs().max(v.z.abs()) > c.max_speed || v.phi.abs() > c.max_turn_rate) {
+                return Err(FieldError::new(
+                    "start.velocity",
+                    format!(
+                        "faster than the carrying limits ({} m/s, {:.0}°/s): raise them in [carrying]",
+                        c.max_speed,
+                        c.max_turn_rate.to_degrees()
+                    ),
+                ));
             }
         }
 

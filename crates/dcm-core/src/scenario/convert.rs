@@ -8,8 +8,8 @@ use super::raw::*;
 use super::{Fault, ScenarioErrorKind};
 use crate::geometry::{Shape, ShapeError, UrdfError, Vec2, read_urdf_link};
 use crate::model::{
-    Agent, ContactAngle, EndEffector, Goal, Gravity, ImpactObjective, ImpactTask, Object, Partner, PartnerParams, Pose,
-    Side, State, Structure, StructureRow, Task, TimeBounds, Twist, Workspace,
+    Agent, Carrying, ContactAngle, Corridor, EndEffector, Goal, Gravity, ImpactObjective, ImpactTask, Object, Partner,
+    PartnerParams, Pose, Side, State, Structure, StructureRow, Task, TimeBounds, Twist, Workspace,
 };
 
 /// Default clearance of a free end-effector from the surface (m).
@@ -61,6 +61,7 @@ fn schema_fault(e: serde_path_to_error::Error<toml::de::Error>) -> Fault {
 
 fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result<Task, Fault> {
     let object = object(raw.object, base_dir)?;
+    let corridor = corridor(raw.corridor, &object)?;
     let end_effectors = raw
         .agent
         .end_effectors
@@ -188,13 +189,44 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
         goal_switches,
         time,
         knots_per_phase,
-        corridor: raw.corridor.map(|c| crate::model::Corridor {
-            half_width: c.half_width,
-            angle_margin: c.angle_margin_deg.to_radians(),
-        }),
+        corridor,
+        carrying: carrying(raw.carrying)?,
         structure,
         impact,
     })
+}
+
+/// The task's corridor, if the scenario asks for one: the object's default for what it leaves
+/// out (`[corridor]` alone asks for the default).
+fn corridor(raw: Option<RawCorridor>, object: &Object) -> Result<Option<Corridor>, Fault> {
+    let default = Corridor::for_radius(object.shape.spline().max_radius());
+    let Some(c) = raw else { return Ok(None) };
+    // `enabled = false` removes it whatever else the table holds: a variant's table is merged
+    // into the base's, so that is how a variant takes the base's corridor away.
+    if c.enabled == Some(false) {
+        return Ok(None);
+    }
+    Ok(Some(Corridor {
+        half_width: c.half_width.unwrap_or(default.half_width),
+        angle_margin: c.angle_margin_deg.map_or(default.angle_margin, f64::to_radians),
+    }))
+}
+
+/// The task's carrying limits, if the scenario asks for them: the defaults for what it leaves
+/// out (`[carrying]` alone asks for the defaults).
+fn carrying(raw: Option<RawCarrying>) -> Result<Option<Carrying>, Fault> {
+    let d = Carrying::default();
+    let Some(c) = raw else { return Ok(None) };
+    if c.enabled == Some(false) {
+        return Ok(None);
+    }
+    Ok(Some(Carrying {
+        max_speed: c.max_speed.unwrap_or(d.max_speed),
+        max_turn_rate: c.max_turn_rate_deg.map_or(d.max_turn_rate, f64::to_radians),
+        min_free_phase: c.min_free_phase.unwrap_or(d.min_free_phase),
+        duration_weight: c.duration_weight.unwrap_or(d.duration_weight),
+        smoothness_weight: c.smoothness_weight.unwrap_or(d.smoothness_weight),
+    }))
 }
 
 fn object(raw: RawObject, base_dir: &Path) -> Result<Object, Fault> {
@@ -331,4 +363,65 @@ fn structure(table: BTreeMap<String, Vec<i64>>) -> Result<Structure, Fault> {
     }
     rows.sort_by_key(|r| r.end_effector);
     Ok(Structure { rows })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use crate::{Carrying, Corridor, Scenario};
+
+    const BASE: &str = r#"
+name = "carried"
+gravity = true
+[object]
+mass = 1.0
+friction = 0.5
+shape = { type = "rectangle", width = 0.36, height = 0.64 }
+[agent]
+end_effectors = ["left", "right"]
+max_force = 50.0
+workspace = { x = [-1.0, 1.0], z = [-1.0, 1.0] }
+[start]
+pose = { x = 0.0, z = 0.0, phi_deg = 0.0 }
+[goal]
+pose = { x = 0.3, z = 0.3, phi_deg = 90.0 }
+"#;
+
+    fn load(extra: &str) -> Scenario {
+        Scenario::from_toml(&format!("{BASE}{extra}"), Path::new("carried.toml"), Path::new(".")).expect("loads")
+    }
+
+    #[test]
+    fn corridor_and_carrying_are_asked_for_and_take_defaults_for_what_is_left_out() {
+        let plain = load("");
+        assert_eq!((plain.base().corridor, plain.base().carrying), (None, None));
+
+        let asked = load("[corridor]\n[carrying]\nmax_speed = 0.3\n");
+        let task = asked.base();
+        let radius = task.object.shape.spline().max_radius();
+        assert_eq!(task.corridor, Some(Corridor::for_radius(radius)));
+        assert!((task.corridor.expect("corridor").half_width - 0.5 * radius).abs() < 1e-12);
+        assert_eq!(task.carrying, Some(Carrying { max_speed: 0.3, ..Carrying::default() }));
+
+        // A variant removes what the base asks for.
+        let removed = load(
+            "[corridor]\nhalf_width = 0.1\n[carrying]\n[[variants]]\nname = \"free\"\ncorridor = { enabled = false }\ncarrying = { enabled = false }\n",
+        );
+        let base = removed.base();
+        assert_eq!(base.corridor.map(|c| c.half_width), Some(0.1));
+        let free = removed.variant("free").expect("variant");
+        assert_eq!((free.corridor, free.carrying), (None, None));
+    }
+
+    #[test]
+    fn a_start_faster_than_the_carrying_limits_is_refused() {
+        let text = format!("{BASE}[carrying]\n").replace(
+            "pose = { x = 0.0, z = 0.0, phi_deg = 0.0 }",
+            "pose = { x = 0.0, z = 0.0, phi_deg = 0.0 }\nvelocity = { x = 0.8, z = 0.0, phi_deg = 0.0 }",
+        );
+        let e = Scenario::from_toml(&text, Path::new("fast.toml"), Path::new(".")).expect_err("refused");
+        assert_eq!(e.field.as_deref(), Some("start.velocity"), "{e}");
+        assert!(e.message.contains("carrying limits"), "{e}");
+    }
 }

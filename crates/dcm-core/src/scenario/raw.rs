@@ -15,6 +15,7 @@ pub(crate) struct RawScenario {
     pub gravity: bool,
     pub knots_per_phase: Option<i64>,
     pub corridor: Option<RawCorridor>,
+    pub carrying: Option<RawCarrying>,
     pub object: RawObject,
     pub agent: RawAgent,
     pub start: RawStart,
@@ -92,8 +93,20 @@ pub(crate) struct RawGoal {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawCorridor {
-    pub half_width: f64,
-    pub angle_margin_deg: f64,
+    pub enabled: Option<bool>,
+    pub half_width: Option<f64>,
+    pub angle_margin_deg: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawCarrying {
+    pub enabled: Option<bool>,
+    pub max_speed: Option<f64>,
+    pub max_turn_rate_deg: Option<f64>,
+    pub min_free_phase: Option<f64>,
+    pub duration_weight: Option<f64>,
+    pub smoothness_weight: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

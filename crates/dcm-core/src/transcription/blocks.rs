@@ -195,6 +195,20 @@ impl Residual for TotalTime {
     }
 }
 
+/// What the motion's duration costs, `w Σ T_p` over the durations.
+pub(crate) struct DurationCost {
+    pub weight: f64,
+}
+
+impl Residual for DurationCost {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        out[0] = x.iter().fold(T::from(0.0), |a, t| a + *t) * self.weight;
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
 /// Distance of the final state to the goal: `w_p ‖Δxz‖² + w_φ Δφ² + w_v ‖Δẏ‖²` over local
 /// variables `[y(3), ẏ(3)]`.
 pub(crate) struct GoalCost {

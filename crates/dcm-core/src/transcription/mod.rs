@@ -26,7 +26,7 @@ pub use primitive::{ArmPhases, Primitive, PrimitiveTask, bench_partner, bench_ta
 use crate::friction::FrictionCone;
 use crate::geometry::{PolarSpline, Vec2};
 use crate::model::{
-    Corridor, Goal, Object, PartnerParams, Pose, Side, State, Structure, Task, TimeBounds, Twist, Workspace,
+    Carrying, Corridor, Goal, Object, PartnerParams, Pose, Side, State, Structure, Task, TimeBounds, Twist, Workspace,
 };
 use crate::nlp::{InteriorPoint, Method, Problem, ProblemBuilder, ProblemError, Settings, SolveResult, Sqp};
 use crate::plan::{
@@ -131,10 +131,38 @@ pub struct TranscriptionOptions {
     /// holding it from above while the other moves) is infeasible, and the planner looks for
     /// another (docs/search.md).
     pub object_corridor: Option<Corridor>,
-    /// The line (start and end positions, m) the corridor is round, if not the segment's own
-    /// start and goal positions: a planner chaining segments gives the whole leg's, so that the
-    /// object cannot sink a little further in every segment.
-    pub corridor_way: Option<[[f64; 2]; 2]>,
+    /// The way (start and end poses `[x, z, φ]`) the corridor is round, if not the segment's
+    /// own start and goal: a planner chaining segments gives the whole leg's, so that the object
+    /// cannot sink a little further in every segment; the orientation may then range over what
+    /// the segment and the whole leg turn through.
+    pub corridor_way: Option<[[f64; 3]; 2]>,
+    /// Limits on the object's speed, turning rate and accelerations, and the costs of the
+    /// duration and of changes of acceleration (a motion a partner can live with); `None`: the
+    /// reference formulation (only `max_rate`, no duration cost).
+    pub carrying: Option<Carrying>,
+}
+
+impl TranscriptionOptions {
+    /// The defaults with the task's knots per phase, corridor and carrying limits: how dcm
+    /// plans the task.
+    pub fn for_task(task: &Task) -> Self {
+        Self {
+            knots_per_phase: task.knots_per_phase,
+            object_corridor: task.corridor,
+            carrying: task.carrying,
+            ..Self::default()
+        }
+    }
+}
+
+/// A cost on the change of an object quantity (pose, acceleration) between consecutive knots,
+/// `w (Δx² + Δz² + r̄² Δφ²)` per interval, named `name/i`.
+fn add_consecutive_cost(b: &mut ProblemBuilder, name: &str, per_knot: &[[usize; 3]], weight: f64, r_bar: f64) {
+    for (i, pair) in per_knot.windows(2).enumerate() {
+        let mut vars = pair[0].to_vec();
+        vars.extend(pair[1]);
+        b.add_cost(&format!("{name}/{i}"), &vars, PathCost { weights: vec![weight, weight, weight * r_bar * r_bar] });
+    }
 }
 
 /// The friction cone the forces are planned in.
@@ -153,6 +181,7 @@ impl Default for TranscriptionOptions {
             friction_margin: 0.2,
             object_corridor: None,
             corridor_way: None,
+            carrying: None,
         }
     }
 }
@@ -453,7 +482,13 @@ impl Segment {
         for p in 0..phases {
             let all_contact = spec.structure.rows.iter().all(|r| r.in_contact[p]);
             let max = if all_contact { spec.time.max_contact_phase } else { spec.time.max_free_phase };
-            lo_t.push(spec.time.min_phase);
+            // A flight long enough for the hand to be lifted off and landed under impedance
+            // control.
+            let min = match options.carrying {
+                Some(c) if !all_contact => spec.time.min_phase.max(c.min_free_phase).min(max),
+                _ => spec.time.min_phase,
+            };
+            lo_t.push(min);
             hi_t.push(max);
         }
         let t0: Vec<f64> = lo_t.iter().zip(&hi_t).map(|(l, h)| 1.0f64.clamp(*l, *h)).collect();
@@ -462,20 +497,28 @@ impl Segment {
         // Object: pose, velocity, acceleration per knot; the start fixed.
         let start = spec.start.state;
         let (sp, sv) = (start.pose.to_array(), start.velocity.to_array());
-        let mut object_set = |name: &str, fixed: Option<[f64; 3]>, init: [f64; 3], bound: f64| -> Vec<[usize; 3]> {
-            let mut lo = vec![-bound; 3 * knots];
-            let mut hi = vec![bound; 3 * knots];
-            if let Some(f) = fixed {
-                lo[..3].copy_from_slice(&f);
-                hi[..3].copy_from_slice(&f);
-            }
-            let initial: Vec<f64> = (0..3 * knots).map(|i| init[i % 3]).collect();
-            let r = b.add_variables(name, &lo, &hi, &initial);
-            (0..knots).map(|i| [r.at(3 * i), r.at(3 * i + 1), r.at(3 * i + 2)]).collect()
+        let mut object_set =
+            |name: &str, fixed: Option<[f64; 3]>, init: [f64; 3], bound: [f64; 3]| -> Vec<[usize; 3]> {
+                let mut lo: Vec<f64> = (0..3 * knots).map(|i| -bound[i % 3]).collect();
+                let mut hi: Vec<f64> = (0..3 * knots).map(|i| bound[i % 3]).collect();
+                if let Some(f) = fixed {
+                    lo[..3].copy_from_slice(&f);
+                    hi[..3].copy_from_slice(&f);
+                }
+                let initial: Vec<f64> = (0..3 * knots).map(|i| init[i % 3]).collect();
+                let r = b.add_variables(name, &lo, &hi, &initial);
+                (0..knots).map(|i| [r.at(3 * i), r.at(3 * i + 1), r.at(3 * i + 2)]).collect()
+            };
+        // A carried object's speed and turning rate within what a person accepts; the start is
+        // fixed wherever it is.
+        let rate = options.max_rate;
+        let speed = match options.carrying {
+            Some(c) => [c.max_speed.min(rate), c.max_speed.min(rate), c.max_turn_rate.min(rate)],
+            None => [rate; 3],
         };
-        let pose = object_set("pose", Some(sp), sp, inf);
-        let velocity = object_set("velocity", Some(sv), sv, options.max_rate);
-        let acceleration = object_set("acceleration", None, [0.0; 3], inf);
+        let pose = object_set("pose", Some(sp), sp, [inf; 3]);
+        let velocity = object_set("velocity", Some(sv), sv, speed);
+        let acceleration = object_set("acceleration", None, [0.0; 3], [inf; 3]);
 
         // End-effector runs.
         let r_bar = spline.max_radius();
@@ -615,7 +658,15 @@ impl Segment {
                         PathCost {
                             weights: vec![options.weights.free_path * r_bar * r_bar, options.weights.free_path],
                         },
-                    );
+                    ); // Smooth flights: the trapezoidal rule admits rates that alternate from knot
+                    // to knot (a hand path the executor cannot follow).
+                    if let Some(ws) = options.carrying.map(|c| c.smoothness_weight).filter(|w| *w > 0.0) {
+                        b.add_cost(
+                            &format!("{}/free_smoothness/{i}", spec.sides[e]),
+                            &[a[2], a[3], c[2], c[3]],
+                            PathCost { weights: vec![ws * r_bar * r_bar, ws] },
+                        );
+                    }
                 }
                 let previous = g.checked_sub(1).and_then(|h| match &runs_e[h] {
                     Run::Contact { beta, .. } => Some(*beta),
@@ -679,14 +730,14 @@ impl Segment {
         // Time, path, goal.
         b.add_constraint("total_time", &durations, &[-inf], &[spec.time.max_total], TotalTime);
         let w = options.weights;
-        for i in 0..knots - 1 {
-            let mut vars = layout.pose[i].to_vec();
-            vars.extend(layout.pose[i + 1]);
-            b.add_cost(
-                &format!("object_path/{i}"),
-                &vars,
-                PathCost { weights: vec![w.object_path, w.object_path, w.object_path * r_bar * r_bar] },
-            );
+        add_consecutive_cost(&mut b, "object_path", &layout.pose, w.object_path, r_bar);
+        if let Some(c) = options.carrying {
+            if c.duration_weight > 0.0 {
+                b.add_cost("duration", &durations, DurationCost { weight: c.duration_weight });
+            }
+            if c.smoothness_weight > 0.0 {
+                add_consecutive_cost(&mut b, "smoothness", &layout.acceleration, c.smoothness_weight, r_bar);
+            }
         }
         let last = knots - 1;
         if w.object_tracking > 0.0 {
@@ -705,10 +756,15 @@ impl Segment {
         }
         if let Some(c) = options.object_corridor {
             let (a, g) = (spec.start.state.pose, spec.goal.pose);
-            let [from, to] = options.corridor_way.unwrap_or([[a.x, a.z], [g.x, g.z]]);
+            let [from, to] = options.corridor_way.unwrap_or([a.to_array(), g.to_array()]);
             for kk in 1..knots {
-                let (corridor, lo, hi) =
+                let (corridor, mut lo, mut hi) =
                     ObjectCorridor::new([from[0], from[1], a.phi], [to[0], to[1], g.phi], c.half_width, c.angle_margin);
+                // The orientation within the margin of what the segment and the whole way turn
+                // through: a partner turning the object towards the goal may carry it on while
+                // a hand is off.
+                lo[2] = lo[2].min(from[2].min(to[2]) - c.angle_margin);
+                hi[2] = hi[2].max(from[2].max(to[2]) + c.angle_margin);
                 b.add_constraint(&format!("object_corridor/{kk}"), &layout.pose[kk], &lo, &hi, corridor);
             }
         }

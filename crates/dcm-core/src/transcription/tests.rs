@@ -290,3 +290,35 @@ fn a_hand_on_the_side_cannot_carry_the_object_alone_in_a_corridor() {
     let carried = solve(Some(Corridor { half_width: 0.05, angle_margin: 30f64.to_radians() }));
     assert!(carried.plan.is_none(), "{:?}", carried.result.status);
 }
+
+/// With the carrying limits, a turn stays under the turning rate and the speed at every knot,
+/// takes at least as long as the rate allows, and a flight lasts the least free phase; the
+/// reference formulation turns faster.
+#[test]
+fn carrying_limits_bound_the_speed_and_the_flights() {
+    let goal = Pose::new(0.0, 0.0, 1.2);
+    let spec = spec_for(Primitive::parse("Cnt&Cnt").expect("primitive"), ReferenceObject::Box, goal);
+    let carrying = Carrying::default();
+    let solve = |spec: &SegmentSpec, carrying: Option<Carrying>| {
+        let options = TranscriptionOptions { carrying, ..Default::default() };
+        let segment = Segment::new(spec.clone(), options).expect("segment");
+        segment.solve(&Seed::Quintic, &Settings::default()).expect("solve").plan.expect("converged")
+    };
+    let fastest = |plan: &Plan| {
+        plan.knots.iter().fold((0.0f64, 0.0f64), |(v, w), k| {
+            (v.max(k.velocity.x.abs()).max(k.velocity.z.abs()), w.max(k.velocity.phi.abs()))
+        })
+    };
+    let (reference, carried) = (solve(&spec, None), solve(&spec, Some(carrying)));
+    let ((_, w_ref), (v, w)) = (fastest(&reference), fastest(&carried));
+    println!("fastest turn: {:.0}°/s reference, {:.0}°/s carried", w_ref.to_degrees(), w.to_degrees());
+    assert!(w_ref > carrying.max_turn_rate, "the reference turns faster than the limit: {w_ref}");
+    assert!(w <= carrying.max_turn_rate + 1e-6 && v <= carrying.max_speed + 1e-6, "{v} m/s, {w} rad/s");
+    let (a, b) = carried.span().expect("span");
+    assert!(b - a >= 1.2 / carrying.max_turn_rate - 1e-6, "a turn of 1.2 rad in {} s", b - a);
+
+    let release = spec_for(Primitive::parse("Cnt&Cnt2Sw").expect("primitive"), ReferenceObject::Box, Pose::default());
+    let plan = solve(&release, Some(carrying));
+    let flight = plan.phases.iter().find(|p| p.in_contact.contains(&false)).expect("a free phase");
+    assert!(flight.duration >= carrying.min_free_phase - 1e-9, "a flight of {} s", flight.duration);
+}

@@ -7,8 +7,9 @@ use std::path::Path;
 use dcm_sim::Backend;
 use serde::Serialize;
 
-use crate::sim::{Mode, SimOptions, sim};
-use crate::solve::SolveOptions;
+use crate::sim::{Mode, SimOptions, sim_task};
+use crate::solve::{SolveOptions, pick_task};
+use dcm_core::Scenario;
 
 /// SPEC §2 [ref]: knots per phase, RMSE x (m), z (m), φ (°), s per iteration.
 pub const REFERENCE: [(usize, f64, f64, f64, f64); 3] =
@@ -50,6 +51,7 @@ pub struct AccuracyReport {
 
 /// Runs the table on `scenario` (with variants `knots_2` and `knots_8`).
 pub fn run(scenario: &Path, backends: &[Backend]) -> Result<AccuracyReport, String> {
+    let loaded = Scenario::load(scenario).map_err(|e| e.to_string())?;
     let mut rows = Vec::new();
     for &(knots, rx, rz, rphi, rs) in &REFERENCE {
         let variant = match knots {
@@ -68,7 +70,7 @@ pub fn run(scenario: &Path, backends: &[Backend]) -> Result<AccuracyReport, Stri
                 seed: 1,
                 solve: SolveOptions { max_iterations: 500, ..Default::default() },
             };
-            let summary = sim(scenario, &options)?;
+            let summary = sim_task(&super::reference_table_task(pick_task(&loaded, variant.as_deref())?), &options)?;
             let (iterations, ms) = summary.solve.unwrap_or((0, 0.0));
             let r = summary.rmse;
             rows.push(AccuracyRow {

@@ -142,6 +142,10 @@ pub fn run(
                 ContactAngle { side: Side::Right, beta: grid.slot_angle(right) },
             ];
             task.goal.pose = Pose::new(task.start.pose.x, task.start.pose.z, task.start.pose.phi + delta);
+            // The scenario's time bound is for the turn it asks for; a longer turn gets
+            // proportionally more (the bound holds for the whole plan).
+            let asked = (base.goal.pose.phi - base.start.pose.phi).abs().max(1e-9);
+            task.time.max_total = base.time.max_total * (delta.abs() / asked).max(1.0);
             // The partner wants the same goal (the scenario's partner aims at the scenario's).
             if let Some(p) = &mut task.partner {
                 p.initial.goal = task.goal.pose;

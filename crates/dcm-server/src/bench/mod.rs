@@ -2,6 +2,7 @@
 
 pub mod accuracy;
 pub mod bilevel;
+pub mod execution;
 pub mod holm;
 pub mod holm_export;
 pub mod impact;
@@ -55,6 +56,20 @@ pub struct NlpReport {
     pub repeats: usize,
     /// One row per problem.
     pub problems: Vec<NlpRow>,
+}
+
+/// The task as SPEC §2's accuracy and scaling tables pose it: the reference formulation (no
+/// corridor, no carrying limits or duration cost) with every phase at most 0.2 s, 50 ms between
+/// knots at 4 per phase. The tables are about open-loop playback, and over longer intervals the
+/// plan's integration between knots departs from the physics faster than feed-forward forces
+/// can follow (docs/sim.md).
+pub(crate) fn reference_table_task(task: &dcm_core::Task) -> dcm_core::Task {
+    let mut task = task.clone();
+    task.corridor = None;
+    task.carrying = None;
+    task.time.max_contact_phase = 0.2;
+    task.time.max_free_phase = 0.2;
+    task
 }
 
 /// The value at rank `q·(n − 1)` (rounded) of the sorted values; NaN for none.

@@ -68,10 +68,11 @@ pub fn run(scenario: &Path, iterations: usize, repeats: usize) -> Result<Scaling
     let settings = Settings::builder().max_iterations(iterations).build().map_err(|e| e.to_string())?;
     let mut rows = Vec::new();
     for (i, name) in names.iter().enumerate() {
-        let task = match name {
+        let task = super::reference_table_task(match name {
             None => scenario.base(),
             Some(n) => scenario.variant(n).ok_or_else(|| format!("the scenario has no variant `{n}`"))?,
-        };
+        });
+        let task = &task;
         let structure = task.structure.as_ref().ok_or("the scenario has no structure of the motion")?;
         let spec = SegmentSpec::from_task(task, structure).map_err(|e| e.to_string())?;
         let options = TranscriptionOptions { knots_per_phase: task.knots_per_phase, ..Default::default() };

@@ -746,36 +746,32 @@ fn finish(
     let Some(plan) = summary.plan else { return (reply, None) };
     let mut simulation = None;
     if simulate {
-        let started = Instant::now();
-        let partner = task.partner.clone().map(dcm_sim::SimPartner::new);
-        let executed = dcm_sim::execute(
-            &plan,
-            &task.object,
-            task.gravity.acceleration(),
-            partner,
-            &crate::sim::execution_settings_for(task),
-        );
+        let executed = crate::verify::verify_trace(task, &plan, &crate::verify::Tolerances::default());
         let execution = match &executed {
-            Ok(t) => pb::Execution {
+            Ok((v, t)) => pb::Execution {
                 rmse_x: t.motion.rmse.x,
                 rmse_z: t.motion.rmse.z,
                 rmse_phi_deg: t.motion.rmse.phi_deg,
                 final_position_error: t.motion.final_error.0,
                 final_angle_error_deg: t.motion.final_error.1,
                 peak_contact_force: t.peak_contact_force,
-                planned_peak_contact_force: crate::sim::plan_peak(&plan),
+                planned_peak_contact_force: v.planned_peak_force,
                 contact_kept: t.contact_kept,
                 force_rmse: t.force_rmse,
-                sim_ms: started.elapsed().as_secs_f64() * 1e3,
+                sim_ms: v.sim_ms,
                 samples: t.motion.trajectory.len() as u32,
                 error: String::new(),
+                verified: v.verified,
+                verification_reason: v.reason.clone().unwrap_or_default(),
+                goal_position_error: v.final_position_error_m,
+                goal_angle_error_deg: v.final_angle_error_deg,
             },
-            Err(e) => pb::Execution { error: format!("dcm-sim: {e}"), ..Default::default() },
+            Err(e) => pb::Execution { error: e.clone(), ..Default::default() },
         };
         if let Some(pb::response::Kind::Plan(p)) = &mut reply.kind {
             p.execution = Some(execution);
         }
-        simulation = executed.ok();
+        simulation = executed.ok().map(|(_, trace)| trace);
     }
     (reply, Some(Scene { plan, outline: task.object.shape.spline().sample(96), simulation }))
 }
