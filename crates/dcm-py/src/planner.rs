@@ -44,9 +44,11 @@ pub(crate) fn deadline_seconds(py: Python<'_>, seconds: Option<f64>) -> PyResult
 /// reaches the goal, or the plan ends away from it; `.plan` holds what was planned),
 /// `dcm.DeadlineExceeded` (`deadline`: seconds, `None` for none), `dcm.InvalidArgument`.
 /// `on_segment(dict)` is called as each segment is ready; an exception in it, or Ctrl-C,
-/// cancels planning and is raised.
+/// cancels planning and is raised. With `verify`, the plan is executed in dcm-sim as
+/// `dcm plan --verify` executes it, and `plan.report["verification"]` holds the executed figures
+/// beside the planned ones, `verified` and, when not, the `reason`.
 #[pyfunction]
-#[pyo3(signature = (task, *, variant = None, simultaneous_regrasp = false, deadline = None, on_segment = None))]
+#[pyo3(signature = (task, *, variant = None, simultaneous_regrasp = false, deadline = None, on_segment = None, verify = false))]
 pub fn plan(
     py: Python<'_>,
     task: &Bound<'_, PyAny>,
@@ -54,6 +56,7 @@ pub fn plan(
     simultaneous_regrasp: bool,
     deadline: Option<f64>,
     on_segment: Option<Py<PyAny>>,
+    verify: bool,
 ) -> PyResult<PyPlan> {
     let task = resolve(task, variant)?.task;
     let cancelled = Arc::new(AtomicBool::new(false));
@@ -83,7 +86,17 @@ pub fn plan(
             });
         };
         let planned = dcm_server::planning::plan_task(&task, settings, &mut callback)
-            .map(|(session, first)| dcm_server::planning::summarise(&task, &session, &first));
+            .map(|(session, first)| dcm_server::planning::summarise(&task, &session, &first))
+            .and_then(|mut summary| {
+                if verify
+                    && raised.is_none()
+                    && let Some(plan) = &summary.plan
+                {
+                    let tolerances = dcm_server::verify::Tolerances::default();
+                    summary.verification = Some(dcm_server::verify::verify(&task, plan, &tolerances)?);
+                }
+                Ok(summary)
+            });
         (planned, raised)
     });
     let (summary, raised) = planned;

@@ -189,3 +189,20 @@ def test_solver_errors_map_to_their_exceptions(box: dcm.Scenario) -> None:
         dcm.solve(box, max_iterations=0)
     with pytest.raises(dcm.InvalidArgument, match="has no \\[structure\\]"):
         dcm.solve(scenario_path("unsupported_rotation_90"))
+
+
+def test_a_verified_plan_reports_its_execution_and_the_verdict() -> None:
+    # Two variants of the swing: each either meets the tolerances (no reason) or says which it missed.
+    for variant in (None, "goal_60"):
+        plan = dcm.plan(scenario_path("partner_goal_swing"), variant=variant, verify=True)
+        v = plan.report["verification"]
+        within = (
+            v["final_position_error_m"] <= 0.02
+            and v["final_angle_error_deg"] <= 2.0
+            and v["contact_kept"] >= 0.95
+            and v["peak_force"] <= 1.5 * v["planned_peak_force"] + 10.0
+        )
+        assert v["verified"] is within, v
+        assert (v["reason"] is None) is within, v
+        assert set(v["rmse"]) == {"x", "z", "phi_deg"}
+    assert "verification" not in dcm.plan(scenario_path("partner_goal_swing")).report

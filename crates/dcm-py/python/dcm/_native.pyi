@@ -152,8 +152,10 @@ def plan(
     simultaneous_regrasp: bool = False,
     deadline: Optional[float] = None,
     on_segment: Optional[Callable[[Dict[str, Any]], Any]] = None,
+    verify: bool = False,
 ) -> Plan:
-    """Plans a task with the bilevel planner (the GIL is released)."""
+    """Plans a task with the bilevel planner (the GIL is released); with ``verify``, executes it
+    in dcm-sim and puts the verdict into ``plan.report["verification"]``."""
 
 def solve(
     task: _TaskLike,
