@@ -397,6 +397,8 @@ impl<'a> Planner<'a> {
         let space = &space;
         let mut excluded: HashSet<(DiscreteState, Transition)> = HashSet::new();
         let mut settles = 0;
+        // Task time at the end of what is planned so far.
+        let planned_until = |o: &PlanOutcome| t0 + o.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
         let Some(mut node) = self.node_of(&current) else {
             outcome.status = PlanStatus::Infeasible("the start has a free hand".into());
             return outcome;
@@ -453,7 +455,7 @@ impl<'a> Planner<'a> {
                 if !step.in_flight() {
                     snapshot = Snapshot::take(&outcome, &current, self.node_of(&current).unwrap_or(node));
                 }
-                let t = t0 + outcome.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
+                let t = planned_until(&outcome);
                 // `time.max_total` holds for the whole plan: this segment may take what is left
                 // less the shortest the moves after it can be.
                 let time = self.task.time;
@@ -631,7 +633,7 @@ impl<'a> Planner<'a> {
         if outcome.status == PlanStatus::Ok {
             let end = current.state.pose;
             let (d, a) = ((end.x - goal.x).hypot(end.z - goal.z), (end.phi - goal.phi).abs().to_degrees());
-            let end_time = t0 + outcome.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
+            let end_time = planned_until(&outcome);
             if d > 0.05 || a > 5.0 {
                 outcome.status = PlanStatus::Incomplete(format!("the plan ends {d:.3} m and {a:.1}° from the goal"));
             } else if end_time > self.task.time.max_total + 1e-6 {

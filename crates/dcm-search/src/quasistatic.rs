@@ -132,9 +132,12 @@ pub struct PartnerWrench {
 /// Whether one hand at `contact` (world frame: point from the centre of mass and outward
 /// normal) can hold the object against `load` (the force needed, world frame, e.g. the
 /// weight's opposite) with its force in the vertex form of `cone`, `0 ≤ aᵢ ≤ max_force`, the
-/// partner's wrench anywhere within `partner`, and no torque left about the centre: a
-/// feasibility LP in (a₁, a₂, λ_x, λ_z, λ_τ), solved by Clarabel. (A building block for a
-/// stricter rule (5); the planner does not use it yet: docs/search.md.)
+/// partner's wrench anywhere within `partner`, and no torque left about the centre.
+///
+/// The partner's wrench is what is left: `λ_f = load − f(a)`, `λ_τ = −p × f(a)`, each linear in
+/// the two cone coefficients. So the question is whether the square `[0, max_force]²` meets six
+/// half-planes: clip the square by each (Sutherland–Hodgman) and see whether anything is left.
+/// Exact, and a few hundred flops: cheap enough to ask at every successor.
 pub fn one_hand_can_hold(
     contact: Contact,
     cone: FrictionCone,
@@ -142,43 +145,46 @@ pub fn one_hand_can_hold(
     load: Vec2,
     partner: PartnerWrench,
 ) -> bool {
-    let edges = cone.edges(contact.normal);
-    // Equality rows: force x, force z, torque; columns a₁, a₂, λ_x, λ_z, λ_τ.
-    let mut columns: Vec<Vec<(usize, f64)>> =
-        edges.iter().map(|v| vec![(0, v.x), (1, v.z), (2, contact.point.cross(*v))]).collect();
-    columns.extend((0..3).map(|d| vec![(d, 1.0)]));
-    let mut h = vec![load.x, load.z, 0.0];
-    // Inequality rows s = h − G x ≥ 0: −x ≤ −lower and x ≤ upper, where finite.
-    let mut row = 3;
-    for (i, column) in columns.iter_mut().enumerate() {
-        let (lower, upper) = if i < 2 { (0.0, max_force) } else { (partner.lower[i - 2], partner.upper[i - 2]) };
-        if lower.is_finite() {
-            column.push((row, -1.0));
-            h.push(-lower);
-            row += 1;
+    let [v1, v2] = cone.edges(contact.normal);
+    let (p1, p2) = (contact.point.cross(v1), contact.point.cross(v2));
+    // Rows g·a within [lo, hi].
+    let rows = [
+        ([v1.x, v2.x], load.x - partner.upper[0], load.x - partner.lower[0]),
+        ([v1.z, v2.z], load.z - partner.upper[1], load.z - partner.lower[1]),
+        ([p1, p2], -partner.upper[2], -partner.lower[2]),
+    ];
+    let mut polygon = vec![[0.0, 0.0], [max_force, 0.0], [max_force, max_force], [0.0, max_force]];
+    for (g, lo, hi) in rows {
+        let scale = 1.0 + max_force * g[0].abs().max(g[1].abs());
+        let tolerance = 1e-9 * scale.max(lo.abs().min(1e9)).max(hi.abs().min(1e9));
+        if lo.is_finite() {
+            polygon = clip(&polygon, |a| g[0] * a[0] + g[1] * a[1] - lo + tolerance);
         }
-        if upper.is_finite() {
-            column.push((row, 1.0));
-            h.push(upper);
-            row += 1;
+        if hi.is_finite() {
+            polygon = clip(&polygon, |a| hi - g[0] * a[0] - g[1] * a[1] + tolerance);
+        }
+        if polygon.is_empty() {
+            return false;
         }
     }
-    let mut colptr = vec![0usize];
-    let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
-    for column in &columns {
-        for &(r, v) in column {
-            rowval.push(r);
-            nzval.push(v);
+    true
+}
+
+/// The part of a convex polygon where `inside(a) ≥ 0` (`inside` affine).
+fn clip(polygon: &[[f64; 2]], inside: impl Fn([f64; 2]) -> f64) -> Vec<[f64; 2]> {
+    let mut out = Vec::with_capacity(polygon.len() + 1);
+    for (k, &a) in polygon.iter().enumerate() {
+        let b = polygon[(k + 1) % polygon.len()];
+        let (sa, sb) = (inside(a), inside(b));
+        if sa >= 0.0 {
+            out.push(a);
         }
-        colptr.push(rowval.len());
+        if (sa >= 0.0) != (sb >= 0.0) {
+            let t = sa / (sa - sb);
+            out.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
+        }
     }
-    let g = CscMatrix::new(row, 5, colptr, rowval, nzval);
-    let p = CscMatrix::zeros((5, 5));
-    let cones = [SupportedConeT::ZeroConeT(3), SupportedConeT::NonnegativeConeT(row - 3)];
-    let Ok(settings) = DefaultSettingsBuilder::default().verbose(false).build() else { return false };
-    let Ok(mut solver) = DefaultSolver::new(&p, &[0.0; 5], &g, &h, &cones, settings) else { return false };
-    solver.solve();
-    matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+    out
 }
 
 #[cfg(test)]
@@ -243,6 +249,30 @@ mod tests {
     }
 
     proptest! {
+        /// Whatever force a fine grid of cone coefficients finds that holds the object with the
+        /// partner's wrench in its bounds, the clipping finds too.
+        #[test]
+        fn a_lone_hold_a_grid_finds_is_found(
+            b in 0.0f64..std::f64::consts::TAU, r in 0.1f64..0.4, mu in 0.1f64..1.0, max in 5.0f64..60.0,
+            lo in proptest::array::uniform3(-8.0f64..2.0), width in proptest::array::uniform3(0.0f64..8.0),
+        ) {
+            let contact = Contact { point: Vec2::polar(b).scale(r), normal: Vec2::polar(b) };
+            let cone = FrictionCone::new(mu);
+            let partner = PartnerWrench { lower: lo, upper: std::array::from_fn(|d| lo[d] + width[d]) };
+            let load = Vec2::new(0.0, 9.81);
+            let [v1, v2] = cone.edges(contact.normal);
+            let steps = 60;
+            let found = (0..=steps).any(|i| (0..=steps).any(|j| {
+                let (a1, a2) = (max * i as f64 / steps as f64, max * j as f64 / steps as f64);
+                let f = v1.scale(a1) + v2.scale(a2);
+                let lambda = [load.x - f.x, load.z - f.z, -contact.point.cross(f)];
+                (0..3).all(|d| lambda[d] >= partner.lower[d] && lambda[d] <= partner.upper[d])
+            }));
+            if found {
+                prop_assert!(one_hand_can_hold(contact, cone, max, load, partner));
+            }
+        }
+
         /// The interval test agrees with the LP on random contacts and loads.
         #[test]
         fn the_interval_test_agrees_with_the_lp(

@@ -7,7 +7,7 @@ use std::f64::consts::TAU;
 use dcm_core::{FrictionCone, Side, Task, Vec2};
 
 use crate::astar::SearchProblem;
-use crate::quasistatic::{Contact, two_hands_can_hold};
+use crate::quasistatic::{Contact, PartnerWrench, one_hand_can_hold, two_hands_can_hold};
 
 /// Settings of the discrete state space.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -111,8 +111,85 @@ pub struct StateSpace {
     feasible: Vec<bool>,
     /// Per orientation (mod a turn) and slot: rule (5) for a lone holding hand.
     can_hold_alone: Vec<bool>,
+    /// For a task carried within limits (`Task::carrying`): the stricter rule (5).
+    lone_hold: Option<LoneHold>,
     min_radius: f64,
     goal_phi: i32,
+}
+
+/// Rule (5) for a carried task: the object cannot be let fall onto the other hand (its speed is
+/// bounded), so the lone hand must hold it quasi-statically — its force in the friction cone
+/// (with the inner level's reserve) and bound, the partner's wrench what SPEC §1's
+/// spring-damper gives at rest over the poses the corridor allows round the node
+/// (`K_p ⊙ (y* − y)`, pulling towards the partner's goal whether or not that helps), and no
+/// torque left. Asked per successor: the orientation is unwrapped (the partner's torque
+/// depends on how far the object is from the partner's goal, not modulo a turn).
+#[derive(Clone, Debug)]
+struct LoneHold {
+    cone: FrictionCone,
+    max_force: f64,
+    weight: f64,
+    /// Partner stiffness and goal `[x, z, φ]`; none: no partner.
+    partner: Option<([f64; 3], [f64; 3])>,
+    /// Where the object may be: x and z ranges round the straight way (infinite without a
+    /// corridor), and how far its orientation may be from the node's (rad).
+    x: [f64; 2],
+    z: [f64; 2],
+    angle: f64,
+}
+
+impl LoneHold {
+    /// The reserve the inner level keeps in the friction cone, and the share of the corridor
+    /// the object may use while one hand holds it (the rest is room for the motion).
+    const FRICTION_MARGIN: f64 = 0.2;
+    const CORRIDOR_SHARE: f64 = 0.75;
+
+    fn of(task: &Task, max_force: f64) -> Option<Self> {
+        task.carrying?;
+        let (start, goal) = (task.start.pose, task.goal.pose);
+        let (x, z, angle) = match task.corridor {
+            Some(c) => {
+                let d = Self::CORRIDOR_SHARE * c.half_width;
+                (
+                    [start.x.min(goal.x) - d, start.x.max(goal.x) + d],
+                    [start.z.min(goal.z) - d, start.z.max(goal.z) + d],
+                    Self::CORRIDOR_SHARE * c.angle_margin,
+                )
+            }
+            None => ([f64::NEG_INFINITY, f64::INFINITY], [f64::NEG_INFINITY, f64::INFINITY], f64::INFINITY),
+        };
+        Some(Self {
+            cone: FrictionCone::new(task.object.friction * (1.0 - Self::FRICTION_MARGIN)),
+            max_force,
+            weight: task.object.mass * task.gravity.acceleration(),
+            partner: task.partner.as_ref().map(|p| (p.initial.stiffness, p.initial.goal.to_array())),
+            x,
+            z,
+            angle,
+        })
+    }
+
+    /// Whether `contact` (object frame) holds alone at orientation `phi`.
+    fn holds(&self, contact: &Contact, phi: f64) -> bool {
+        // K (y* − y) over y in [lo, hi]: an interval (0 without a partner or stiffness; all of
+        // it when the range is unbounded).
+        let spring = |k: f64, target: f64, [lo, hi]: [f64; 2]| -> [f64; 2] {
+            if k == 0.0 { [0.0, 0.0] } else { [k * (target - hi), k * (target - lo)] }
+        };
+        let wrench = match self.partner {
+            None => PartnerWrench { lower: [0.0; 3], upper: [0.0; 3] },
+            Some((k, goal)) => {
+                let bounds = [
+                    spring(k[0], goal[0], self.x),
+                    spring(k[1], goal[1], self.z),
+                    spring(k[2], goal[2], [phi - self.angle, phi + self.angle]),
+                ];
+                PartnerWrench { lower: bounds.map(|b| b[0]), upper: bounds.map(|b| b[1]) }
+            }
+        };
+        let world = Contact { point: contact.point.rotated(phi), normal: contact.normal.rotated(phi) };
+        one_hand_can_hold(world, self.cone, self.max_force, Vec2::new(0.0, self.weight), wrench)
+    }
 }
 
 impl StateSpace {
@@ -201,6 +278,7 @@ impl StateSpace {
             perimeter,
             feasible,
             can_hold_alone,
+            lone_hold: LoneHold::of(task, max_force),
             min_radius: spline.min_radius(),
             goal_phi,
         })
@@ -257,10 +335,13 @@ impl StateSpace {
         l < n && r < n && self.feasible[(self.orientation(state.phi) * n + l) * n + r]
     }
 
-    /// Rule (5): whether `slot` can hold alone at orientation `phi`.
+    /// Rule (5): whether `slot` can hold alone at orientation `phi` (for a carried task, also
+    /// quasi-statically with the partner's spring: [`LoneHold`]).
     pub fn holds_alone(&self, phi: i32, slot: u16) -> bool {
         let n = self.settings.slots;
-        (slot as usize) < n && self.can_hold_alone[self.orientation(phi) * n + slot as usize]
+        (slot as usize) < n
+            && self.can_hold_alone[self.orientation(phi) * n + slot as usize]
+            && self.lone_hold.as_ref().is_none_or(|h| h.holds(&self.slots[slot as usize], phi as f64 * self.step))
     }
 
     /// Boundary arc length (m) a hand travels from slot `from` to `to` going the way that

@@ -230,3 +230,26 @@ fn the_time_bound_holds_for_the_whole_plan() {
     let planned = outcome.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
     assert!(planned <= 1.0 + 1e-6, "what was planned stays within the bound: {planned} s");
 }
+
+/// For a carried task (speed-bounded: the object cannot be let fall onto the other hand) a
+/// lone hand must hold the object quasi-statically with the partner's spring as it is: a hand
+/// at the side of the box cannot, one under its centre can, and not when the partner twists
+/// the box towards a goal half a turn away.
+#[test]
+fn a_carried_object_is_held_alone_only_from_where_it_can_be() {
+    let mut task = task("dyadic_box_rotate_180.toml");
+    let (side, under) = (0u16, 12u16); // 0° and 270° in the object frame
+    let loose = StateSpace::new(&task, GridSettings::default()).expect("space");
+    assert!(loose.holds_alone(0, side), "the torque rule alone lets the side hand hold");
+    task.carrying = Some(dcm_core::Carrying::default());
+    task.corridor = Some(dcm_core::Corridor::for_radius(task.object.shape.spline().max_radius()));
+    let twisted = StateSpace::new(&task, GridSettings::default()).expect("space");
+    assert!(!twisted.holds_alone(0, side));
+    assert!(!twisted.holds_alone(0, under), "the partner pulls towards 180° with 2 N·m/rad");
+    task.goal.pose.phi = 0.0;
+    if let Some(p) = &mut task.partner {
+        p.initial.goal.phi = 0.0;
+    }
+    let still = StateSpace::new(&task, GridSettings::default()).expect("space");
+    assert!(!still.holds_alone(0, side) && still.holds_alone(0, under));
+}

@@ -136,9 +136,9 @@ pub struct TranscriptionOptions {
     /// cannot sink a little further in every segment; the orientation may then range over what
     /// the segment and the whole leg turn through.
     pub corridor_way: Option<[[f64; 3]; 2]>,
-    /// Limits on the object's speed, turning rate and accelerations, and the costs of the
-    /// duration and of changes of acceleration (a motion a partner can live with); `None`: the
-    /// reference formulation (only `max_rate`, no duration cost).
+    /// Limits on the object's speed and turning rate, the least duration of a flight, and the
+    /// costs of the duration and of changes of acceleration (a motion a partner can live with);
+    /// `None`: the reference formulation (only `max_rate`, no duration cost).
     pub carrying: Option<Carrying>,
 }
 
@@ -456,6 +456,20 @@ impl Segment {
                 c.half_width, c.angle_margin
             )));
         }
+        if let Some(c) = options.carrying {
+            let positive = |v: f64| v.is_finite() && v > 0.0;
+            let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+            if !(positive(c.max_speed)
+                && positive(c.max_turn_rate)
+                && non_negative(c.min_free_phase)
+                && non_negative(c.duration_weight)
+                && non_negative(c.smoothness_weight))
+            {
+                return Err(TranscriptionError::Structure(format!(
+                    "carrying: speed and turning rate must be positive, the least flight and the weights not negative, got {c:?}"
+                )));
+            }
+        }
         if options.max_rate.is_nan() || options.max_rate <= 0.0 {
             return Err(TranscriptionError::Structure(format!("max rate {} is not positive", options.max_rate)));
         }
@@ -658,7 +672,8 @@ impl Segment {
                         PathCost {
                             weights: vec![options.weights.free_path * r_bar * r_bar, options.weights.free_path],
                         },
-                    ); // Smooth flights: the trapezoidal rule admits rates that alternate from knot
+                    );
+                    // Smooth flights: the trapezoidal rule admits rates that alternate from knot
                     // to knot (a hand path the executor cannot follow).
                     if let Some(ws) = options.carrying.map(|c| c.smoothness_weight).filter(|w| *w > 0.0) {
                         b.add_cost(

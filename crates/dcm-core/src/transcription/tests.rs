@@ -322,3 +322,17 @@ fn carrying_limits_bound_the_speed_and_the_flights() {
     let flight = plan.phases.iter().find(|p| p.in_contact.contains(&false)).expect("a free phase");
     assert!(flight.duration >= carrying.min_free_phase - 1e-9, "a flight of {} s", flight.duration);
 }
+
+#[test]
+fn bad_carrying_limits_are_refused() {
+    let spec = spec_for(Primitive::parse("Cnt&Cnt").expect("primitive"), ReferenceObject::Box, Pose::default());
+    for bad in [
+        Carrying { max_speed: 0.0, ..Default::default() },
+        Carrying { duration_weight: f64::NAN, ..Default::default() },
+    ] {
+        let options = TranscriptionOptions { carrying: Some(bad), ..Default::default() };
+        assert!(
+            matches!(Segment::new(spec.clone(), options), Err(TranscriptionError::Structure(m)) if m.contains("carrying"))
+        );
+    }
+}

@@ -3,7 +3,7 @@
 //! in dcm-sim as `dcm plan --verify` executes it (crate::verify): one executor, one set of
 //! defaults, forces measured from rapier's contacts.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use dcm_core::{Scenario, Task};
@@ -204,7 +204,7 @@ pub fn run(paths: &[PathBuf], only: &[String], carry: bool) -> Result<ExecutionR
 }
 
 fn describe_paths(paths: &[PathBuf]) -> String {
-    paths.iter().map(|p: &PathBuf| Path::display(p).to_string()).collect::<Vec<_>>().join(", ")
+    paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
 }
 
 /// The report as a table.
