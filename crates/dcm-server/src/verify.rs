@@ -72,7 +72,7 @@ pub struct Verification {
 
 /// The task's last goal (after every switch).
 pub fn final_goal(task: &Task) -> Pose {
-    task.goal_switches.last().map_or(task.goal.pose, |(_, p)| *p)
+    task.goal_at(f64::INFINITY)
 }
 
 /// The straight way the object is expected to take: its start, then each goal in turn.

@@ -143,9 +143,17 @@ pub fn run_task(task: &Task, tolerances: &Tolerances) -> ExecutionRow {
     let Some(plan) = summary.plan.as_ref() else { return row };
     match verify(task, plan, tolerances) {
         Ok(v) => fill(&mut row, v),
-        Err(e) => row.reason = Some(row.reason.map_or(e.clone(), |r| format!("{r}; {e}"))),
+        Err(e) => add_reason(&mut row, e),
     }
     row
+}
+
+/// Adds `why` to the row's reason (after the planner's, if any).
+fn add_reason(row: &mut ExecutionRow, why: String) {
+    row.reason = Some(match row.reason.take() {
+        Some(r) => format!("{r}; {why}"),
+        None => why,
+    });
 }
 
 fn fill(row: &mut ExecutionRow, v: Verification) {
@@ -161,7 +169,7 @@ fn fill(row: &mut ExecutionRow, v: Verification) {
     row.sim_ms = Some(v.sim_ms);
     row.ok = row.status == "OK" && v.verified;
     if let Some(why) = v.reason {
-        row.reason = Some(row.reason.take().map_or(why.clone(), |r| format!("{r}; {why}")));
+        add_reason(row, why);
     }
 }
 
