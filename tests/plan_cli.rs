@@ -169,8 +169,8 @@ fn a_verified_plan_reports_its_execution_and_the_verdict() {
 }
 
 /// `dcm bench execution`: one row per non-impact task with the contract's fields, an ok that
-/// follows the tolerances, an ok rate that counts them; a one-arm task is refused with the
-/// reason, not planned; an unknown `--only` name is an error.
+/// follows the tolerances, an ok rate that counts them; a one-arm task is planned too; an
+/// unknown `--only` name is an error.
 #[test]
 fn bench_execution_plans_executes_and_judges_every_task() {
     let out = dcm(&["bench", "execution", "--only", "partner_goal_swing,push_box_single_arm", "--json"]);
@@ -186,10 +186,11 @@ fn bench_execution_plans_executes_and_judges_every_task() {
             assert!(row.get(field).is_some(), "{field} missing: {row}");
         }
         let ok = row["ok"].as_bool().expect("ok");
-        if row["scenario"] == "push_box_single_arm" {
-            assert_eq!(row["status"], "INVALID_ARGUMENT", "{row}");
-            assert!(row["reason"].as_str().expect("reason").contains("agent.end_effectors"), "{row}");
-            assert!(!ok && row["peak_force"].is_null());
+        // The one-arm push is planned (over one hand's slots), not refused; a plan that does
+        // not reach the goal says why and is not executed.
+        assert_ne!(row["status"], "INVALID_ARGUMENT", "{row}");
+        if row["peak_force"].is_null() {
+            assert!(row["status"] != "OK" && row["reason"].is_string() && !ok, "{row}");
             continue;
         }
         let f = |k: &str| row[k].as_f64().expect(k);

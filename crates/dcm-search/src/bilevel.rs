@@ -183,6 +183,9 @@ impl PlanOutcome {
     }
 }
 
+/// Most segments added at the end of a path towards a goal it stopped short of.
+const MAX_SETTLES: usize = 12;
+
 /// A step of the inner level: one HOLM segment.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Move {
@@ -227,7 +230,7 @@ fn moves(
                 out.push((Move::Rotate { to: to.phi }, Some(to), (from, *e)));
             }
             Transition::Regrasp { side, from: a, to: b } => {
-                let other = if side == Side::Left { from.right } else { from.left };
+                let other = (space.sides().len() == 2).then(|| if side == Side::Left { from.right } else { from.left });
                 let ccw = space.regrasp_way(a, b, other).is_none_or(|(_, ccw)| ccw);
                 out.push((Move::Release { side }, None, (from, *e)));
                 out.push((Move::Land { side, slot: b, ccw }, Some(to), (from, *e)));
@@ -238,10 +241,11 @@ fn moves(
                 let target = |side: Side| if side == Side::Left { left } else { right };
                 // The first flies past the other's old slot, the second past the first's new one.
                 let ccw_first = space
-                    .regrasp_way(slot(first, &from), target(first), slot(second, &from))
+                    .regrasp_way(slot(first, &from), target(first), Some(slot(second, &from)))
                     .is_none_or(|(_, ccw)| ccw);
-                let ccw_second =
-                    space.regrasp_way(slot(second, &from), target(second), target(first)).is_none_or(|(_, ccw)| ccw);
+                let ccw_second = space
+                    .regrasp_way(slot(second, &from), target(second), Some(target(first)))
+                    .is_none_or(|(_, ccw)| ccw);
                 out.push((Move::Release { side: first }, None, (from, *e)));
                 out.push((Move::Handover { side: first, slot: target(first), ccw: ccw_first }, None, (from, *e)));
                 out.push((Move::Land { side: second, slot: target(second), ccw: ccw_second }, Some(to), (from, *e)));
@@ -270,10 +274,6 @@ impl SearchProblem for Excluding<'_> {
     fn heuristic(&self, n: &DiscreteState) -> f64 {
         self.space.heuristic(n)
     }
-}
-
-fn side_index(side: Side) -> usize {
-    if side == Side::Left { 0 } else { 1 }
 }
 
 /// The state before a transition, to take it back.
@@ -336,10 +336,10 @@ pub struct Planner<'a> {
 }
 
 impl<'a> Planner<'a> {
-    /// A planner for `task` (two hands with start contacts).
+    /// A planner for `task` (two hands, or one, with start contacts).
     pub fn new(task: &'a Task, settings: PlannerSettings) -> Result<Self, PlannerError> {
         let space = StateSpace::new(task, settings.grid)?;
-        for side in [Side::Left, Side::Right] {
+        for &side in space.sides() {
             if !task.start_contacts.iter().any(|c| c.side == side) {
                 return Err(PlannerError::Start(format!("the {side} hand has no start contact")));
             }
@@ -357,19 +357,30 @@ impl<'a> Planner<'a> {
         let beta = |side| self.task.start_contacts.iter().find(|c| c.side == side).map_or(0.0, |c| c.beta);
         SegmentStart {
             state: self.task.start,
-            end_effectors: vec![
-                EndEffectorStart::Contact { beta: beta(Side::Left) },
-                EndEffectorStart::Contact { beta: beta(Side::Right) },
-            ],
+            end_effectors: self
+                .space
+                .sides()
+                .iter()
+                .map(|&side| EndEffectorStart::Contact { beta: beta(side) })
+                .collect(),
         }
     }
 
     fn node_of(&self, s: &SegmentStart) -> Option<DiscreteState> {
-        let beta = |i: usize| match s.end_effectors[i] {
-            EndEffectorStart::Contact { beta } => Some(beta),
-            EndEffectorStart::Free { .. } => None,
-        };
-        Some(self.space.state_of(s.state.pose.phi, [beta(0)?, beta(1)?]))
+        let betas: Option<Vec<f64>> = s
+            .end_effectors
+            .iter()
+            .map(|e| match *e {
+                EndEffectorStart::Contact { beta } => Some(beta),
+                EndEffectorStart::Free { .. } => None,
+            })
+            .collect();
+        Some(self.space.state_of(s.state.pose.phi, &betas?))
+    }
+
+    /// Index of `side`'s hand among the end-effectors.
+    fn index_of(&self, side: Side) -> usize {
+        self.space.sides().iter().position(|&s| s == side).unwrap_or(0)
     }
 
     /// Plans the task to its (first) goal from its start, calling `on_segment` with each
@@ -396,7 +407,9 @@ impl<'a> Planner<'a> {
         space.set_goal(goal.phi);
         let space = &space;
         let mut excluded: HashSet<(DiscreteState, Transition)> = HashSet::new();
+        // Segments added at the end while the plan closes in on the goal, and how far it was.
         let mut settles = 0;
+        let mut last_miss = f64::INFINITY;
         // Task time at the end of what is planned so far.
         let planned_until = |o: &PlanOutcome| t0 + o.plan.as_ref().and_then(Plan::span).map_or(0.0, |(_, end)| end);
         let Some(mut node) = self.node_of(&current) else {
@@ -617,14 +630,19 @@ impl<'a> Planner<'a> {
                     continue 'search;
                 }
             }
-            // The path is done; if the last segment stopped short of the goal, one more from
-            // where it ended (at most twice).
+            // The path is done; if the last segment stopped short of the goal, more from where
+            // it ended while each closes a good part of what is left (a segment's phases are
+            // short, and a long way may take several).
             let end = current.state.pose;
-            if settles < 2
+            let radius = self.task.object.shape.spline().max_radius();
+            let miss = (end.x - goal.x).hypot(end.z - goal.z) + radius * (end.phi - goal.phi).abs();
+            if settles < MAX_SETTLES
                 && ((end.x - goal.x).hypot(end.z - goal.z) > 0.02 || (end.phi - goal.phi).abs() > 2f64.to_radians())
+                && (settles < 2 || miss < 0.95 * last_miss)
                 && let Some(reached) = self.node_of(&current)
             {
                 settles += 1;
+                last_miss = miss;
                 node = reached;
                 continue 'search;
             }
@@ -657,36 +675,35 @@ impl<'a> Planner<'a> {
         // Translation is not in the graph: spread what is left of it over the remaining moves.
         let share = 1.0 / remaining.max(1) as f64;
         let towards = Pose::new(pose.x + (target.x - pose.x) * share, pose.z + (target.z - pose.z) * share, pose.phi);
-        let mut targets = vec![None, None];
+        let sides = self.space.sides();
+        let mut targets = vec![None; sides.len()];
         let (structure, goal, label) = match step {
             Move::Rotate { to } => {
                 let phi = if last { target.phi } else { to as f64 * self.space.step() };
                 let goal = if last { target } else { Pose { phi, ..towards } };
                 (
-                    Structure { rows: vec![row(Side::Left, [true, true]), row(Side::Right, [true, true])] },
+                    Structure { rows: sides.iter().map(|&s| row(s, [true, true])).collect() },
                     goal,
                     format!("rotate to {:.0}°", phi.to_degrees()),
                 )
             }
             Move::Release { side } => {
-                let rows = [Side::Left, Side::Right]
-                    .map(|s| row(s, if s == side { [true, false] } else { [true, true] }))
-                    .to_vec();
+                let rows =
+                    sides.iter().map(|&s| row(s, if s == side { [true, false] } else { [true, true] })).collect();
                 (Structure { rows }, towards, format!("{side} hand lets go"))
             }
             Move::Land { side, slot, ccw } | Move::Handover { side, slot, ccw } => {
                 // The other hand keeps holding, or lets go as this one lands.
                 let other = if matches!(step, Move::Handover { .. }) { [true, false] } else { [true, true] };
-                let rows =
-                    [Side::Left, Side::Right].map(|s| row(s, if s == side { [false, true] } else { other })).to_vec();
-                let from = match current.end_effectors[side_index(side)] {
+                let rows = sides.iter().map(|&s| row(s, if s == side { [false, true] } else { other })).collect();
+                let from = match current.end_effectors[self.index_of(side)] {
                     EndEffectorStart::Free { beta, .. } | EndEffectorStart::Contact { beta } => beta,
                 };
                 let target = self.space.slot_angle(slot);
                 // The target on the side of the way the hand goes round.
                 let target =
                     if ccw { from + (target - from).rem_euclid(TAU) } else { from - (from - target).rem_euclid(TAU) };
-                targets[side_index(side)] = Some(target);
+                targets[self.index_of(side)] = Some(target);
                 let then = if matches!(step, Move::Handover { .. }) { ", the other lets go" } else { "" };
                 (
                     Structure { rows },
@@ -706,7 +723,7 @@ impl<'a> Planner<'a> {
             workspace: task.agent.workspace,
             free_margin: task.agent.free_margin,
             max_force: task.agent.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min),
-            sides: vec![Side::Left, Side::Right],
+            sides: sides.to_vec(),
             structure,
             time: dcm_core::TimeBounds { max_total: budget.min(task.time.max_total), ..task.time },
             start: current.clone(),
@@ -736,7 +753,7 @@ impl<'a> Planner<'a> {
         for i in 0..=n {
             let s = quintic(i as f64 / n as f64);
             let pose = Pose::new(a.x + s * (b.x - a.x), a.z + s * (b.z - a.z), a.phi + s * (b.phi - a.phi));
-            let end_effectors = (0..2)
+            let end_effectors = (0..rows.len())
                 .map(|e| {
                     let (beta0, rho0) = polar(e);
                     let (beta, rho, in_contact) = match rows[e] {
@@ -763,7 +780,7 @@ impl<'a> Planner<'a> {
                 .collect();
             knots.push(Knot { t: duration * i as f64 / n as f64, pose, velocity: Twist::default(), end_effectors });
         }
-        let end_ees: Vec<EndEffectorStart> = (0..2)
+        let end_ees: Vec<EndEffectorStart> = (0..rows.len())
             .map(|e| {
                 let k = &knots[n].end_effectors[e];
                 let q = b.to_object_frame(k.position);

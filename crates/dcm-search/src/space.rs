@@ -1,6 +1,12 @@
 //! The discrete state space of the outer level (SPEC §4): object orientation on a grid × a
 //! contact slot per hand, the feasibility rules (1)–(5) of states and the transition rules
 //! (i)–(ii), with movement-length edge costs and the angular-distance heuristic.
+//!
+//! For two hands (left and right) the rules are SPEC §4's. For one hand (a single arm, alone or
+//! with a partner) there is no other hand to hold while it changes its grip: the state is the
+//! orientation and the hand's slot, the hand must hold the object alone at every node, and it
+//! may leave the object only when nothing needs holding — no weight (a table-top task), or a
+//! partner whose spring carries the weight.
 
 use std::f64::consts::TAU;
 
@@ -43,7 +49,7 @@ impl Default for GridSettings {
 }
 
 /// A discrete state: orientation index (φ = index × step, any number of turns) and each
-/// hand's slot.
+/// hand's slot. For a one-hand agent only its own side's field is a slot; the other is 0.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct DiscreteState {
     /// Orientation index.
@@ -62,7 +68,8 @@ pub enum Transition {
         /// ±1.
         steps: i32,
     },
-    /// One hand moves to another slot while the other holds (rule ii).
+    /// One hand moves to another slot while the other holds (rule ii); for a one-hand agent,
+    /// while nothing holds.
     Regrasp {
         /// Which hand.
         side: Side,
@@ -100,6 +107,10 @@ pub enum SpaceError {
 #[derive(Clone, Debug)]
 pub struct StateSpace {
     settings: GridSettings,
+    /// The hands, in the order of the agent's end-effectors: `[Left, Right]`, or one of them.
+    sides: Vec<Side>,
+    /// For one hand: whether the object may be left with no hand on it (rule ii).
+    unheld: bool,
     step: f64,
     steps_per_turn: i32,
     /// Slot contacts in the object frame.
@@ -212,10 +223,10 @@ impl StateSpace {
             return bad("grid", "the hand distance and the pivot torque must be non-negative".into());
         }
         let sides: Vec<Side> = task.agent.end_effectors.iter().map(|e| e.side).collect();
-        if sides != [Side::Left, Side::Right] {
+        if !matches!(sides.as_slice(), [Side::Left, Side::Right] | [_]) {
             return bad(
                 "agent.end_effectors",
-                format!("the graph search needs a left and a right hand, got {sides:?}"),
+                format!("the graph search needs one hand, or a left and a right hand, got {sides:?}"),
             );
         }
         let max_force = task.agent.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min);
@@ -257,6 +268,18 @@ impl StateSpace {
                 let torque = world(c).x.abs() * weight;
                 can_hold_alone[o as usize * n + s] = torque <= max_pivot_torque + 1e-12;
             }
+            if sides.len() == 1 {
+                // One hand always holds alone: rules (3)-(4) ask that its cone carry the weight
+                // (the partner counteracting the pivoting torque, which rule 5 bounds); rules
+                // (1)-(2) have no other hand. A weightless object needs nothing of it.
+                let pivot = PartnerWrench { lower: [0.0, 0.0, f64::NEG_INFINITY], upper: [0.0, 0.0, f64::INFINITY] };
+                for (s, c) in slots.iter().enumerate() {
+                    let world = Contact { point: c.point.rotated(phi), normal: c.normal.rotated(phi) };
+                    let cell = &mut can_hold_alone[o as usize * n + s];
+                    *cell = *cell && one_hand_can_hold(world, cone, max_force, Vec2::new(0.0, weight), pivot);
+                }
+                continue;
+            }
             for l in 0..n {
                 for r in 0..n {
                     let (pl, pr) = (world(&slots[l]), world(&slots[r]));
@@ -269,8 +292,14 @@ impl StateSpace {
             }
         }
         let goal_phi = (task.goal.pose.phi / step).round() as i32;
+        // With no hand on it a weightless object stays where it is (or goes where the partner
+        // takes it, which the inner level plans); a heavy one only if the partner's spring
+        // carries its weight.
+        let unheld = weight == 0.0 || task.partner.as_ref().is_some_and(|p| p.initial.stiffness[1] > 0.0);
         Ok(Self {
             settings,
+            sides,
+            unheld,
             step,
             steps_per_turn,
             slots,
@@ -315,22 +344,33 @@ impl StateSpace {
         TAU * slot as f64 / self.settings.slots as f64
     }
 
-    /// The discrete state nearest to orientation `phi` with contacts at `betas` (left, right).
-    pub fn state_of(&self, phi: f64, betas: [f64; 2]) -> DiscreteState {
-        DiscreteState {
-            phi: (phi / self.step).round() as i32,
-            left: self.slot_of(betas[0]),
-            right: self.slot_of(betas[1]),
+    /// The hands, in the order of the agent's end-effectors.
+    pub fn sides(&self) -> &[Side] {
+        &self.sides
+    }
+
+    /// The discrete state nearest to orientation `phi` with contacts at `betas`, one per hand
+    /// in the order of [`StateSpace::sides`].
+    pub fn state_of(&self, phi: f64, betas: &[f64]) -> DiscreteState {
+        let mut state = DiscreteState { phi: (phi / self.step).round() as i32, left: 0, right: 0 };
+        for (side, &beta) in self.sides.iter().zip(betas) {
+            *state.slot_mut(*side) = self.slot_of(beta);
         }
+        state
     }
 
     fn orientation(&self, phi: i32) -> usize {
         phi.rem_euclid(self.steps_per_turn) as usize
     }
 
-    /// Rules (1)–(4) at `state`.
+    /// Rules (1)–(4) at `state` (for one hand: that it holds the object alone, rule 5).
     pub fn is_feasible(&self, state: &DiscreteState) -> bool {
         let n = self.settings.slots;
+        if let [side] = self.sides[..] {
+            let other = if side == Side::Left { state.right } else { state.left };
+            let slot = state.slot(side);
+            return other == 0 && (slot as usize) < n && (self.unheld || self.holds_alone(state.phi, slot));
+        }
         let (l, r) = (state.left as usize, state.right as usize);
         l < n && r < n && self.feasible[(self.orientation(state.phi) * n + l) * n + r]
     }
@@ -345,18 +385,21 @@ impl StateSpace {
     }
 
     /// Boundary arc length (m) a hand travels from slot `from` to `to` going the way that
-    /// does not pass the other hand's slot `other`, or `None` if both ways do.
-    pub fn regrasp_length(&self, from: u16, to: u16, other: u16) -> Option<f64> {
+    /// does not pass the other hand's slot `other` (the shorter way without one), or `None` if
+    /// both ways do.
+    pub fn regrasp_length(&self, from: u16, to: u16, other: Option<u16>) -> Option<f64> {
         self.regrasp_way(from, to, other).map(|(length, _)| length)
     }
 
     /// The way a regrasp goes: its arc length and whether counter-clockwise (increasing β).
-    pub fn regrasp_way(&self, from: u16, to: u16, other: u16) -> Option<(f64, bool)> {
+    pub fn regrasp_way(&self, from: u16, to: u16, other: Option<u16>) -> Option<(f64, bool)> {
         let n = self.settings.slots as u16;
-        let between = |a: u16, b: u16, x: u16| {
+        let between = |a: u16, b: u16, x: Option<u16>| {
             // Whether x lies strictly inside the counter-clockwise run from a to b.
-            let (da, dx) = ((b + n - a) % n, (x + n - a) % n);
-            dx > 0 && dx < da
+            x.is_some_and(|x| {
+                let (da, dx) = ((b + n - a) % n, (x + n - a) % n);
+                dx > 0 && dx < da
+            })
         };
         let ccw = (self.arc[to as usize] - self.arc[from as usize]).rem_euclid(self.perimeter);
         let cw = self.perimeter - ccw;
@@ -372,7 +415,35 @@ impl StateSpace {
     /// travel about the centre.
     fn rotation_cost(&self, state: &DiscreteState, steps: i32) -> f64 {
         let radius = |s: u16| self.slots[s as usize].point.norm();
-        (radius(state.left) + radius(state.right)) * self.step * steps.abs() as f64
+        let arm: f64 = self.sides.iter().map(|&side| radius(state.slot(side))).sum();
+        arm * self.step * steps.abs() as f64
+    }
+
+    /// One hand's successors: turn with it, or (where the object may be left unheld) move it
+    /// to any other slot the shorter way round.
+    fn lone_successors(&self, side: Side, s: &DiscreteState, out: &mut Vec<(DiscreteState, Transition, f64)>) {
+        if !self.unheld {
+            return;
+        }
+        let from = s.slot(side);
+        for to in (0..self.settings.slots as u16).filter(|&to| to != from) {
+            let mut next = *s;
+            *next.slot_mut(side) = to;
+            if let (true, Some(len)) = (self.is_feasible(&next), self.regrasp_length(from, to, None)) {
+                out.push((next, Transition::Regrasp { side, from, to }, len));
+            }
+        }
+    }
+}
+
+impl DiscreteState {
+    /// The slot of `side`'s hand.
+    pub fn slot(&self, side: Side) -> u16 {
+        if side == Side::Left { self.left } else { self.right }
+    }
+
+    fn slot_mut(&mut self, side: Side) -> &mut u16 {
+        if side == Side::Left { &mut self.left } else { &mut self.right }
     }
 }
 
@@ -387,17 +458,20 @@ impl SearchProblem for StateSpace {
                 out.push((next, Transition::Rotate { steps }, self.rotation_cost(s, steps)));
             }
         }
+        if let [side] = self.sides[..] {
+            return self.lone_successors(side, s, out);
+        }
         let n = self.settings.slots as u16;
         for to in 0..n {
             if to != s.left && self.holds_alone(s.phi, s.right) {
                 let next = DiscreteState { left: to, ..*s };
-                if let (true, Some(len)) = (self.is_feasible(&next), self.regrasp_length(s.left, to, s.right)) {
+                if let (true, Some(len)) = (self.is_feasible(&next), self.regrasp_length(s.left, to, Some(s.right))) {
                     out.push((next, Transition::Regrasp { side: Side::Left, from: s.left, to }, len));
                 }
             }
             if to != s.right && self.holds_alone(s.phi, s.left) {
                 let next = DiscreteState { right: to, ..*s };
-                if let (true, Some(len)) = (self.is_feasible(&next), self.regrasp_length(s.right, to, s.left)) {
+                if let (true, Some(len)) = (self.is_feasible(&next), self.regrasp_length(s.right, to, Some(s.left))) {
                     out.push((next, Transition::Regrasp { side: Side::Right, from: s.right, to }, len));
                 }
             }
@@ -421,7 +495,8 @@ impl SearchProblem for StateSpace {
                         if !(self.holds_alone(s.phi, b0) && self.holds_alone(s.phi, a1)) {
                             continue;
                         }
-                        if let (Some(la), Some(lb)) = (self.regrasp_length(a0, a1, b0), self.regrasp_length(b0, b1, a1))
+                        if let (Some(la), Some(lb)) =
+                            (self.regrasp_length(a0, a1, Some(b0)), self.regrasp_length(b0, b1, Some(a1)))
                         {
                             out.push((next, Transition::RegraspBoth { first, left: l, right: r }, la + lb));
                         }
@@ -436,8 +511,8 @@ impl SearchProblem for StateSpace {
     }
 
     fn heuristic(&self, s: &DiscreteState) -> f64 {
-        // Every grid step of rotation moves both contact points by at least r_min × step, and
-        // nothing else changes the orientation: admissible and consistent.
-        2.0 * self.min_radius * self.step * (self.goal_phi - s.phi).abs() as f64
+        // Every grid step of rotation moves each hand's contact point by at least r_min × step,
+        // and nothing else changes the orientation: admissible and consistent.
+        self.sides.len() as f64 * self.min_radius * self.step * (self.goal_phi - s.phi).abs() as f64
     }
 }

@@ -13,7 +13,7 @@ fn task(name: &str) -> Task {
 
 fn start_of(space: &StateSpace, task: &Task) -> DiscreteState {
     let beta = |side| task.start_contacts.iter().find(|c| c.side == side).expect("contact").beta;
-    space.state_of(task.start.pose.phi, [beta(dcm_core::Side::Left), beta(dcm_core::Side::Right)])
+    space.state_of(task.start.pose.phi, &[beta(dcm_core::Side::Left), beta(dcm_core::Side::Right)])
 }
 
 /// A zero-heuristic copy of a space: Dijkstra, for the optimal cost.
@@ -69,9 +69,72 @@ fn bad_settings_and_tasks_are_refused_with_the_field() {
         let e = StateSpace::new(&task, settings).expect_err("refused");
         assert!(e.to_string().starts_with(field), "{e}");
     }
-    let single = self::task("push_box_single_arm.toml");
-    let e = StateSpace::new(&single, GridSettings::default()).expect_err("refused");
-    assert!(e.to_string().contains("a left and a right hand"), "{e}");
+    // Two hands in the wrong order, or the same hand twice, are not an agent the search knows.
+    let mut swapped = task.clone();
+    swapped.agent.end_effectors.reverse();
+    let e = StateSpace::new(&swapped, GridSettings::default()).expect_err("refused");
+    assert!(e.to_string().starts_with("agent.end_effectors") && e.to_string().contains("[Right, Left]"), "{e}");
+}
+
+/// One arm (SPEC §8's pushes): the state is the orientation and the hand's slot; on a table
+/// (no weight) the hand may leave the object and come back on any other slot, the shorter way
+/// round; under gravity with no partner to carry the weight it may not, and holds alone only
+/// where rule (5) lets it.
+#[test]
+fn a_one_hand_space_changes_grip_only_where_the_object_needs_no_hand() {
+    let task = task("push_box_single_arm.toml");
+    let space = StateSpace::new(&task, GridSettings::default()).expect("space");
+    assert_eq!(space.sides(), [dcm_core::Side::Left]);
+    let start = space.state_of(0.0, &[std::f64::consts::PI]);
+    assert_eq!((start.phi, start.left, start.right), (0, 8, 0));
+    assert!(space.is_feasible(&start) && (0..16).all(|s| space.is_feasible(&DiscreteState { left: s, ..start })));
+    assert!(!space.is_feasible(&DiscreteState { right: 3, ..start }), "no right hand to be on a slot");
+    let mut out = Vec::new();
+    space.successors(&start, &mut out);
+    let regrasps: Vec<_> = out.iter().filter(|(_, e, _)| matches!(e, Transition::Regrasp { .. })).collect();
+    assert_eq!(regrasps.len(), 15, "every other slot");
+    let (_, _, opposite) = regrasps.iter().find(|(n, _, _)| n.left == 0).expect("to the far side");
+    let (_, _, next) = regrasps.iter().find(|(n, _, _)| n.left == 9).expect("to the neighbour");
+    let half_perimeter = 0.36 + 0.64;
+    assert!((opposite - half_perimeter).abs() < 0.02 && *next < 0.2, "{opposite} {next}");
+    assert_eq!(out.iter().filter(|(_, e, _)| matches!(e, Transition::Rotate { .. })).count(), 2);
+
+    let mut heavy = task.clone();
+    heavy.gravity = dcm_core::Gravity::VerticalPlane;
+    let space = StateSpace::new(&heavy, GridSettings::default()).expect("space");
+    let mut out = Vec::new();
+    space.successors(&start, &mut out);
+    assert!(out.iter().all(|(_, e, _)| matches!(e, Transition::Rotate { .. })), "{out:?}");
+    let under = DiscreteState { left: 12, ..start };
+    assert!(space.is_feasible(&under) && !space.is_feasible(&DiscreteState { left: 4, ..start }));
+}
+
+/// The one-arm push with a partner (SPEC §8, dyadic_push_2m) planned by the bilevel planner:
+/// segments of the one hand (`Cnt2Cnt`, and a regrasp as `Cnt2Sw` then `Sw2Cnt`), the plan of
+/// one end-effector, pushing the box most of its way; a plan that does not end at the goal says
+/// how far it ends (a lone pusher cannot brake an object that overshoots, and the outer level
+/// does not yet place the hand on the far side for that: docs/search.md).
+#[test]
+fn a_one_arm_push_is_planned_over_one_hands_slots() {
+    let task = task("dyadic_push_2m.toml");
+    let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
+    let outcome = planner.plan(&mut |_, _| {});
+    let names: Vec<&str> = outcome.segments.iter().map(|s| s.primitive.as_str()).collect();
+    println!("{:?} {names:?}", outcome.status);
+    assert!(names.iter().all(|n| ["Cnt2Cnt", "Cnt2Sw", "Sw2Cnt"].contains(n)), "{names:?}");
+    let release = names.iter().position(|n| *n == "Cnt2Sw").expect("a regrasp");
+    assert_eq!(names.get(release + 1), Some(&"Sw2Cnt"), "{names:?}");
+    let plan = outcome.plan.expect("plan");
+    assert_eq!(plan.end_effectors, [dcm_core::Side::Left]);
+    assert!(plan.knots.iter().all(|k| k.end_effectors.len() == 1));
+    let (start, end, goal) = (task.start.pose, plan.knots.last().expect("knots").pose, task.goal.pose);
+    let miss = (end.x - goal.x).hypot(end.z - goal.z);
+    assert!(miss < 0.25 * (start.x - goal.x).hypot(start.z - goal.z), "{end:?}");
+    match &outcome.status {
+        PlanStatus::Ok => assert!(miss < 0.05),
+        PlanStatus::Incomplete(why) => assert!(why.contains("the plan ends") && miss > 0.02, "{why}"),
+        other => panic!("{other:?}"),
+    }
 }
 
 proptest! {
@@ -91,6 +154,22 @@ proptest! {
         }
         let at_goal = DiscreteState { phi: space.goal_phi(), ..s };
         prop_assert_eq!(space.heuristic(&at_goal), 0.0);
+    }
+
+    /// The same for one hand, whose rotations move one contact point.
+    #[test]
+    fn the_one_hand_heuristic_is_consistent(phi in -24i32..24, left in 0u16..16, goal in -12i32..12) {
+        let task = task("push_box_single_arm.toml");
+        let mut space = StateSpace::new(&task, GridSettings::default()).expect("space");
+        space.set_goal(goal as f64 * space.step());
+        let s = DiscreteState { phi, left, right: 0 };
+        let mut out = Vec::new();
+        space.successors(&s, &mut out);
+        prop_assert!(!out.is_empty());
+        for (v, _, c) in &out {
+            prop_assert!(*c >= 0.0);
+            prop_assert!(space.heuristic(&s) <= c + space.heuristic(v) + 1e-12);
+        }
     }
 }
 

@@ -131,8 +131,12 @@ pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, S
         })?,
     };
     let spec = SegmentSpec::from_task(task, &structure).map_err(|e| format!("{}: {e}", task.full_name()))?;
+    // A fixed structure has a fixed number of phases: bounding the time between knots would
+    // bound the whole motion, so a whole-path solve keeps the scenario's phase bounds (the
+    // reference formulation; SPEC §2's tables are posed this way).
     let transcription = TranscriptionOptions {
         knots_per_phase: knots.unwrap_or(task.knots_per_phase),
+        max_knot_interval: None,
         ..TranscriptionOptions::for_task(task)
     };
     let segment = Segment::new(spec.clone(), transcription).map_err(|e| format!("{}: {e}", task.full_name()))?;

@@ -81,10 +81,32 @@ pub struct ExecuteSettings {
     /// Impedance damping D(t) (N·s/m), unless the plan sets one; `None`: critical for the hand,
     /// 2√(K m).
     pub damping: Option<Profile>,
+    /// Share of the stiffness that acts along the contact normal while the plan has a hand in
+    /// contact (its damping critical for that share): the hand is stiff along the surface,
+    /// where it holds the object by friction, and compliant across it, where it pushes with the
+    /// planned force. With the same stiffness across, an object a millimetre off its planned
+    /// pose changes the pushing force by 2 N (2000 N/m): a contact planned at a few newtons is
+    /// lost, and one planned at 50 N pinches. 1: isotropic. Where the plan sets its own gains
+    /// (impact plans) they act in every direction.
+    pub contact_normal_ratio: f64,
+    /// A squeeze (N) on top of the planned force of a hand the plan has in contact, along the
+    /// inward normal (with `contact_normal_ratio` below 1): a contact planned at a fraction of a
+    /// newton is kept rather than lost to a millimetre's error (measured on the catalogue: with
+    /// 0.5 N the contact kept in regrasps rose from 91-94 % to 95-98 %).
+    pub contact_preload: f64,
     /// A contact force below this (N) counts as no contact.
     pub contact_threshold: f64,
+    /// The window (s) the peak contact force is averaged over, as a force sensor's filter
+    /// would: with rigid contacts a collision is resolved in one step, and its force is the
+    /// impulse over the step (measured on one plan: 257, 491, 610 and 1383 N at steps of 2, 1,
+    /// 0.5 and 0.25 ms, the same 0.3-0.5 N·s), a figure of the step and not of the contact.
+    /// 0: the largest force of any one step.
+    pub force_window: f64,
     /// Least distance (m) of a free hand's surface from the object's between knots.
     pub free_clearance: f64,
+    /// The average speed (m/s) at which the clearance is taken away before a make and given
+    /// after a break.
+    pub landing_speed: f64,
     /// How long (s) to simulate on after the plan's end, the hands holding its last targets
     /// with its last gains (to see whether what the plan left stays where it was left); the
     /// recorded trajectory and contacts cover it too, the RMSE and final error do not.
@@ -104,8 +126,12 @@ impl Default for ExecuteSettings {
             wrist_frequency: 100.0,
             stiffness: Profile::Constant(2000.0),
             damping: None,
+            contact_normal_ratio: 0.1,
+            contact_preload: 0.5,
             contact_threshold: 0.05,
+            force_window: 0.01,
             free_clearance: 0.01,
+            landing_speed: 0.05,
             settle: 0.0,
         }
     }
@@ -133,8 +159,11 @@ pub struct ExecutionTrace {
     pub motion: PlaybackTrace,
     /// Contact forces every `record_every`.
     pub contacts: Vec<ContactSample>,
-    /// Largest measured contact force of any hand at any step (N).
+    /// Largest measured contact force of any hand (N), averaged over `force_window`.
     pub peak_contact_force: f64,
+    /// Largest measured contact force of any hand at any one step (N): for a collision, its
+    /// impulse over the step.
+    pub peak_step_force: f64,
     /// When the peak was measured (s) and at which hand.
     pub peak_at: (f64, usize),
     /// Fraction of the time the plan pushes (over hands) with a measured contact.
@@ -198,10 +227,14 @@ fn hand_target(object: &Object, sample: &PlanSample, i: usize, radius: f64, clea
     Vec2::new(sample.pose.x + c * local.x - s * local.z, sample.pose.z + s * local.x + c * local.z)
 }
 
-/// How much of the clearance applies to hand `i` at `t`: all of it in mid-flight, fading to
-/// none at a break or a make (where the plan has the hand on the surface), so that the target
-/// does not jump when the contact is made.
-fn clearance_weight(plan: &Plan, i: usize, t: f64) -> f64 {
+/// The clearance of hand `i` at `t`: all of `clearance` in mid-flight, none at a break or a make
+/// (where the plan has the hand on the surface), so that the target does not jump there. After a
+/// break it grows within 30 ms (at most a quarter of the flight): the hand gets clear of an
+/// object that may not be quite where it was planned. Before a make it fades in a smoothstep,
+/// at rest at the surface, at `landing_speed` on average: a 1 cm clearance taken away in 30 ms
+/// threw the hand onto the object at 0.3 m/s, a one-step impulse of 80 N or more. A flight too
+/// short to land the whole clearance at that speed in half of it keeps less.
+fn clearance_at(plan: &Plan, i: usize, t: f64, clearance: f64, landing_speed: f64) -> f64 {
     let free = |p: &dcm_core::plan::PhaseTiming| !p.in_contact[i];
     let Some(p) = plan.phases.iter().position(|p| p.start <= t && t <= p.start + p.duration && free(p)) else {
         return 0.0;
@@ -215,10 +248,19 @@ fn clearance_weight(plan: &Plan, i: usize, t: f64) -> f64 {
         b += 1;
     }
     let (start, end) = (plan.phases[a].start, plan.phases[b].start + plan.phases[b].duration);
-    let ramp = (0.25 * (end - start)).min(0.03);
-    let after_break = if a > 0 { (t - start) / ramp } else { 1.0 };
-    let before_make = if b + 1 < plan.phases.len() { (end - t) / ramp } else { 1.0 };
-    after_break.min(before_make).clamp(0.0, 1.0)
+    let flight = end - start;
+    let smooth = |w: f64| {
+        let w = w.clamp(0.0, 1.0);
+        w * w * (3.0 - 2.0 * w)
+    };
+    let leaving = if a > 0 { clearance * smooth((t - start) / (0.25 * flight).min(0.03)) } else { clearance };
+    let landing = if b + 1 < plan.phases.len() {
+        let c = clearance.min(landing_speed * 0.5 * flight);
+        if c > 0.0 { c * smooth((end - t) * landing_speed / c) } else { 0.0 }
+    } else {
+        clearance
+    };
+    leaving.min(landing)
 }
 
 /// Executes `plan` on `object` with impedance-controlled hands and real contacts.
@@ -242,6 +284,30 @@ pub fn execute(
         return Err(SimError::Setting {
             field: "wrist_frequency",
             problem: format!("must be ≥ 0 and below 1/step for a stable servo, got {}", settings.wrist_frequency),
+        });
+    }
+    if !(settings.contact_normal_ratio > 0.0 && settings.contact_normal_ratio <= 1.0) {
+        return Err(SimError::Setting {
+            field: "contact_normal_ratio",
+            problem: format!("must be in (0, 1], got {}", settings.contact_normal_ratio),
+        });
+    }
+    if !(settings.contact_preload >= 0.0 && settings.contact_preload.is_finite()) {
+        return Err(SimError::Setting {
+            field: "contact_preload",
+            problem: format!("must be a force ≥ 0, got {}", settings.contact_preload),
+        });
+    }
+    if !(settings.force_window >= 0.0 && settings.force_window <= 1.0) {
+        return Err(SimError::Setting {
+            field: "force_window",
+            problem: format!("must be in [0, 1] s, got {}", settings.force_window),
+        });
+    }
+    if !(settings.landing_speed > 0.0 && settings.landing_speed.is_finite()) {
+        return Err(SimError::Setting {
+            field: "landing_speed",
+            problem: format!("must be positive, got {}", settings.landing_speed),
         });
     }
     if !(settings.free_clearance >= 0.0 && settings.free_clearance.is_finite()) {
@@ -290,6 +356,12 @@ pub fn execute(
     let mut next_record = t0;
     let (mut peak, mut planned_steps, mut kept_steps, mut force_sq) = (0.0f64, 0usize, 0usize, 0.0f64);
     let mut peak_at = (t0, 0);
+    // The last `window` steps' forces per hand, and their sum.
+    let window = ((settings.force_window / dt).round() as usize).max(1);
+    let mut recent: Vec<std::collections::VecDeque<Vec2>> =
+        vec![std::collections::VecDeque::with_capacity(window + 1); k];
+    let mut recent_sum = vec![Vec2::default(); k];
+    let mut peak_step = 0.0f64;
     // The plan's own stiffness and damping per end-effector, where it sets them.
     let planned_gain = |t: f64, i: usize, damping: bool| -> Option<f64> {
         let j = plan.knots.partition_point(|kn| kn.t <= t).saturating_sub(1);
@@ -307,7 +379,9 @@ pub fn execute(
         let (now, ahead, behind) = (at(t)?, at(t + dt)?, at(t - dt)?);
         let mut commands = Vec::with_capacity(k);
         for i in 0..k {
-            let target = hand_target(object, &now, i, r, settings.free_clearance * clearance_weight(plan, i, t));
+            let clearance = clearance_at(plan, i, t, settings.free_clearance, settings.landing_speed);
+            let target = hand_target(object, &now, i, r, clearance);
+
             // Velocity and acceleration along the planned path itself (the clearance only
             // moves the target, and differencing it would turn its onset into a kick).
             let (centre, next, previous) = (
@@ -326,10 +400,25 @@ pub fn execute(
             // Feed-forward: the planned contact force (the hand pushes with it) and the hand's
             // own inertia along the planned path; feedback: the spring-damper.
             let feedforward = if now.in_contact[i] { now.forces[i] } else { Vec2::default() };
-            let force = feedforward
-                + acceleration * m
-                + (target - hand.position) * stiffness
-                + (velocity - hand.velocity) * damping;
+            let (e, de) = (target - hand.position, velocity - hand.velocity);
+            let own_gains = planned_gain(t, i, false).is_some();
+            let force = if now.in_contact[i] && !own_gains && settings.contact_normal_ratio < 1.0 {
+                // Across the surface (the planned normal, carried with the planned pose): the
+                // share of the stiffness, critically damped.
+                let q = now.object_frame_positions[i];
+                let n = object.shape.spline().boundary(q.z.atan2(q.x)).normal.rotated(now.pose.phi);
+                let (en, den) = (n.scale(e.dot(n)), n.scale(de.dot(n)));
+                let kn = stiffness * settings.contact_normal_ratio;
+                let dn = 2.0 * (kn * m).sqrt();
+                feedforward - n.scale(settings.contact_preload)
+                    + acceleration * m
+                    + (e - en) * stiffness
+                    + en * kn
+                    + (de - den) * damping
+                    + den * dn
+            } else {
+                feedforward + acceleration * m + e * stiffness + de * damping
+            };
             // The wrist turns the hand with the planned object (from the start's orientation).
             let (w, inertia) = (settings.wrist_frequency, settings.hand_inertia);
             let angle_error = wrap_angle(now.pose.phi - first.pose.phi - hand.angle);
@@ -339,8 +428,17 @@ pub fn execute(
         let measured = world.step(&[], &commands);
         touch.observe(t + dt, dt, &measured, settings.contact_threshold);
         for (i, &f) in measured.iter().enumerate() {
-            if f.norm() > peak {
-                (peak, peak_at) = (f.norm(), (t + dt, i));
+            peak_step = peak_step.max(f.norm());
+            recent[i].push_back(f);
+            recent_sum[i] = recent_sum[i] + f;
+            if recent[i].len() > window
+                && let Some(old) = recent[i].pop_front()
+            {
+                recent_sum[i] = recent_sum[i] - old;
+            }
+            let mean = recent_sum[i].scale(1.0 / recent[i].len() as f64).norm();
+            if mean > peak {
+                (peak, peak_at) = (mean, (t + dt, i));
             }
             // Contact is expected where the plan pushes (not at make and break knots, where
             // its force is zero by design).
@@ -368,5 +466,14 @@ pub fn execute(
     let motion = recorder.finish(world.pose());
     let contact_kept = if planned_steps == 0 { 1.0 } else { kept_steps as f64 / planned_steps as f64 };
     let force_rmse = if planned_steps == 0 { 0.0 } else { (force_sq / planned_steps as f64).sqrt() };
-    Ok(ExecutionTrace { motion, contacts, peak_contact_force: peak, peak_at, contact_kept, force_rmse, touch })
+    Ok(ExecutionTrace {
+        motion,
+        contacts,
+        peak_contact_force: peak,
+        peak_step_force: peak_step,
+        peak_at,
+        contact_kept,
+        force_rmse,
+        touch,
+    })
 }

@@ -140,16 +140,52 @@ pub struct TranscriptionOptions {
     /// costs of the duration and of changes of acceleration (a motion a partner can live with);
     /// `None`: the reference formulation (only `max_rate`, no duration cost).
     pub carrying: Option<Carrying>,
+    /// Longest time between two knots (s): a phase lasts at most `knots_per_phase` times it.
+    /// The trapezoidal integration between knots is the physics only while the knots are close
+    /// beside the fastest motion the object has of itself — the partner's spring-damper,
+    /// `ω = √(K/M)` per DoF — and a plan with knots half a second apart under a partner of
+    /// 20 N·m/rad moves in ways rapier does not (docs/sim.md: executed, such plans ended
+    /// tens of centimetres off with kilonewton peaks). `None`: the reference formulation,
+    /// bounded by the task's phase durations only.
+    pub max_knot_interval: Option<f64>,
 }
+
+/// The knot interval dcm plans a task with: [`MAX_KNOT_INTERVAL`], or less where the partner's
+/// spring-damper is faster — `KNOT_PHASE / ω` with `ω = max(√(K/M), D/(2M))` over the DoFs (the
+/// rotation's with the object's inertia) and over every partner the task switches to.
+pub fn knot_interval_for(task: &Task) -> f64 {
+    let mass = [task.object.mass, task.object.mass, task.object.inertia];
+    let params = task.partner.iter().flat_map(|p| std::iter::once(&p.initial).chain(p.switches.iter().map(|(_, q)| q)));
+    let omega = params
+        .flat_map(|q| (0..3).map(move |d| (q.stiffness[d], q.damping[d], d)))
+        .map(|(k, damping, d)| (k / mass[d]).sqrt().max(0.5 * damping / mass[d]))
+        .fold(0.0f64, f64::max);
+    if omega > 0.0 { MAX_KNOT_INTERVAL.min(KNOT_PHASE / omega) } else { MAX_KNOT_INTERVAL }
+}
+
+/// The longest knot interval of any task (s): measured on the catalogue, where 50 ms executed to
+/// millimetres and 100 ms to centimetres (docs/sim.md).
+pub const MAX_KNOT_INTERVAL: f64 = 0.05;
+
+/// How far (rad) the partner's spring-damper may turn its own motion between two knots: at 0.3
+/// the trapezoid's frequency error, `(ω Δt)² / 12`, stays under 1 %.
+pub const KNOT_PHASE: f64 = 0.3;
 
 impl TranscriptionOptions {
     /// The defaults with the task's knots per phase, corridor and carrying limits: how dcm
     /// plans the task.
+    ///
+    /// The knots are at most [`knot_interval_for`] apart; where that would leave a phase no
+    /// longer than twice the task's least phase (`time.min_phase`, e.g. a regrasp the task wants
+    /// slow), the phases get more knots instead.
     pub fn for_task(task: &Task) -> Self {
+        let dt = knot_interval_for(task);
+        let knots = (2.0 * task.time.min_phase / dt).ceil() as usize;
         Self {
-            knots_per_phase: task.knots_per_phase,
+            knots_per_phase: task.knots_per_phase.max(knots),
             object_corridor: task.corridor,
             carrying: task.carrying,
+            max_knot_interval: Some(dt),
             ..Self::default()
         }
     }
@@ -182,6 +218,7 @@ impl Default for TranscriptionOptions {
             object_corridor: None,
             corridor_way: None,
             carrying: None,
+            max_knot_interval: None,
         }
     }
 }
@@ -470,6 +507,11 @@ impl Segment {
                 )));
             }
         }
+        if let Some(dt) = options.max_knot_interval
+            && !(dt > 0.0 && dt.is_finite())
+        {
+            return Err(TranscriptionError::Structure(format!("max knot interval {dt} is not positive")));
+        }
         if options.max_rate.is_nan() || options.max_rate <= 0.0 {
             return Err(TranscriptionError::Structure(format!("max rate {} is not positive", options.max_rate)));
         }
@@ -496,11 +538,13 @@ impl Segment {
         for p in 0..phases {
             let all_contact = spec.structure.rows.iter().all(|r| r.in_contact[p]);
             let max = if all_contact { spec.time.max_contact_phase } else { spec.time.max_free_phase };
+            let max = options.max_knot_interval.map_or(max, |dt| max.min(dt * n as f64));
+            let min_phase = spec.time.min_phase.min(max);
             // A flight long enough for the hand to be lifted off and landed under impedance
             // control.
             let min = match options.carrying {
-                Some(c) if !all_contact => spec.time.min_phase.max(c.min_free_phase).min(max),
-                _ => spec.time.min_phase,
+                Some(c) if !all_contact => min_phase.max(c.min_free_phase).min(max),
+                _ => min_phase,
             };
             lo_t.push(min);
             hi_t.push(max);

@@ -165,7 +165,7 @@ pub fn run(
                         format!("Δφ {:.0}°, slots {left}/{right}: INFEASIBLE: {why}", delta.to_degrees())
                     }
                     (PlanStatus::Ok | PlanStatus::Incomplete(_), Some(p)) => format!(
-                        "Δφ {:.0}°, slots {left}/{right}: ended at ({:.3}, {:.3}, {:.1}°), {} fallbacks; segments {}",
+                        "Δφ {:.2}°, slots {left}/{right}: ended at ({:.3}, {:.3}, {:.1}°), {} fallbacks; segments {}",
                         delta.to_degrees(),
                         p.x,
                         p.z,

@@ -142,6 +142,11 @@ pub fn execution_settings(approach: &Approach) -> ExecuteSettings {
         // The approach is along a straight line: no corner for a free hand to cut, so the hand
         // follows the planned approach itself (a clearance would leave it short at the make).
         free_clearance: 0.0,
+        // The impact bench's figures are of the isotropic hand it was measured with.
+        contact_normal_ratio: 1.0,
+        // The impact force is the bench's measurement: the step's, unfiltered.
+        force_window: 0.0,
+        contact_preload: 0.0,
         ..ExecuteSettings::default()
     }
 }
