@@ -259,6 +259,8 @@ fn moves(
 struct Excluding<'a> {
     space: &'a StateSpace,
     excluded: &'a HashSet<(DiscreteState, Transition)>,
+    /// Goal-cell nodes whose grasp could not turn the object onto the goal itself.
+    stalled: &'a HashSet<DiscreteState>,
 }
 
 impl SearchProblem for Excluding<'_> {
@@ -269,7 +271,7 @@ impl SearchProblem for Excluding<'_> {
         out.retain(|(_, e, _)| !self.excluded.contains(&(*n, *e)));
     }
     fn is_goal(&self, n: &DiscreteState) -> bool {
-        self.space.is_goal(n)
+        self.space.is_goal(n) && !self.stalled.contains(n)
     }
     fn heuristic(&self, n: &DiscreteState) -> f64 {
         self.space.heuristic(n)
@@ -407,6 +409,7 @@ impl<'a> Planner<'a> {
         space.set_goal(goal.phi);
         let space = &space;
         let mut excluded: HashSet<(DiscreteState, Transition)> = HashSet::new();
+        let mut stalled: HashSet<DiscreteState> = HashSet::new();
         // Segments added at the end while the plan closes in on the goal, and how far it was.
         let mut settles = 0;
         let mut last_miss = f64::INFINITY;
@@ -422,14 +425,23 @@ impl<'a> Planner<'a> {
                 break;
             }
             if outcome.searches >= self.settings.max_searches {
-                outcome.status = PlanStatus::Infeasible(format!(
-                    "gave up after {} searches without reaching the goal",
-                    outcome.searches
-                ));
+                let why = format!("gave up after {} searches without reaching the goal", outcome.searches);
+                // What was planned stands, and says how far it got.
+                let end = current.state.pose;
+                outcome.status = if outcome.plan.is_some() {
+                    PlanStatus::Incomplete(format!(
+                        "{why}; the plan ends {:.3} m and {:.1}° from it",
+                        (end.x - goal.x).hypot(end.z - goal.z),
+                        (end.phi - goal.phi).abs().to_degrees()
+                    ))
+                } else {
+                    PlanStatus::Infeasible(why)
+                };
                 break;
             }
             outcome.searches += 1;
-            let result = astar(&Excluding { space, excluded: &excluded }, node, self.settings.limits);
+            let result =
+                astar(&Excluding { space, excluded: &excluded, stalled: &stalled }, node, self.settings.limits);
             outcome.graph_size = outcome.graph_size.max(result.generated);
             let (nodes, edges) = match result.outcome {
                 SearchOutcome::Found { nodes, edges, .. } => (nodes, edges),
@@ -571,7 +583,7 @@ impl<'a> Planner<'a> {
                             }
                             if let Some(n) = self.node_of(&current) {
                                 let alternative = astar(
-                                    &Excluding { space: &self.space, excluded: &excluded },
+                                    &Excluding { space: &self.space, excluded: &excluded, stalled: &stalled },
                                     n,
                                     self.settings.limits,
                                 );
@@ -618,7 +630,11 @@ impl<'a> Planner<'a> {
                     && !last
                 {
                     outcome.deviations += 1;
-                    let onward = astar(&Excluding { space, excluded: &excluded }, reached, self.settings.limits);
+                    let onward = astar(
+                        &Excluding { space, excluded: &excluded, stalled: &stalled },
+                        reached,
+                        self.settings.limits,
+                    );
                     if matches!(onward.outcome, SearchOutcome::Found { .. }) {
                         node = reached;
                     } else {
@@ -636,15 +652,32 @@ impl<'a> Planner<'a> {
             let end = current.state.pose;
             let radius = self.task.object.shape.spline().max_radius();
             let miss = (end.x - goal.x).hypot(end.z - goal.z) + radius * (end.phi - goal.phi).abs();
+            let short = (end.x - goal.x).hypot(end.z - goal.z) > 0.02 || (end.phi - goal.phi).abs() > 2f64.to_radians();
             if settles < MAX_SETTLES
-                && ((end.x - goal.x).hypot(end.z - goal.z) > 0.02 || (end.phi - goal.phi).abs() > 2f64.to_radians())
-                && (settles < 2 || miss < 0.95 * last_miss)
+                && short
                 && let Some(reached) = self.node_of(&current)
             {
-                settles += 1;
-                last_miss = miss;
-                node = reached;
-                continue 'search;
+                let closing = settles < 2 || miss < 0.95 * last_miss;
+                // No closer: this grasp does not turn the object on. Once per node, look for
+                // another grasp (a regrasp first, then the turn): its turns are excluded, and at
+                // the goal's cell it is no goal. (Not for one hand: a lone pusher that does not
+                // close in has overshot, and pushing on from other slots took it further away.)
+                let another = !closing && space.sides().len() == 2 && stalled.insert(reached);
+                if another {
+                    for steps in [1, -1] {
+                        excluded.insert((reached, Transition::Rotate { steps }));
+                    }
+                }
+                let onward = || {
+                    let search = Excluding { space, excluded: &excluded, stalled: &stalled };
+                    matches!(astar(&search, reached, self.settings.limits).outcome, SearchOutcome::Found { .. })
+                };
+                if (closing || another) && onward() {
+                    settles += 1;
+                    last_miss = if closing { miss } else { f64::INFINITY };
+                    node = reached;
+                    continue 'search;
+                }
             }
             break;
         }

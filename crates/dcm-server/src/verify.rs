@@ -50,8 +50,12 @@ pub struct Verification {
     pub planned_max_deviation_m: f64,
     /// Executed RMSE against the plan per DoF, over the knots.
     pub rmse: Rmse,
-    /// Largest measured contact force of any hand (N).
+    /// Largest measured contact force of any hand (N), over dcm-sim's 10 ms window (a force
+    /// sensor's filter; docs/sim.md).
     pub peak_force: f64,
+    /// Largest contact force of any one 1 ms simulation step (N): where a hand meets the object,
+    /// the collision's impulse over the step.
+    pub peak_step_force: f64,
     /// Largest planned contact force (N).
     pub planned_peak_force: f64,
     /// Share of the time the plan pushes with a measured contact (planned breaks excluded).
@@ -163,6 +167,7 @@ pub fn verify_trace(
         planned_max_deviation_m: max_deviation(task, plan.knots.iter().map(|k| &k.pose)),
         rmse: trace.motion.rmse,
         peak_force,
+        peak_step_force: trace.peak_step_force,
         planned_peak_force,
         contact_kept: trace.contact_kept,
         final_position_error_m: final_position,

@@ -35,8 +35,10 @@ pub struct ExecutionRow {
     pub max_total_s: f64,
     /// Executed RMSE per DoF against the plan.
     pub rmse: Option<Rmse>,
-    /// Largest measured contact force (N).
+    /// Largest measured contact force (N), over a 10 ms window.
     pub peak_force: Option<f64>,
+    /// Largest contact force of any one simulation step (N).
+    pub peak_step_force: Option<f64>,
     /// Largest planned contact force (N).
     pub planned_peak_force: Option<f64>,
     /// Share of the planned pushing time with a measured contact.
@@ -117,6 +119,7 @@ pub fn run_task(task: &Task, tolerances: &Tolerances) -> ExecutionRow {
         max_total_s: task.time.max_total,
         rmse: None,
         peak_force: None,
+        peak_step_force: None,
         planned_peak_force: None,
         contact_kept: None,
         final_position_error_m: None,
@@ -162,6 +165,7 @@ fn fill(row: &mut ExecutionRow, v: Verification) {
     row.duration_s = Some(v.duration_s);
     row.rmse = Some(v.rmse);
     row.peak_force = Some(v.peak_force);
+    row.peak_step_force = Some(v.peak_step_force);
     row.planned_peak_force = Some(v.planned_peak_force);
     row.contact_kept = Some(v.contact_kept);
     row.final_position_error_m = Some(v.final_position_error_m);
