@@ -230,21 +230,20 @@ fn moves(
                 out.push((Move::Rotate { to: to.phi }, Some(to), (from, *e)));
             }
             Transition::Regrasp { side, from: a, to: b } => {
-                let other = (space.sides().len() == 2).then(|| if side == Side::Left { from.right } else { from.left });
+                let other = (space.sides().len() == 2).then(|| from.slot(side.other()));
                 let ccw = space.regrasp_way(a, b, other).is_none_or(|(_, ccw)| ccw);
                 out.push((Move::Release { side }, None, (from, *e)));
                 out.push((Move::Land { side, slot: b, ccw }, Some(to), (from, *e)));
             }
             Transition::RegraspBoth { first, left, right } => {
-                let second = if first == Side::Left { Side::Right } else { Side::Left };
-                let slot = |side: Side, n: &DiscreteState| if side == Side::Left { n.left } else { n.right };
+                let second = first.other();
                 let target = |side: Side| if side == Side::Left { left } else { right };
                 // The first flies past the other's old slot, the second past the first's new one.
                 let ccw_first = space
-                    .regrasp_way(slot(first, &from), target(first), Some(slot(second, &from)))
+                    .regrasp_way(from.slot(first), target(first), Some(from.slot(second)))
                     .is_none_or(|(_, ccw)| ccw);
                 let ccw_second = space
-                    .regrasp_way(slot(second, &from), target(second), Some(target(first)))
+                    .regrasp_way(from.slot(second), target(second), Some(target(first)))
                     .is_none_or(|(_, ccw)| ccw);
                 out.push((Move::Release { side: first }, None, (from, *e)));
                 out.push((Move::Handover { side: first, slot: target(first), ccw: ccw_first }, None, (from, *e)));
@@ -259,7 +258,7 @@ fn moves(
 struct Excluding<'a> {
     space: &'a StateSpace,
     excluded: &'a HashSet<(DiscreteState, Transition)>,
-    /// Goal-cell nodes whose grasp could not turn the object onto the goal itself.
+    /// Nodes whose grasp did not close in on the goal: no goal even at the goal's cell.
     stalled: &'a HashSet<DiscreteState>,
 }
 
@@ -650,9 +649,9 @@ impl<'a> Planner<'a> {
             // it ended while each closes a good part of what is left (a segment's phases are
             // short, and a long way may take several).
             let end = current.state.pose;
-            let radius = self.task.object.shape.spline().max_radius();
-            let miss = (end.x - goal.x).hypot(end.z - goal.z) + radius * (end.phi - goal.phi).abs();
-            let short = (end.x - goal.x).hypot(end.z - goal.z) > 0.02 || (end.phi - goal.phi).abs() > 2f64.to_radians();
+            let (distance, angle) = ((end.x - goal.x).hypot(end.z - goal.z), (end.phi - goal.phi).abs());
+            let miss = distance + self.task.object.shape.spline().max_radius() * angle;
+            let short = distance > 0.02 || angle > 2f64.to_radians();
             if settles < MAX_SETTLES
                 && short
                 && let Some(reached) = self.node_of(&current)

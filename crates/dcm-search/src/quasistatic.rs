@@ -15,6 +15,13 @@ pub struct Contact {
     pub normal: Vec2,
 }
 
+impl Contact {
+    /// The contact with the object turned by `phi` (rad): in the world frame of that pose.
+    pub fn rotated(self, phi: f64) -> Self {
+        Self { point: self.point.rotated(phi), normal: self.normal.rotated(phi) }
+    }
+}
+
 /// Whether two contacts can hold the object against `load` (the force the hands must supply
 /// together, object frame; the torque about the centre must vanish) with each hand's force
 /// `a₁v₁ + a₂v₂` in the vertex form of `cone`, `0 ≤ aᵢ ≤ max_force`.

@@ -198,7 +198,7 @@ impl LoneHold {
                 PartnerWrench { lower: bounds.map(|b| b[0]), upper: bounds.map(|b| b[1]) }
             }
         };
-        let world = Contact { point: contact.point.rotated(phi), normal: contact.normal.rotated(phi) };
+        let world = contact.rotated(phi);
         one_hand_can_hold(world, self.cone, self.max_force, Vec2::new(0.0, self.weight), wrench)
     }
 }
@@ -274,9 +274,8 @@ impl StateSpace {
                 // (1)-(2) have no other hand. A weightless object needs nothing of it.
                 let pivot = PartnerWrench { lower: [0.0, 0.0, f64::NEG_INFINITY], upper: [0.0, 0.0, f64::INFINITY] };
                 for (s, c) in slots.iter().enumerate() {
-                    let world = Contact { point: c.point.rotated(phi), normal: c.normal.rotated(phi) };
                     let cell = &mut can_hold_alone[o as usize * n + s];
-                    *cell = *cell && one_hand_can_hold(world, cone, max_force, Vec2::new(0.0, weight), pivot);
+                    *cell = *cell && one_hand_can_hold(c.rotated(phi), cone, max_force, Vec2::new(0.0, weight), pivot);
                 }
                 continue;
             }
@@ -367,7 +366,7 @@ impl StateSpace {
     pub fn is_feasible(&self, state: &DiscreteState) -> bool {
         let n = self.settings.slots;
         if let [side] = self.sides[..] {
-            let other = if side == Side::Left { state.right } else { state.left };
+            let other = state.slot(side.other());
             let slot = state.slot(side);
             return other == 0 && (slot as usize) < n && (self.unheld || self.holds_alone(state.phi, slot));
         }

@@ -90,7 +90,7 @@ pub struct ExecuteSettings {
     /// (impact plans) they act in every direction.
     pub contact_normal_ratio: f64,
     /// A squeeze (N) on top of the planned force of a hand the plan has in contact, along the
-    /// inward normal (with `contact_normal_ratio` below 1): a contact planned at a fraction of a
+    /// inward normal (with the executor's gains): a contact planned at a fraction of a
     /// newton is kept rather than lost to a millimetre's error (measured on the catalogue: with
     /// 0.5 N the contact kept in regrasps rose from 91-94 % to 95-98 %).
     pub contact_preload: f64,
@@ -381,7 +381,6 @@ pub fn execute(
         for i in 0..k {
             let clearance = clearance_at(plan, i, t, settings.free_clearance, settings.landing_speed);
             let target = hand_target(object, &now, i, r, clearance);
-
             // Velocity and acceleration along the planned path itself (the clearance only
             // moves the target, and differencing it would turn its onset into a kick).
             let (centre, next, previous) = (
@@ -391,7 +390,8 @@ pub fn execute(
             );
             let velocity = (next - previous) * (0.5 / dt);
             let acceleration = (next - centre * 2.0 + previous) * (1.0 / (dt * dt));
-            let stiffness = planned_gain(t, i, false).unwrap_or_else(|| settings.stiffness.at(t));
+            let planned_stiffness = planned_gain(t, i, false);
+            let stiffness = planned_stiffness.unwrap_or_else(|| settings.stiffness.at(t));
             let damping = planned_gain(t, i, true).unwrap_or_else(|| match &settings.damping {
                 Some(d) => d.at(t),
                 None => 2.0 * (stiffness * m).sqrt(),
@@ -399,24 +399,25 @@ pub fn execute(
             let hand = world.hand(i);
             // Feed-forward: the planned contact force (the hand pushes with it) and the hand's
             // own inertia along the planned path; feedback: the spring-damper.
-            let feedforward = if now.in_contact[i] { now.forces[i] } else { Vec2::default() };
             let (e, de) = (target - hand.position, velocity - hand.velocity);
-            let own_gains = planned_gain(t, i, false).is_some();
-            let force = if now.in_contact[i] && !own_gains && settings.contact_normal_ratio < 1.0 {
-                // Across the surface (the planned normal, carried with the planned pose): the
-                // share of the stiffness, critically damped.
+            let own_law = settings.contact_normal_ratio < 1.0 || settings.contact_preload > 0.0;
+            let force = if now.in_contact[i] && planned_stiffness.is_none() && own_law {
+                // The executor's own law on a held contact: the planned force and the squeeze
+                // along the inward normal (the planned one, carried with the planned pose);
+                // across the surface the share of the stiffness, critically damped.
                 let q = now.object_frame_positions[i];
                 let n = object.shape.spline().boundary(q.z.atan2(q.x)).normal.rotated(now.pose.phi);
                 let (en, den) = (n.scale(e.dot(n)), n.scale(de.dot(n)));
                 let kn = stiffness * settings.contact_normal_ratio;
-                let dn = 2.0 * (kn * m).sqrt();
-                feedforward - n.scale(settings.contact_preload)
+                let dn = if settings.contact_normal_ratio < 1.0 { 2.0 * (kn * m).sqrt() } else { damping };
+                now.forces[i] - n.scale(settings.contact_preload)
                     + acceleration * m
                     + (e - en) * stiffness
                     + en * kn
                     + (de - den) * damping
                     + den * dn
             } else {
+                let feedforward = if now.in_contact[i] { now.forces[i] } else { Vec2::default() };
                 feedforward + acceleration * m + e * stiffness + de * damping
             };
             // The wrist turns the hand with the planned object (from the start's orientation).

@@ -13,6 +13,14 @@ pub enum Side {
 }
 
 impl Side {
+    /// The other hand.
+    pub fn other(self) -> Self {
+        match self {
+            Side::Left => Side::Right,
+            Side::Right => Side::Left,
+        }
+    }
+
     /// `"left"` or `"right"`.
     pub fn name(self) -> &'static str {
         match self {
