@@ -124,30 +124,50 @@ def test_no_daemon_is_unavailable() -> None:
         dcm.Client("dcm/pytest/nobody-serves-this")
 
 
+def long_task(knots_per_phase: int) -> dcm.Scenario:
+    """dyadic_box_rotate_180 with finer phases: the same eight segments, each slower to solve,
+    so that an interrupt lands while there is planning left whatever the machine's speed."""
+    text = scenario_path("dyadic_box_rotate_180").read_text()
+    return dcm.Scenario.from_toml(f"knots_per_phase = {knots_per_phase}\n" + text, source="long.toml")
+
+
 def test_ctrl_c_interrupts_a_wait_on_the_daemon_and_planning_here(daemon: str) -> None:
     import os
     import signal
     import threading
 
-    long = scenario_path("dyadic_box_rotate_180")
-    segments = len(dcm.plan(long).segments)
-
-    def interrupt_soon():
-        timer = threading.Timer(0.1, lambda: os.kill(os.getpid(), signal.SIGINT))
+    def interrupt(delay: float) -> threading.Timer:
+        timer = threading.Timer(delay, lambda: os.kill(os.getpid(), signal.SIGINT))
         timer.start()
         return timer
 
-    # In-process: planning stops at the next segment.
-    seen = []
-    timer = interrupt_soon()
+    # In-process: Ctrl-C as the first segment comes in (not at a fixed time, which a fast
+    # machine beats) stops planning at the next segment, long before the last one. The signal
+    # is sent from another thread once the callback has handed back to the planner.
+    long = long_task(16)
+    segments = len(dcm.plan(long).segments)
+    seen: list = []
+    first = threading.Event()
+
+    def on_segment(segment: dict) -> None:
+        seen.append(segment)
+        first.set()
+
+    def interrupt_after_the_first_segment() -> None:
+        first.wait(60.0)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    watcher = threading.Thread(target=interrupt_after_the_first_segment)
+    watcher.start()
     with pytest.raises(KeyboardInterrupt):
-        dcm.plan(long, on_segment=seen.append)
-    timer.join()
-    assert len(seen) < segments, (len(seen), segments)
-    # Waiting on the daemon: the wait ends while the daemon is still planning.
+        dcm.plan(long, on_segment=on_segment)
+    watcher.join()
+    assert 1 <= len(seen) < segments, (len(seen), segments)
+    # Waiting on the daemon: the wait ends while the daemon is still planning (this task takes
+    # it seconds, the interrupt comes after 0.1 s).
     client = dcm.Client(daemon)
-    timer = interrupt_soon()
+    timer = interrupt(0.1)
     with pytest.raises(KeyboardInterrupt):
-        client.plan(long)
+        client.plan(long_task(32))
     timer.join()
     assert client.health()["busy_workers"] >= 1
