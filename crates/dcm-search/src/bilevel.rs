@@ -406,9 +406,13 @@ impl<'a> Planner<'a> {
         let mut current = start.clone();
         let mut space = self.space.clone();
         space.set_goal(goal.phi);
+        space.set_partner(self.task.partner.as_ref().map(|p| p.params_at(t0)));
         let space = &space;
         let mut excluded: HashSet<(DiscreteState, Transition)> = HashSet::new();
         let mut stalled: HashSet<DiscreteState> = HashSet::new();
+        // The transitions planned so far, each with the state before it: where the search goes
+        // back to when it is stuck where the inner level took it.
+        let mut taken: Vec<(Snapshot, (DiscreteState, Transition))> = Vec::new();
         // Segments added at the end while the plan closes in on the goal, and how far it was.
         let mut settles = 0;
         let mut last_miss = f64::INFINITY;
@@ -444,6 +448,16 @@ impl<'a> Planner<'a> {
             outcome.graph_size = outcome.graph_size.max(result.generated);
             let (nodes, edges) = match result.outcome {
                 SearchOutcome::Found { nodes, edges, .. } => (nodes, edges),
+                SearchOutcome::Unreachable if !taken.is_empty() => {
+                    // Stuck where the inner level has taken the object (e.g. turned by the
+                    // partner while a hand was off, the hands now crossed over): take the last
+                    // transition back and search for another from before it.
+                    let (before, edge) = taken.pop().unwrap_or_else(|| unreachable!());
+                    excluded.insert(edge);
+                    outcome.rescues += 1;
+                    node = before.restore(&mut outcome, &mut current);
+                    continue 'search;
+                }
                 SearchOutcome::Unreachable => {
                     outcome.status = PlanStatus::Infeasible(format!(
                         "no structure of the motion reaches φ = {:.0}° from {:?}: all {} reachable discrete states explored",
@@ -582,7 +596,7 @@ impl<'a> Planner<'a> {
                             }
                             if let Some(n) = self.node_of(&current) {
                                 let alternative = astar(
-                                    &Excluding { space: &self.space, excluded: &excluded, stalled: &stalled },
+                                    &Excluding { space, excluded: &excluded, stalled: &stalled },
                                     n,
                                     self.settings.limits,
                                 );
@@ -621,6 +635,9 @@ impl<'a> Planner<'a> {
                         current = end;
                     }
                 }
+                if aimed.is_some() {
+                    taken.push((snapshot.clone(), edge));
+                }
                 // After a transition's last move: did the inner level land where the outer
                 // level aimed? If not, the rest of the path is stale.
                 if let Some(aimed) = aimed
@@ -638,6 +655,7 @@ impl<'a> Planner<'a> {
                         node = reached;
                     } else {
                         // A dead end: take the transition back and look for another.
+                        taken.pop();
                         excluded.insert(edge);
                         outcome.rescues += 1;
                         node = snapshot.clone().restore(&mut outcome, &mut current);

@@ -23,12 +23,13 @@ impl Contact {
 }
 
 /// Whether two contacts can hold the object against `load` (the force the hands must supply
-/// together, object frame; the torque about the centre must vanish) with each hand's force
-/// `a₁v₁ + a₂v₂` in the vertex form of `cone`, `0 ≤ aᵢ ≤ max_force`.
+/// together, object frame) and `torque` (what they must supply about the centre, N·m: zero
+/// with only the weight on it) with each hand's force `a₁v₁ + a₂v₂` in the vertex form of
+/// `cone`, `0 ≤ aᵢ ≤ max_force`.
 ///
 /// Three equations in four unknowns: with full rank the solutions are a line `a = p + t n`,
 /// and the bounds cut it to an interval in t; otherwise a small LP decides (Clarabel).
-pub fn two_hands_can_hold(contacts: [Contact; 2], cone: FrictionCone, max_force: f64, load: Vec2) -> bool {
+pub fn two_hands_can_hold(contacts: [Contact; 2], cone: FrictionCone, max_force: f64, load: Vec2, torque: f64) -> bool {
     // Columns: each hand's two cone edges as (f_x, f_z, τ).
     let mut a = [[0.0f64; 4]; 3];
     for (h, c) in contacts.iter().enumerate() {
@@ -39,7 +40,7 @@ pub fn two_hands_can_hold(contacts: [Contact; 2], cone: FrictionCone, max_force:
             a[2][j] = c.point.cross(*v);
         }
     }
-    let b = [load.x, load.z, 0.0];
+    let b = [load.x, load.z, torque];
     let det3 = |a: &[[f64; 4]; 3], cols: [usize; 3]| -> f64 {
         let m = |r: usize, c: usize| a[r][cols[c]];
         m(0, 0) * (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)) - m(0, 1) * (m(1, 0) * m(2, 2) - m(1, 2) * m(2, 0))
@@ -208,15 +209,39 @@ mod tests {
         let cone = FrictionCone::new(0.5);
         // Each hand carries half of 9.81 N by friction: needs a normal force ≥ 9.81 N, the
         // cone edges then reach (9.81 / cos) per coefficient — under 50 N, not under 5 N.
-        assert!(two_hands_can_hold([side(-0.18), side(0.18)], cone, 50.0, Vec2::new(0.0, 9.81)));
-        assert!(!two_hands_can_hold([side(-0.18), side(0.18)], cone, 5.0, Vec2::new(0.0, 9.81)));
+        assert!(two_hands_can_hold([side(-0.18), side(0.18)], cone, 50.0, Vec2::new(0.0, 9.81), 0.0));
+        assert!(!two_hands_can_hold([side(-0.18), side(0.18)], cone, 5.0, Vec2::new(0.0, 9.81), 0.0));
         // Without friction, side contacts cannot lift anything.
-        assert!(!two_hands_can_hold([side(-0.18), side(0.18)], FrictionCone::new(1e-6), 1e3, Vec2::new(0.0, 9.81)));
+        assert!(!two_hands_can_hold(
+            [side(-0.18), side(0.18)],
+            FrictionCone::new(1e-6),
+            1e3,
+            Vec2::new(0.0, 9.81),
+            0.0
+        ));
         // Two contacts underneath at ±0.1 m hold it; two on top cannot (they only push down).
         let under = |x: f64| Contact { point: Vec2::new(x, -0.32), normal: Vec2::new(0.0, -1.0) };
         let over = |x: f64| Contact { point: Vec2::new(x, 0.32), normal: Vec2::new(0.0, 1.0) };
-        assert!(two_hands_can_hold([under(-0.1), under(0.1)], cone, 50.0, Vec2::new(0.0, 9.81)));
-        assert!(!two_hands_can_hold([over(-0.1), over(0.1)], cone, 50.0, Vec2::new(0.0, 9.81)));
+        assert!(two_hands_can_hold([under(-0.1), under(0.1)], cone, 50.0, Vec2::new(0.0, 9.81), 0.0));
+        assert!(!two_hands_can_hold([over(-0.1), over(0.1)], cone, 50.0, Vec2::new(0.0, 9.81), 0.0));
+    }
+
+    #[test]
+    fn side_contacts_resist_a_torque_up_to_what_friction_gives() {
+        // Each hand's friction at 0.18 m, with one cone edge at its bound: 2 · 0.18 · 50 · sin θ,
+        // tan θ = μ (8.05 N·m at μ = 0.5), either way round; weightless.
+        let cone = FrictionCone::new(0.5);
+        let most = 2.0 * 0.18 * 50.0 * 0.5f64.atan().sin();
+        for sign in [1.0, -1.0] {
+            assert!(two_hands_can_hold([side(-0.18), side(0.18)], cone, 50.0, Vec2::new(0.0, 0.0), sign * 0.99 * most));
+            assert!(!two_hands_can_hold(
+                [side(-0.18), side(0.18)],
+                cone,
+                50.0,
+                Vec2::new(0.0, 0.0),
+                sign * 1.01 * most
+            ));
+        }
     }
 
     #[test]
@@ -280,12 +305,12 @@ mod tests {
             }
         }
 
-        /// The interval test agrees with the LP on random contacts and loads.
+        /// The interval test agrees with the LP on random contacts, loads and torques.
         #[test]
         fn the_interval_test_agrees_with_the_lp(
             b1 in 0.0f64..std::f64::consts::TAU, b2 in 0.0f64..std::f64::consts::TAU,
             r1 in 0.1f64..0.4, r2 in 0.1f64..0.4,
-            lx in -10.0f64..10.0, lz in -10.0f64..10.0, mu in 0.1f64..1.0, max in 1.0f64..60.0,
+            lx in -10.0f64..10.0, lz in -10.0f64..10.0, tau in -4.0f64..4.0, mu in 0.1f64..1.0, max in 1.0f64..60.0,
         ) {
             let c = |b: f64, r: f64| Contact { point: Vec2::polar(b).scale(r), normal: Vec2::polar(b) };
             let contacts = [c(b1, r1), c(b2, r2)];
@@ -298,12 +323,12 @@ mod tests {
                     a[2][2 * h + k] = ct.point.cross(*v);
                 }
             }
-            let fast = two_hands_can_hold(contacts, cone, max, Vec2::new(lx, lz));
-            let lp = lp_can_hold(&a, &[lx, lz, 0.0], max);
+            let fast = two_hands_can_hold(contacts, cone, max, Vec2::new(lx, lz), tau);
+            let lp = lp_can_hold(&a, &[lx, lz, tau], max);
             // Near the boundary of feasibility the two may differ by the LP's tolerance.
             if fast != lp {
-                let shrunk = two_hands_can_hold(contacts, cone, max * 0.999, Vec2::new(lx, lz));
-                let grown = two_hands_can_hold(contacts, cone, max * 1.001, Vec2::new(lx, lz));
+                let shrunk = two_hands_can_hold(contacts, cone, max * 0.999, Vec2::new(lx, lz), tau);
+                let grown = two_hands_can_hold(contacts, cone, max * 1.001, Vec2::new(lx, lz), tau);
                 prop_assert!(shrunk != grown, "fast {fast}, lp {lp}");
             }
         }

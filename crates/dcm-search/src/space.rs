@@ -10,7 +10,7 @@
 
 use std::f64::consts::TAU;
 
-use dcm_core::{FrictionCone, Side, Task, Vec2};
+use dcm_core::{FrictionCone, PartnerParams, Side, Task, Vec2};
 
 use crate::astar::SearchProblem;
 use crate::quasistatic::{Contact, PartnerWrench, one_hand_can_hold, two_hands_can_hold};
@@ -124,6 +124,8 @@ pub struct StateSpace {
     can_hold_alone: Vec<bool>,
     /// For a task carried within limits (`Task::carrying`): the stricter rule (5).
     lone_hold: Option<LoneHold>,
+    /// Rule (4) with the partner's torque, for two hands at rest: see [`PartnerTwist`].
+    partner_twist: PartnerTwist,
     min_radius: f64,
     goal_phi: i32,
 }
@@ -147,6 +149,55 @@ struct LoneHold {
     x: [f64; 2],
     z: [f64; 2],
     angle: f64,
+}
+
+/// Rule (4) with a partner who turns the object: at rest at a node the partner's spring puts
+/// `K_p,φ (φ* − φ)` on it (the orientation unwrapped: a partner a whole turn from their goal
+/// pulls with a whole turn's torque), and the two hands must hold that as well as the weight,
+/// with their forces in the friction cone (rule 3). The partner's force is taken as zero:
+/// translation is not in the graph.
+///
+/// It judges a start (at rest, by definition), not the graph's nodes: as a rule of every node
+/// it cut the graph apart under a partner far from their goal (`dcm bench bilevel` fell to
+/// 75/75/65/10 % in groups ii–v), while the inner level, which plans the dynamics, lets the
+/// partner turn the object while a hand is off and lands it where the search goes on from.
+#[derive(Clone, Debug)]
+struct PartnerTwist {
+    cone: FrictionCone,
+    max_force: f64,
+    weight: f64,
+    /// K_p,φ (N·m/rad; 0: no partner, or one who does not turn it) and the partner's goal
+    /// orientation φ* (rad).
+    stiffness: f64,
+    goal: f64,
+}
+
+impl PartnerTwist {
+    fn of(task: &Task, max_force: f64) -> Self {
+        let mut twist = Self {
+            cone: FrictionCone::new(task.object.friction),
+            max_force,
+            weight: task.object.mass * task.gravity.acceleration(),
+            stiffness: 0.0,
+            goal: 0.0,
+        };
+        twist.set(task.partner.as_ref().map(|p| &p.initial));
+        twist
+    }
+
+    fn set(&mut self, params: Option<&PartnerParams>) {
+        (self.stiffness, self.goal) = params.map_or((0.0, 0.0), |p| (p.stiffness[2], p.goal.phi));
+    }
+
+    /// Whether hands at `contacts` (object frame) hold the object at orientation `phi`.
+    fn holds(&self, contacts: [Contact; 2], phi: f64) -> bool {
+        if self.stiffness == 0.0 {
+            return true;
+        }
+        let load = Vec2::new(0.0, self.weight).rotated(-phi);
+        let torque = -self.stiffness * (self.goal - phi);
+        two_hands_can_hold(contacts, self.cone, self.max_force, load, torque)
+    }
 }
 
 impl LoneHold {
@@ -285,7 +336,7 @@ impl StateSpace {
                     let ok = l != r
                         && pl.x < pr.x - 1e-9 // (1), not by rounding
                         && (pl - pr).norm() >= settings.min_hand_distance // (2)
-                        && two_hands_can_hold([slots[l], slots[r]], cone, max_force, load); // (3), (4)
+                        && two_hands_can_hold([slots[l], slots[r]], cone, max_force, load, 0.0); // (3), (4)
                     feasible[(o as usize * n + l) * n + r] = ok;
                 }
             }
@@ -307,6 +358,7 @@ impl StateSpace {
             feasible,
             can_hold_alone,
             lone_hold: LoneHold::of(task, max_force),
+            partner_twist: PartnerTwist::of(task, max_force),
             min_radius: spline.min_radius(),
             goal_phi,
         })
@@ -330,6 +382,12 @@ impl StateSpace {
     /// Sets the goal orientation (rad), e.g. when the partner changes their mind.
     pub fn set_goal(&mut self, phi: f64) {
         self.goal_phi = (phi / self.step).round() as i32;
+    }
+
+    /// Sets the partner whose torque two hands must hold at every node (rule 4), e.g. the
+    /// parameters in force when a replanning starts; `None`: no partner.
+    pub fn set_partner(&mut self, params: Option<&PartnerParams>) {
+        self.partner_twist.set(params);
     }
 
     /// The slot nearest to a polar contact angle.
@@ -372,6 +430,19 @@ impl StateSpace {
         }
         let (l, r) = (state.left as usize, state.right as usize);
         l < n && r < n && self.feasible[(self.orientation(state.phi) * n + l) * n + r]
+    }
+
+    /// Whether two hands at `state` can hold the object at rest against the partner's torque
+    /// there as well as its weight (see [`PartnerTwist`]); true for one hand, and for a partner
+    /// who does not turn the object. A start where they cannot is no state of rest: the
+    /// partner's spring turns the object away at once, whatever the hands do.
+    pub fn holds_against_partner(&self, state: &DiscreteState) -> bool {
+        let n = self.settings.slots;
+        let (l, r) = (state.left as usize, state.right as usize);
+        self.sides.len() == 1
+            || (l < n
+                && r < n
+                && self.partner_twist.holds([self.slots[l], self.slots[r]], state.phi as f64 * self.step))
     }
 
     /// Rule (5): whether `slot` can hold alone at orientation `phi` (for a carried task, also

@@ -332,3 +332,49 @@ fn a_carried_object_is_held_alone_only_from_where_it_can_be() {
     let still = StateSpace::new(&task, GridSettings::default()).expect("space");
     assert!(!still.holds_alone(0, side) && still.holds_alone(0, under));
 }
+
+/// A box turned by a partner far from their goal (`K_p,φ (φ* − φ)` = 2 N·m/rad × 354°): hands
+/// at the sides' centres hold its weight but not that torque, hands that reach round the
+/// corners do; a partner at their goal leaves the weight only, and no partner no torque.
+#[test]
+fn a_start_holds_against_the_partners_torque_or_not() {
+    let mut task = task("dyadic_box_rotate_180.toml");
+    let far = (-354f64).to_radians();
+    task.goal.pose.phi = far;
+    task.partner.as_mut().expect("partner").initial.goal.phi = far;
+    let mut space = StateSpace::new(&task, GridSettings::default()).expect("space");
+    let sides = DiscreteState { phi: 0, left: 7, right: 0 };
+    assert!(space.is_feasible(&sides), "rules (1)-(4) with the weight only");
+    assert!(!space.holds_against_partner(&sides), "12.4 N·m is more than side friction gives");
+    let corners = (0..16u16)
+        .flat_map(|l| (0..16u16).map(move |r| DiscreteState { phi: 0, left: l, right: r }))
+        .filter(|s| space.is_feasible(s) && space.holds_against_partner(s))
+        .count();
+    assert!(corners > 0, "some grasp holds the start");
+    // The same hands where the partner is 30° from their goal (0.6 N·m): they hold.
+    assert!(space.holds_against_partner(&DiscreteState { phi: -11, ..sides }));
+    space.set_partner(None);
+    assert!(space.holds_against_partner(&sides));
+}
+
+/// The partner swings the box round while the left hand is off (the inner level plans it so:
+/// one hand cannot hold 10 N·m), and the hands end crossed over where no transition goes on;
+/// the planner takes transitions back until one leads on, and reaches the goal.
+#[test]
+fn a_dead_end_the_inner_level_led_to_is_backed_out_of() {
+    let mut task = task("dyadic_box_rotate_180.toml");
+    let goal = (-302.47f64).to_radians();
+    task.goal.pose.phi = goal;
+    task.partner.as_mut().expect("partner").initial.goal.phi = goal;
+    task.time.max_total = 100.8;
+    task.start_contacts = vec![
+        dcm_core::ContactAngle { side: dcm_core::Side::Left, beta: 112.5f64.to_radians() },
+        dcm_core::ContactAngle { side: dcm_core::Side::Right, beta: 270f64.to_radians() },
+    ];
+    let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
+    let outcome = planner.plan(&mut |_, _| {});
+    assert_eq!(outcome.status, PlanStatus::Ok);
+    assert!(outcome.rescues >= 1, "a transition was taken back");
+    let end = outcome.plan.expect("plan").knots.last().expect("knots").pose;
+    assert!(end.x.hypot(end.z) < 0.02 && (end.phi - goal).abs() < 2f64.to_radians(), "{end:?}");
+}

@@ -129,9 +129,37 @@ pub fn run(
         for _ in 0..per_group {
             // A rotation in the group's range, either way, and random feasible start contacts.
             let delta = (lo + (hi - lo) * rng.unit()).to_radians() * if rng.unit() < 0.5 { -1.0 } else { 1.0 };
+            // Feasible as the outer level's rules have it, the partner's torque included: the
+            // hands hold the object at rest at the start (its partner aims at the task's goal).
+            let mut grid = grid.clone();
+            let partner = base.partner.as_ref().map(|p| dcm_core::PartnerParams {
+                goal: Pose::new(base.start.pose.x, base.start.pose.z, base.start.pose.phi + delta),
+                ..p.initial
+            });
+            grid.set_partner(partner.as_ref());
+            let holds = |l: u16, r: u16| {
+                let state = dcm_search::DiscreteState { phi: 0, left: l, right: r };
+                grid.is_feasible(&state) && grid.holds_against_partner(&state)
+            };
+            if !(0..16).any(|l| (0..16).any(|r| holds(l, r))) {
+                failures.push(format!("Δφ {:.0}°: no start contacts hold against the partner", delta.to_degrees()));
+                rows.push(TaskRun {
+                    ok: false,
+                    changes: 0,
+                    segments: 0,
+                    graph: 0,
+                    first_ms: f64::NAN,
+                    per_segment_ms: Vec::new(),
+                    total_ms: f64::NAN,
+                    horizon: 0.0,
+                    fallbacks: 0,
+                    rescues: 0,
+                });
+                continue;
+            }
             let (left, right) = loop {
                 let (l, r) = ((rng.unit() * 16.0) as u16 % 16, (rng.unit() * 16.0) as u16 % 16);
-                if grid.is_feasible(&dcm_search::DiscreteState { phi: 0, left: l, right: r }) {
+                if holds(l, r) {
                     break (l, r);
                 }
             };
@@ -162,7 +190,7 @@ pub fn run(
                 let end = o.plan.as_ref().and_then(|p| p.knots.last()).map(|k| k.pose);
                 failures.push(match (&o.status, end) {
                     (PlanStatus::Infeasible(why), _) => {
-                        format!("Δφ {:.0}°, slots {left}/{right}: INFEASIBLE: {why}", delta.to_degrees())
+                        format!("Δφ {:.2}°, slots {left}/{right}: INFEASIBLE: {why}", delta.to_degrees())
                     }
                     (PlanStatus::Ok | PlanStatus::Incomplete(_), Some(p)) => format!(
                         "Δφ {:.2}°, slots {left}/{right}: ended at ({:.3}, {:.3}, {:.1}°), {} fallbacks; segments {}",
@@ -205,7 +233,8 @@ pub fn run(
                 rescues: o.rescues,
             });
         }
-        let m = |f: &dyn Fn(&TaskRun) -> f64| median(rows.iter().map(f).collect());
+        // Over the tasks that were posed (one with no start to hold has no timings).
+        let m = |f: &dyn Fn(&TaskRun) -> f64| median(rows.iter().map(f).filter(|v| !v.is_nan()).collect());
         groups.push(GroupRow {
             group: name.into(),
             rotation_deg: (lo, hi),
