@@ -116,6 +116,10 @@ pub enum SegmentOrigin {
         /// Statistics of the failed solve, if it ran.
         stats: Option<SolverStats>,
     },
+    /// No solve: the object held at rest where the segment before left it, the hands where
+    /// they are with their forces, until a replanning takes over at the time it was asked for
+    /// (the plan ended before the partner changed their mind, and nobody knew they would).
+    Hold,
 }
 
 /// What the solver reported for a segment.
@@ -197,6 +201,13 @@ pub enum PlanError {
     },
 }
 
+/// The largest speed (m/s, rad/s) at which a plan's end counts as at rest for
+/// [`Plan::held_until`].
+pub const HOLD_SPEED: f64 = 1e-3;
+
+/// How long (s) a hold's forces take to go over from the plan's last ones to the holding ones.
+pub const HOLD_BLEND: f64 = 0.05;
+
 impl Plan {
     /// The agent's force effort ∫ Σ_κ |f_κ| dt (N·s), trapezoidal over the knots.
     pub fn force_effort(&self) -> f64 {
@@ -230,6 +241,66 @@ impl Plan {
             s
         }));
         Ok(())
+    }
+
+    /// The plan held at its end until `t` (a [`SegmentOrigin::Hold`] segment): the object at
+    /// rest where the plan left it, the hands where they are, their forces going over in
+    /// [`HOLD_BLEND`] from the plan's last ones (which may decelerate the object) to `forces`
+    /// (one per end-effector: those that hold it at rest), their gains kept. Refused where the
+    /// plan does not end at rest (an object in motion is not held by keeping still), where `t`
+    /// is not after its end, or with a force per end-effector missing.
+    pub fn held_until(&self, t: f64, forces: &[Vec2]) -> Result<Plan, PlanError> {
+        let last =
+            self.knots.last().ok_or_else(|| PlanError::Inconsistent("an empty plan has no end to hold".into()))?;
+        let end = last.t;
+        if !(t > end && t.is_finite()) {
+            return Err(PlanError::Inconsistent(format!(
+                "a hold until {t} s must end after the plan's end at {end} s"
+            )));
+        }
+        if forces.len() != last.end_effectors.len() || forces.iter().any(|f| !(f.x.is_finite() && f.z.is_finite())) {
+            return Err(PlanError::Inconsistent(format!(
+                "a hold needs a finite force for each of the {} end-effectors, got {forces:?}",
+                last.end_effectors.len()
+            )));
+        }
+        let speed = last.velocity.to_array().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if speed > HOLD_SPEED {
+            return Err(PlanError::Inconsistent(format!(
+                "the plan ends in motion ({speed:.3} m/s or rad/s), not at rest to be held"
+            )));
+        }
+        let in_contact: Vec<bool> = last.end_effectors.iter().map(|e| e.in_contact).collect();
+        let held = |at: f64| {
+            let mut k = last.clone();
+            k.t = at;
+            k.velocity = Twist::default();
+            for (e, f) in k.end_effectors.iter_mut().zip(forces) {
+                e.force = if e.in_contact { *f } else { Vec2::default() };
+                e.polar_rates = e.polar_rates.map(|_| [0.0; 2]);
+            }
+            k
+        };
+        let blend = HOLD_BLEND.min(0.5 * (t - end));
+        let primitive = self.segments.last().map_or_else(|| "hold".to_string(), |s| s.primitive.clone());
+        Ok(Plan {
+            format_version: self.format_version,
+            task: self.task.clone(),
+            object: self.object.clone(),
+            end_effectors: self.end_effectors.clone(),
+            knots: vec![last.clone(), held(end + blend), held(t)],
+            phases: vec![PhaseTiming { start: end, duration: t - end, in_contact: in_contact.clone() }],
+            structure: Structure {
+                rows: self
+                    .structure
+                    .rows
+                    .iter()
+                    .zip(&in_contact)
+                    .map(|(r, &c)| StructureRow { end_effector: r.end_effector, in_contact: vec![c] })
+                    .collect(),
+            },
+            segments: vec![Segment { primitive, start: end, end: t, origin: SegmentOrigin::Hold }],
+        })
     }
 
     /// The plan up to the end of its first segment that ends at or after `t` (the segment in
@@ -591,6 +662,32 @@ mod tests {
             let s = plan.at(t).expect("in span");
             assert!((s.pose.x - (t.powi(3) - t)).abs() < 1e-12, "t = {t}");
         }
+    }
+
+    #[test]
+    fn a_plan_at_rest_is_held_with_the_forces_given_and_round_trips() {
+        let mut plan = sample_plan(1.0);
+        let end = plan.span().expect("span").1;
+        // In motion at its end: refused.
+        assert!(plan.held_until(end + 1.0, &[Vec2::default(); 2]).is_err());
+        if let Some(last) = plan.knots.last_mut() {
+            last.velocity = Twist::default();
+        }
+        assert!(plan.held_until(end, &[Vec2::default(); 2]).is_err(), "not after the end");
+        assert!(plan.held_until(end + 1.0, &[Vec2::default()]).is_err(), "a force per end-effector");
+        let forces = [Vec2::new(0.0, 0.0), Vec2::new(-1.0, 9.81)];
+        let hold = plan.held_until(end + 1.0, &forces).expect("held");
+        assert_eq!(hold.segments.len(), 1);
+        assert_eq!(hold.segments[0].origin, SegmentOrigin::Hold);
+        let last = hold.knots.last().expect("knots");
+        assert_eq!((last.t, last.pose), (end + 1.0, plan.knots.last().expect("knots").pose));
+        // The free left hand pushes nothing; the right one holds with the force given.
+        assert_eq!(last.end_effectors[0].force, Vec2::default());
+        assert_eq!(last.end_effectors[1].force, forces[1]);
+        assert!((hold.knots[1].t - end - HOLD_BLEND).abs() < 1e-12);
+        plan.append(hold).expect("appends");
+        plan.validate().expect("a valid plan");
+        assert_eq!(Plan::from_json(&plan.to_json()).expect("reads back"), plan);
     }
 
     #[test]

@@ -217,8 +217,10 @@ impl PyPlan {
             let (fallback, reason, stats) = match &s.origin {
                 SegmentOrigin::Solved { stats } => (false, None, Some(stats)),
                 SegmentOrigin::Fallback { reason, stats } => (true, Some(reason.clone()), stats.as_ref()),
+                SegmentOrigin::Hold => (false, None, None),
             };
             d.set_item("fallback", fallback)?;
+            d.set_item("hold", matches!(s.origin, SegmentOrigin::Hold))?;
             d.set_item("reason", reason)?;
             let solver = match stats {
                 Some(st) => {

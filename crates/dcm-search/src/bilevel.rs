@@ -137,6 +137,25 @@ pub struct SegmentReport {
     pub exact_goal: bool,
 }
 
+impl SegmentReport {
+    /// The report of a hold ([`dcm_core::plan::SegmentOrigin::Hold`]) of `duration` at
+    /// `index`: no solve, status `hold`.
+    pub fn hold(index: usize, primitive: &str, duration: f64) -> Self {
+        Self {
+            index,
+            primitive: primitive.to_string(),
+            transition: format!("hold for {duration:.2} s"),
+            status: "hold".into(),
+            iterations: 0,
+            solve_ms: 0.0,
+            fallback: false,
+            ready_ms: 0.0,
+            duration,
+            exact_goal: false,
+        }
+    }
+}
+
 /// The planner's result.
 #[derive(Clone, Debug)]
 pub struct PlanOutcome {

@@ -124,6 +124,67 @@ fn lp_can_hold(a: &[[f64; 4]; 3], b: &[f64; 3], max_force: f64) -> bool {
     matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved)
 }
 
+/// The least forces (sum of squared cone coefficients) with which hands at `contacts` (world
+/// frame: points from the centre of mass, outward normals) hold the object at rest against
+/// `load` (the force they must supply together, world frame) and `torque` (N·m about the
+/// centre), each inside `cone` with coefficients in `[0, max_force]` that sum to at least
+/// `min_force` per hand (a least squeeze keeps every hand on the object, not only those the
+/// load needs); `None` if they cannot. A small QP (Clarabel), for a plan that holds still where
+/// it ended.
+pub fn holding_forces(
+    contacts: &[Contact],
+    cone: FrictionCone,
+    [min_force, max_force]: [f64; 2],
+    load: Vec2,
+    torque: f64,
+) -> Option<Vec<Vec2>> {
+    let n = 2 * contacts.len();
+    if n == 0 {
+        return None;
+    }
+    let edges: Vec<[Vec2; 2]> = contacts.iter().map(|c| cone.edges(c.normal)).collect();
+    // Rows: the three equilibrium equations (zero cone), then −a ≤ 0, a ≤ max and, per hand,
+    // −(a₁ + a₂) ≤ −min.
+    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
+    for j in 0..n {
+        let (c, v) = (&contacts[j / 2], edges[j / 2][j % 2]);
+        for (r, value) in [v.x, v.z, c.point.cross(v)].into_iter().enumerate() {
+            if value != 0.0 {
+                rowval.push(r);
+                nzval.push(value);
+            }
+        }
+        rowval.push(3 + j);
+        nzval.push(-1.0);
+        rowval.push(3 + n + j);
+        nzval.push(1.0);
+        rowval.push(3 + 2 * n + j / 2);
+        nzval.push(-1.0);
+        colptr.push(rowval.len());
+    }
+    let hands = contacts.len();
+    let g = CscMatrix::new(3 + 2 * n + hands, n, colptr, rowval, nzval);
+    let p = CscMatrix::identity(n);
+    let q = vec![0.0; n];
+    let mut h = vec![load.x, load.z, torque];
+    h.extend(std::iter::repeat_n(0.0, n));
+    h.extend(std::iter::repeat_n(max_force, n));
+    h.extend(std::iter::repeat_n(-min_force, hands));
+    let cones = [SupportedConeT::ZeroConeT(3), SupportedConeT::NonnegativeConeT(2 * n + hands)];
+    let settings = DefaultSettingsBuilder::default().verbose(false).build().ok()?;
+    let mut solver = DefaultSolver::new(&p, &q, &g, &h, &cones, settings).ok()?;
+    solver.solve();
+    if !matches!(solver.solution.status, SolverStatus::Solved) {
+        return None;
+    }
+    let a = &solver.solution.x;
+    Some(
+        (0..contacts.len())
+            .map(|k| edges[k][0].scale(a[2 * k].max(0.0)) + edges[k][1].scale(a[2 * k + 1].max(0.0)))
+            .collect(),
+    )
+}
+
 /// The partner's wrench on the object while a hand holds alone, as bounds per component
 /// (world frame: N, N, N·m; infinite where nothing bounds it). With SPEC §1's spring-damper at
 /// rest this is `K_p ⊙ (y* − y)` over the poses the object may take (its corridor round the
@@ -224,6 +285,42 @@ mod tests {
         let over = |x: f64| Contact { point: Vec2::new(x, 0.32), normal: Vec2::new(0.0, 1.0) };
         assert!(two_hands_can_hold([under(-0.1), under(0.1)], cone, 50.0, Vec2::new(0.0, 9.81), 0.0));
         assert!(!two_hands_can_hold([over(-0.1), over(0.1)], cone, 50.0, Vec2::new(0.0, 9.81), 0.0));
+    }
+
+    #[test]
+    fn holding_forces_balance_the_load_inside_the_cones() {
+        let cone = FrictionCone::new(0.5);
+        let contacts = [side(-0.18), side(0.18)];
+        // The weight and a 1 N·m twist: the forces sum to the load, their torque to the twist.
+        let (load, torque) = (Vec2::new(0.0, 9.81), 1.0);
+        let f = holding_forces(&contacts, cone, [0.0, 50.0], load, torque).expect("side hands hold it");
+        let sum = f[0] + f[1];
+        let moment = contacts[0].point.cross(f[0]) + contacts[1].point.cross(f[1]);
+        assert!((sum - load).norm() < 1e-6 && (moment - torque).abs() < 1e-6, "{f:?}");
+        for (c, f) in contacts.iter().zip(&f) {
+            let (normal, tangential) = (-f.dot(c.normal), f.cross(c.normal).abs());
+            assert!(normal > 0.0 && tangential <= 0.5 * normal + 1e-6, "{f:?} outside the cone");
+        }
+        // Symmetric: each hand carries half the weight.
+        let even = holding_forces(&contacts, cone, [0.0, 50.0], load, 0.0).expect("holds");
+        assert!((even[0].z - even[1].z).abs() < 1e-6 && (even[0].z - 4.905).abs() < 1e-6, "{even:?}");
+        // A hand under the centre carries it alone; with a least squeeze the one on top pushes
+        // too (its coefficients summing to at least 2 N: a normal force of 2 cos θ or more).
+        let under = Contact { point: Vec2::new(0.0, -0.32), normal: Vec2::new(0.0, -1.0) };
+        let over = Contact { point: Vec2::new(0.0, 0.32), normal: Vec2::new(0.0, 1.0) };
+        let pair = [over, under];
+        let loose = holding_forces(&pair, cone, [0.0, 50.0], load, 0.0).expect("holds");
+        assert!(loose[0].norm() < 1e-4, "{loose:?}");
+        let squeezed = holding_forces(&pair, cone, [2.0, 50.0], load, 0.0).expect("holds");
+        assert!(-squeezed[0].dot(pair[0].normal) >= 2.0 * 0.5f64.atan().cos() - 1e-6, "{squeezed:?}");
+        let sum = squeezed[0] + squeezed[1];
+        assert!((sum - load).norm() < 1e-6, "{squeezed:?}");
+        // A hand at the side cannot be squeezed against one underneath (its push through the
+        // centre needs the other's friction, whose torque needs more of its own, without end).
+        assert_eq!(holding_forces(&[side(-0.18), under], cone, [2.0, 50.0], load, 0.0), None);
+        // What the cones cannot carry: no forces.
+        assert_eq!(holding_forces(&contacts, cone, [0.0, 50.0], load, 9.0), None);
+        assert_eq!(holding_forces(&[], cone, [0.0, 50.0], load, 0.0), None);
     }
 
     #[test]

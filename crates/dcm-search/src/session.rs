@@ -7,6 +7,7 @@ use dcm_core::transcription::{EndEffectorStart, SegmentStart};
 use dcm_core::{Plan, Pose, State, Task};
 
 use crate::bilevel::{PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport};
+use crate::quasistatic::{Contact, holding_forces};
 
 /// One replanning.
 #[derive(Clone, Debug)]
@@ -141,7 +142,20 @@ impl Session {
                         })
                         .collect(),
                 });
-                let from = prefix.span().map_or(0.0, |(_, e)| e);
+                let mut from = prefix.span().map_or(0.0, |(_, e)| e);
+                // The plan ended before the replanning's time: the robot holds the object where
+                // it left it until then (it did not know the partner would change their mind),
+                // and the new leg starts at `at`, with the partner as they are from then on.
+                if from < at - 1e-9
+                    && let Some(forces) = holding_forces_at_end(&self.task, &prefix, from)
+                    && let Ok(hold) = prefix.held_until(at, &forces)
+                {
+                    let _ = prefix.append(hold);
+                    let index = prefix.segments.len() - 1;
+                    self.reports.truncate(index);
+                    self.reports.push(SegmentReport::hold(index, &prefix.segments[index].primitive, at - from));
+                    from = at;
+                }
                 (Some(prefix), start, from)
             }
             None => (None, None, 0.0),
@@ -191,6 +205,53 @@ impl Session {
                 && (k.pose.phi - self.goal.phi).abs() < 5f64.to_radians()
         })
     }
+}
+
+/// The least sum of cone coefficients (N) of every hand in a hold: a squeeze that keeps a hand
+/// the load does not need on the object (with none, such a hand drifted off in a long hold
+/// and was not there when the replanned leg pushed with it).
+const HOLD_SQUEEZE: f64 = 2.0;
+
+/// The forces with which the hands in contact at the plan's last knot hold the object at rest
+/// there against its weight and the partner's spring (the parameters in force at `t`), inside
+/// the friction cone the inner level plans in and under the force bound; `None` if they cannot
+/// (or no hand is in contact).
+fn holding_forces_at_end(task: &Task, plan: &Plan, t: f64) -> Option<Vec<dcm_core::Vec2>> {
+    use dcm_core::Vec2;
+    let last = plan.knots.last()?;
+    let spline = task.object.shape.spline();
+    let pose = last.pose;
+    let held: Vec<(usize, Contact)> = last
+        .end_effectors
+        .iter()
+        .enumerate()
+        .filter(|(_, e)| e.in_contact)
+        .map(|(i, e)| {
+            let beta = e.contact_angle.unwrap_or_else(|| {
+                let q = pose.to_object_frame(e.position);
+                q.z.atan2(q.x)
+            });
+            let b = spline.boundary(beta);
+            (i, Contact { point: b.point, normal: b.normal }.rotated(pose.phi))
+        })
+        .collect();
+    let lambda = task.partner.as_ref().map_or([0.0; 3], |p| p.params_at(t).wrench(pose.to_array(), [0.0; 3]));
+    let weight = task.object.mass * task.gravity.acceleration();
+    let load = Vec2::new(-lambda[0], weight - lambda[1]);
+    let cone = dcm_core::FrictionCone::new(
+        task.object.friction * (1.0 - dcm_core::transcription::TranscriptionOptions::default().friction_margin),
+    );
+    let max_force = task.agent.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min);
+    let contacts: Vec<Contact> = held.iter().map(|(_, c)| *c).collect();
+    // With the squeeze if the grasp allows it (a hand at the side cannot be squeezed against
+    // one underneath), else without.
+    let forces = holding_forces(&contacts, cone, [HOLD_SQUEEZE, max_force], load, -lambda[2])
+        .or_else(|| holding_forces(&contacts, cone, [0.0, max_force], load, -lambda[2]))?;
+    let mut all = vec![Vec2::default(); last.end_effectors.len()];
+    for ((i, _), f) in held.iter().zip(forces) {
+        all[*i] = f;
+    }
+    Some(all)
 }
 
 /// An impact task (SPEC §6) planned by the impact-aware transcription: one segment, one

@@ -378,3 +378,35 @@ fn a_dead_end_the_inner_level_led_to_is_backed_out_of() {
     let end = outcome.plan.expect("plan").knots.last().expect("knots").pose;
     assert!(end.x.hypot(end.z) < 0.02 && (end.phi - goal).abs() < 2f64.to_radians(), "{end:?}");
 }
+
+/// A goal that changes after the plan has ended: the plan holds the object where it left it
+/// until then (no replanned leg before the partner changed their mind), with forces that hold
+/// it at rest against its weight and the partner's spring inside the cones, and the new leg
+/// starts at the switch.
+#[test]
+fn a_goal_changed_after_the_plan_ended_is_held_for_until_then() {
+    let task = task("cylinder_m45_to_90.toml");
+    let (session, first) = plan_with_switches(&task, PlannerSettings::for_task(&task), &mut |_, _| {}).expect("plans");
+    let first_end = first.plan.as_ref().and_then(Plan::span).expect("first plan").1;
+    let at = task.goal_switches[0].0;
+    assert!(first_end < at, "the first plan ends at {first_end} s, before the switch at {at} s");
+    let plan = session.plan().expect("plan");
+    let holds: Vec<_> =
+        plan.segments.iter().filter(|s| matches!(s.origin, dcm_core::plan::SegmentOrigin::Hold)).collect();
+    assert_eq!(holds.len(), 1, "{:?}", plan.segments);
+    assert!((holds[0].start - first_end).abs() < 1e-9 && (holds[0].end - at).abs() < 1e-9, "{:?}", holds[0]);
+    assert_eq!(session.replans()[0].from, at);
+    assert_eq!(session.reports().len(), plan.segments.len());
+    // At rest, and the held forces balance the weight and the partner at the held pose.
+    let held: Vec<_> = plan.knots.iter().filter(|k| k.t > first_end + 1e-9 && k.t <= at + 1e-9).collect();
+    assert!(!held.is_empty());
+    for k in held {
+        assert!(k.velocity.to_array().iter().all(|v| v.abs() < 1e-12));
+        let p = task.partner.as_ref().expect("partner").params_at(first_end);
+        let lambda = p.wrench(k.pose.to_array(), [0.0; 3]);
+        let sum = k.end_effectors.iter().fold(dcm_core::Vec2::default(), |s, e| s + e.force);
+        let weight = task.object.mass * task.gravity.acceleration();
+        assert!((sum.x + lambda[0]).abs() < 1e-4 && (sum.z + lambda[1] - weight).abs() < 1e-4, "{sum:?}");
+    }
+    assert!(session.reached_goal());
+}

@@ -222,7 +222,7 @@ impl Recorder {
             let (stats, fallback) = match &segment.origin {
                 SegmentOrigin::Solved { stats } => (stats, false),
                 SegmentOrigin::Fallback { stats: Some(stats), .. } => (stats, true),
-                SegmentOrigin::Fallback { stats: None, .. } => continue,
+                SegmentOrigin::Fallback { stats: None, .. } | SegmentOrigin::Hold => continue,
             };
             let message = pb::SolverStatistics {
                 session_id: session,

@@ -227,6 +227,7 @@ impl From<&dcm_core::Plan> for pb::Plan {
                     let (fallback, fallback_reason, stats) = match &s.origin {
                         SegmentOrigin::Solved { stats } => (false, String::new(), Some(stats)),
                         SegmentOrigin::Fallback { reason, stats } => (true, reason.clone(), stats.as_ref()),
+                        SegmentOrigin::Hold => (false, String::new(), None),
                     };
                     pb::PlanSegment {
                         primitive: s.primitive.clone(),
@@ -235,6 +236,7 @@ impl From<&dcm_core::Plan> for pb::Plan {
                         fallback,
                         fallback_reason,
                         solver: stats.map(pb::SolverStatistics::from),
+                        hold: matches!(s.origin, SegmentOrigin::Hold),
                     }
                 })
                 .collect(),
@@ -341,12 +343,19 @@ impl pb::Plan {
                 .enumerate()
                 .map(|(i, s)| {
                     let stats = s.solver.as_ref().map(dcm_core::plan::SolverStats::from);
-                    let origin = match (s.fallback, stats) {
-                        (false, Some(stats)) => SegmentOrigin::Solved { stats },
-                        (false, None) => {
+                    let origin = match (s.fallback, s.hold, stats) {
+                        (false, false, Some(stats)) => SegmentOrigin::Solved { stats },
+                        (false, false, None) => {
                             return Err(format!("{field}.segments[{i}].solver: missing for a solved segment"));
                         }
-                        (true, stats) => SegmentOrigin::Fallback { reason: s.fallback_reason.clone(), stats },
+                        (false, true, None) => SegmentOrigin::Hold,
+                        (false, true, Some(_)) => {
+                            return Err(format!("{field}.segments[{i}].solver: a hold has no solve"));
+                        }
+                        (true, false, stats) => SegmentOrigin::Fallback { reason: s.fallback_reason.clone(), stats },
+                        (true, true, _) => {
+                            return Err(format!("{field}.segments[{i}]: a hold is not a fallback"));
+                        }
                     };
                     Ok(Segment { primitive: s.primitive.clone(), start: s.start, end: s.end, origin })
                 })
@@ -457,6 +466,11 @@ mod tests {
         assert_eq!(decoded.to_plan("plan").expect("valid"), plan);
         // Packed columns: smaller than the JSON form.
         assert!(bytes.len() < plan.to_json().len() / 2, "{} bytes against {}", bytes.len(), plan.to_json().len());
+        // A hold (no solve) comes back as a hold.
+        let mut held = plan.clone();
+        held.segments[1].origin = dcm_core::plan::SegmentOrigin::Hold;
+        let decoded = pb::Plan::decode(pb::Plan::from(&held).encode_to_vec().as_slice()).expect("decodes");
+        assert_eq!(decoded.to_plan("plan").expect("valid"), held);
     }
 
     #[test]
@@ -481,5 +495,12 @@ mod tests {
         message.segments[0].solver = None;
         let e = message.to_plan("reply.plan").expect_err("no statistics");
         assert!(e.contains("reply.plan.segments[0].solver"), "{e}");
+        let mut message = pb::Plan::from(&plan());
+        message.segments[0].hold = true;
+        let e = message.to_plan("reply.plan").expect_err("a hold with a solve");
+        assert!(e.contains("reply.plan.segments[0].solver: a hold has no solve"), "{e}");
+        message.segments[0].fallback = true;
+        let e = message.to_plan("reply.plan").expect_err("a hold as a fallback");
+        assert!(e.contains("reply.plan.segments[0]: a hold is not a fallback"), "{e}");
     }
 }
