@@ -217,11 +217,22 @@ impl Touch {
 /// free hand is kept `clearance` off the surface between knots too (the plan keeps it there
 /// only at the knots, and a path interpolated between two knots either side of a corner cuts
 /// the corner).
-fn hand_target(object: &Object, sample: &PlanSample, i: usize, radius: f64, clearance: f64) -> Vec2 {
+pub(crate) fn hand_target(object: &Object, sample: &PlanSample, i: usize, radius: f64, clearance: f64) -> Vec2 {
     let q = sample.object_frame_positions[i];
     let beta = q.z.atan2(q.x);
     let boundary = object.shape.spline().boundary(beta);
-    let q = if sample.in_contact[i] { q } else { Vec2::polar(beta).scale(q.norm().max(boundary.radius + clearance)) };
+    let q = if sample.in_contact[i] {
+        q
+    } else {
+        // Clear of the surface within twice the clearance either side of its ray, not only
+        // along it: past a corner the radius along the ray has a peak, a target that follows
+        // it bends sharply there, and a hand flying past at speed cuts the bend into the
+        // corner (dyadic_box_rotate_180: a 130 N strike at 1.8 m/s, the turn 12° off).
+        let spline = object.shape.spline();
+        let half = 2.0 * clearance / boundary.radius.max(1e-6);
+        let widest = (-4..=4).map(|j| spline.radius(beta + half * j as f64 / 4.0)).fold(boundary.radius, f64::max);
+        Vec2::polar(beta).scale(q.norm().max(widest + clearance))
+    };
     let local = q + boundary.normal * radius;
     let (s, c) = sample.pose.phi.sin_cos();
     Vec2::new(sample.pose.x + c * local.x - s * local.z, sample.pose.z + s * local.x + c * local.z)

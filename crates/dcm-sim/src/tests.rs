@@ -432,3 +432,43 @@ fn a_hand_held_still_under_compliance_bounces_the_object_back_as_the_closed_form
     assert_eq!(bad(Compliance { duration: 0.0, ..ok }), "duration");
     assert_eq!(bad(Compliance { position: Vec2::new(f64::INFINITY, 0.0), ..ok }), "position");
 }
+
+/// A free hand flying past a corner of the box is kept clear of the corner over a stretch either
+/// side of it, not only along its own ray: the surface's radius peaks at the corner, and a target
+/// that followed it would bend sharply there; the target's radius stays within a third of that
+/// peak's drop over ±0.02 rad. On a face away from corners the clearance is the plain one, to
+/// two millimetres (a flat face's radius grows off its middle).
+#[test]
+fn a_free_hand_is_kept_clear_of_a_corner_beside_its_ray() {
+    let object = unit_box();
+    let spline = object.shape.spline();
+    let steps = 7200;
+    let corner = (0..steps)
+        .map(|k| std::f64::consts::TAU * k as f64 / steps as f64)
+        .max_by(|a, b| spline.radius(*a).total_cmp(&spline.radius(*b)))
+        .expect("angles");
+    let clearance = 0.01;
+    let target = |beta: f64| {
+        let sample = dcm_core::plan::PlanSample {
+            t: 0.0,
+            pose: Pose::default(),
+            velocity: Twist::default(),
+            positions: vec![Vec2::default()],
+            object_frame_positions: vec![Vec2::polar(beta).scale(spline.radius(beta))],
+            forces: vec![Vec2::default()],
+            in_contact: vec![false],
+        };
+        crate::execute::hand_target(&object, &sample, 0, 0.0, clearance).norm()
+    };
+    let stretch: Vec<f64> = (-20..=20).map(|k| corner + 0.001 * k as f64).collect();
+    let spread = |f: &dyn Fn(f64) -> f64| {
+        let values: Vec<f64> = stretch.iter().map(|&b| f(b)).collect();
+        values.iter().copied().fold(f64::NEG_INFINITY, f64::max) - values.iter().copied().fold(f64::INFINITY, f64::min)
+    };
+    let (surface, held) = (spread(&|b| spline.radius(b)), spread(&target));
+    assert!(held < surface / 3.0, "target radius spread {held:.4} m against the surface's {surface:.4} m");
+    assert!(stretch.iter().all(|&b| target(b) >= spline.radius(b) + clearance - 1e-12));
+    let face = 0.0; // the middle of the right-hand face
+    let extra = target(face) - spline.radius(face) - clearance;
+    assert!((0.0..2e-3).contains(&extra), "{extra}");
+}
