@@ -425,7 +425,6 @@ impl<'a> Planner<'a> {
         let mut current = start.clone();
         let mut space = self.space.clone();
         space.set_goal(goal.phi);
-        space.set_partner(self.task.partner.as_ref().map(|p| p.params_at(t0)));
         let space = &space;
         let mut excluded: HashSet<(DiscreteState, Transition)> = HashSet::new();
         let mut stalled: HashSet<DiscreteState> = HashSet::new();
@@ -791,7 +790,7 @@ impl<'a> Planner<'a> {
             partner: task.partner_at(t0).copied(),
             workspace: task.agent.workspace,
             free_margin: task.agent.free_margin,
-            max_force: task.agent.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min),
+            max_force: task.agent.max_force(),
             sides: sides.to_vec(),
             structure,
             time: dcm_core::TimeBounds { max_total: budget.min(task.time.max_total), ..task.time },

@@ -147,7 +147,8 @@ impl Session {
                 // it left it until then (it did not know the partner would change their mind),
                 // and the new leg starts at `at`, with the partner as they are from then on.
                 if from < at - 1e-9
-                    && let Some(forces) = holding_forces_at_end(&self.task, &prefix, from)
+                    && let Some(forces) =
+                        holding_forces_at_end(&self.task, &prefix, from, self.settings.transcription.friction_margin)
                     && let Ok(hold) = prefix.held_until(at, &forces)
                 {
                     let _ = prefix.append(hold);
@@ -214,9 +215,9 @@ const HOLD_SQUEEZE: f64 = 2.0;
 
 /// The forces with which the hands in contact at the plan's last knot hold the object at rest
 /// there against its weight and the partner's spring (the parameters in force at `t`), inside
-/// the friction cone the inner level plans in and under the force bound; `None` if they cannot
-/// (or no hand is in contact).
-fn holding_forces_at_end(task: &Task, plan: &Plan, t: f64) -> Option<Vec<dcm_core::Vec2>> {
+/// the friction cone the inner level plans in (`friction_margin` held in reserve) and under the
+/// force bound; `None` if they cannot (or no hand is in contact).
+fn holding_forces_at_end(task: &Task, plan: &Plan, t: f64, friction_margin: f64) -> Option<Vec<dcm_core::Vec2>> {
     use dcm_core::Vec2;
     let last = plan.knots.last()?;
     let spline = task.object.shape.spline();
@@ -238,10 +239,8 @@ fn holding_forces_at_end(task: &Task, plan: &Plan, t: f64) -> Option<Vec<dcm_cor
     let lambda = task.partner.as_ref().map_or([0.0; 3], |p| p.params_at(t).wrench(pose.to_array(), [0.0; 3]));
     let weight = task.object.mass * task.gravity.acceleration();
     let load = Vec2::new(-lambda[0], weight - lambda[1]);
-    let cone = dcm_core::FrictionCone::new(
-        task.object.friction * (1.0 - dcm_core::transcription::TranscriptionOptions::default().friction_margin),
-    );
-    let max_force = task.agent.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min);
+    let cone = dcm_core::FrictionCone::new(task.object.friction * (1.0 - friction_margin));
+    let max_force = task.agent.max_force();
     let contacts: Vec<Contact> = held.iter().map(|(_, c)| *c).collect();
     // With the squeeze if the grasp allows it (a hand at the side cannot be squeezed against
     // one underneath), else without.

@@ -173,18 +173,6 @@ struct PartnerTwist {
 }
 
 impl PartnerTwist {
-    fn of(task: &Task, max_force: f64) -> Self {
-        let mut twist = Self {
-            cone: FrictionCone::new(task.object.friction),
-            max_force,
-            weight: task.object.mass * task.gravity.acceleration(),
-            stiffness: 0.0,
-            goal: 0.0,
-        };
-        twist.set(task.partner.as_ref().map(|p| &p.initial));
-        twist
-    }
-
     fn set(&mut self, params: Option<&PartnerParams>) {
         (self.stiffness, self.goal) = params.map_or((0.0, 0.0), |p| (p.stiffness[2], p.goal.phi));
     }
@@ -280,7 +268,7 @@ impl StateSpace {
                 format!("the graph search needs one hand, or a left and a right hand, got {sides:?}"),
             );
         }
-        let max_force = task.agent.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min);
+        let max_force = task.agent.max_force();
         let spline = task.object.shape.spline();
         let slots: Vec<Contact> = (0..settings.slots)
             .map(|k| {
@@ -358,7 +346,11 @@ impl StateSpace {
             feasible,
             can_hold_alone,
             lone_hold: LoneHold::of(task, max_force),
-            partner_twist: PartnerTwist::of(task, max_force),
+            partner_twist: {
+                let mut twist = PartnerTwist { cone, max_force, weight, stiffness: 0.0, goal: 0.0 };
+                twist.set(task.partner.as_ref().map(|p| &p.initial));
+                twist
+            },
             min_radius: spline.min_radius(),
             goal_phi,
         })
@@ -384,8 +376,8 @@ impl StateSpace {
         self.goal_phi = (phi / self.step).round() as i32;
     }
 
-    /// Sets the partner whose torque two hands must hold at every node (rule 4), e.g. the
-    /// parameters in force when a replanning starts; `None`: no partner.
+    /// Sets the partner whose torque [`StateSpace::holds_against_partner`] asks two hands to
+    /// hold (the task's initial partner until set); `None`: no partner.
     pub fn set_partner(&mut self, params: Option<&PartnerParams>) {
         self.partner_twist.set(params);
     }

@@ -333,15 +333,21 @@ fn a_carried_object_is_held_alone_only_from_where_it_can_be() {
     assert!(!still.holds_alone(0, side) && still.holds_alone(0, under));
 }
 
+/// dyadic_box_rotate_180's task turned to `deg`, its partner aiming there too (as `dcm bench
+/// bilevel` poses its tasks).
+fn turn_with_the_partner(deg: f64) -> Task {
+    let mut task = task("dyadic_box_rotate_180.toml");
+    task.goal.pose.phi = deg.to_radians();
+    task.partner.as_mut().expect("partner").initial.goal.phi = deg.to_radians();
+    task
+}
+
 /// A box turned by a partner far from their goal (`K_p,φ (φ* − φ)` = 2 N·m/rad × 354°): hands
 /// at the sides' centres hold its weight but not that torque, hands that reach round the
 /// corners do; a partner at their goal leaves the weight only, and no partner no torque.
 #[test]
 fn a_start_holds_against_the_partners_torque_or_not() {
-    let mut task = task("dyadic_box_rotate_180.toml");
-    let far = (-354f64).to_radians();
-    task.goal.pose.phi = far;
-    task.partner.as_mut().expect("partner").initial.goal.phi = far;
+    let task = turn_with_the_partner(-354.0);
     let mut space = StateSpace::new(&task, GridSettings::default()).expect("space");
     let sides = DiscreteState { phi: 0, left: 7, right: 0 };
     assert!(space.is_feasible(&sides), "rules (1)-(4) with the weight only");
@@ -362,10 +368,8 @@ fn a_start_holds_against_the_partners_torque_or_not() {
 /// the planner takes transitions back until one leads on, and reaches the goal.
 #[test]
 fn a_dead_end_the_inner_level_led_to_is_backed_out_of() {
-    let mut task = task("dyadic_box_rotate_180.toml");
-    let goal = (-302.47f64).to_radians();
-    task.goal.pose.phi = goal;
-    task.partner.as_mut().expect("partner").initial.goal.phi = goal;
+    let mut task = turn_with_the_partner(-302.47);
+    let goal = task.goal.pose.phi;
     task.time.max_total = 100.8;
     task.start_contacts = vec![
         dcm_core::ContactAngle { side: dcm_core::Side::Left, beta: 112.5f64.to_radians() },

@@ -220,7 +220,8 @@ impl Touch {
 pub(crate) fn hand_target(object: &Object, sample: &PlanSample, i: usize, radius: f64, clearance: f64) -> Vec2 {
     let q = sample.object_frame_positions[i];
     let beta = q.z.atan2(q.x);
-    let boundary = object.shape.spline().boundary(beta);
+    let spline = object.shape.spline();
+    let boundary = spline.boundary(beta);
     let q = if sample.in_contact[i] {
         q
     } else {
@@ -228,9 +229,13 @@ pub(crate) fn hand_target(object: &Object, sample: &PlanSample, i: usize, radius
         // along it: past a corner the radius along the ray has a peak, a target that follows
         // it bends sharply there, and a hand flying past at speed cuts the bend into the
         // corner (dyadic_box_rotate_180: a 130 N strike at 1.8 m/s, the turn 12° off).
-        let spline = object.shape.spline();
-        let half = 2.0 * clearance / boundary.radius.max(1e-6);
-        let widest = (-4..=4).map(|j| spline.radius(beta + half * j as f64 / 4.0)).fold(boundary.radius, f64::max);
+        // (With no clearance, as for the path's own velocity, the ray's radius alone.)
+        let widest = if clearance > 0.0 {
+            let half = 2.0 * clearance / boundary.radius.max(1e-6);
+            (-4..=4).map(|j| spline.radius(beta + half * j as f64 / 4.0)).fold(boundary.radius, f64::max)
+        } else {
+            boundary.radius
+        };
         Vec2::polar(beta).scale(q.norm().max(widest + clearance))
     };
     let local = q + boundary.normal * radius;

@@ -93,4 +93,9 @@ impl Agent {
     pub fn sides(&self) -> Vec<Side> {
         self.end_effectors.iter().map(|e| e.side).collect()
     }
+
+    /// The least of the end-effectors' force bounds (N): what every hand can push with.
+    pub fn max_force(&self) -> f64 {
+        self.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min)
+    }
 }

@@ -325,7 +325,7 @@ impl SegmentSpec {
             partner: task.partner_at(0.0).copied(),
             workspace: task.agent.workspace,
             free_margin: task.agent.free_margin,
-            max_force: task.agent.end_effectors.iter().map(|e| e.max_force).fold(f64::INFINITY, f64::min),
+            max_force: task.agent.max_force(),
             sides,
             structure: structure.clone(),
             time: task.time,

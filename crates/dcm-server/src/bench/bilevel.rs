@@ -131,11 +131,9 @@ pub fn run(
             let delta = (lo + (hi - lo) * rng.unit()).to_radians() * if rng.unit() < 0.5 { -1.0 } else { 1.0 };
             // Feasible as the outer level's rules have it, the partner's torque included: the
             // hands hold the object at rest at the start (its partner aims at the task's goal).
+            let goal = Pose::new(base.start.pose.x, base.start.pose.z, base.start.pose.phi + delta);
             let mut grid = grid.clone();
-            let partner = base.partner.as_ref().map(|p| dcm_core::PartnerParams {
-                goal: Pose::new(base.start.pose.x, base.start.pose.z, base.start.pose.phi + delta),
-                ..p.initial
-            });
+            let partner = base.partner.as_ref().map(|p| dcm_core::PartnerParams { goal, ..p.initial });
             grid.set_partner(partner.as_ref());
             let holds = |l: u16, r: u16| {
                 let state = dcm_search::DiscreteState { phi: 0, left: l, right: r };
@@ -169,7 +167,7 @@ pub fn run(
                 ContactAngle { side: Side::Left, beta: grid.slot_angle(left) },
                 ContactAngle { side: Side::Right, beta: grid.slot_angle(right) },
             ];
-            task.goal.pose = Pose::new(task.start.pose.x, task.start.pose.z, task.start.pose.phi + delta);
+            task.goal.pose = goal;
             // The scenario's time bound is for the turn it asks for; a longer turn gets
             // proportionally more (the bound holds for the whole plan).
             let asked = (base.goal.pose.phi - base.start.pose.phi).abs().max(1e-9);
