@@ -2,9 +2,10 @@
 //! plan's end-effector motion, real contacts with friction μ against the object's collider,
 //! and the contact forces measured from the solver's contact impulses.
 
-use dcm_core::{Object, Plan, PlanSample, State, Vec2};
+use dcm_core::{FrictionCone, Object, Plan, PlanSample, Pose, State, Vec2};
 
 use crate::common::{Backend, HandCommand, HandSetup, SimError, SimPartner, WorldSetup, wrap_angle};
+use crate::grip;
 use crate::playback::{PlaybackTrace, Recorder, admit, check_step};
 
 /// A gain over time: constant, or piecewise linear through `(t, value)` points (held before
@@ -111,6 +112,80 @@ pub struct ExecuteSettings {
     /// with its last gains (to see whether what the plan left stays where it was left); the
     /// recorded trajectory and contacts cover it too, the RMSE and final error do not.
     pub settle: f64,
+    /// The object's own impedance: a wrench towards the planned state, made by the hands that
+    /// hold the object ([`ObjectImpedance`]); `None`: the hands track the planned pose alone
+    /// (the impact bench, whose figures are of that executor).
+    pub object_impedance: Option<ObjectImpedance>,
+}
+
+/// How the executor takes the object back to its plan (docs/sim.md, "The object's own
+/// impedance"). It measures the object's pose and velocity, as a robot does, and adds to the
+/// plan's own forces a spring-damper wrench towards the planned state, `m ω² e + 2 ζ m ω ė`
+/// per degree of freedom (`J` for the turn), that the hands that hold the object make inside
+/// their friction cones (a small QP per step: [`crate::grip`]). The hands' targets move with
+/// the object by `following` of its measured error, so that they stay near their places on
+/// the object as it is, not as it was planned.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObjectImpedance {
+    /// Natural frequency of the position error (rad/s).
+    pub frequency: f64,
+    /// Natural frequency of the orientation error (rad/s).
+    pub turn_frequency: f64,
+    /// Damping ratio of both.
+    pub damping_ratio: f64,
+    /// Share of the object's measured pose error, in [0, 1], that the hands' targets follow:
+    /// at 1 a hand keeps its place on the object wherever the object is, and only the wrench
+    /// corrects; below 1, the hands' own springs correct the rest through their contacts.
+    pub following: f64,
+    /// Reserve kept inside the friction cone by the corrected forces (the planner's is 0.2).
+    pub friction_margin: f64,
+}
+
+impl Default for ObjectImpedance {
+    /// 20 rad/s for position, 60 rad/s for orientation, critically damped, the targets
+    /// following 0.8 of the error, a 0.2 reserve: measured on `dcm bench execution`
+    /// (docs/sim.md gives the sweep).
+    fn default() -> Self {
+        Self { frequency: 20.0, turn_frequency: 60.0, damping_ratio: 1.0, following: 0.8, friction_margin: 0.2 }
+    }
+}
+
+impl ObjectImpedance {
+    fn validate(&self) -> Result<(), SimError> {
+        let bad = |field, problem: String| Err(SimError::Setting { field, problem });
+        let positive = |v: f64| v > 0.0 && v.is_finite();
+        if !positive(self.frequency) {
+            return bad("object_impedance.frequency", format!("must be positive (rad/s), got {}", self.frequency));
+        }
+        if !positive(self.turn_frequency) {
+            return bad(
+                "object_impedance.turn_frequency",
+                format!("must be positive (rad/s), got {}", self.turn_frequency),
+            );
+        }
+        if !(self.damping_ratio >= 0.0 && self.damping_ratio.is_finite()) {
+            return bad("object_impedance.damping_ratio", format!("must be ≥ 0, got {}", self.damping_ratio));
+        }
+        if !(0.0..=1.0).contains(&self.following) {
+            return bad("object_impedance.following", format!("must be in [0, 1], got {}", self.following));
+        }
+        if !(0.0..1.0).contains(&self.friction_margin) {
+            return bad("object_impedance.friction_margin", format!("must be in [0, 1), got {}", self.friction_margin));
+        }
+        Ok(())
+    }
+
+    /// The wrench `[f_x, f_z, τ]` (world frame, about the centre of mass) that takes `object`
+    /// from `measured` towards `planned`.
+    fn wrench(&self, object: &Object, planned: State, measured: State) -> [f64; 3] {
+        let inertia = [object.mass, object.mass, object.inertia];
+        let omega = [self.frequency, self.frequency, self.turn_frequency];
+        let (p, m) = (planned.pose.to_array(), measured.pose.to_array());
+        let (v, w) = (planned.velocity.to_array(), measured.velocity.to_array());
+        std::array::from_fn(|d| {
+            inertia[d] * (omega[d] * omega[d] * (p[d] - m[d]) + 2.0 * self.damping_ratio * omega[d] * (v[d] - w[d]))
+        })
+    }
 }
 
 impl Default for ExecuteSettings {
@@ -133,6 +208,7 @@ impl Default for ExecuteSettings {
             free_clearance: 0.01,
             landing_speed: 0.05,
             settle: 0.0,
+            object_impedance: Some(ObjectImpedance::default()),
         }
     }
 }
@@ -279,6 +355,51 @@ fn clearance_at(plan: &Plan, i: usize, t: f64, clearance: f64, landing_speed: f6
     leaving.min(landing)
 }
 
+/// The forces of the hands that hold the object (`holding`) that make the plan's own wrench
+/// of those hands plus `wrench`, each inside the friction cone (with the impedance's margin)
+/// and pushing at least the squeeze, as near as that allows to the planned force and the
+/// squeeze; `None` for the other hands (and for all of them if the QP fails).
+#[allow(clippy::too_many_arguments)]
+fn held_forces(
+    object: &Object,
+    sample: &PlanSample,
+    measured: Pose,
+    hands: &[Vec2],
+    holding: &[bool],
+    wrench: [f64; 3],
+    imp: &ObjectImpedance,
+    settings: &ExecuteSettings,
+) -> Vec<Option<Vec2>> {
+    let k = hands.len();
+    let spline = object.shape.spline();
+    let mut target = wrench;
+    let (mut contacts, mut who) = (Vec::new(), Vec::new());
+    for i in (0..k).filter(|&i| holding[i] && sample.in_contact[i]) {
+        let q = sample.object_frame_positions[i];
+        let f = sample.forces[i];
+        // The plan's wrench from this hand: its force at its planned point.
+        let arm = q.rotated(sample.pose.phi);
+        target[0] += f.x;
+        target[1] += f.z;
+        target[2] += arm.cross(f);
+        let normal = spline.boundary(q.z.atan2(q.x)).normal.rotated(measured.phi);
+        let point = hands[i] - normal.scale(settings.hand_radius) - Vec2::new(measured.x, measured.z);
+        contacts.push(grip::HeldContact { point, normal, preferred: f - normal.scale(settings.contact_preload) });
+        who.push(i);
+    }
+    let mut out = vec![None; k];
+    if contacts.is_empty() {
+        return out;
+    }
+    let cone = FrictionCone::new(object.friction * (1.0 - imp.friction_margin));
+    if let Some(forces) = grip::distribute(&contacts, cone, target, settings.contact_preload, spline.max_radius()) {
+        for (f, i) in forces.into_iter().zip(who) {
+            out[i] = Some(f);
+        }
+    }
+    out
+}
+
 /// Executes `plan` on `object` with impedance-controlled hands and real contacts.
 pub fn execute(
     plan: &Plan,
@@ -366,7 +487,12 @@ pub fn execute(
     }
     let steps = ((t_end - t0) / dt).round() as usize;
     let settle_steps = (settings.settle / dt).round() as usize;
+    if let Some(imp) = &settings.object_impedance {
+        imp.validate()?;
+    }
     let mut touch = Touch::new(k);
+    // Which hands touched the object in the last step (a force sensor's reading).
+    let mut touching = vec![false; k];
     let mut recorder = Recorder::new(plan, settings.record_every);
     let mut contacts = Vec::new();
     let mut next_record = t0;
@@ -392,9 +518,30 @@ pub fn execute(
         if step == steps + settle_steps {
             break;
         }
-        let (now, ahead, behind) = (at(t)?, at(t + dt)?, at(t - dt)?);
+        let (mut now, mut ahead, mut behind) = (at(t)?, at(t + dt)?, at(t - dt)?);
+        let measured_state = State { pose: world.pose(), velocity: world.velocity() };
+        let mut held = vec![None; k];
+        if let Some(imp) = &settings.object_impedance {
+            let planned_state = State { pose: now.pose, velocity: now.velocity };
+            let wrench = imp.wrench(object, planned_state, measured_state);
+            let hands: Vec<Vec2> = (0..k).map(|i| world.hand(i).position).collect();
+            let holding: Vec<bool> = (0..k).map(|i| touching[i] && planned_gain(t, i, false).is_none()).collect();
+            held = held_forces(object, &now, measured_state.pose, &hands, &holding, wrench, imp, settings);
+            let offset = [
+                imp.following * (measured_state.pose.x - now.pose.x),
+                imp.following * (measured_state.pose.z - now.pose.z),
+                imp.following * (measured_state.pose.phi - now.pose.phi),
+            ];
+            for sample in [&mut now, &mut ahead, &mut behind] {
+                sample.pose = Pose {
+                    x: sample.pose.x + offset[0],
+                    z: sample.pose.z + offset[1],
+                    phi: sample.pose.phi + offset[2],
+                };
+            }
+        }
         let mut commands = Vec::with_capacity(k);
-        for i in 0..k {
+        for (i, held) in held.iter().enumerate() {
             let clearance = clearance_at(plan, i, t, settings.free_clearance, settings.landing_speed);
             let target = hand_target(object, &now, i, r, clearance);
             // Velocity and acceleration along the planned path itself (the clearance only
@@ -426,7 +573,9 @@ pub fn execute(
                 let (en, den) = (n.scale(e.dot(n)), n.scale(de.dot(n)));
                 let kn = stiffness * settings.contact_normal_ratio;
                 let dn = if settings.contact_normal_ratio < 1.0 { 2.0 * (kn * m).sqrt() } else { damping };
-                now.forces[i] - n.scale(settings.contact_preload)
+                // The hand's share of the object's wrench where it holds; the plan's force and
+                // the squeeze otherwise.
+                held.unwrap_or_else(|| now.forces[i] - n.scale(settings.contact_preload))
                     + acceleration * m
                     + (e - en) * stiffness
                     + en * kn
@@ -443,6 +592,9 @@ pub fn execute(
             commands.push(HandCommand { force, torque });
         }
         let measured = world.step(&[], &commands);
+        for (touches, f) in touching.iter_mut().zip(&measured) {
+            *touches = f.norm() > settings.contact_threshold;
+        }
         touch.observe(t + dt, dt, &measured, settings.contact_threshold);
         for (i, &f) in measured.iter().enumerate() {
             peak_step = peak_step.max(f.norm());

@@ -8,7 +8,9 @@
 //!   simulated trajectory and the RMSE per degree of freedom against the plan.
 //! - [`execute`]: hands as rapier bodies tracking the planned end-effector motion through an
 //!   impedance controller (constant or scheduled K(t), D(t), or the plan's own), real
-//!   contacts with friction μ, contact forces measured from the solver's impulses.
+//!   contacts with friction μ, contact forces measured from the solver's impulses; the
+//!   object's own impedance ([`ObjectImpedance`]) corrects its measured error through the hands
+//!   that hold it, each inside its friction cone (a QP per step, on Clarabel).
 //! - [`comply`]: pure compliance control, a hand held still under a constant impedance that
 //!   the object runs into (the baseline of the impact comparison, SPEC §6).
 //! - [`SimPartner`]: SPEC §1's spring-damper partner with switches of goal or gains and
@@ -22,6 +24,7 @@ mod comply;
 pub mod d2;
 pub mod d3;
 mod execute;
+mod grip;
 mod playback;
 #[cfg(test)]
 mod tests;
@@ -31,5 +34,5 @@ pub use common::{
     convex_outline, wrap_angle,
 };
 pub use comply::{Compliance, ComplianceTrace, comply};
-pub use execute::{ContactSample, ExecuteSettings, ExecutionTrace, Profile, Touch, execute};
+pub use execute::{ContactSample, ExecuteSettings, ExecutionTrace, ObjectImpedance, Profile, Touch, execute};
 pub use playback::{PlaybackSettings, PlaybackTrace, Rmse, playback};

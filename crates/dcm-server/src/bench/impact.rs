@@ -147,6 +147,9 @@ pub fn execution_settings(approach: &Approach) -> ExecuteSettings {
         // The impact force is the bench's measurement: the step's, unfiltered.
         force_window: 0.0,
         contact_preload: 0.0,
+        // The impact bench measures the hand's own impedance at the make, with nothing else
+        // correcting the object.
+        object_impedance: None,
         ..ExecuteSettings::default()
     }
 }
