@@ -139,14 +139,26 @@ pub struct ObjectImpedance {
     pub following: f64,
     /// Reserve kept inside the friction cone by the corrected forces (the planner's is 0.2).
     pub friction_margin: f64,
+    /// The most the correction asks of the object (m/s²; for the turn, this over the object's
+    /// bounding radius): a large error, a plan lost, is not answered with a squeeze far beyond
+    /// the plan's (unsaturated, a 15° error during a fast swing asked 42 N·m of a 1 kg box, and
+    /// the hands squeezed it with 150 N each).
+    pub max_acceleration: f64,
 }
 
 impl Default for ObjectImpedance {
     /// 20 rad/s for position, 60 rad/s for orientation, critically damped, the targets
-    /// following 0.8 of the error, a 0.2 reserve: measured on `dcm bench execution`
-    /// (docs/sim.md gives the sweep).
+    /// following 0.8 of the error, a 0.2 reserve, at most 6 m/s²: measured on `dcm bench
+    /// execution` (docs/sim.md gives the sweep).
     fn default() -> Self {
-        Self { frequency: 20.0, turn_frequency: 60.0, damping_ratio: 1.0, following: 0.8, friction_margin: 0.2 }
+        Self {
+            frequency: 20.0,
+            turn_frequency: 60.0,
+            damping_ratio: 1.0,
+            following: 0.8,
+            friction_margin: 0.2,
+            max_acceleration: 6.0,
+        }
     }
 }
 
@@ -169,6 +181,12 @@ impl ObjectImpedance {
         if !(0.0..=1.0).contains(&self.following) {
             return bad("object_impedance.following", format!("must be in [0, 1], got {}", self.following));
         }
+        if !positive(self.max_acceleration) {
+            return bad(
+                "object_impedance.max_acceleration",
+                format!("must be positive (m/s²), got {}", self.max_acceleration),
+            );
+        }
         if !(0.0..1.0).contains(&self.friction_margin) {
             return bad("object_impedance.friction_margin", format!("must be in [0, 1), got {}", self.friction_margin));
         }
@@ -182,8 +200,11 @@ impl ObjectImpedance {
         let omega = [self.frequency, self.frequency, self.turn_frequency];
         let (p, m) = (planned.pose.to_array(), measured.pose.to_array());
         let (v, w) = (planned.velocity.to_array(), measured.velocity.to_array());
+        let radius = object.shape.spline().max_radius();
+        let lim = [self.max_acceleration, self.max_acceleration, self.max_acceleration / radius];
         std::array::from_fn(|d| {
-            inertia[d] * (omega[d] * omega[d] * (p[d] - m[d]) + 2.0 * self.damping_ratio * omega[d] * (v[d] - w[d]))
+            let a = omega[d] * omega[d] * (p[d] - m[d]) + 2.0 * self.damping_ratio * omega[d] * (v[d] - w[d]);
+            inertia[d] * a.clamp(-lim[d], lim[d])
         })
     }
 }
@@ -355,6 +376,68 @@ fn clearance_at(plan: &Plan, i: usize, t: f64, clearance: f64, landing_speed: f6
     leaving.min(landing)
 }
 
+/// Where on the object each hand made its contact: a hand that holds keeps its place there,
+/// not the planned one. A contact made a few degrees off its slot (a landing on an object off
+/// its plan) and then dragged towards the slot along the surface makes a tangential force
+/// the plan never asked for, and on a ball a torque that turned it the wrong way (rotate_ball_
+/// bimanual: a hand 5.5° off its slot pulled with 32 N across the surface, and the ball ended
+/// 55° off). A free hand lands on its planned slot as before.
+struct ContactsMade {
+    angle: Vec<Option<f64>>,
+}
+
+impl ContactsMade {
+    fn new(hands: usize) -> Self {
+        Self { angle: vec![None; hands] }
+    }
+
+    /// Forgets a hand the plan has free; remembers where a hand the plan has in contact first
+    /// touches.
+    fn update(&mut self, object: &Object, sample: &PlanSample, measured: Pose, hands: &[Vec2], touching: &[bool]) {
+        let spline = object.shape.spline();
+        for (i, angle) in self.angle.iter_mut().enumerate() {
+            if !sample.in_contact[i] {
+                *angle = None;
+            } else if touching[i] && angle.is_none() {
+                let centre = (hands[i] - Vec2::new(measured.x, measured.z)).rotated(-measured.phi);
+                let planned = sample.object_frame_positions[i];
+                *angle = Some(angle_under(spline, centre, planned.z.atan2(planned.x)));
+            }
+        }
+    }
+
+    /// Puts each held hand's end-effector where its contact was made.
+    fn apply(&self, object: &Object, sample: &mut PlanSample) {
+        for (i, angle) in self.angle.iter().enumerate() {
+            if let Some(beta) = angle {
+                sample.object_frame_positions[i] = object.shape.spline().boundary(*beta).point;
+            }
+        }
+    }
+}
+
+/// The polar angle of the surface point under `centre` (object frame): where the normal
+/// through the centre of a ball touching the surface meets it, by Newton's method on
+/// `(centre − p(β)) · t(β) = 0` from `beta`.
+pub(crate) fn angle_under(spline: &dcm_core::PolarSpline, centre: Vec2, beta: f64) -> f64 {
+    let mut beta = beta;
+    for _ in 0..8 {
+        let b = spline.boundary(beta);
+        let d = centre - b.point;
+        let g = d.dot(b.tangent);
+        let dg = -b.d_point.dot(b.tangent) + d.dot(b.d_tangent);
+        if dg.abs() < 1e-12 {
+            break;
+        }
+        let step = (g / dg).clamp(-0.2, 0.2);
+        beta -= step;
+        if step.abs() < 1e-10 {
+            break;
+        }
+    }
+    beta
+}
+
 /// The forces of the hands that hold the object (`holding`) that make the plan's own wrench
 /// of those hands plus `wrench`, each inside the friction cone (with the impedance's margin)
 /// and pushing at least the squeeze, as near as that allows to the planned force and the
@@ -493,6 +576,7 @@ pub fn execute(
     let mut touch = Touch::new(k);
     // Which hands touched the object in the last step (a force sensor's reading).
     let mut touching = vec![false; k];
+    let mut made = ContactsMade::new(k);
     let mut recorder = Recorder::new(plan, settings.record_every);
     let mut contacts = Vec::new();
     let mut next_record = t0;
@@ -520,13 +604,21 @@ pub fn execute(
         }
         let (mut now, mut ahead, mut behind) = (at(t)?, at(t + dt)?, at(t - dt)?);
         let measured_state = State { pose: world.pose(), velocity: world.velocity() };
+        let planned_sample = now.clone();
         let mut held = vec![None; k];
+        if settings.object_impedance.is_some() {
+            let hands: Vec<Vec2> = (0..k).map(|i| world.hand(i).position).collect();
+            made.update(object, &now, measured_state.pose, &hands, &touching);
+            for sample in [&mut now, &mut ahead, &mut behind] {
+                made.apply(object, sample);
+            }
+        }
         if let Some(imp) = &settings.object_impedance {
             let planned_state = State { pose: now.pose, velocity: now.velocity };
             let wrench = imp.wrench(object, planned_state, measured_state);
             let hands: Vec<Vec2> = (0..k).map(|i| world.hand(i).position).collect();
             let holding: Vec<bool> = (0..k).map(|i| touching[i] && planned_gain(t, i, false).is_none()).collect();
-            held = held_forces(object, &now, measured_state.pose, &hands, &holding, wrench, imp, settings);
+            held = held_forces(object, &planned_sample, measured_state.pose, &hands, &holding, wrench, imp, settings);
             let offset = [
                 imp.following * (measured_state.pose.x - now.pose.x),
                 imp.following * (measured_state.pose.z - now.pose.z),

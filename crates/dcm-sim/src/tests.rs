@@ -218,9 +218,9 @@ fn execution_of_a_bimanual_turn_follows_the_plan_and_its_forces() {
 
 /// box_translate_rotate with a regrasp per arm: the free hands leave and land at rest relative
 /// to the surface (the plan's soft switches, the executor's landing at 5 cm/s), so no impact:
-/// the measured peak stays within the bench's bound, 1.5 × planned + 10 N (measured: 44.2 N
-/// against 29.4 N; RMSE x 0.7 mm, z 0.7 mm, φ 0.3°; contact kept 97.7 % of the time the plan
-/// pushes; force RMSE 5.3 N). The forces depart from the plan's by design: the object's own
+/// the measured peak stays within the bench's bound, 1.5 × planned + 10 N (measured: 37.1 N
+/// against 29.4 N; RMSE x 1.0 mm, z 0.5 mm, φ 0.26°; contact kept 97.7 % of the time the plan
+/// pushes; force RMSE 4.8 N). The forces depart from the plan's by design: the object's own
 /// impedance corrects with them (without it: RMSE x 3.7 mm, z 1.2 mm, φ 1.4°, kept 95.3 %,
 /// force RMSE 4.3 N, peak 34.8 N).
 #[test]
@@ -234,8 +234,8 @@ fn execution_of_box_translate_rotate_regrasps_without_impacts() {
     }
 }
 
-/// A pull the plan does not know of (a horizontal spring of 200 N/m towards 5 cm beside the
-/// start: 10 N at first, −10 N at the goal 10 cm on) while both hands hold the box through a
+/// A pull the plan does not know of (a horizontal spring of 100 N/m towards 5 cm beside the
+/// start: 5 N at first, −5 N at the goal 10 cm on, within what the correction may ask) while both hands hold the box through a
 /// turn: the object's own impedance takes it back towards its plan through the hands; without
 /// it, the hands' springs towards the planned pose alone leave it further off.
 #[test]
@@ -245,7 +245,7 @@ fn the_objects_impedance_takes_it_back_against_an_unplanned_push() {
     let pull = PartnerParams {
         goal: Pose { x: start.x + 0.05, ..start },
         goal_velocity: Twist::default(),
-        stiffness: [200.0, 0.0, 0.0],
+        stiffness: [100.0, 0.0, 0.0],
         damping: [0.0; 3],
     };
     let run = |object_impedance| {
@@ -255,10 +255,10 @@ fn the_objects_impedance_takes_it_back_against_an_unplanned_push() {
     };
     let (with, without) = (run(Some(ObjectImpedance::default())), run(None));
     println!("RMSE with the object's impedance {:?}, without {:?}", with.motion.rmse, without.motion.rmse);
-    // Measured: RMSE x 10.6 mm and φ 0.02° with it, 15.7 mm and 2.0° without (in 0.4 s, the
-    // pull across the hands' compliant normals).
+    // Measured: RMSE x 5.9 mm, z 0.8 mm, φ 0.011° with it; 8.1 mm, 2.7 mm, 0.11° without (in
+    // 0.4 s, the pull across the hands' compliant normals).
     let (a, b) = (with.motion.rmse, without.motion.rmse);
-    assert!(a.x < 0.75 * b.x && a.phi_deg < 0.25 * b.phi_deg, "{a:?} against {b:?}");
+    assert!(a.x.hypot(a.z) < 0.8 * b.x.hypot(b.z) && a.phi_deg < 0.25 * b.phi_deg, "{a:?} against {b:?}");
     assert!(with.contact_kept > 0.99, "{}", with.contact_kept);
 }
 
@@ -506,4 +506,20 @@ fn a_free_hand_is_kept_clear_of_a_corner_beside_its_ray() {
     let face = 0.0; // the middle of the right-hand face
     let extra = target(face) - spline.radius(face) - clearance;
     assert!((0.0..2e-3).contains(&extra), "{extra}");
+}
+
+/// A hand touching a box's face is over the point straight under its centre, not the point on
+/// its polar ray (which on a flat face is off by the hand's radius times the slope): the place
+/// a held contact keeps (`ContactsMade`) is that point.
+#[test]
+fn the_place_a_contact_is_made_is_under_the_hands_centre() {
+    let object = ReferenceObject::Box.object();
+    let spline = object.shape.spline();
+    // The box is 0.36 m wide: its left face at x = −0.18; a 2 cm hand touching it at z = 0.25.
+    let centre = Vec2::new(-0.2, 0.25);
+    let beta = crate::execute::angle_under(spline, centre, std::f64::consts::PI);
+    let point = spline.boundary(beta).point;
+    assert!((point - Vec2::new(-0.18, 0.25)).norm() < 2e-3, "{point:?}");
+    let on_the_ray = spline.boundary(centre.z.atan2(centre.x)).point;
+    assert!((on_the_ray - Vec2::new(-0.18, 0.25)).norm() > 5e-3, "{on_the_ray:?}");
 }
