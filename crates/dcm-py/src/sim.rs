@@ -206,12 +206,14 @@ pub fn sim_playback(
 
 /// Executes a plan in dcm-sim: impedance-controlled hands (stiffness `stiffness` N/m unless
 /// the plan sets one, critically damped for the hand) making real contacts, against the task's
-/// partner, optionally noisy (`partner_noise=(force_std N, torque_std N·m)`, seeded). `step`
+/// partner, optionally noisy (`partner_noise=(force_std N, torque_std N·m)`, seeded); with
+/// `object_impedance=False` the hands track the planned pose alone (no correction of the
+/// object's measured error through the grasp). `step`
 /// and `stiffness` left out: 1 ms and 2000 N/m, or for an impact task the settings of the
 /// impact comparison (0.25 ms, its stiff gains where the plan sets none, 1.5 s simulated after
 /// the plan).
 #[pyfunction]
-#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 0))]
+#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 0, object_impedance = true))]
 #[allow(clippy::too_many_arguments)]
 pub fn sim_execute(
     py: Python<'_>,
@@ -222,6 +224,7 @@ pub fn sim_execute(
     stiffness: Option<f64>,
     partner_noise: Option<(f64, f64)>,
     seed: u64,
+    object_impedance: bool,
 ) -> PyResult<PySimTrace> {
     let (plan, task) = plan_and_task(py, plan, task)?;
     if let Some(stiffness) = stiffness
@@ -248,6 +251,9 @@ pub fn sim_execute(
     }
     if let Some(stiffness) = stiffness {
         (settings.stiffness, settings.damping) = (Profile::Constant(stiffness), None);
+    }
+    if !object_impedance {
+        settings.object_impedance = None;
     }
     let hands = plan.end_effectors.len();
     let trace = py

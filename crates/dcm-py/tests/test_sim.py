@@ -45,6 +45,16 @@ def test_execution_with_impedance_hands_tracks_the_plan(turn: dcm.Plan) -> None:
     np.testing.assert_array_equal(a.pose, b.pose)
 
 
+def test_the_objects_own_impedance_can_be_switched_off() -> None:
+    # rotate_ball_bimanual: with the object's own impedance the ball ends at its goal; without
+    # it (the executor of before) it is dropped during a regrasp.
+    plan = dcm.plan(scenario_path("rotate_ball_bimanual"))
+    with_it = dcm.sim.execute(plan)
+    without = dcm.sim.execute(plan, object_impedance=False)
+    assert with_it.final_error[0] < 0.02, with_it.final_error
+    assert without.final_error[0] > 10.0 * with_it.final_error[0], (without.final_error, with_it.final_error)
+
+
 def test_a_plan_read_from_json_needs_its_task(box: dcm.Scenario, box_plan: dcm.Plan) -> None:
     read = dcm.Plan.from_json(box_plan.to_json())
     with pytest.raises(dcm.InvalidArgument, match="^task: "):

@@ -174,6 +174,10 @@ enum Command {
         /// Seed of the partner noise.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Execution: the hands track the planned pose alone, without correcting the object's
+        /// measured error through the grasp (the object's own impedance, docs/sim.md).
+        #[arg(long)]
+        no_object_impedance: bool,
         /// Print JSON instead of a summary.
         #[arg(long)]
         json: bool,
@@ -503,7 +507,20 @@ pub fn run() -> ExitCode {
             let grid = dcm_search::GridSettings { simultaneous_regrasp, ..Default::default() };
             plan(&scenario, variant.as_deref(), grid, verify, json, out.as_deref(), plot.as_deref())
         }
-        Command::Sim { input, scenario, variant, mode, backend, step, stiffness, partner_noise, seed, json, plot } => {
+        Command::Sim {
+            input,
+            scenario,
+            variant,
+            mode,
+            backend,
+            step,
+            stiffness,
+            partner_noise,
+            seed,
+            no_object_impedance,
+            json,
+            plot,
+        } => {
             let partner_noise = match partner_noise.as_slice() {
                 [] => None,
                 [f] => Some((*f, 0.0)),
@@ -519,6 +536,7 @@ pub fn run() -> ExitCode {
                 stiffness,
                 partner_noise,
                 seed,
+                object_impedance: !no_object_impedance,
                 solve: crate::solve::SolveOptions { max_iterations: 300, ..Default::default() },
             };
             sim(&input, &options, json, plot.as_deref())

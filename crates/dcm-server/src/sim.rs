@@ -50,6 +50,10 @@ pub struct SimOptions {
     pub partner_noise: Option<(f64, f64)>,
     /// Seed of the partner noise.
     pub seed: u64,
+    /// Execution: whether the object's measured error is corrected through the grasp
+    /// (`ExecuteSettings::object_impedance`; an impact task's settings have it off whatever
+    /// this says).
+    pub object_impedance: bool,
     /// How the plan is solved when a scenario is given.
     pub solve: SolveOptions,
 }
@@ -190,6 +194,9 @@ fn simulate(
             }
             if let Some(k) = options.stiffness {
                 (settings.stiffness, settings.damping) = (Profile::Constant(k), None);
+            }
+            if !options.object_impedance {
+                settings.object_impedance = None;
             }
             let trace =
                 dcm_sim::execute(&plan, &task.object, gravity, partner, &settings).map_err(|e| e.to_string())?;

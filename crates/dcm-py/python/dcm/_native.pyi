@@ -277,4 +277,5 @@ def sim_execute(
     stiffness: Optional[float] = None,
     partner_noise: Optional[Tuple[float, float]] = None,
     seed: int = 0,
+    object_impedance: bool = True,
 ) -> SimTrace: ...

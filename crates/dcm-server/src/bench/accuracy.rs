@@ -68,6 +68,7 @@ pub fn run(scenario: &Path, backends: &[Backend]) -> Result<AccuracyReport, Stri
                 stiffness: None,
                 partner_noise: None,
                 seed: 1,
+                object_impedance: true,
                 solve: SolveOptions { max_iterations: 500, ..Default::default() },
             };
             let summary = sim_task(&super::reference_table_task(pick_task(&loaded, variant.as_deref())?), &options)?;
