@@ -12,12 +12,12 @@ use serde::Serialize;
 
 use crate::solve::{SolveOptions, pick_task};
 
-/// The execution settings the daemon and `dcm sim` simulate a plan of `task` with: the defaults, or for an
-/// impact task those of the impact comparison ([`crate::bench::impact::execution_settings`]).
+/// The execution settings the daemon and `dcm sim` simulate a plan of `task` with: the defaults with
+/// the task's force bound, or for an impact task those of the impact comparison ([`crate::bench::impact::execution_settings`]).
 pub fn execution_settings_for(task: &Task) -> ExecuteSettings {
     match dcm_core::impact::Approach::of(task) {
         Ok(approach) if task.impact.is_some() => crate::bench::impact::execution_settings(&approach),
-        _ => ExecuteSettings::default(),
+        _ => ExecuteSettings { max_force: Some(task.agent.max_force()), ..ExecuteSettings::default() },
     }
 }
 

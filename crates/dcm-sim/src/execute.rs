@@ -116,6 +116,10 @@ pub struct ExecuteSettings {
     /// hold the object ([`ObjectImpedance`]); `None`: the hands track the planned pose alone
     /// (the impact bench, whose figures are of that executor).
     pub object_impedance: Option<ObjectImpedance>,
+    /// The hands' force bound (N), as the plan's: each friction-cone coefficient of what the
+    /// object's impedance asks of a hand at most this (`dcm sim` and verification set the
+    /// task's); `None`: unbounded.
+    pub max_force: Option<f64>,
 }
 
 /// How the executor takes the object back to its plan (docs/sim.md, "The object's own
@@ -192,20 +196,76 @@ impl ObjectImpedance {
         }
         Ok(())
     }
+}
 
-    /// The wrench `[f_x, f_z, τ]` (world frame, about the centre of mass) that takes `object`
-    /// from `measured` towards `planned`.
-    fn wrench(&self, object: &Object, planned: State, measured: State) -> [f64; 3] {
-        let inertia = [object.mass, object.mass, object.inertia];
-        let omega = [self.frequency, self.frequency, self.turn_frequency];
-        let (p, m) = (planned.pose.to_array(), measured.pose.to_array());
-        let (v, w) = (planned.velocity.to_array(), measured.velocity.to_array());
-        let radius = object.shape.spline().max_radius();
-        let lim = [self.max_acceleration, self.max_acceleration, self.max_acceleration / radius];
-        std::array::from_fn(|d| {
-            let a = omega[d] * omega[d] * (p[d] - m[d]) + 2.0 * self.damping_ratio * omega[d] * (v[d] - w[d]);
-            inertia[d] * a.clamp(-lim[d], lim[d])
-        })
+impl ExecuteSettings {
+    /// Refuses a setting out of range, by name.
+    pub fn validate(&self) -> Result<(), SimError> {
+        check_step(self.step, self.record_every)?;
+        self.stiffness.validate("stiffness")?;
+        if let Some(d) = &self.damping {
+            d.validate("damping")?;
+        }
+        if !(self.hand_inertia > 0.0 && self.hand_inertia.is_finite()) {
+            return Err(SimError::Setting { field: "hand_inertia", problem: format!("{}", self.hand_inertia) });
+        }
+        if !(self.wrist_frequency >= 0.0 && self.wrist_frequency * self.step < 1.0) {
+            return Err(SimError::Setting {
+                field: "wrist_frequency",
+                problem: format!("must be ≥ 0 and below 1/step for a stable servo, got {}", self.wrist_frequency),
+            });
+        }
+        if !(self.contact_normal_ratio > 0.0 && self.contact_normal_ratio <= 1.0) {
+            return Err(SimError::Setting {
+                field: "contact_normal_ratio",
+                problem: format!("must be in (0, 1], got {}", self.contact_normal_ratio),
+            });
+        }
+        if !(self.contact_preload >= 0.0 && self.contact_preload.is_finite()) {
+            return Err(SimError::Setting {
+                field: "contact_preload",
+                problem: format!("must be a force ≥ 0, got {}", self.contact_preload),
+            });
+        }
+        if !(self.force_window >= 0.0 && self.force_window <= 1.0) {
+            return Err(SimError::Setting {
+                field: "force_window",
+                problem: format!("must be in [0, 1] s, got {}", self.force_window),
+            });
+        }
+        if !(self.landing_speed > 0.0 && self.landing_speed.is_finite()) {
+            return Err(SimError::Setting {
+                field: "landing_speed",
+                problem: format!("must be positive, got {}", self.landing_speed),
+            });
+        }
+        if !(self.free_clearance >= 0.0 && self.free_clearance.is_finite()) {
+            return Err(SimError::Setting { field: "free_clearance", problem: format!("{}", self.free_clearance) });
+        }
+        if !(self.contact_threshold >= 0.0 && self.contact_threshold.is_finite()) {
+            return Err(SimError::Setting {
+                field: "contact_threshold",
+                problem: format!("{}", self.contact_threshold),
+            });
+        }
+        if let Some(impedance) = &self.object_impedance {
+            impedance.validate()?;
+        }
+        if let Some(max) = self.max_force
+            && !(max > 0.0 && max.is_finite())
+        {
+            return Err(SimError::Setting {
+                field: "max_force",
+                problem: format!("must be a positive force (N), got {max}"),
+            });
+        }
+        if !(self.settle >= 0.0 && self.settle <= 600.0) {
+            return Err(SimError::Setting {
+                field: "settle",
+                problem: format!("must be in [0, 600] s, got {}", self.settle),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -230,6 +290,7 @@ impl Default for ExecuteSettings {
             landing_speed: 0.05,
             settle: 0.0,
             object_impedance: Some(ObjectImpedance::default()),
+            max_force: None,
         }
     }
 }
@@ -377,11 +438,9 @@ fn clearance_at(plan: &Plan, i: usize, t: f64, clearance: f64, landing_speed: f6
 }
 
 /// Where on the object each hand made its contact: a hand that holds keeps its place there,
-/// not the planned one. A contact made a few degrees off its slot (a landing on an object off
-/// its plan) and then dragged towards the slot along the surface makes a tangential force
-/// the plan never asked for, and on a ball a torque that turned it the wrong way (rotate_ball_
-/// bimanual: a hand 5.5° off its slot pulled with 32 N across the surface, and the ball ended
-/// 55° off). A free hand lands on its planned slot as before.
+/// not the planned one (dragged towards its slot along the surface, a contact made off it
+/// pushes across the surface as the plan never asked; docs/sim.md). A free hand lands on its
+/// planned slot as before.
 struct ContactsMade {
     angle: Vec<Option<f64>>,
 }
@@ -391,22 +450,35 @@ impl ContactsMade {
         Self { angle: vec![None; hands] }
     }
 
-    /// Forgets a hand the plan has free; remembers where a hand the plan has in contact first
-    /// touches.
-    fn update(&mut self, object: &Object, sample: &PlanSample, measured: Pose, hands: &[Vec2], touching: &[bool]) {
+    /// Forgets a hand that is not `held`; remembers where a held hand first touches (if the
+    /// point under its centre is found, else its planned slot).
+    fn update(
+        &mut self,
+        object: &Object,
+        sample: &PlanSample,
+        measured: Pose,
+        hands: &[Vec2],
+        held: &[bool],
+        touching: &[bool],
+    ) {
         let spline = object.shape.spline();
         for (i, angle) in self.angle.iter_mut().enumerate() {
-            if !sample.in_contact[i] {
+            if !held[i] {
                 *angle = None;
             } else if touching[i] && angle.is_none() {
                 let centre = (hands[i] - Vec2::new(measured.x, measured.z)).rotated(-measured.phi);
                 let planned = sample.object_frame_positions[i];
-                *angle = Some(angle_under(spline, centre, planned.z.atan2(planned.x)));
+                let slot = planned.z.atan2(planned.x);
+                *angle = Some(angle_under(spline, centre, slot).unwrap_or(slot));
             }
         }
     }
 
-    /// Puts each held hand's end-effector where its contact was made.
+    /// Puts each hand that holds where its contact was made, in the samples either side of now
+    /// as well, even where the plan has the hand free at the next step: the feed-forward
+    /// velocity and acceleration are differences of these samples, and a made place beside a
+    /// planned free path's start is a kick of kilonewtons in one step (measured: 12 kN on the
+    /// 330° turn, the ball dropped).
     fn apply(&self, object: &Object, sample: &mut PlanSample) {
         for (i, angle) in self.angle.iter().enumerate() {
             if let Some(beta) = angle {
@@ -418,69 +490,109 @@ impl ContactsMade {
 
 /// The polar angle of the surface point under `centre` (object frame): where the normal
 /// through the centre of a ball touching the surface meets it, by Newton's method on
-/// `(centre − p(β)) · t(β) = 0` from `beta`.
-pub(crate) fn angle_under(spline: &dcm_core::PolarSpline, centre: Vec2, beta: f64) -> f64 {
+/// `(centre − p(β)) · t(β) = 0` from `beta`. `None` if it does not converge, or converges to
+/// a point the centre is not outside of along the normal.
+pub(crate) fn angle_under(spline: &dcm_core::PolarSpline, centre: Vec2, beta: f64) -> Option<f64> {
     let mut beta = beta;
-    for _ in 0..8 {
+    for _ in 0..20 {
         let b = spline.boundary(beta);
         let d = centre - b.point;
-        let g = d.dot(b.tangent);
         let dg = -b.d_point.dot(b.tangent) + d.dot(b.d_tangent);
         if dg.abs() < 1e-12 {
-            break;
+            return None;
         }
-        let step = (g / dg).clamp(-0.2, 0.2);
+        let step = (d.dot(b.tangent) / dg).clamp(-0.2, 0.2);
         beta -= step;
-        if step.abs() < 1e-10 {
-            break;
+        if step.abs() < 1e-9 {
+            let b = spline.boundary(beta);
+            return ((centre - b.point).dot(b.normal) > 0.0).then_some(beta);
         }
     }
-    beta
+    None
 }
 
-/// The forces of the hands that hold the object (`holding`) that make the plan's own wrench
-/// of those hands plus `wrench`, each inside the friction cone (with the impedance's margin)
-/// and pushing at least the squeeze, as near as that allows to the planned force and the
-/// squeeze; `None` for the other hands (and for all of them if the QP fails).
-#[allow(clippy::too_many_arguments)]
-fn held_forces(
-    object: &Object,
-    sample: &PlanSample,
-    measured: Pose,
-    hands: &[Vec2],
-    holding: &[bool],
-    wrench: [f64; 3],
-    imp: &ObjectImpedance,
-    settings: &ExecuteSettings,
-) -> Vec<Option<Vec2>> {
-    let k = hands.len();
-    let spline = object.shape.spline();
-    let mut target = wrench;
-    let (mut contacts, mut who) = (Vec::new(), Vec::new());
-    for i in (0..k).filter(|&i| holding[i] && sample.in_contact[i]) {
-        let q = sample.object_frame_positions[i];
-        let f = sample.forces[i];
-        // The plan's wrench from this hand: its force at its planned point.
-        let arm = q.rotated(sample.pose.phi);
-        target[0] += f.x;
-        target[1] += f.z;
-        target[2] += arm.cross(f);
-        let normal = spline.boundary(q.z.atan2(q.x)).normal.rotated(measured.phi);
-        let point = hands[i] - normal.scale(settings.hand_radius) - Vec2::new(measured.x, measured.z);
-        contacts.push(grip::HeldContact { point, normal, preferred: f - normal.scale(settings.contact_preload) });
-        who.push(i);
+/// One step of the object's own impedance: where the hands hold, the forces they make the
+/// plan's wrench and the correction with, and the targets carried with the object.
+struct Correction<'a> {
+    object: &'a Object,
+    impedance: &'a ObjectImpedance,
+    settings: &'a ExecuteSettings,
+    /// The object's bounding radius (m): the turn's saturation and the torque's scale.
+    radius: f64,
+}
+
+impl Correction<'_> {
+    /// The wrench `[f_x, f_z, τ]` (world frame, about the centre of mass) that takes the object
+    /// from `measured` towards `planned`, saturated.
+    fn wrench(&self, planned: State, measured: State) -> [f64; 3] {
+        let imp = self.impedance;
+        let inertia = [self.object.mass, self.object.mass, self.object.inertia];
+        let omega = [imp.frequency, imp.frequency, imp.turn_frequency];
+        let limit = [imp.max_acceleration, imp.max_acceleration, imp.max_acceleration / self.radius];
+        let (p, m) = (planned.pose.to_array(), measured.pose.to_array());
+        let (v, w) = (planned.velocity.to_array(), measured.velocity.to_array());
+        std::array::from_fn(|d| {
+            let a = omega[d] * omega[d] * (p[d] - m[d]) + 2.0 * imp.damping_ratio * omega[d] * (v[d] - w[d]);
+            inertia[d] * a.clamp(-limit[d], limit[d])
+        })
     }
-    let mut out = vec![None; k];
-    if contacts.is_empty() {
-        return out;
-    }
-    let cone = FrictionCone::new(object.friction * (1.0 - imp.friction_margin));
-    if let Some(forces) = grip::distribute(&contacts, cone, target, settings.contact_preload, spline.max_radius()) {
-        for (f, i) in forces.into_iter().zip(who) {
-            out[i] = Some(f);
+
+    /// Forces for the hands that touch (`touching`) among those the plan has holding in
+    /// `planned`: they make the plan's own wrench from those hands plus `wrench`, at the places
+    /// `made` (the contacts as they are), each inside its friction cone with the impedance's
+    /// reserve and pushing at least the squeeze, as near to the planned force and squeeze as
+    /// that allows. A hand planned in contact that does not touch is not asked for its share
+    /// (nor are the others asked to make it up): it pushes its planned force as before. `None`
+    /// for the other hands, and for all of them if the QP fails.
+    fn held_forces(
+        &self,
+        planned: &PlanSample,
+        made: &PlanSample,
+        measured: Pose,
+        hands: &[Vec2],
+        touching: &[bool],
+        wrench: [f64; 3],
+    ) -> Vec<Option<Vec2>> {
+        let spline = self.object.shape.spline();
+        let mut target = wrench;
+        let (mut contacts, mut holders) = (Vec::new(), Vec::new());
+        for i in (0..hands.len()).filter(|&i| touching[i] && planned.in_contact[i]) {
+            // The plan's wrench from this hand: its force at its planned point.
+            let f = planned.forces[i];
+            let arm = planned.object_frame_positions[i].rotated(planned.pose.phi);
+            target[0] += f.x;
+            target[1] += f.z;
+            target[2] += arm.cross(f);
+            let q = made.object_frame_positions[i];
+            let normal = spline.boundary(q.z.atan2(q.x)).normal.rotated(measured.phi);
+            let point = hands[i] - normal.scale(self.settings.hand_radius) - Vec2::new(measured.x, measured.z);
+            let preferred = f - normal.scale(self.settings.contact_preload);
+            contacts.push(grip::HeldContact { point, normal, preferred });
+            holders.push(i);
         }
+        let mut out = vec![None; hands.len()];
+        if contacts.is_empty() {
+            return out;
+        }
+        let cone = FrictionCone::new(self.object.friction * (1.0 - self.impedance.friction_margin));
+        let (preload, bound) = (self.settings.contact_preload, self.settings.max_force);
+        if let Some(forces) = grip::distribute(&contacts, cone, target, preload, bound, self.radius) {
+            for (f, i) in forces.into_iter().zip(holders) {
+                out[i] = Some(f);
+            }
+        }
+        out
     }
-    out
+
+    /// Carries `sample`'s pose by `following` of the object's measured error.
+    fn follow(&self, sample: &mut PlanSample, planned: Pose, measured: Pose) {
+        let share = self.impedance.following;
+        sample.pose = Pose {
+            x: sample.pose.x + share * (measured.x - planned.x),
+            z: sample.pose.z + share * (measured.z - planned.z),
+            phi: sample.pose.phi + share * (measured.phi - planned.phi),
+        };
+    }
 }
 
 /// Executes `plan` on `object` with impedance-controlled hands and real contacts.
@@ -492,53 +604,13 @@ pub fn execute(
     settings: &ExecuteSettings,
 ) -> Result<ExecutionTrace, SimError> {
     let (t0, t_end) = admit(plan, object)?;
-    check_step(settings.step, settings.record_every)?;
-    settings.stiffness.validate("stiffness")?;
-    if let Some(d) = &settings.damping {
-        d.validate("damping")?;
-    }
-    if !(settings.hand_inertia > 0.0 && settings.hand_inertia.is_finite()) {
-        return Err(SimError::Setting { field: "hand_inertia", problem: format!("{}", settings.hand_inertia) });
-    }
-    if !(settings.wrist_frequency >= 0.0 && settings.wrist_frequency * settings.step < 1.0) {
-        return Err(SimError::Setting {
-            field: "wrist_frequency",
-            problem: format!("must be ≥ 0 and below 1/step for a stable servo, got {}", settings.wrist_frequency),
-        });
-    }
-    if !(settings.contact_normal_ratio > 0.0 && settings.contact_normal_ratio <= 1.0) {
-        return Err(SimError::Setting {
-            field: "contact_normal_ratio",
-            problem: format!("must be in (0, 1], got {}", settings.contact_normal_ratio),
-        });
-    }
-    if !(settings.contact_preload >= 0.0 && settings.contact_preload.is_finite()) {
-        return Err(SimError::Setting {
-            field: "contact_preload",
-            problem: format!("must be a force ≥ 0, got {}", settings.contact_preload),
-        });
-    }
-    if !(settings.force_window >= 0.0 && settings.force_window <= 1.0) {
-        return Err(SimError::Setting {
-            field: "force_window",
-            problem: format!("must be in [0, 1] s, got {}", settings.force_window),
-        });
-    }
-    if !(settings.landing_speed > 0.0 && settings.landing_speed.is_finite()) {
-        return Err(SimError::Setting {
-            field: "landing_speed",
-            problem: format!("must be positive, got {}", settings.landing_speed),
-        });
-    }
-    if !(settings.free_clearance >= 0.0 && settings.free_clearance.is_finite()) {
-        return Err(SimError::Setting { field: "free_clearance", problem: format!("{}", settings.free_clearance) });
-    }
-    if !(settings.contact_threshold >= 0.0 && settings.contact_threshold.is_finite()) {
-        return Err(SimError::Setting {
-            field: "contact_threshold",
-            problem: format!("{}", settings.contact_threshold),
-        });
-    }
+    settings.validate()?;
+    let correction = settings.object_impedance.as_ref().map(|impedance| Correction {
+        object,
+        impedance,
+        settings,
+        radius: object.shape.spline().max_radius(),
+    });
     let at = |t: f64| plan.at(t.clamp(t0, t_end)).map_err(|e| SimError::Plan(e.to_string()));
     let first = at(t0)?;
     let k = plan.end_effectors.len();
@@ -562,17 +634,8 @@ pub fn execute(
     };
     let mut world = settings.backend.world(&setup)?;
     let dt = settings.step;
-    if !(settings.settle >= 0.0 && settings.settle <= 600.0) {
-        return Err(SimError::Setting {
-            field: "settle",
-            problem: format!("must be in [0, 600] s, got {}", settings.settle),
-        });
-    }
     let steps = ((t_end - t0) / dt).round() as usize;
     let settle_steps = (settings.settle / dt).round() as usize;
-    if let Some(imp) = &settings.object_impedance {
-        imp.validate()?;
-    }
     let mut touch = Touch::new(k);
     // Which hands touched the object in the last step (a force sensor's reading).
     let mut touching = vec![false; k];
@@ -604,32 +667,21 @@ pub fn execute(
         }
         let (mut now, mut ahead, mut behind) = (at(t)?, at(t + dt)?, at(t - dt)?);
         let measured_state = State { pose: world.pose(), velocity: world.velocity() };
-        let planned_sample = now.clone();
         let mut held = vec![None; k];
-        if settings.object_impedance.is_some() {
+        if let Some(correction) = &correction {
+            // Hands the plan has holding by the executor's own law (not on the plan's gains).
+            let own: Vec<bool> = (0..k).map(|i| now.in_contact[i] && planned_gain(t, i, false).is_none()).collect();
             let hands: Vec<Vec2> = (0..k).map(|i| world.hand(i).position).collect();
-            made.update(object, &now, measured_state.pose, &hands, &touching);
+            let planned = now.clone();
+            made.update(object, &now, measured_state.pose, &hands, &own, &touching);
             for sample in [&mut now, &mut ahead, &mut behind] {
                 made.apply(object, sample);
             }
-        }
-        if let Some(imp) = &settings.object_impedance {
-            let planned_state = State { pose: now.pose, velocity: now.velocity };
-            let wrench = imp.wrench(object, planned_state, measured_state);
-            let hands: Vec<Vec2> = (0..k).map(|i| world.hand(i).position).collect();
-            let holding: Vec<bool> = (0..k).map(|i| touching[i] && planned_gain(t, i, false).is_none()).collect();
-            held = held_forces(object, &planned_sample, measured_state.pose, &hands, &holding, wrench, imp, settings);
-            let offset = [
-                imp.following * (measured_state.pose.x - now.pose.x),
-                imp.following * (measured_state.pose.z - now.pose.z),
-                imp.following * (measured_state.pose.phi - now.pose.phi),
-            ];
+            let wrench = correction.wrench(State { pose: planned.pose, velocity: planned.velocity }, measured_state);
+            let holding: Vec<bool> = (0..k).map(|i| own[i] && touching[i]).collect();
+            held = correction.held_forces(&planned, &now, measured_state.pose, &hands, &holding, wrench);
             for sample in [&mut now, &mut ahead, &mut behind] {
-                sample.pose = Pose {
-                    x: sample.pose.x + offset[0],
-                    z: sample.pose.z + offset[1],
-                    phi: sample.pose.phi + offset[2],
-                };
+                correction.follow(sample, planned.pose, measured_state.pose);
             }
         }
         let mut commands = Vec::with_capacity(k);
@@ -674,7 +726,7 @@ pub fn execute(
                     + (de - den) * damping
                     + den * dn
             } else {
-                let feedforward = if now.in_contact[i] { now.forces[i] } else { Vec2::default() };
+                let feedforward = if now.in_contact[i] { held.unwrap_or(now.forces[i]) } else { Vec2::default() };
                 feedforward + acceleration * m + e * stiffness + de * damping
             };
             // The wrist turns the hand with the planned object (from the start's orientation).

@@ -1,16 +1,9 @@
-//! The object's own impedance: a wrench that takes the object back to its planned pose, made
-//! by the hands that hold it, each inside its friction cone.
-//!
-//! A plan's forces assume the model's dynamics exactly; executed, small errors (a hand that
-//! lands late, a force tracked with a lag) grow while nothing measures the object. The hands'
-//! own springs towards targets carried with the *planned* pose correct it only through
-//! contacts that slide: off its plan, the object has its hands dragged across its surface
-//! rather than pushed back (cylinder_90_to_180: a landing 3° off its slot drifted 17° round
-//! the cylinder, and the next push went in the wrong place). So the executor measures the
-//! object's pose and velocity, as a robot does (vision, or the kinematics of the hands that
-//! hold it), adds a spring-damper wrench towards the planned state to the plan's own, and asks
-//! the hands that hold the object for forces that make the sum: the grasp's classical
-//! object-impedance controller.
+//! The grasp's share of the object's own impedance (docs/sim.md): forces for the hands that
+//! hold the object that make a wrench on it, each inside its friction cone, as near to the
+//! forces the hands would apply anyway as that allows. The executor asks for the plan's wrench
+//! plus a spring-damper towards the planned state, from the object's measured pose: without
+//! it, an object off its plan had its hands dragged across its surface rather than pushed
+//! back.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -28,8 +21,9 @@ pub(crate) struct HeldContact {
 }
 
 /// Forces at `contacts` that make `wrench` (`[f_x, f_z, τ]` about the centre of mass) on the
-/// object, each inside `cone` and pushing at least `least_push` (N) along its inward normal,
-/// as close to its preferred force as that allows. The wrench is a soft target (a slack
+/// object, each inside `cone`, pushing at least `least_push` (N) along its inward normal and,
+/// with `max_force`, with each cone coefficient at most that (the plan's force bound), as
+/// close to its preferred force as that allows. The wrench is a soft target (a slack
 /// weighted 10⁴ to 1 against the change of the forces, the torque at `radius` as a force),
 /// since the hands that hold may not be able to make all of it (one point contact cannot make a
 /// torque about itself). `None` when the solver fails, and the caller keeps the preferred forces.
@@ -38,6 +32,7 @@ pub(crate) fn distribute(
     cone: FrictionCone,
     wrench: [f64; 3],
     least_push: f64,
+    max_force: Option<f64>,
     radius: f64,
 ) -> Option<Vec<Vec2>> {
     const WRENCH_WEIGHT: f64 = 1e4;
@@ -73,9 +68,11 @@ pub(crate) fn distribute(
         q[2 * k] = -edges[k][0].dot(c.preferred);
         q[2 * k + 1] = -edges[k][1].dot(c.preferred);
     }
-    // Rows: the wrench, G V a − s = wrench (zero cone); then −a ≤ 0 and, per hand,
-    // −(a₁ + a₂) cos θ ≤ −least_push (its push along the inward normal).
-    let cos = edges[0][0].dot(-contacts[0].normal);
+    // Rows: the wrench, G V a − s = wrench (zero cone); then −a ≤ 0, per hand
+    // −(a₁ + a₂) cos θ ≤ −least_push (its push along the inward normal), and a ≤ max_force.
+    let cos = 1.0 / (1.0 + cone.mu * cone.mu).sqrt();
+    let bounded = max_force.is_some();
+    let rows = 3 + 3 * h + if bounded { 2 * h } else { 0 };
     let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
     for j in 0..2 * h {
         let (c, v) = (&contacts[j / 2], edges[j / 2][j % 2]);
@@ -89,6 +86,10 @@ pub(crate) fn distribute(
         nzval.push(-1.0);
         rowval.push(3 + 2 * h + j / 2);
         nzval.push(-cos);
+        if bounded {
+            rowval.push(3 + 3 * h + j);
+            nzval.push(1.0);
+        }
         colptr.push(rowval.len());
     }
     for d in 0..3 {
@@ -96,11 +97,14 @@ pub(crate) fn distribute(
         nzval.push(-1.0);
         colptr.push(rowval.len());
     }
-    let a = CscMatrix::new(3 + 3 * h, n, colptr, rowval, nzval);
+    let a = CscMatrix::new(rows, n, colptr, rowval, nzval);
     let mut b = wrench.to_vec();
     b.extend(std::iter::repeat_n(0.0, 2 * h));
     b.extend(std::iter::repeat_n(-least_push, h));
-    let cones = [SupportedConeT::ZeroConeT(3), SupportedConeT::NonnegativeConeT(3 * h)];
+    if let Some(max) = max_force {
+        b.extend(std::iter::repeat_n(max, 2 * h));
+    }
+    let cones = [SupportedConeT::ZeroConeT(3), SupportedConeT::NonnegativeConeT(rows - 3)];
     let settings = DefaultSettingsBuilder::default().verbose(false).build().ok()?;
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;
     solver.solve();
@@ -154,7 +158,7 @@ mod tests {
         // Hold the weight (9.81 N up) and turn (0.5 N·m): friction alone, so the hands must
         // squeeze harder than the 5 N they would.
         let target = [0.0, 9.81, 0.5];
-        let forces = distribute(&contacts, cone, target, 0.5, 0.3).expect("solved");
+        let forces = distribute(&contacts, cone, target, 0.5, None, 0.3).expect("solved");
         let made = wrench_of(&contacts, &forces);
         for d in 0..3 {
             assert!((made[d] - target[d]).abs() < 0.05, "{made:?} against {target:?}");
@@ -167,9 +171,26 @@ mod tests {
     }
 
     #[test]
+    fn a_wrench_beyond_the_force_bound_is_made_as_far_as_the_bound_allows() {
+        // 60 N of load held by friction from the sides: with each cone coefficient at most
+        // 40 N, a hand lifts at most 40 sin θ (all of it on the upper edge of its cone), so
+        // the two make 2 · 40 sin θ = 29.7 N and the rest is left.
+        let cone = FrictionCone::new(0.4);
+        let contacts = squeeze(5.0);
+        let forces = distribute(&contacts, cone, [0.0, 60.0, 0.0], 0.5, Some(40.0), 0.3).expect("solved");
+        for (contact, f) in contacts.iter().zip(&forces) {
+            assert!(inside(cone, contact, *f, 0.5), "{f:?}");
+            assert!(f.norm() <= 40.0 + 1e-3, "{f:?}");
+        }
+        let most = 2.0 * 40.0 * 0.4 / (1.0f64 + 0.16).sqrt();
+        let made = wrench_of(&contacts, &forces);
+        assert!((made[1] - most).abs() < 0.1, "{made:?} against {most}");
+    }
+
+    #[test]
     fn with_nothing_to_correct_the_hands_keep_their_forces() {
         let contacts = squeeze(5.0);
-        let forces = distribute(&contacts, FrictionCone::new(0.4), [0.0; 3], 0.5, 0.3).expect("solved");
+        let forces = distribute(&contacts, FrictionCone::new(0.4), [0.0; 3], 0.5, None, 0.3).expect("solved");
         for (c, f) in contacts.iter().zip(&forces) {
             assert!((*f - c.preferred).norm() < 1e-3, "{f:?} against {:?}", c.preferred);
         }
@@ -184,7 +205,7 @@ mod tests {
             normal: Vec2::new(0.0, -1.0),
             preferred: Vec2::new(0.0, 9.81),
         }];
-        let forces = distribute(&contacts, cone, [0.0, -5.0, 1.0], 0.5, 0.3).expect("solved");
+        let forces = distribute(&contacts, cone, [0.0, -5.0, 1.0], 0.5, None, 0.3).expect("solved");
         assert!(inside(cone, &contacts[0], forces[0], 0.5), "{forces:?}");
         assert!(forces[0].z < 1.0, "it gives up its push rather than pull: {forces:?}");
     }

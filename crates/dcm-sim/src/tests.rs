@@ -343,6 +343,9 @@ fn bad_plans_and_settings_are_refused() {
     };
     let refused = execute(&plan, &spec.object, 9.81, None, &bad_following).expect_err("refused");
     assert!(matches!(&refused, SimError::Setting { field: "object_impedance.following", .. }), "{refused}");
+    let bad_bound = ExecuteSettings { max_force: Some(-1.0), ..Default::default() };
+    let refused = execute(&plan, &spec.object, 9.81, None, &bad_bound).expect_err("refused");
+    assert!(matches!(&refused, SimError::Setting { field: "max_force", .. }), "{refused}");
     let bad_settle = ExecuteSettings { settle: -1.0, ..Default::default() };
     let refused = execute(&plan, &spec.object, 9.81, None, &bad_settle).expect_err("refused");
     assert!(matches!(refused, SimError::Setting { field: "settle", .. }), "{refused}");
@@ -517,7 +520,7 @@ fn the_place_a_contact_is_made_is_under_the_hands_centre() {
     let spline = object.shape.spline();
     // The box is 0.36 m wide: its left face at x = −0.18; a 2 cm hand touching it at z = 0.25.
     let centre = Vec2::new(-0.2, 0.25);
-    let beta = crate::execute::angle_under(spline, centre, std::f64::consts::PI);
+    let beta = crate::execute::angle_under(spline, centre, std::f64::consts::PI).expect("converges");
     let point = spline.boundary(beta).point;
     assert!((point - Vec2::new(-0.18, 0.25)).norm() < 2e-3, "{point:?}");
     let on_the_ray = spline.boundary(centre.z.atan2(centre.x)).point;
