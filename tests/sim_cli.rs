@@ -75,23 +75,23 @@ fn a_plan_file_is_executed_with_contacts_and_plotted() {
     assert!(std::fs::metadata(&png).expect("plot written").len() > 10_000);
 }
 
-/// rotate_ball_bimanual planned by the bilevel planner: with the object's own impedance the
-/// ball ends at its goal (measured: 0.4 cm, 0.15°); with `--no-object-impedance`, the executor
-/// of before, the ball is dropped during a regrasp (metres off).
+/// cylinder_90_to_180 planned by the bilevel planner (with its goal switch): with the object's
+/// own impedance the cylinder ends at its goal (measured: 0.1 cm, 0.02°); with
+/// `--no-object-impedance`, the hands alone, 13 cm and 21° off.
 #[test]
 fn the_objects_own_impedance_can_be_switched_off() {
-    const BALL: &str = "examples/scenarios/rotate_ball_bimanual.toml";
-    let plan = scratch("ball.json");
-    let out = dcm(&["plan", BALL, "--out", plan.to_str().expect("path")]);
+    const CYLINDER: &str = "examples/scenarios/cylinder_90_to_180.toml";
+    let plan = scratch("cylinder.json");
+    let out = dcm(&["plan", CYLINDER, "--out", plan.to_str().expect("path")]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let run = |extra: &[&str]| {
-        let mut args = vec!["sim", plan.to_str().expect("path"), "--scenario", BALL, "--mode", "execute", "--json"];
+        let mut args = vec!["sim", plan.to_str().expect("path"), "--scenario", CYLINDER, "--mode", "execute", "--json"];
         args.extend_from_slice(extra);
         let summary = json(&dcm(&args));
         summary["final_pose_error"]["position"].as_f64().expect("position error")
     };
     let (with, without) = (run(&[]), run(&["--no-object-impedance"]));
-    assert!(with < 0.02, "with the object's impedance the ball ends {with} m off");
+    assert!(with < 0.02, "with the object's impedance the cylinder ends {with} m off");
     assert!(without > 10.0 * with, "without it {without} m, with it {with} m");
 }
 

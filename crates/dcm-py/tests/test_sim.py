@@ -46,9 +46,9 @@ def test_execution_with_impedance_hands_tracks_the_plan(turn: dcm.Plan) -> None:
 
 
 def test_the_objects_own_impedance_can_be_switched_off() -> None:
-    # rotate_ball_bimanual: with the object's own impedance the ball ends at its goal; without
-    # it (the executor of before) it is dropped during a regrasp.
-    plan = dcm.plan(scenario_path("rotate_ball_bimanual"))
+    # cylinder_90_to_180 (with its goal switch): with the object's own impedance the cylinder
+    # ends at its goal; without it (the hands alone) 13 cm and 21° off.
+    plan = dcm.plan(scenario_path("cylinder_90_to_180"))
     with_it = dcm.sim.execute(plan)
     without = dcm.sim.execute(plan, object_impedance=False)
     assert with_it.final_error[0] < 0.02, with_it.final_error

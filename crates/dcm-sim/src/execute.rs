@@ -511,6 +511,14 @@ pub(crate) fn angle_under(spline: &dcm_core::PolarSpline, centre: Vec2, beta: f6
     None
 }
 
+/// The squeeze a hand the plan has in contact adds along its inward normal: the preload where
+/// another hand holds too, none for a hand that holds alone (nothing to squeeze against, its
+/// squeeze is a push the plan does not make: dyadic_push_2m/field_diagonal, a hand planned at
+/// 0 N pushing 0.5 N at the box's corner, turned it 4°).
+fn squeeze_of(settings: &ExecuteSettings, sample: &PlanSample) -> f64 {
+    if sample.in_contact.iter().filter(|&&c| c).count() > 1 { settings.contact_preload } else { 0.0 }
+}
+
 /// One step of the object's own impedance: where the hands hold, the forces they make the
 /// plan's wrench and the correction with, and the targets carried with the object.
 struct Correction<'a> {
@@ -566,7 +574,7 @@ impl Correction<'_> {
             let q = made.object_frame_positions[i];
             let normal = spline.boundary(q.z.atan2(q.x)).normal.rotated(measured.phi);
             let point = hands[i] - normal.scale(self.settings.hand_radius) - Vec2::new(measured.x, measured.z);
-            let preferred = f - normal.scale(self.settings.contact_preload);
+            let preferred = f - normal.scale(squeeze_of(self.settings, planned));
             contacts.push(grip::HeldContact { point, normal, preferred });
             holders.push(i);
         }
@@ -575,8 +583,8 @@ impl Correction<'_> {
             return out;
         }
         let cone = FrictionCone::new(self.object.friction * (1.0 - self.impedance.friction_margin));
-        let (preload, bound) = (self.settings.contact_preload, self.settings.max_force);
-        if let Some(forces) = grip::distribute(&contacts, cone, target, preload, bound, self.radius) {
+        let (squeeze, bound) = (squeeze_of(self.settings, planned), self.settings.max_force);
+        if let Some(forces) = grip::distribute(&contacts, cone, target, squeeze, bound, self.radius) {
             for (f, i) in forces.into_iter().zip(holders) {
                 out[i] = Some(f);
             }
@@ -719,7 +727,7 @@ pub fn execute(
                 let dn = if settings.contact_normal_ratio < 1.0 { 2.0 * (kn * m).sqrt() } else { damping };
                 // The hand's share of the object's wrench where it holds; the plan's force and
                 // the squeeze otherwise.
-                held.unwrap_or_else(|| now.forces[i] - n.scale(settings.contact_preload))
+                held.unwrap_or_else(|| now.forces[i] - n.scale(squeeze_of(settings, &now)))
                     + acceleration * m
                     + (e - en) * stiffness
                     + en * kn

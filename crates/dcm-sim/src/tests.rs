@@ -218,8 +218,8 @@ fn execution_of_a_bimanual_turn_follows_the_plan_and_its_forces() {
 
 /// box_translate_rotate with a regrasp per arm: the free hands leave and land at rest relative
 /// to the surface (the plan's soft switches, the executor's landing at 5 cm/s), so no impact:
-/// the measured peak stays within the bench's bound, 1.5 × planned + 10 N (measured: 37.1 N
-/// against 29.4 N; RMSE x 1.0 mm, z 0.5 mm, φ 0.26°; contact kept 97.7 % of the time the plan
+/// the measured peak stays within the bench's bound, 1.5 × planned + 10 N (measured: 36.8 N
+/// against 29.4 N; RMSE x 1.0 mm, z 0.6 mm, φ 0.23°; contact kept 97.7 % of the time the plan
 /// pushes; force RMSE 4.8 N). The forces depart from the plan's by design: the object's own
 /// impedance corrects with them (without it: RMSE x 3.7 mm, z 1.2 mm, φ 1.4°, kept 95.3 %,
 /// force RMSE 4.3 N, peak 34.8 N).

@@ -163,6 +163,13 @@ pub fn knot_interval_for(task: &Task) -> f64 {
     if omega > 0.0 { MAX_KNOT_INTERVAL.min(KNOT_PHASE / omega) } else { MAX_KNOT_INTERVAL }
 }
 
+/// The least knots per phase for a one-arm agent: a lone pusher's phases are a push and a
+/// glide, which the partner's spring may take a second or more to carry out; at six knots of
+/// at most 50 ms a phase lasted 0.3 s and the pushes ended away from the goal
+/// (dyadic_push_2m/field_diagonal: 8.3 cm and 73° off; with 20 knots it plans to the goal
+/// and executes to 1.1 cm and 0.1°; 30 knots planned two more pushes that did not execute).
+pub const LONE_KNOTS_PER_PHASE: usize = 20;
+
 /// The longest knot interval of any task (s): measured on the catalogue, where 50 ms executed to
 /// millimetres and 100 ms to centimetres (docs/sim.md).
 pub const MAX_KNOT_INTERVAL: f64 = 0.05;
@@ -177,10 +184,14 @@ impl TranscriptionOptions {
     ///
     /// The knots are at most [`knot_interval_for`] apart; where that would leave a phase no
     /// longer than twice the task's least phase (`time.min_phase`, e.g. a regrasp the task wants
-    /// slow), the phases get more knots instead.
+    /// slow), the phases get more knots instead, and a one-arm agent's get at least
+    /// [`LONE_KNOTS_PER_PHASE`].
     pub fn for_task(task: &Task) -> Self {
         let dt = knot_interval_for(task);
-        let knots = (2.0 * task.time.min_phase / dt).ceil() as usize;
+        let mut knots = (2.0 * task.time.min_phase / dt).ceil() as usize;
+        if task.agent.end_effectors.len() == 1 {
+            knots = knots.max(LONE_KNOTS_PER_PHASE);
+        }
         Self {
             knots_per_phase: task.knots_per_phase.max(knots),
             object_corridor: task.corridor,
