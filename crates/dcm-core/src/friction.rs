@@ -28,6 +28,13 @@ impl FrictionCone {
         [turn(1.0), turn(-1.0)]
     }
 
+    /// The wrench `[f_x, f_z, τ]` on the object per unit of each cone coefficient at a contact
+    /// at `point` (from the centre of mass) with outward unit normal `normal`: the grasp
+    /// matrix's two columns for the contact in vertex form.
+    pub fn edge_wrenches(&self, point: Vec2, normal: Vec2) -> [[f64; 3]; 2] {
+        self.edges(normal).map(|v| [v.x, v.z, point.cross(v)])
+    }
+
     /// The force `a₁·v₁ + a₂·v₂` the agent applies to the object.
     pub fn force<T: Scalar>(&self, normal: Vec2<T>, a: [T; 2]) -> Vec2<T> {
         let [v1, v2] = self.edges(normal);

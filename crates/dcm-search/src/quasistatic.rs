@@ -33,11 +33,10 @@ pub fn two_hands_can_hold(contacts: [Contact; 2], cone: FrictionCone, max_force:
     // Columns: each hand's two cone edges as (f_x, f_z, τ).
     let mut a = [[0.0f64; 4]; 3];
     for (h, c) in contacts.iter().enumerate() {
-        for (k, v) in cone.edges(c.normal).iter().enumerate() {
-            let j = 2 * h + k;
-            a[0][j] = v.x;
-            a[1][j] = v.z;
-            a[2][j] = c.point.cross(*v);
+        for (k, column) in cone.edge_wrenches(c.point, c.normal).into_iter().enumerate() {
+            for (row, value) in a.iter_mut().zip(column) {
+                row[2 * h + k] = value;
+            }
         }
     }
     let b = [load.x, load.z, torque];
@@ -146,13 +145,11 @@ pub fn holding_forces(
     // Rows: the three equilibrium equations (zero cone), then −a ≤ 0, a ≤ max and, per hand,
     // −(a₁ + a₂) ≤ −min.
     let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
+    let columns: Vec<[[f64; 3]; 2]> = contacts.iter().map(|c| cone.edge_wrenches(c.point, c.normal)).collect();
     for j in 0..n {
-        let (c, v) = (&contacts[j / 2], edges[j / 2][j % 2]);
-        for (r, value) in [v.x, v.z, c.point.cross(v)].into_iter().enumerate() {
-            if value != 0.0 {
-                rowval.push(r);
-                nzval.push(value);
-            }
+        for (r, value) in columns[j / 2][j % 2].into_iter().enumerate().filter(|(_, v)| *v != 0.0) {
+            rowval.push(r);
+            nzval.push(value);
         }
         rowval.push(3 + j);
         nzval.push(-1.0);

@@ -562,6 +562,7 @@ impl Correction<'_> {
         wrench: [f64; 3],
     ) -> Vec<Option<Vec2>> {
         let spline = self.object.shape.spline();
+        let squeeze = squeeze_of(self.settings, planned);
         let mut target = wrench;
         let (mut contacts, mut holders) = (Vec::new(), Vec::new());
         for i in (0..hands.len()).filter(|&i| touching[i] && planned.in_contact[i]) {
@@ -574,7 +575,7 @@ impl Correction<'_> {
             let q = made.object_frame_positions[i];
             let normal = spline.boundary(q.z.atan2(q.x)).normal.rotated(measured.phi);
             let point = hands[i] - normal.scale(self.settings.hand_radius) - Vec2::new(measured.x, measured.z);
-            let preferred = f - normal.scale(squeeze_of(self.settings, planned));
+            let preferred = f - normal.scale(squeeze);
             contacts.push(grip::HeldContact { point, normal, preferred });
             holders.push(i);
         }
@@ -583,8 +584,7 @@ impl Correction<'_> {
             return out;
         }
         let cone = FrictionCone::new(self.object.friction * (1.0 - self.impedance.friction_margin));
-        let (squeeze, bound) = (squeeze_of(self.settings, planned), self.settings.max_force);
-        if let Some(forces) = grip::distribute(&contacts, cone, target, squeeze, bound, self.radius) {
+        if let Some(forces) = grip::distribute(&contacts, cone, target, squeeze, self.settings.max_force, self.radius) {
             for (f, i) in forces.into_iter().zip(holders) {
                 out[i] = Some(f);
             }

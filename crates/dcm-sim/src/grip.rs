@@ -74,13 +74,11 @@ pub(crate) fn distribute(
     let bounded = max_force.is_some();
     let rows = 3 + 3 * h + if bounded { 2 * h } else { 0 };
     let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
+    let columns: Vec<[[f64; 3]; 2]> = contacts.iter().map(|c| cone.edge_wrenches(c.point, c.normal)).collect();
     for j in 0..2 * h {
-        let (c, v) = (&contacts[j / 2], edges[j / 2][j % 2]);
-        for (r, value) in [v.x, v.z, c.point.cross(v)].into_iter().enumerate() {
-            if value != 0.0 {
-                rowval.push(r);
-                nzval.push(value);
-            }
+        for (r, value) in columns[j / 2][j % 2].into_iter().enumerate().filter(|(_, v)| *v != 0.0) {
+            rowval.push(r);
+            nzval.push(value);
         }
         rowval.push(3 + j);
         nzval.push(-1.0);
