@@ -11,9 +11,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use dcm_core::model::{Structure, StructureRow};
-use dcm_core::nlp::Settings;
+use dcm_core::nlp::{Settings, SolveResult};
 use dcm_core::plan::{EndEffectorKnot, Knot, PhaseTiming, Segment as PlanSegment, SegmentOrigin};
-use dcm_core::transcription::{EndEffectorStart, Seed, Segment, SegmentSpec, SegmentStart, TranscriptionOptions};
+use dcm_core::transcription::{
+    EndEffectorStart, Seed, Segment, SegmentSolution, SegmentSpec, SegmentStart, TranscriptionOptions,
+};
 use dcm_core::{Goal, Plan, Pose, Side, State, Task, Twist, Vec2};
 
 use crate::astar::{SearchLimits, SearchOutcome, SearchProblem, astar};
@@ -138,6 +140,31 @@ pub struct SegmentReport {
 }
 
 impl SegmentReport {
+    /// The report of a segment the inner level solved (`r`, into `plan`), ready at
+    /// `ready_ms` since planning started.
+    fn solved(
+        index: usize,
+        primitive: String,
+        transition: String,
+        r: &SolveResult,
+        plan: &Plan,
+        exact_goal: bool,
+        ready_ms: f64,
+    ) -> Self {
+        Self {
+            index,
+            primitive,
+            transition,
+            status: r.status.name().to_string(),
+            iterations: r.iteration_count(),
+            solve_ms: r.solve_ms,
+            fallback: false,
+            ready_ms,
+            duration: plan.span().map_or(0.0, |(a, b)| b - a),
+            exact_goal,
+        }
+    }
+
     /// The report of a hold ([`dcm_core::plan::SegmentOrigin::Hold`]) of `duration` at
     /// `index`: no solve, status `hold`.
     pub fn hold(index: usize, primitive: &str, duration: f64) -> Self {
@@ -184,6 +211,22 @@ pub struct PlanOutcome {
 }
 
 impl PlanOutcome {
+    /// Appends a segment ready now: its report, and its plan to the plan (passed on to
+    /// `on_segment` first).
+    fn take(&mut self, report: SegmentReport, plan: Plan, on_segment: &mut dyn FnMut(&SegmentReport, &Plan)) {
+        if self.segments.is_empty() {
+            self.first_segment_ms = report.ready_ms;
+        }
+        on_segment(&report, &plan);
+        self.segments.push(report);
+        match &mut self.plan {
+            Some(p) => {
+                let _ = p.append(plan);
+            }
+            None => self.plan = Some(plan),
+        }
+    }
+
     /// Nothing planned yet, with `status`.
     pub(crate) fn empty(status: PlanStatus) -> Self {
         Self {
@@ -201,6 +244,16 @@ impl PlanOutcome {
         }
     }
 }
+
+/// Landing slots a lone pusher's brake tries, best first (`Planner::glide_and_brake`).
+const BRAKE_SLOTS: usize = 3;
+
+/// How far (°) a lone pusher's plan may turn the object beyond the orientations between the
+/// start and the goal of its leg. A push off the centre turns what it moves, so a lone pusher
+/// needs more room than the corridor's 30° (`Corridor::for_radius`): at 30° every direct plan
+/// of dyadic_push_2m was refused, and the two legs along the box's axes taken instead executed
+/// 54 cm and 160° off; at 45° the direct plan executes to 0.1 cm and 1.2°.
+const LONE_TURN_MARGIN: f64 = 45.0;
 
 /// Most segments added at the end of a path towards a goal it stopped short of.
 const MAX_SETTLES: usize = 12;
@@ -348,6 +401,19 @@ struct Aim {
     budget: f64,
 }
 
+/// A segment solved ahead of its taking into the plan (a lone pusher's brake).
+struct Solo {
+    name: String,
+    label: String,
+    result: SolveResult,
+    plan: Plan,
+    end: SegmentStart,
+    exact_goal: bool,
+}
+
+/// An inner-level solve: the segment's name and solution, or why there is none.
+type Solved = Result<(String, SegmentSolution), String>;
+
 /// The bilevel planner for one task.
 pub struct Planner<'a> {
     task: &'a Task,
@@ -440,10 +506,41 @@ impl<'a> Planner<'a> {
             outcome.status = PlanStatus::Infeasible("the start has a free hand".into());
             return outcome;
         };
+        // A lone pusher's push and brake: tried first, and again where a path stops short.
+        // (On a table, and unless the partner's springs hold the goal along both directions
+        // of the plane: they brake the object then, and the hand turns it and helps.)
+        let partner_holds = self.task.partner_at(t0).is_some_and(|p| {
+            (0..2).all(|d| p.stiffness[d] > 0.0 && p.damping[d] > 0.0)
+                && (p.goal.x - goal.x).hypot(p.goal.z - goal.z) < 0.02
+        });
+        let lone = self.space.sides().len() == 1 && self.task.gravity.acceleration() == 0.0 && !partner_holds;
+        let mut brakes = 0;
+        let brake = |outcome: &mut PlanOutcome,
+                     current: &mut SegmentStart,
+                     on_segment: &mut dyn FnMut(&SegmentReport, &Plan)| {
+            let Some(segments) = self.push_and_brake(current, planned_until(outcome), goal, start.state.pose) else {
+                return false;
+            };
+            for Solo { name, label, result, plan, end, exact_goal } in segments {
+                let report =
+                    SegmentReport::solved(outcome.segments.len(), name, label, &result, &plan, exact_goal, elapsed());
+                // A landing in each Sw2Cnt.
+                outcome.contact_changes += report.primitive.matches("Sw2Cnt").count();
+                outcome.take(report, plan, on_segment);
+                *current = end;
+            }
+            true
+        };
         'search: loop {
             if let Some(stopped) = self.settings.stop.reason() {
                 outcome.status = stopped;
                 break;
+            }
+            if lone && brakes == 0 {
+                brakes += 1;
+                if brake(&mut outcome, &mut current, on_segment) {
+                    break;
+                }
             }
             if outcome.searches >= self.settings.max_searches {
                 let why = format!("gave up after {} searches without reaching the goal", outcome.searches);
@@ -526,21 +623,9 @@ impl<'a> Planner<'a> {
                 }
                 let attempt = |exact: bool| {
                     let aim = Aim { last, remaining: count - k, t0: t, target: goal, exact, budget };
-                    let (spec, label) = self.spec_for(&current, step, aim);
-                    let mut options = self.settings.transcription.clone();
-                    if options.object_corridor.is_some() {
-                        options.corridor_way = Some([start.state.pose.to_array(), goal.to_array()]);
-                    }
-                    let solved = Segment::new(spec.clone(), options).map_err(|e| e.to_string()).and_then(|segment| {
-                        let solution =
-                            segment.solve(&Seed::Quintic, &self.settings.solver).map_err(|e| e.to_string())?;
-                        Ok((segment.name(), solution))
-                    });
-                    (spec, label, solved)
+                    self.solve_step(&current, step, aim, start.state.pose)
                 };
-                let success = |s: &Result<(String, dcm_core::transcription::SegmentSolution), String>| {
-                    s.as_ref().is_ok_and(|(_, sol)| sol.plan.is_some())
-                };
+                let success = |s: &Solved| s.as_ref().is_ok_and(|(_, sol)| sol.plan.is_some());
                 // A rotation should end on the orientation the outer level aims for, exactly
                 // (with the goal only in the cost the inner level may stop short or overshoot
                 // into a state the search cannot continue from); if that cannot be solved, the
@@ -555,37 +640,23 @@ impl<'a> Planner<'a> {
                     Move::Release { .. } | Move::Land { .. } | Move::Handover { .. } => attempt(false),
                 };
                 let mut ready = |outcome: &mut PlanOutcome, report: SegmentReport, plan: Plan| {
-                    if outcome.segments.is_empty() {
-                        outcome.first_segment_ms = report.ready_ms;
-                    }
-                    on_segment(&report, &plan);
-                    outcome.segments.push(report);
-                    match &mut outcome.plan {
-                        Some(p) => {
-                            let _ = p.append(plan);
-                        }
-                        None => outcome.plan = Some(plan),
-                    }
+                    outcome.take(report, plan, on_segment)
                 };
                 match solved {
                     Ok((name, solution)) if solution.plan.is_some() && solution.end.is_some() => {
                         let (plan, end) = (
-                            solution.plan.unwrap_or_else(|| unreachable!()),
-                            solution.end.unwrap_or_else(|| unreachable!()),
+                            solution.plan.clone().unwrap_or_else(|| unreachable!()),
+                            solution.end.clone().unwrap_or_else(|| unreachable!()),
                         );
-                        let r = &solution.result;
-                        let report = SegmentReport {
-                            index: outcome.segments.len(),
-                            primitive: name,
-                            transition: label,
-                            status: r.status.name().to_string(),
-                            iterations: r.iteration_count(),
-                            solve_ms: r.solve_ms,
-                            fallback: false,
-                            ready_ms: elapsed(),
-                            duration: plan.span().map_or(0.0, |(a, b)| b - a),
-                            exact_goal: spec.goal.as_constraint,
-                        };
+                        let report = SegmentReport::solved(
+                            outcome.segments.len(),
+                            name,
+                            label,
+                            &solution.result,
+                            &plan,
+                            spec.goal.as_constraint,
+                            elapsed(),
+                        );
                         if step.in_flight() {
                             outcome.contact_changes += 1;
                         }
@@ -688,6 +759,12 @@ impl<'a> Planner<'a> {
             let (distance, angle) = ((end.x - goal.x).hypot(end.z - goal.z), (end.phi - goal.phi).abs());
             let miss = distance + self.task.object.shape.spline().max_radius() * angle;
             let short = distance > 0.02 || angle > 2f64.to_radians();
+            if lone && short && brakes < 2 {
+                brakes += 1;
+                if brake(&mut outcome, &mut current, on_segment) {
+                    break;
+                }
+            }
             if settles < MAX_SETTLES
                 && short
                 && let Some(reached) = self.node_of(&current)
@@ -733,9 +810,195 @@ impl<'a> Planner<'a> {
         outcome
     }
 
+    /// A lone pusher's way to `goal` from `current` (one hand, which can only push, so it
+    /// cannot stop the object from behind): straight to the goal ([`Self::push_leg`]), or, if
+    /// that cannot be solved, along the object's own axes one after the other (a push through
+    /// the centre goes along a face's normal; a box cannot be pushed diagonally from one face).
+    fn push_and_brake(&self, current: &SegmentStart, t0: f64, goal: Pose, way_from: Pose) -> Option<Vec<Solo>> {
+        if let Some(leg) = self.push_leg(current, t0, goal, way_from) {
+            return Some(leg);
+        }
+        let pose = current.state.pose;
+        let d = Vec2::new(goal.x - pose.x, goal.z - pose.z);
+        for axis in [Vec2::polar(pose.phi), Vec2::polar(pose.phi).perp()] {
+            let along = axis.scale(d.dot(axis));
+            if along.norm() < 0.02 || (d - along).norm() < 0.02 {
+                continue;
+            }
+            let corner = Pose::new(pose.x + along.x, pose.z + along.z, goal.phi);
+            let Some(mut first) = self.push_leg(current, t0, corner, way_from) else { continue };
+            let end = first.last().map(|s| s.end.clone())?;
+            let t = t0 + first.iter().map(|s| s.plan.span().map_or(0.0, |(a, b)| b - a)).sum::<f64>();
+            if let Some(second) = self.push_leg(&end, t, goal, way_from) {
+                first.extend(second);
+                return Some(first);
+            }
+        }
+        None
+    }
+
+    /// One leg of a lone pusher's way, from `current` to `goal` at rest ([`Self::glide_and_brake`]);
+    /// if that cannot be solved and the hand's slot cannot push along the way, from a regrasp
+    /// to the slot that pushes best (the object at rest meanwhile).
+    fn push_leg(&self, current: &SegmentStart, t0: f64, goal: Pose, way_from: Pose) -> Option<Vec<Solo>> {
+        if let Some(brake) = self.glide_and_brake(current, t0, goal, way_from) {
+            return Some(vec![brake]);
+        }
+        let &[side] = self.space.sides() else { return None };
+        let EndEffectorStart::Contact { beta } = current.end_effectors[0] else { return None };
+        let pose = current.state.pose;
+        let way = Vec2::new(goal.x - pose.x, goal.z - pose.z);
+        let way = way.scale(way.norm().max(1e-9).recip());
+        let cone = (self.task.object.friction * (1.0 - self.settings.transcription.friction_margin)).atan();
+        let pushes = |slot: u16| self.pushes_along(slot, pose.phi, way);
+        let from = self.space.slot_of(beta);
+        if current.state.velocity.x.hypot(current.state.velocity.z) > 0.05 || pushes(from) >= cone.cos() {
+            return None;
+        }
+        let best = (0..self.space.settings().slots as u16).max_by(|&a, &b| pushes(a).total_cmp(&pushes(b)))?;
+        let ccw = self.space.regrasp_way(from, best, None).is_none_or(|(_, ccw)| ccw);
+        let mut segments = Vec::new();
+        let (mut start, mut t) = (current.clone(), t0);
+        // The regrasp keeps the object where it is.
+        let stay = Aim { last: false, remaining: 1, t0, target: pose, exact: false, budget: 2.0 };
+        for step in [Move::Release { side }, Move::Land { side, slot: best, ccw }] {
+            let (_, label, solved) = self.solve_step(&start, step, Aim { t0: t, ..stay }, way_from);
+            let (name, solution) = solved.ok()?;
+            let (plan, end) = (solution.plan?, solution.end?);
+            if !self.turns_within(&plan, pose.phi, pose.phi) {
+                return None;
+            }
+            t += plan.span().map_or(0.0, |(a, b)| b - a);
+            segments.push(Solo { name, label, result: solution.result, plan, end: end.clone(), exact_goal: false });
+            start = end;
+        }
+        segments.push(self.glide_and_brake(&start, t, goal, way_from)?);
+        Some(segments)
+    }
+
+    /// How well `slot` pushes along `dir` at orientation `phi`: its inward normal along it, less
+    /// its lever about the centre (the turn the push would give).
+    fn pushes_along(&self, slot: u16, phi: f64, dir: Vec2) -> f64 {
+        let spline = self.task.object.shape.spline();
+        let b = spline.boundary(self.space.slot_angle(slot));
+        -b.normal.rotated(phi).dot(dir) - 0.5 * b.point.cross(b.normal).abs() / spline.max_radius()
+    }
+
+    /// One segment from `start` to `goal` at rest in which a lone pusher pushes, lets go while
+    /// the object glides on and flies round, and lands where it can stop the object, on the
+    /// goal exactly (`Cnt2Sw2Cnt`; with a second landing, `Cnt2Sw2Cnt2Sw2Cnt`, where one push
+    /// cannot also turn it). The landing slots tried, best first, are those whose push most
+    /// opposes the way the object arrives and passes nearest the centre.
+    fn glide_and_brake(&self, start: &SegmentStart, t: f64, goal: Pose, way_from: Pose) -> Option<Solo> {
+        let &[side] = self.space.sides() else { return None };
+        let EndEffectorStart::Contact { beta } = start.end_effectors[0] else { return None };
+        let (pose, v) = (start.state.pose, start.state.velocity);
+        let way = if v.x.hypot(v.z) > 0.05 { Vec2::new(v.x, v.z) } else { Vec2::new(goal.x - pose.x, goal.z - pose.z) };
+        let way = way.scale(way.norm().max(1e-9).recip());
+        let from = self.space.slot_of(beta);
+        let brakes = |slot: u16| self.pushes_along(slot, goal.phi, -way);
+        let mut slots: Vec<u16> = (0..self.space.settings().slots as u16).filter(|&s| s != from).collect();
+        slots.sort_by(|&a, &b| brakes(b).total_cmp(&brakes(a)));
+        let budget = self.task.time.max_total - t;
+        // The calmest of the candidates that solve: the least peak speed of the object's
+        // points (a partner carries at walking pace; an impedance controller tracks slow
+        // motion, and a hand lands on a slow object where it was planned to).
+        let radius = self.task.object.shape.spline().max_radius();
+        let peak_speed = |plan: &Plan| {
+            plan.knots
+                .iter()
+                .map(|k| k.velocity.x.hypot(k.velocity.z) + radius * k.velocity.phi.abs())
+                .fold(0.0, f64::max)
+        };
+        let mut best: Option<(f64, Solo)> = None;
+        for (landings, &slot) in [1, 2].into_iter().flat_map(|n| slots.iter().take(BRAKE_SLOTS).map(move |s| (n, s))) {
+            let ccw = self.space.regrasp_way(from, slot, None).is_none_or(|(_, ccw)| ccw);
+            let aim = Aim { last: true, remaining: 1, t0: t, target: goal, exact: true, budget };
+            let (mut spec, _) = self.spec_for(start, Move::Land { side, slot, ccw }, aim);
+            spec.structure.rows[0].in_contact =
+                std::iter::once(true).chain((0..landings).flat_map(|_| [false, true])).collect();
+            // The goal in the cost first (exactly from a quintic seed it rarely converges), then
+            // at rest (the velocity weighted a hundred times), then exactly, each from the last.
+            spec.goal.as_constraint = false;
+            let way = [way_from, goal];
+            let solved = self.solve_spec(&spec, way, &Seed::Quintic, |_| ()).and_then(|(_, near)| {
+                let still = |o: &mut TranscriptionOptions| o.weights.goal_velocity *= 100.0;
+                let (_, still) = self.solve_spec(&spec, way, &Seed::Vector(near.result.x), still)?;
+                let mut exact = spec.clone();
+                exact.goal.as_constraint = true;
+                self.solve_spec(&exact, way, &Seed::Vector(still.result.x), |_| ())
+            });
+            if let Ok((_, solution)) = solved
+                && let (Some(mut plan), Some(end)) = (solution.plan, solution.end)
+                && self.turns_within(&plan, pose.phi, goal.phi)
+            {
+                // Named by its phases (a whole-path segment to the transcription).
+                let name = std::iter::repeat_n("Cnt", landings + 1).collect::<Vec<_>>().join("2Sw2");
+                for segment in &mut plan.segments {
+                    segment.primitive.clone_from(&name);
+                }
+                let label = format!(
+                    "{side} hand pushes, lets go and lands on slot {slot} ({:.1}°) to stop the object{}",
+                    self.space.slot_angle(slot).to_degrees(),
+                    if landings > 1 { ", landing once more on the way" } else { "" }
+                );
+                let speed = peak_speed(&plan);
+                if best.as_ref().is_none_or(|(b, _)| speed < *b) {
+                    best = Some((speed, Solo { name, label, result: solution.result, plan, end, exact_goal: true }));
+                }
+            }
+        }
+        best.map(|(_, solo)| solo)
+    }
+
+    /// Whether the object in `plan` turns no further than [`LONE_TURN_MARGIN`] beyond the
+    /// orientations between `from` and `to` (a push that spins the object round and back is
+    /// no way to move it with a person, and tracks badly: the landing slots after it are tried
+    /// instead).
+    fn turns_within(&self, plan: &Plan, from: f64, to: f64) -> bool {
+        let margin = LONE_TURN_MARGIN.to_radians();
+        let (lo, hi) = (from.min(to) - margin, from.max(to) + margin);
+        plan.knots.iter().all(|k| (lo..=hi).contains(&k.pose.phi))
+    }
+
+    /// The inner level's solve of `spec` (the corridor, if any, along `way`: from where the
+    /// plan started to the goal of its leg).
+    fn solve_spec(
+        &self,
+        spec: &SegmentSpec,
+        way: [Pose; 2],
+        seed: &Seed,
+        adjust: impl FnOnce(&mut TranscriptionOptions),
+    ) -> Solved {
+        let mut options = self.settings.transcription.clone();
+        if options.object_corridor.is_some() {
+            options.corridor_way = Some([way[0].to_array(), way[1].to_array()]);
+        }
+        adjust(&mut options);
+        Segment::new(spec.clone(), options).map_err(|e| e.to_string()).and_then(|segment| {
+            let solution = segment.solve(seed, &self.settings.solver).map_err(|e| e.to_string())?;
+            Ok((segment.name(), solution))
+        })
+    }
+
+    /// The inner level's solve of `step` from `current` (the corridor, if any, along the way
+    /// from `way_from` to the leg's goal): the segment's spec, its label and the solution.
+    fn solve_step(
+        &self,
+        current: &SegmentStart,
+        step: Move,
+        aim: Aim,
+        way_from: Pose,
+    ) -> (SegmentSpec, String, Solved) {
+        let (spec, label) = self.spec_for(current, step, aim);
+        let solved = self.solve_spec(&spec, [way_from, aim.target], &Seed::Quintic, |_| ());
+        (spec, label, solved)
+    }
+
     /// The segment for `step` from `current`: structure, goal, contact target; and a label.
     fn spec_for(&self, current: &SegmentStart, step: Move, aim: Aim) -> (SegmentSpec, String) {
         let Aim { last, remaining, t0, target, exact, budget } = aim;
+        let target_pose = target;
         let task = self.task;
         let row =
             |side: Side, in_contact: [bool; 2]| StructureRow { end_effector: side, in_contact: in_contact.to_vec() };
@@ -775,7 +1038,8 @@ impl<'a> Planner<'a> {
                 let then = if matches!(step, Move::Handover { .. }) { ", the other lets go" } else { "" };
                 (
                     Structure { rows },
-                    towards,
+                    // A landing on the goal (a lone pusher's brake) ends on all of it.
+                    if exact { target_pose } else { towards },
                     format!(
                         "{side} hand lands on slot {slot} ({:.1}°){then}",
                         self.space.slot_angle(slot).to_degrees()

@@ -109,31 +109,38 @@ fn a_one_hand_space_changes_grip_only_where_the_object_needs_no_hand() {
     assert!(space.is_feasible(&under) && !space.is_feasible(&DiscreteState { left: 4, ..start }));
 }
 
-/// The one-arm push with a partner (SPEC §8, dyadic_push_2m) planned by the bilevel planner:
-/// segments of the one hand (`Cnt2Cnt`, and a regrasp as `Cnt2Sw` then `Sw2Cnt`), the plan of
-/// one end-effector, pushing the box most of its way; a plan that does not end at the goal says
-/// how far it ends (a lone pusher cannot brake an object that overshoots, and the outer level
-/// does not yet place the hand on the far side for that: docs/search.md).
+/// The one-arm pushes (SPEC §8) planned by the bilevel planner: a lone pusher on a table cannot
+/// stop the object from behind, so its plan pushes, lets the object glide while the hand flies
+/// round, and lands where it brakes the object on the goal (`Cnt2Sw2Cnt`, with a second landing
+/// where one push cannot also turn it; regrasps as `Cnt2Sw` then `Sw2Cnt`). On dyadic_push_2m the
+/// partner's spring along x does the x of the way and the hand the z; on push_box_single_arm the
+/// hand turns the box −90° as it pushes. Each plan is the one end-effector's, ends exactly on the
+/// goal at rest, lands at least once, and keeps the box within the lone pusher's turn margin.
 #[test]
-fn a_one_arm_push_is_planned_over_one_hands_slots() {
-    let task = task("dyadic_push_2m.toml");
-    let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
-    let outcome = planner.plan(&mut |_, _| {});
-    let names: Vec<&str> = outcome.segments.iter().map(|s| s.primitive.as_str()).collect();
-    println!("{:?} {names:?}", outcome.status);
-    assert!(names.iter().all(|n| ["Cnt2Cnt", "Cnt2Sw", "Sw2Cnt"].contains(n)), "{names:?}");
-    let release = names.iter().position(|n| *n == "Cnt2Sw").expect("a regrasp");
-    assert_eq!(names.get(release + 1), Some(&"Sw2Cnt"), "{names:?}");
-    let plan = outcome.plan.expect("plan");
-    assert_eq!(plan.end_effectors, [dcm_core::Side::Left]);
-    assert!(plan.knots.iter().all(|k| k.end_effectors.len() == 1));
-    let (start, end, goal) = (task.start.pose, plan.knots.last().expect("knots").pose, task.goal.pose);
-    let miss = (end.x - goal.x).hypot(end.z - goal.z);
-    assert!(miss < 0.25 * (start.x - goal.x).hypot(start.z - goal.z), "{end:?}");
-    match &outcome.status {
-        PlanStatus::Ok => assert!(miss < 0.05),
-        PlanStatus::Incomplete(why) => assert!(why.contains("the plan ends") && miss > 0.02, "{why}"),
-        other => panic!("{other:?}"),
+fn a_one_arm_push_is_planned_to_its_goal_and_brakes_there() {
+    for name in ["dyadic_push_2m.toml", "push_box_single_arm.toml"] {
+        let task = task(name);
+        let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
+        let outcome = planner.plan(&mut |_, _| {});
+        let names: Vec<&str> = outcome.segments.iter().map(|s| s.primitive.as_str()).collect();
+        println!("{name}: {:?} {names:?}", outcome.status);
+        assert_eq!(outcome.status, PlanStatus::Ok, "{name}");
+        let phases = ["Cnt2Cnt", "Cnt2Sw", "Sw2Cnt", "Cnt2Sw2Cnt", "Cnt2Sw2Cnt2Sw2Cnt"];
+        assert!(names.iter().all(|n| phases.contains(n)), "{name}: {names:?}");
+        assert!(names.last().is_some_and(|n| n.starts_with("Cnt2Sw2Cnt")), "{name}: ends with a brake: {names:?}");
+        assert!(outcome.segments.last().is_some_and(|s| s.exact_goal && !s.fallback), "{name}");
+        assert!(outcome.contact_changes >= 1, "{name}");
+        let plan = outcome.plan.expect("plan");
+        assert_eq!(plan.end_effectors, [dcm_core::Side::Left]);
+        assert!(plan.knots.iter().all(|k| k.end_effectors.len() == 1));
+        let (end, goal) = (plan.knots.last().expect("knots"), task.goal.pose);
+        assert!((end.pose.x - goal.x).hypot(end.pose.z - goal.z) < 1e-3, "{name}: {:?}", end.pose);
+        assert!((end.pose.phi - goal.phi).abs() < 1e-3, "{name}: {:?}", end.pose);
+        assert!(end.velocity.x.hypot(end.velocity.z) < 1e-3 && end.velocity.phi.abs() < 1e-3, "{name}: at rest");
+        let margin = 45f64.to_radians();
+        let (lo, hi) = (task.start.pose.phi.min(goal.phi) - margin, task.start.pose.phi.max(goal.phi) + margin);
+        assert!(plan.knots.iter().all(|k| (lo..=hi).contains(&k.pose.phi)), "{name}: turned beyond the margin");
+        assert!(plan.span().is_some_and(|(_, t)| t <= task.time.max_total), "{name}");
     }
 }
 

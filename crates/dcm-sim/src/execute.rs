@@ -695,7 +695,7 @@ pub fn execute(
         let mut commands = Vec::with_capacity(k);
         for (i, held) in held.iter().enumerate() {
             let clearance = clearance_at(plan, i, t, settings.free_clearance, settings.landing_speed);
-            let target = hand_target(object, &now, i, r, clearance);
+            let mut target = hand_target(object, &now, i, r, clearance);
             // Velocity and acceleration along the planned path itself (the clearance only
             // moves the target, and differencing it would turn its onset into a kick).
             let (centre, next, previous) = (
@@ -703,8 +703,30 @@ pub fn execute(
                 hand_target(object, &ahead, i, r, 0.0),
                 hand_target(object, &behind, i, r, 0.0),
             );
-            let velocity = (next - previous) * (0.5 / dt);
+            let mut velocity = (next - previous) * (0.5 / dt);
             let acceleration = (next - centre * 2.0 + previous) * (1.0 / (dt * dt));
+            if correction.is_some() && now.in_contact[i] && squeeze_of(settings, &now) == 0.0 {
+                // A hand that holds alone (no squeeze presses it on) stays on the surface it
+                // pushes, where the object is and as it moves: along the normal, the target and
+                // its velocity are the measured surface's wherever the planned ones would take
+                // the hand off it (the share of the object's error the targets do not follow,
+                // and the planned velocity, held a lone pusher 5 mm above the face it was to
+                // brake with while its planned force rose: the normal stiffness is a tenth of
+                // the hand's).
+                let (pose, v) = (measured_state.pose, measured_state.velocity);
+                let on = hand_target(object, &PlanSample { pose, ..now.clone() }, i, r, 0.0);
+                let q = now.object_frame_positions[i];
+                let n = object.shape.spline().boundary(q.z.atan2(q.x)).normal.rotated(pose.phi);
+                let off = (target - on).dot(n);
+                if off > 0.0 {
+                    target = target - n.scale(off);
+                }
+                let surface = Vec2::new(v.x - v.phi * (on.z - pose.z), v.z + v.phi * (on.x - pose.x));
+                let away = (velocity - surface).dot(n);
+                if away > 0.0 {
+                    velocity = velocity - n.scale(away);
+                }
+            }
             let planned_stiffness = planned_gain(t, i, false);
             let stiffness = planned_stiffness.unwrap_or_else(|| settings.stiffness.at(t));
             let damping = planned_gain(t, i, true).unwrap_or_else(|| match &settings.damping {
