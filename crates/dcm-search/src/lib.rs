@@ -10,7 +10,9 @@
 //! - [`Planner`]: the bilevel loop — the discrete path cut into HOLM segments solved in order,
 //!   re-search on deviation, alternative structures on failure, a marked fallback otherwise,
 //!   `Infeasible` with the reason when nothing reaches the goal; segments handed out as they
-//!   are solved.
+//!   are solved. A lone pusher on a table (one arm, no partner holding the goal) pushes and
+//!   brakes instead: one segment pushes, lets the object glide while the hand flies round, and
+//!   lands in front to stop it on the goal.
 //! - [`Session`]: replanning from the state at a segment boundary when the goal or the
 //!   partner changes; [`plan_with_switches`] replays a scenario's switches.
 //!
