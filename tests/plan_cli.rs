@@ -169,8 +169,8 @@ fn a_verified_plan_reports_its_execution_and_the_verdict() {
 }
 
 /// `dcm bench execution`: one row per non-impact task with the contract's fields, an ok that
-/// follows the tolerances, an ok rate that counts them; a one-arm task is planned too; an
-/// unknown `--only` name is an error.
+/// follows the tolerances, an ok rate that counts them; a one-arm task is planned and executed
+/// to its goal; an unknown `--only` name is an error.
 #[test]
 fn bench_execution_plans_executes_and_judges_every_task() {
     let out = dcm(&["bench", "execution", "--only", "partner_goal_swing,push_box_single_arm", "--json"]);
@@ -201,6 +201,11 @@ fn bench_execution_plans_executes_and_judges_every_task() {
         assert_eq!(ok, row["status"] == "OK" && within, "{row}");
         assert!(f("duration_s") <= f("max_total_s") + 1e-6 || row["status"] != "OK", "{row}");
     }
+    // The lone pusher pushes, glides and brakes in front on the goal: planned OK, and executed
+    // to it within the tolerances, in one segment with a landing and no fallback.
+    let push = rows.iter().find(|r| r["scenario"] == "push_box_single_arm").expect("the push's row");
+    assert!(push["status"] == "OK" && push["ok"] == true, "{push}");
+    assert!(push["contact_changes"].as_u64().is_some_and(|n| n >= 1) && push["fallbacks"] == 0, "{push}");
     let ok = rows.iter().filter(|r| r["ok"] == true).count();
     assert_eq!(r["summary"]["scenarios"], 4);
     assert!((r["summary"]["ok_rate"].as_f64().expect("rate") - ok as f64 / 4.0).abs() < 1e-12);

@@ -125,12 +125,19 @@ pub fn summarise(task: &Task, session: &Session, first: &PlanOutcome) -> PlanSum
         status,
         reason,
         segments: session.reports().to_vec(),
-        // A regrasp lands in a `…Sw2Cnt` segment; an impact plan makes its one contact.
+        // A regrasp lands in each `Sw2Cnt` of a segment (a lone pusher's brake may land twice);
+        // an impact plan makes its one contact.
         contact_changes: session
             .reports()
             .iter()
-            .filter(|r| r.primitive.contains("Sw2Cnt") || r.primitive == dcm_core::impact::ImpactMethod::Aware.name())
-            .count(),
+            .map(|r| {
+                if r.primitive == dcm_core::impact::ImpactMethod::Aware.name() {
+                    1
+                } else {
+                    r.primitive.matches("Sw2Cnt").count()
+                }
+            })
+            .sum(),
         horizon: plan.as_ref().and_then(|p| p.span()).map_or(0.0, |(a, b)| b - a),
         graph_size: legs.clone().map(|o| o.graph_size).max().unwrap_or(0),
         searches: sum(|o| o.searches),
