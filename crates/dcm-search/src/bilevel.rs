@@ -165,6 +165,12 @@ impl SegmentReport {
         }
     }
 
+    /// The contact changes the segment makes: a landing in each `Sw2Cnt` of its primitive (a
+    /// lone pusher's brake may land twice).
+    pub fn landings(&self) -> usize {
+        self.primitive.matches("Sw2Cnt").count()
+    }
+
     /// The report of a hold ([`dcm_core::plan::SegmentOrigin::Hold`]) of `duration` at
     /// `index`: no solve, status `hold`.
     pub fn hold(index: usize, primitive: &str, duration: f64) -> Self {
@@ -324,6 +330,15 @@ fn moves(
         }
     }
     out
+}
+
+/// The unit direction an object in `state` comes to `goal` from: its velocity where it moves
+/// (faster than 5 cm/s, and then `true`), the way to the goal where it is at rest.
+fn arrival(state: &State, goal: Pose) -> (Vec2, bool) {
+    let (pose, v) = (state.pose, state.velocity);
+    let moving = v.x.hypot(v.z) > 0.05;
+    let way = if moving { Vec2::new(v.x, v.z) } else { Vec2::new(goal.x - pose.x, goal.z - pose.z) };
+    (way.scale(way.norm().max(1e-9).recip()), moving)
 }
 
 /// A space with some edges excluded: the outer level's alternative structures.
@@ -524,8 +539,7 @@ impl<'a> Planner<'a> {
             for Solo { name, label, result, plan, end, exact_goal } in segments {
                 let report =
                     SegmentReport::solved(outcome.segments.len(), name, label, &result, &plan, exact_goal, elapsed());
-                // A landing in each Sw2Cnt.
-                outcome.contact_changes += report.primitive.matches("Sw2Cnt").count();
+                outcome.contact_changes += report.landings();
                 outcome.take(report, plan, on_segment);
                 *current = end;
             }
@@ -847,12 +861,11 @@ impl<'a> Planner<'a> {
         let &[side] = self.space.sides() else { return None };
         let EndEffectorStart::Contact { beta } = current.end_effectors[0] else { return None };
         let pose = current.state.pose;
-        let way = Vec2::new(goal.x - pose.x, goal.z - pose.z);
-        let way = way.scale(way.norm().max(1e-9).recip());
+        let (way, moving) = arrival(&current.state, goal);
         let cone = (self.task.object.friction * (1.0 - self.settings.transcription.friction_margin)).atan();
         let pushes = |slot: u16| self.pushes_along(slot, pose.phi, way);
         let from = self.space.slot_of(beta);
-        if current.state.velocity.x.hypot(current.state.velocity.z) > 0.05 || pushes(from) >= cone.cos() {
+        if moving || pushes(from) >= cone.cos() {
             return None;
         }
         let best = (0..self.space.settings().slots as u16).max_by(|&a, &b| pushes(a).total_cmp(&pushes(b)))?;
@@ -892,9 +905,8 @@ impl<'a> Planner<'a> {
     fn glide_and_brake(&self, start: &SegmentStart, t: f64, goal: Pose, way_from: Pose) -> Option<Solo> {
         let &[side] = self.space.sides() else { return None };
         let EndEffectorStart::Contact { beta } = start.end_effectors[0] else { return None };
-        let (pose, v) = (start.state.pose, start.state.velocity);
-        let way = if v.x.hypot(v.z) > 0.05 { Vec2::new(v.x, v.z) } else { Vec2::new(goal.x - pose.x, goal.z - pose.z) };
-        let way = way.scale(way.norm().max(1e-9).recip());
+        let pose = start.state.pose;
+        let (way, _) = arrival(&start.state, goal);
         let from = self.space.slot_of(beta);
         let brakes = |slot: u16| self.pushes_along(slot, goal.phi, -way);
         let mut slots: Vec<u16> = (0..self.space.settings().slots as u16).filter(|&s| s != from).collect();
@@ -998,7 +1010,6 @@ impl<'a> Planner<'a> {
     /// The segment for `step` from `current`: structure, goal, contact target; and a label.
     fn spec_for(&self, current: &SegmentStart, step: Move, aim: Aim) -> (SegmentSpec, String) {
         let Aim { last, remaining, t0, target, exact, budget } = aim;
-        let target_pose = target;
         let task = self.task;
         let row =
             |side: Side, in_contact: [bool; 2]| StructureRow { end_effector: side, in_contact: in_contact.to_vec() };
@@ -1030,16 +1041,16 @@ impl<'a> Planner<'a> {
                 let from = match current.end_effectors[self.index_of(side)] {
                     EndEffectorStart::Free { beta, .. } | EndEffectorStart::Contact { beta } => beta,
                 };
-                let target = self.space.slot_angle(slot);
-                // The target on the side of the way the hand goes round.
-                let target =
-                    if ccw { from + (target - from).rem_euclid(TAU) } else { from - (from - target).rem_euclid(TAU) };
-                targets[self.index_of(side)] = Some(target);
+                let landing = self.space.slot_angle(slot);
+                // The landing on the side of the way the hand goes round.
+                let landing =
+                    if ccw { from + (landing - from).rem_euclid(TAU) } else { from - (from - landing).rem_euclid(TAU) };
+                targets[self.index_of(side)] = Some(landing);
                 let then = if matches!(step, Move::Handover { .. }) { ", the other lets go" } else { "" };
                 (
                     Structure { rows },
                     // A landing on the goal (a lone pusher's brake) ends on all of it.
-                    if exact { target_pose } else { towards },
+                    if exact { target } else { towards },
                     format!(
                         "{side} hand lands on slot {slot} ({:.1}°){then}",
                         self.space.slot_angle(slot).to_degrees()

@@ -130,13 +130,7 @@ pub fn summarise(task: &Task, session: &Session, first: &PlanOutcome) -> PlanSum
         contact_changes: session
             .reports()
             .iter()
-            .map(|r| {
-                if r.primitive == dcm_core::impact::ImpactMethod::Aware.name() {
-                    1
-                } else {
-                    r.primitive.matches("Sw2Cnt").count()
-                }
-            })
+            .map(|r| if r.primitive == dcm_core::impact::ImpactMethod::Aware.name() { 1 } else { r.landings() })
             .sum(),
         horizon: plan.as_ref().and_then(|p| p.span()).map_or(0.0, |(a, b)| b - a),
         graph_size: legs.clone().map(|o| o.graph_size).max().unwrap_or(0),

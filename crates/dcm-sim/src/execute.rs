@@ -396,9 +396,13 @@ pub(crate) fn hand_target(object: &Object, sample: &PlanSample, i: usize, radius
         };
         Vec2::polar(beta).scale(q.norm().max(widest + clearance))
     };
-    let local = q + boundary.normal * radius;
-    let (s, c) = sample.pose.phi.sin_cos();
-    Vec2::new(sample.pose.x + c * local.x - s * local.z, sample.pose.z + s * local.x + c * local.z)
+    world_point(sample.pose, q + boundary.normal * radius)
+}
+
+/// The world position of the object-frame point `local` on the object at `pose`.
+fn world_point(pose: Pose, local: Vec2) -> Vec2 {
+    let (s, c) = pose.phi.sin_cos();
+    Vec2::new(pose.x + c * local.x - s * local.z, pose.z + s * local.x + c * local.z)
 }
 
 /// The clearance of hand `i` at `t`: all of `clearance` in mid-flight, none at a break or a make
@@ -714,9 +718,11 @@ pub fn execute(
                 // brake with while its planned force rose: the normal stiffness is a tenth of
                 // the hand's).
                 let (pose, v) = (measured_state.pose, measured_state.velocity);
-                let on = hand_target(object, &PlanSample { pose, ..now.clone() }, i, r, 0.0);
                 let q = now.object_frame_positions[i];
-                let n = object.shape.spline().boundary(q.z.atan2(q.x)).normal.rotated(pose.phi);
+                let normal = object.shape.spline().boundary(q.z.atan2(q.x)).normal;
+                // Where the target would be on the measured object.
+                let on = world_point(pose, q + normal * r);
+                let n = normal.rotated(pose.phi);
                 let off = (target - on).dot(n);
                 if off > 0.0 {
                     target = target - n.scale(off);
