@@ -140,15 +140,15 @@ fn plan_replan_cancel_and_health_round_trip() {
     assert!(replanned.reached_goal, "{replanned:?}");
     assert!(replanned.goal.is_some_and(|g| g.phi.abs() < 1e-9));
 
-    // Cancel: a long plan (13 segments) cancelled from a second client once its first segment
-    // is in; its reply is CANCELLED and keeps what was planned.
+    // Cancel: a long plan (20 segments, the goal switched half-way) cancelled from a second
+    // client once its first segment is in; its reply is CANCELLED and keeps what was planned.
     let (tx, rx) = std::sync::mpsc::channel::<u64>();
     let service = daemon.service.clone();
     let planner = std::thread::spawn(move || {
         let client = Client::connect(&service).expect("connect");
         let mut told = false;
         client
-            .call(plan_request(scenario("dyadic_box_rotate_180.toml"), "rotate_330"), &mut |r| {
+            .call(plan_request(scenario("goal_change_150_to_m55.toml"), ""), &mut |r| {
                 if let (false, Some(pb::response::Kind::Segment(s))) = (told, &r.kind) {
                     told = true;
                     let _ = tx.send(s.session_id);
@@ -163,7 +163,7 @@ fn plan_replan_cancel_and_health_round_trip() {
     let cancelled = planner.join().expect("planner thread");
     assert_eq!(cancelled.status, Status::Cancelled as i32, "{}", cancelled.message);
     let Some(pb::response::Kind::Plan(partial)) = cancelled.kind else { panic!("a plan reply") };
-    assert!(!partial.reached_goal && partial.segments < 13, "{partial:?}");
+    assert!(!partial.reached_goal && partial.segments < 20, "{partial:?}");
 
     // An unknown session.
     let reply =

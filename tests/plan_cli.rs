@@ -170,14 +170,15 @@ fn a_verified_plan_reports_its_execution_and_the_verdict() {
 
 /// `dcm bench execution`: one row per non-impact task with the contract's fields, an ok that
 /// follows the tolerances, an ok rate that counts them; a one-arm task is planned and executed
-/// to its goal; an unknown `--only` name is an error.
+/// to its goal, and so is a 330° turn the partner drives; an unknown `--only` name is an error.
 #[test]
 fn bench_execution_plans_executes_and_judges_every_task() {
-    let out = dcm(&["bench", "execution", "--only", "partner_goal_swing,push_box_single_arm", "--json"]);
+    let only = "partner_goal_swing,push_box_single_arm,dyadic_box_rotate_180";
+    let out = dcm(&["bench", "execution", "--only", only, "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let r = json(&out);
     let rows = r["scenarios"].as_array().expect("rows");
-    assert_eq!(rows.len(), 4, "three swing variants and the push");
+    assert_eq!(rows.len(), 6, "three swing variants, the push and two turns");
     for row in rows {
         for field in ["scenario", "variant", "status", "max_deviation_m", "duration_s", "rmse", "peak_force"] {
             assert!(row.get(field).is_some(), "{field} missing: {row}");
@@ -206,9 +207,13 @@ fn bench_execution_plans_executes_and_judges_every_task() {
     let push = rows.iter().find(|r| r["scenario"] == "push_box_single_arm").expect("the push's row");
     assert!(push["status"] == "OK" && push["ok"] == true, "{push}");
     assert!(push["contact_changes"].as_u64().is_some_and(|n| n >= 1) && push["fallbacks"] == 0, "{push}");
+    // The partner pulls towards 330° with more torque than one hand holds: the object turns on
+    // while a hand is off, and the landing holds it where it gets to.
+    let turn = rows.iter().find(|r| r["variant"] == "rotate_330").expect("the 330° turn's row");
+    assert!(turn["status"] == "OK" && turn["ok"] == true && turn["fallbacks"] == 0, "{turn}");
     let ok = rows.iter().filter(|r| r["ok"] == true).count();
-    assert_eq!(r["summary"]["scenarios"], 4);
-    assert!((r["summary"]["ok_rate"].as_f64().expect("rate") - ok as f64 / 4.0).abs() < 1e-12);
+    assert_eq!(r["summary"]["scenarios"], 6);
+    assert!((r["summary"]["ok_rate"].as_f64().expect("rate") - ok as f64 / 6.0).abs() < 1e-12);
 
     let out = dcm(&["bench", "execution", "--only", "no_such_scenario"]);
     assert!(!out.status.success());

@@ -5,7 +5,7 @@
 //! `fallback`) when no alternative exists.
 
 use std::collections::HashSet;
-use std::f64::consts::TAU;
+use std::f64::consts::{FRAC_PI_2, TAU};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -16,9 +16,10 @@ use dcm_core::plan::{EndEffectorKnot, Knot, PhaseTiming, Segment as PlanSegment,
 use dcm_core::transcription::{
     EndEffectorStart, Seed, Segment, SegmentSolution, SegmentSpec, SegmentStart, TranscriptionOptions,
 };
-use dcm_core::{Goal, Plan, Pose, Side, State, Task, Twist, Vec2};
+use dcm_core::{Goal, Plan, PolarSpline, Pose, Side, State, Task, Twist, Vec2};
 
 use crate::astar::{SearchLimits, SearchOutcome, SearchProblem, astar};
+use crate::quasistatic::Contact;
 use crate::space::{DiscreteState, GridSettings, SpaceError, StateSpace, Transition};
 
 /// Settings of the planner.
@@ -261,6 +262,37 @@ const BRAKE_SLOTS: usize = 3;
 /// 54 cm and 160° off; at 45° the direct plan executes to 0.1 cm and 1.2°.
 const LONE_TURN_MARGIN: f64 = 45.0;
 
+/// Largest curvature, times the boundary's largest radius, of the stretch of boundary a
+/// landing is kept on ([`face_around`]): a flat face is 0–1, a circle 1, the rounded corners of
+/// the catalogue's rectangles 4–6.
+pub(crate) const FACE_CURVATURE: f64 = 2.0;
+
+/// The stretch of boundary round `landing` (rad, object frame) where `κ r̄ ≤` [`FACE_CURVATURE`],
+/// up to 90° either way: the face a landing aims for, off the rounded corners. Executed, a hand
+/// held alone on a corner slides off it as its force falls (dyadic_box_rotate_180/rotate_330,
+/// docs/sim.md). `None` when the landing itself is on a corner.
+pub(crate) fn face_around(spline: &PolarSpline, landing: f64) -> Option<[f64; 2]> {
+    let r_bar = spline.max_radius();
+    let flat = |beta: f64| spline.curvature(beta) * r_bar <= FACE_CURVATURE;
+    if !flat(landing) {
+        return None;
+    }
+    let step = 0.5f64.to_radians();
+    let reach = |sign: f64| {
+        let mut d = 0.0;
+        while d < FRAC_PI_2 && flat(landing + sign * (d + step)) {
+            d += step;
+        }
+        d
+    };
+    let (below, above) = (reach(-1.0), reach(1.0));
+    (below + above > 0.0).then_some([landing - below, landing + above])
+}
+
+/// Landing slots tried when a landing ends where the hands cannot hold the object
+/// (`Planner::land_where_held`).
+const LANDING_REPAIRS: usize = 4;
+
 /// Most segments added at the end of a path towards a goal it stopped short of.
 const MAX_SETTLES: usize = 12;
 
@@ -479,6 +511,29 @@ impl<'a> Planner<'a> {
         Some(self.space.state_of(s.state.pose.phi, &betas?))
     }
 
+    /// Whether two hands where `at` has them can carry the object's weight there
+    /// ([`StateSpace::carries`]); false with a hand off.
+    pub(crate) fn carries(&self, at: &SegmentStart) -> bool {
+        match at.end_effectors.as_slice() {
+            [l, r] => self
+                .contact_of(l)
+                .zip(self.contact_of(r))
+                .is_some_and(|(l, r)| self.space.carries(at.state.pose.phi, [l, r])),
+            _ => false,
+        }
+    }
+
+    /// Where a hand holding the object touches it (object frame); `None` for a free hand.
+    fn contact_of(&self, e: &EndEffectorStart) -> Option<Contact> {
+        match *e {
+            EndEffectorStart::Contact { beta } => {
+                let b = self.task.object.shape.spline().boundary(beta);
+                Some(Contact { point: b.point, normal: b.normal })
+            }
+            EndEffectorStart::Free { .. } => None,
+        }
+    }
+
     /// Index of `side`'s hand among the end-effectors.
     fn index_of(&self, side: Side) -> usize {
         self.space.sides().iter().position(|&s| s == side).unwrap_or(0)
@@ -509,6 +564,8 @@ impl<'a> Planner<'a> {
         let space = &space;
         let mut excluded: HashSet<(DiscreteState, Transition)> = HashSet::new();
         let mut stalled: HashSet<DiscreteState> = HashSet::new();
+        // Where deviations have taken the plan.
+        let mut arrivals: HashSet<DiscreteState> = HashSet::new();
         // The transitions planned so far, each with the state before it: where the search goes
         // back to when it is stuck where the inner level took it.
         let mut taken: Vec<(Snapshot, (DiscreteState, Transition))> = Vec::new();
@@ -651,7 +708,20 @@ impl<'a> Planner<'a> {
                         let first = attempt(true);
                         if success(&first.2) { first } else { attempt(false) }
                     }
-                    Move::Release { .. } | Move::Land { .. } | Move::Handover { .. } => attempt(false),
+                    Move::Release { .. } => attempt(false),
+                    Move::Land { .. } | Move::Handover { .. } => {
+                        let aim = Aim { last, remaining: count - k, t0: t, target: goal, exact: false, budget };
+                        let search = Excluding { space, excluded: &excluded, stalled: &stalled };
+                        let (mut spec, label, solved) = attempt(false);
+                        // Off the face if it cannot land on it, rather than not at all.
+                        let solved = if !success(&solved) && spec.contact_windows.iter().any(Option::is_some) {
+                            spec.contact_windows.clear();
+                            self.solve_spec(&spec, [start.state.pose, goal], &Seed::Quintic, |_| ())
+                        } else {
+                            solved
+                        };
+                        self.land_where_held(&search, &current, step, aim, start.state.pose, (spec, label, solved))
+                    }
                 };
                 let mut ready = |outcome: &mut PlanOutcome, report: SegmentReport, plan: Plan| {
                     outcome.take(report, plan, on_segment)
@@ -749,6 +819,12 @@ impl<'a> Planner<'a> {
                     && !last
                 {
                     outcome.deviations += 1;
+                    // Back where an earlier deviation took it, from elsewhere: the path from there
+                    // goes round in a circle, through this transition, which is not taken again.
+                    // (One that stays in its own cell may still creep on towards its aim.)
+                    if !arrivals.insert(reached) && reached != edge.0 {
+                        excluded.insert(edge);
+                    }
                     let onward = astar(
                         &Excluding { space, excluded: &excluded, stalled: &stalled },
                         reached,
@@ -973,6 +1049,86 @@ impl<'a> Planner<'a> {
         plan.knots.iter().all(|k| (lo..=hi).contains(&k.pose.phi))
     }
 
+    /// `first`, the inner level's solve of the landing `step` from `current`, or, if the
+    /// partner turned the object while the hand was off and the search cannot go on from where
+    /// it landed (no path from that node, or at the goal's orientation with hands that cannot
+    /// carry the object), the same flight landed on the slots nearest its own that carry the
+    /// object with the other hand where it is, at the orientation it reached
+    /// ([`LANDING_REPAIRS`] of them tried). Under a partner's torque that one hand cannot hold, a regrasp turns
+    /// the object on towards the partner's goal whatever the plan does
+    /// (dyadic_box_rotate_180/rotate_330: 11.5 N·m at the start, at most about 3.6 N·m held
+    /// by one hand under the object's far corner): what the landing chooses is where to hold
+    /// it when it gets there.
+    fn land_where_held(
+        &self,
+        search: &Excluding,
+        current: &SegmentStart,
+        step: Move,
+        aim: Aim,
+        way_from: Pose,
+        first: (SegmentSpec, String, Solved),
+    ) -> (SegmentSpec, String, Solved) {
+        let (Move::Land { side, ccw, .. } | Move::Handover { side, ccw, .. }) = step else { return first };
+        if self.space.sides().len() != 2 {
+            return first;
+        }
+        // Where the search cannot go on from: a node it finds no way from, or the goal's cell
+        // with hands (where they really are, not their slots) that cannot carry the object.
+        let dead_end = |end: &SegmentStart| {
+            let Some(r) = self.node_of(end) else { return true };
+            (r.phi == search.space.goal_phi() && !self.carries(end))
+                || !matches!(astar(search, r, self.settings.limits).outcome, SearchOutcome::Found { .. })
+        };
+        let Some(end) = first.2.as_ref().ok().and_then(|(_, solution)| solution.end.as_ref()) else { return first };
+        let Some(reached) = self.node_of(end) else { return first };
+        let phi = end.state.pose.phi;
+        if !dead_end(end) {
+            return first;
+        }
+        let n = self.space.settings().slots as u16;
+        let from = self.space.slot_of(match current.end_effectors[self.index_of(side)] {
+            EndEffectorStart::Free { beta, .. } | EndEffectorStart::Contact { beta } => beta,
+        });
+        let other = matches!(step, Move::Land { .. }).then(|| reached.slot(side.other()));
+        let aimed = reached.slot(side);
+        // Slots that carry the object with the other hand where it really is.
+        let holding = self.contact_of(&end.end_effectors[1 - self.index_of(side)]);
+        let mut slots: Vec<u16> = (0..n)
+            .filter(|&s| {
+                let landed = self.space.slot_contact(s);
+                let pair = if side == Side::Left { landed.zip(holding) } else { holding.zip(landed) };
+                pair.is_some_and(|(l, r)| self.space.carries(phi, [l, r]))
+            })
+            .collect();
+        let apart = |s: u16| (s + n - aimed).min(aimed + n - s) % n;
+        slots.sort_by_key(|&s| apart(s));
+        for slot in slots.into_iter().take(LANDING_REPAIRS) {
+            let ccw = self.space.regrasp_way(from, slot, other).map_or(ccw, |(_, ccw)| ccw);
+            let landing = match step {
+                Move::Land { .. } => Move::Land { side, slot, ccw },
+                _ => Move::Handover { side, slot, ccw },
+            };
+            let (mut spec, label) = self.spec_for(current, landing, aim);
+            // Where the partner takes the object, not where it was; and on the slot, within half
+            // a slot's width of it (on its way there the hand passes slots that do not carry).
+            spec.goal.pose.phi = phi;
+            let e = self.index_of(side);
+            if let Some(target) = spec.contact_targets[e] {
+                let half = 0.5 * TAU / n as f64;
+                let [lo, hi] = spec.contact_windows[e].unwrap_or([target - half, target + half]);
+                spec.contact_windows[e] = Some([lo.max(target - half), hi.min(target + half)]);
+            }
+            let solved = self.solve_spec(&spec, [way_from, aim.target], &Seed::Quintic, |_| ());
+            let holds = solved.as_ref().is_ok_and(|(_, solution)| {
+                solution.plan.is_some() && solution.end.as_ref().is_some_and(|end| !dead_end(end))
+            });
+            if holds {
+                return (spec, format!("{label}, where the partner turned the object"), solved);
+            }
+        }
+        first
+    }
+
     /// The inner level's solve of `spec` (the corridor, if any, along `way`: from where the
     /// plan started to the goal of its leg).
     fn solve_spec(
@@ -1019,6 +1175,7 @@ impl<'a> Planner<'a> {
         let towards = Pose::new(pose.x + (target.x - pose.x) * share, pose.z + (target.z - pose.z) * share, pose.phi);
         let sides = self.space.sides();
         let mut targets = vec![None; sides.len()];
+        let mut windows = vec![None; sides.len()];
         let (structure, goal, label) = match step {
             Move::Rotate { to } => {
                 let phi = if last { target.phi } else { to as f64 * self.space.step() };
@@ -1046,6 +1203,11 @@ impl<'a> Planner<'a> {
                 let landing =
                     if ccw { from + (landing - from).rem_euclid(TAU) } else { from - (from - landing).rem_euclid(TAU) };
                 targets[self.index_of(side)] = Some(landing);
+                // Kept off the corners where the hand will hold the object with the other off
+                // it (two hands); a lone pusher's hand only pushes, and lands where it must.
+                if sides.len() == 2 {
+                    windows[self.index_of(side)] = face_around(self.task.object.shape.spline(), landing);
+                }
                 let then = if matches!(step, Move::Handover { .. }) { ", the other lets go" } else { "" };
                 (
                     Structure { rows },
@@ -1072,6 +1234,7 @@ impl<'a> Planner<'a> {
             start: current.clone(),
             goal: Goal { pose: goal, velocity: Twist::default(), as_constraint: exact },
             contact_targets: targets,
+            contact_windows: windows,
         };
         (spec, label)
     }

@@ -323,7 +323,12 @@ pub fn plan_with_switches(
     times.sort_by(f64::total_cmp);
     times.dedup();
     for t in times {
-        if matches!(session.status, PlanStatus::Infeasible(_)) && session.plan.is_none() {
+        // Nothing to replan from, or the caller stopped the planning (a cancel, a deadline):
+        // the plan so far stands with that status (replanning from a leg cut off mid-flight
+        // answered "the start has a free hand" instead).
+        if (matches!(session.status, PlanStatus::Infeasible(_)) && session.plan.is_none())
+            || matches!(session.status, PlanStatus::Cancelled | PlanStatus::DeadlineExceeded)
+        {
             break;
         }
         // The partner's switch at the same time is in the task already.

@@ -437,6 +437,20 @@ impl StateSpace {
                 && self.partner_twist.holds([self.slots[l], self.slots[r]], state.phi as f64 * self.step))
     }
 
+    /// Rules (3)-(4) alone for two hands at `contacts` (object frame) with the object at
+    /// orientation `phi` (rad): whether they can carry its weight with their forces in the
+    /// friction cone, wherever they are (crossed over or not).
+    pub fn carries(&self, phi: f64, contacts: [Contact; 2]) -> bool {
+        let t = &self.partner_twist;
+        let load = Vec2::new(0.0, t.weight).rotated(-phi);
+        two_hands_can_hold(contacts, t.cone, t.max_force, load, 0.0)
+    }
+
+    /// The contact at `slot` (object frame).
+    pub fn slot_contact(&self, slot: u16) -> Option<Contact> {
+        self.slots.get(slot as usize).copied()
+    }
+
     /// Rule (5): whether `slot` can hold alone at orientation `phi` (for a carried task, also
     /// quasi-statically with the partner's spring: [`LoneHold`]).
     pub fn holds_alone(&self, phi: i32, slot: u16) -> bool {

@@ -5,6 +5,9 @@ use dcm_core::{Plan, Scenario, Task};
 use proptest::prelude::*;
 
 use super::*;
+use crate::bilevel::{FACE_CURVATURE, face_around};
+use dcm_core::State;
+use dcm_core::transcription::{EndEffectorStart, SegmentStart};
 
 fn task(name: &str) -> Task {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios").join(name);
@@ -370,11 +373,12 @@ fn a_start_holds_against_the_partners_torque_or_not() {
     assert!(space.holds_against_partner(&sides));
 }
 
-/// The partner swings the box round while the left hand is off (the inner level plans it so:
-/// one hand cannot hold 10 N·m), and the hands end crossed over where no transition goes on;
-/// the planner takes transitions back until one leads on, and reaches the goal.
+/// The partner swings the box round while a hand is off (the inner level plans it so: one
+/// hand cannot hold 10 N·m), and the hands would end where no transition goes on: the landing
+/// is aimed again at a slot that carries the object where the partner turned it (or, failing
+/// that, transitions are taken back until one leads on), and the plan reaches the goal.
 #[test]
-fn a_dead_end_the_inner_level_led_to_is_backed_out_of() {
+fn a_dead_end_the_inner_level_led_to_is_landed_clear_of_or_backed_out_of() {
     let mut task = turn_with_the_partner(-302.47);
     let goal = task.goal.pose.phi;
     task.time.max_total = 100.8;
@@ -385,7 +389,10 @@ fn a_dead_end_the_inner_level_led_to_is_backed_out_of() {
     let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
     let outcome = planner.plan(&mut |_, _| {});
     assert_eq!(outcome.status, PlanStatus::Ok);
-    assert!(outcome.rescues >= 1, "a transition was taken back");
+    let re_aimed =
+        outcome.segments.iter().filter(|s| s.transition.ends_with("where the partner turned the object")).count();
+    println!("{re_aimed} landings aimed again, {} rescues", outcome.rescues);
+    assert!(re_aimed + outcome.rescues >= 1, "the dead end was avoided or backed out of");
     let end = outcome.plan.expect("plan").knots.last().expect("knots").pose;
     assert!(end.x.hypot(end.z) < 0.02 && (end.phi - goal).abs() < 2f64.to_radians(), "{end:?}");
 }
@@ -420,4 +427,57 @@ fn a_goal_changed_after_the_plan_ended_is_held_for_until_then() {
         assert!((sum.x + lambda[0]).abs() < 1e-4 && (sum.z + lambda[1] - weight).abs() < 1e-4, "{sum:?}");
     }
     assert!(session.reached_goal());
+}
+
+/// A landing's window is the face round its slot: on the 0.36 × 0.64 m box the right face's
+/// centre (0°) gets a window inside that face (its corners at ±60.6°) over most of it, and a
+/// slot on a rounded corner gets none.
+#[test]
+fn a_landing_is_kept_on_its_face() {
+    let task = task("dyadic_box_rotate_180.toml");
+    let spline = task.object.shape.spline();
+    let corner = 0.32f64.atan2(0.18);
+    let [lo, hi] = face_around(spline, 0.0).expect("a window on the right face");
+    assert!(lo > -corner && hi < corner && hi - lo > corner, "[{lo}, {hi}] against corners at ±{corner}");
+    assert!(face_around(spline, corner).is_none());
+    // The top face's centre (90°) gets the top face.
+    let [lo, hi] = face_around(spline, std::f64::consts::FRAC_PI_2).expect("a window on the top face");
+    assert!(lo > corner && hi < std::f64::consts::PI - corner, "[{lo}, {hi}]");
+}
+
+/// Under a partner who pulls towards 330° with 2 N·m/rad (11.5 N·m at the start: one hand
+/// holds at most about 3.6 N·m), the object turns on while a hand is off; the landing holds it
+/// where it gets to. The plan is OK, without fallbacks, ends on the goal at rest with both hands
+/// on and able to carry the weight there, and every landing keeps to the face of its slot.
+#[test]
+fn a_turn_the_partner_drives_lands_where_the_hands_carry_it() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios/dyadic_box_rotate_180.toml");
+    let scenario = Scenario::load(&path).expect("scenario");
+    let task = scenario.variant("rotate_330").expect("variant").clone();
+    let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
+    let outcome = planner.plan(&mut |_, _| {});
+    println!("{:?}: {} segments, {} fallbacks", outcome.status, outcome.segments.len(), outcome.fallbacks);
+    assert_eq!(outcome.status, PlanStatus::Ok);
+    assert_eq!(outcome.fallbacks, 0);
+    let plan = outcome.plan.expect("plan");
+    let (end, goal) = (plan.knots.last().expect("knots"), task.goal.pose);
+    assert!((end.pose.x - goal.x).hypot(end.pose.z - goal.z) < 0.02 && (end.pose.phi - goal.phi).abs() < 0.02);
+    let betas: Vec<f64> = end.end_effectors.iter().filter_map(|e| e.contact_angle).collect();
+    assert_eq!(betas.len(), 2, "both hands on at the end");
+    let at = SegmentStart {
+        state: State { pose: end.pose, velocity: end.velocity },
+        end_effectors: betas.iter().map(|&beta| EndEffectorStart::Contact { beta }).collect(),
+    };
+    assert!(planner.carries(&at), "the hands at {betas:?} carry the object at 330°");
+    // Each landing (a contact run that starts after a flight) is on a face, off the corners.
+    let spline = task.object.shape.spline();
+    for k in plan.knots.windows(2) {
+        for (a, b) in k[0].end_effectors.iter().zip(&k[1].end_effectors) {
+            if let (false, Some(beta)) = (a.in_contact, b.contact_angle.filter(|_| b.in_contact)) {
+                let kappa = spline.curvature(beta) * spline.max_radius();
+                assert!(kappa <= FACE_CURVATURE + 1e-6, "landed at {:.1}° (κ r̄ = {kappa:.2})", beta.to_degrees());
+            }
+        }
+    }
 }

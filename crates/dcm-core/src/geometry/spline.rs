@@ -134,6 +134,12 @@ impl PolarSpline {
         [r, dr, ddr]
     }
 
+    /// Curvature of the boundary at `beta` (1/m): `(r² + 2r'² − r r'') / (r² + r'²)^{3/2}`.
+    pub fn curvature(&self, beta: f64) -> f64 {
+        let [r, dr, ddr] = self.radius_derivatives(beta);
+        (r * r + 2.0 * dr * dr - r * ddr) / (r * r + dr * dr).powf(1.5)
+    }
+
     /// Polar radius at `beta`.
     pub fn radius<T: Scalar>(&self, beta: T) -> T {
         self.radius_derivatives(beta)[0]
@@ -255,6 +261,20 @@ mod tests {
 
     fn close(a: Vec2, b: Vec2, tol: f64) -> bool {
         (a - b).norm() <= tol * (1.0 + b.norm())
+    }
+
+    proptest! {
+        /// The curvature's magnitude is how fast the tangent turns per unit of arc length
+        /// (|t'| / |p'|, from the boundary's own derivatives); a circle's is 1/r.
+        #[test]
+        fn the_curvature_is_the_tangents_turning_per_arc_length(beta in 0.0..TAU) {
+            let s = wobbly();
+            let b = s.boundary(beta);
+            let turning = b.d_tangent.norm() / b.d_point.norm();
+            prop_assert!((s.curvature(beta).abs() - turning).abs() <= 1e-9 * (1.0 + turning));
+            let circle = PolarSpline::constant(0.3, 12).expect("circle");
+            prop_assert!((circle.curvature(beta) - 1.0 / 0.3).abs() < 1e-6);
+        }
     }
 
     #[test]

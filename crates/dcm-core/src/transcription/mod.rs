@@ -305,6 +305,11 @@ pub struct SegmentSpec {
     /// (rad, object frame), in the cost (`CostWeights::contact_target`): how the outer level
     /// says which slot a regrasp aims for. Empty, or `None` for an end-effector: no target.
     pub contact_targets: Vec<Option<f64>>,
+    /// Per end-effector (in `sides` order), bounds `[lo, hi]` on the contact angle of its last
+    /// contact run (rad, object frame, `lo < hi`), when that run is a landing: how the outer
+    /// level keeps a landing on the face it aims for and off the rounded corners, where a hand
+    /// held alone slides off when executed. Empty, or `None` for an end-effector: unbounded.
+    pub contact_windows: Vec<Option<[f64; 2]>>,
 }
 
 impl SegmentSpec {
@@ -343,6 +348,7 @@ impl SegmentSpec {
             start: SegmentStart { state: task.start, end_effectors },
             goal: task.goal,
             contact_targets: Vec::new(),
+            contact_windows: Vec::new(),
         })
     }
 }
@@ -537,6 +543,22 @@ impl Segment {
                 t.min_phase, t.max_contact_phase, t.max_free_phase, t.max_total
             )));
         }
+        if !spec.contact_windows.is_empty() && spec.contact_windows.len() != k {
+            return Err(TranscriptionError::Structure(format!(
+                "{} contact windows for {k} end-effectors",
+                spec.contact_windows.len()
+            )));
+        }
+        for (e, window) in spec.contact_windows.iter().enumerate() {
+            if let Some([lo, hi]) = *window
+                && !(lo.is_finite() && hi.is_finite() && lo < hi)
+            {
+                return Err(TranscriptionError::Structure(format!(
+                    "contact window [{lo}, {hi}] for the {} end-effector is not an interval",
+                    spec.sides[e]
+                )));
+            }
+        }
         let n = options.knots_per_phase;
         let knots = phases * n + 1;
         let spline = Arc::new(spec.object.shape.spline().clone());
@@ -610,9 +632,12 @@ impl Segment {
                                 spec.sides[e]
                             )));
                         }
-                        _ => (-inf, inf),
+                        _ => match spec.contact_windows.get(e).copied().flatten() {
+                            Some([lo, hi]) if g + 1 == groups.len() => (lo, hi),
+                            _ => (-inf, inf),
+                        },
                     };
-                    let beta = b.add_variables(&format!("{name}/beta"), &[lo], &[hi], &[last_beta]).at(0);
+                    let beta = b.add_variables(&format!("{name}/beta"), &[lo], &[hi], &[last_beta.clamp(lo, hi)]).at(0);
                     let count = k1 - k0 + 1;
                     let mut f_hi = vec![spec.max_force; 2 * count];
                     if options.zero_force_at_switch {

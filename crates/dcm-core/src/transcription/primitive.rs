@@ -194,6 +194,7 @@ impl Primitive {
             start: SegmentStart { state: State::default(), end_effectors },
             goal: Goal { pose: task.goal, velocity: Twist::default(), as_constraint: false },
             contact_targets: Vec::new(),
+            contact_windows: Vec::new(),
         }
     }
 }

@@ -38,6 +38,7 @@ pub(crate) fn spec_for(primitive: Primitive, object: ReferenceObject, goal: Pose
         start: SegmentStart { state: State::default(), end_effectors },
         goal: Goal { pose: goal, velocity: Twist::default(), as_constraint: false },
         contact_targets: Vec::new(),
+        contact_windows: Vec::new(),
     }
 }
 
@@ -206,6 +207,33 @@ fn the_quintic_seed_is_the_outer_level_trajectory() {
     assert!((x[*beta] - target).abs() < 1e-12);
     let solution = segment.solve(&Seed::Quintic, &Settings::default()).expect("solve");
     assert!(solution.plan.is_some(), "{:?}", solution.result.status);
+}
+
+/// A contact window bounds the landing's contact angle: with the target beyond it the hand
+/// lands on the window's edge nearest the target, not on the target; a window that is no
+/// interval, or one per end-effector missing, is refused with what is wrong.
+#[test]
+fn a_contact_window_bounds_the_landing() {
+    let goal = Pose::new(0.0, 0.0, 0.3);
+    let mut spec = spec_for(Primitive::parse("Sw2Cnt&Cnt").expect("primitive"), ReferenceObject::Box, goal);
+    let (target, window) = (2.5, [2.0, 2.3]);
+    spec.contact_targets = vec![Some(target), None];
+    spec.contact_windows = vec![Some(window), None];
+    let segment = Segment::new(spec.clone(), TranscriptionOptions::default()).expect("segment");
+    let solution = segment.solve(&Seed::Quintic, &Settings::default()).expect("solve");
+    assert!(solution.plan.is_some(), "{:?}", solution.result.status);
+    let Some(Run::Contact { beta, .. }) = segment.layout().runs[0].last() else { panic!("the left hand lands") };
+    let landed = solution.result.x[*beta];
+    assert!((window[0] - 1e-6..=window[1] + 1e-6).contains(&landed), "landed at {landed}");
+    assert!(landed > window[1] - 0.05, "pulled towards the target {target}: {landed}");
+    for (windows, what) in [(vec![Some([2.3, 2.0]), None], "not an interval"), (vec![None], "contact windows for")] {
+        let mut bad = spec.clone();
+        bad.contact_windows = windows;
+        match Segment::new(bad, TranscriptionOptions::default()) {
+            Err(TranscriptionError::Structure(m)) => assert!(m.contains(what), "{m}"),
+            other => panic!("{:?}", other.map(|s| s.name())),
+        }
+    }
 }
 
 /// With a weak partner and the goal only in the cost, the object may drop into the partner's
