@@ -10,7 +10,9 @@
 //! - [`Planner`]: the bilevel loop — the discrete path cut into HOLM segments solved in order,
 //!   re-search on deviation, alternative structures on failure, a marked fallback otherwise,
 //!   `Infeasible` with the reason when nothing reaches the goal; segments handed out as they
-//!   are solved. A lone pusher on a table (one arm, no partner holding the goal) pushes and
+//!   are solved. Two hands land on the face of their slot, off the rounded corners; a landing
+//!   the partner turned where the search cannot go on is aimed again at a slot that carries the
+//!   object there. A lone pusher on a table (one arm, no partner holding the goal) pushes and
 //!   brakes instead: one segment pushes, lets the object glide while the hand flies round, and
 //!   lands in front to stop it on the goal.
 //! - [`Session`]: replanning from the state at a segment boundary when the goal or the
