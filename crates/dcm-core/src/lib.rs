@@ -17,13 +17,15 @@ pub mod friction;
 pub mod geometry;
 pub mod impact;
 pub mod model;
-pub mod nlp;
 pub mod plan;
 pub mod rng;
 pub mod scalar;
 pub mod scenario;
 pub mod transcription;
 
+/// The NLP layer (the `dcm-nlp` crate), where the transcriptions' problems are solved.
+pub use dcm_nlp as nlp;
+pub use dcm_nlp::residual;
 pub use dynamics::{AppliedForce, ObjectAcceleration, object_acceleration};
 pub use friction::FrictionCone;
 pub use geometry::{BoundaryPoint, PolarSpline, Shape, ShapeError, ShapeKind, Vec2};

@@ -5,7 +5,7 @@ use proptest::prelude::*;
 use super::*;
 use crate::Scenario;
 use crate::model::ImpactTask;
-use crate::nlp::tests::check_block_derivatives;
+use dcm_nlp::check_derivatives;
 
 fn catalogue(name: &str) -> Scenario {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios").join(format!("{name}.toml"));
@@ -43,9 +43,8 @@ proptest! {
                 let (lo, hi) = p.variable_bounds();
                 let x: Vec<f64> = seed.iter().enumerate().map(|(j, v)| (v + shift[j % shift.len()]).clamp(lo[j], hi[j])).collect();
                 let w: Vec<f64> = (0..p.num_constraints()).map(|i| weights[i % weights.len()]).collect();
-                if let Err(e) = check_block_derivatives(&p, &x, &w) {
-                    prop_assert!(false, "{name} {}: {e}", method.name());
-                }
+                let mismatches = check_derivatives(&p, &x, &w, 1e-6, 1e-5).expect("finite");
+                prop_assert!(mismatches.is_empty(), "{name} {}: {:?}", method.name(), mismatches.first());
             }
         }
     }

@@ -1,4 +1,8 @@
-//! The NLP layer and its two solvers under every trajectory optimisation in dcm.
+//! # dcm-nlp
+//!
+//! The NLP layer and its two solvers under every trajectory optimisation in dcm. It depends on
+//! no other dcm crate: a [`Problem`] is variable sets, residual blocks and cost terms, whatever
+//! they model.
 //!
 //! - [`ProblemBuilder`] assembles a problem from variable sets, constraint blocks and cost
 //!   terms; each block is a [`Residual`] on a few local variables, written once for every
@@ -15,8 +19,8 @@
 //!   residuals, per-iteration statistics) are separate types, as in Clarabel.
 //!
 //! ```
-//! use dcm_core::nlp::{ProblemBuilder, Settings, Sqp, Status};
-//! use dcm_core::residual;
+//! use dcm_nlp::{ProblemBuilder, Settings, Sqp, Status};
+//! use dcm_nlp::residual;
 //!
 //! // minimise (x − 1)² + (y − 2)²  subject to  x + y ≤ 1
 //! residual!(Distance, |v| [(v[0] - 1.0).powi(2) + (v[1] - 2.0).powi(2)]);
@@ -31,19 +35,23 @@
 //! assert!((result.x[0] - 0.0).abs() < 1e-8 && (result.x[1] - 1.0).abs() < 1e-8);
 //! ```
 
+mod derivatives;
 pub mod hock_schittkowski;
 mod interior;
 #[cfg(test)]
 mod interior_tests;
 mod problem;
 mod qp;
+pub mod scalar;
 mod settings;
 mod sqp;
 #[cfg(test)]
-pub(crate) mod tests;
+mod tests;
 
+pub use derivatives::{DerivativeMismatch, DerivativeTerm, check_derivatives};
 pub use interior::InteriorPoint;
 pub use problem::{NonFinite, Problem, ProblemBuilder, ProblemError, Residual, VarRange};
+pub use scalar::Scalar;
 pub use settings::{Convexification, Method, Settings, SettingsBuilder, SettingsError};
 pub use sqp::{IterationStats, KktResiduals, SolveResult, Sqp, Status};
 
@@ -63,7 +71,7 @@ macro_rules! residual {
         #[derive(Clone, Copy, Debug)]
         #[allow(missing_docs)]
         pub struct $name;
-        impl $crate::nlp::Residual for $name {
+        impl $crate::Residual for $name {
             #[allow(unused_variables, clippy::all)]
             fn eval<T: $crate::Scalar>(&self, $x: &[T], out: &mut [T]) {
                 let values = [$($e),+];

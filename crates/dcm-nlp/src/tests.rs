@@ -149,65 +149,38 @@ fn bad_problems_are_refused_when_built() {
     assert!(Settings::builder().tolerance(1e-9).max_iterations(50).build().is_ok());
 }
 
-/// Every block of the collection: AD Jacobian and weighted Hessian against central finite
-/// differences at random points.
+/// The derivative test on `p` at `x` with the tolerances the collection's tests use: `Err` with
+/// the first mismatch.
 pub(crate) fn check_block_derivatives(p: &Problem, x: &[f64], weights: &[f64]) -> Result<(), String> {
-    let n = p.num_variables();
-    let m = p.num_constraints();
-    let h = 1e-6;
-    // Gradient of the objective.
-    let mut g = vec![0.0; n];
-    p.objective_gradient(x, &mut g).map_err(|e| e.to_string())?;
-    for j in 0..n {
-        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
-        xp[j] += h;
-        xm[j] -= h;
-        let fd =
-            (p.objective(&xp).map_err(|e| e.to_string())? - p.objective(&xm).map_err(|e| e.to_string())?) / (2.0 * h);
-        if (fd - g[j]).abs() > 1e-5 * (1.0 + g[j].abs()) {
-            return Err(format!("gradient[{j}]: AD {} vs FD {fd}", g[j]));
-        }
+    match check_derivatives(p, x, weights, 1e-6, 1e-5).map_err(|e| e.to_string())?.first() {
+        None => Ok(()),
+        Some(d) => Err(format!("{:?}[{},{}]: AD {} vs FD {}", d.term, d.row, d.col, d.analytic, d.finite_difference)),
     }
-    // Jacobian.
-    let mut c = vec![0.0; m];
-    let mut jac = vec![0.0; p.jacobian_nonzeros()];
-    p.constraint_jacobian(x, &mut c, &mut jac).map_err(|e| e.to_string())?;
-    for (k, (&r, &col)) in p.jac_rows.iter().zip(&p.jac_cols).enumerate() {
-        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
-        xp[col] += h;
-        xm[col] -= h;
-        let (mut cp, mut cm) = (vec![0.0; m], vec![0.0; m]);
-        p.constraints(&xp, &mut cp).map_err(|e| e.to_string())?;
-        p.constraints(&xm, &mut cm).map_err(|e| e.to_string())?;
-        let fd = (cp[r] - cm[r]) / (2.0 * h);
-        if (fd - jac[k]).abs() > 1e-5 * (1.0 + jac[k].abs()) {
-            return Err(format!("jacobian[{r},{col}]: AD {} vs FD {fd}", jac[k]));
-        }
+}
+
+/// A residual that evaluates on the real parts only (`re()`): its value is right, its
+/// derivatives are lost.
+struct Flattened;
+impl Residual for Flattened {
+    fn eval<T: crate::Scalar>(&self, x: &[T], out: &mut [T]) {
+        out[0] = T::from(x[0].re() * x[0].re());
     }
-    // Hessian of the Lagrangian f + wᵀc: finite differences of the AD gradient of the Lagrangian.
-    let lagrangian_gradient = |x: &[f64]| -> Vec<f64> {
-        let mut g = vec![0.0; n];
-        p.objective_gradient(x, &mut g).expect("finite");
-        let mut c = vec![0.0; m];
-        let mut jac = vec![0.0; p.jacobian_nonzeros()];
-        p.constraint_jacobian(x, &mut c, &mut jac).expect("finite");
-        for (k, (&r, &col)) in p.jac_rows.iter().zip(&p.jac_cols).enumerate() {
-            g[col] += weights[r] * jac[k];
-        }
-        g
-    };
-    let mut hess = vec![0.0; p.hessian_nonzeros()];
-    p.lagrangian_hessian(x, 1.0, weights, &mut hess).map_err(|e| e.to_string())?;
-    for (k, (&r, &col)) in p.hess_rows.iter().zip(&p.hess_cols).enumerate() {
-        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
-        xp[col] += h;
-        xm[col] -= h;
-        let fd = (lagrangian_gradient(&xp)[r] - lagrangian_gradient(&xm)[r]) / (2.0 * h);
-        if (fd - hess[k]).abs() > 1e-5 * (1.0 + hess[k].abs()) {
-            return Err(format!("hessian[{r},{col}]: AD {} vs FD {fd}", hess[k]));
-        }
-    }
-    Ok(())
+}
+
+/// The derivative test finds derivatives that are wrong, and only those: the flattened
+/// residual's gradient and Jacobian entries (0 against 2x = 1.4), not the exact block's.
+#[test]
+fn the_derivative_test_finds_lost_derivatives() {
+    let mut b = ProblemBuilder::new();
+    let x = b.add_free_variables("x", 2, 0.0).indices();
+    b.add_cost("flattened", &x[..1], Flattened);
+    b.add_constraint("flattened", &x[..1], &[0.0], &[1.0], Flattened);
+    b.add_constraint("exact", &x[1..], &[0.0], &[1.0], QuadraticOne);
+    let p = b.build().expect("problem");
+    let mismatches = check_derivatives(&p, &[0.7, 0.3], &[2.0, 3.0], 1e-6, 1e-5).expect("finite");
+    let of = |term| mismatches.iter().filter(|d| d.term == term).count();
+    assert_eq!((of(DerivativeTerm::Gradient), of(DerivativeTerm::Jacobian)), (1, 1), "{mismatches:?}");
+    assert!(mismatches.iter().all(|d| d.col == 0 && (d.finite_difference - 1.4).abs() < 1e-6), "{mismatches:?}");
 }
 
 proptest! {

@@ -22,11 +22,11 @@ pub enum Convexification {
 /// transcriptions' `Segment::solve`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Method {
-    /// [`crate::nlp::InteriorPoint`]: primal-dual interior point with a filter line search
+    /// [`crate::InteriorPoint`]: primal-dual interior point with a filter line search
     /// (IPOPT's method). The default: on the HOLM bench it solves every primitive in about as
     /// many iterations as IPOPT, where the SQP stalls on the non-convexity of the dynamics.
     InteriorPoint,
-    /// [`crate::nlp::Sqp`]: SQP with one Clarabel QP per iteration.
+    /// [`crate::Sqp`]: SQP with one Clarabel QP per iteration.
     Sqp,
 }
 
