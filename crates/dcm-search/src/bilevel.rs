@@ -692,10 +692,8 @@ impl<'a> Planner<'a> {
                     ));
                     break 'search;
                 }
-                let attempt = |exact: bool| {
-                    let aim = Aim { last, remaining: count - k, t0: t, target: goal, exact, budget };
-                    self.solve_step(&current, step, aim, start.state.pose)
-                };
+                let aim = |exact: bool| Aim { last, remaining: count - k, t0: t, target: goal, exact, budget };
+                let attempt = |exact: bool| self.solve_step(&current, step, aim(exact), start.state.pose);
                 let success = |s: &Solved| s.as_ref().is_ok_and(|(_, sol)| sol.plan.is_some());
                 // A rotation should end on the orientation the outer level aims for, exactly
                 // (with the goal only in the cost the inner level may stop short or overshoot
@@ -710,7 +708,6 @@ impl<'a> Planner<'a> {
                     }
                     Move::Release { .. } => attempt(false),
                     Move::Land { .. } | Move::Handover { .. } => {
-                        let aim = Aim { last, remaining: count - k, t0: t, target: goal, exact: false, budget };
                         let search = Excluding { space, excluded: &excluded, stalled: &stalled };
                         let (mut spec, label, solved) = attempt(false);
                         // Off the face if it cannot land on it, rather than not at all.
@@ -720,7 +717,14 @@ impl<'a> Planner<'a> {
                         } else {
                             solved
                         };
-                        self.land_where_held(&search, &current, step, aim, start.state.pose, (spec, label, solved))
+                        self.land_where_held(
+                            &search,
+                            &current,
+                            step,
+                            aim(false),
+                            start.state.pose,
+                            (spec, label, solved),
+                        )
                     }
                 };
                 let mut ready = |outcome: &mut PlanOutcome, report: SegmentReport, plan: Plan| {
@@ -1086,13 +1090,14 @@ impl<'a> Planner<'a> {
             return first;
         }
         let n = self.space.settings().slots as u16;
-        let from = self.space.slot_of(match current.end_effectors[self.index_of(side)] {
+        let e = self.index_of(side);
+        let from = self.space.slot_of(match current.end_effectors[e] {
             EndEffectorStart::Free { beta, .. } | EndEffectorStart::Contact { beta } => beta,
         });
         let other = matches!(step, Move::Land { .. }).then(|| reached.slot(side.other()));
         let aimed = reached.slot(side);
         // Slots that carry the object with the other hand where it really is.
-        let holding = self.contact_of(&end.end_effectors[1 - self.index_of(side)]);
+        let holding = self.contact_of(&end.end_effectors[1 - e]);
         let mut slots: Vec<u16> = (0..n)
             .filter(|&s| {
                 let landed = self.space.slot_contact(s);
@@ -1112,7 +1117,6 @@ impl<'a> Planner<'a> {
             // Where the partner takes the object, not where it was; and on the slot, within half
             // a slot's width of it (on its way there the hand passes slots that do not carry).
             spec.goal.pose.phi = phi;
-            let e = self.index_of(side);
             if let Some(target) = spec.contact_targets[e] {
                 let half = 0.5 * TAU / n as f64;
                 let [lo, hi] = spec.contact_windows[e].unwrap_or([target - half, target + half]);

@@ -179,11 +179,13 @@ impl PartnerTwist {
 
     /// Whether hands at `contacts` (object frame) hold the object at orientation `phi`.
     fn holds(&self, contacts: [Contact; 2], phi: f64) -> bool {
-        if self.stiffness == 0.0 {
-            return true;
-        }
+        self.stiffness == 0.0 || self.carry(contacts, phi, -self.stiffness * (self.goal - phi))
+    }
+
+    /// Whether hands at `contacts` carry the object's weight at orientation `phi` with `torque`
+    /// on it as well.
+    fn carry(&self, contacts: [Contact; 2], phi: f64, torque: f64) -> bool {
         let load = Vec2::new(0.0, self.weight).rotated(-phi);
-        let torque = -self.stiffness * (self.goal - phi);
         two_hands_can_hold(contacts, self.cone, self.max_force, load, torque)
     }
 }
@@ -441,9 +443,7 @@ impl StateSpace {
     /// orientation `phi` (rad): whether they can carry its weight with their forces in the
     /// friction cone, wherever they are (crossed over or not).
     pub fn carries(&self, phi: f64, contacts: [Contact; 2]) -> bool {
-        let t = &self.partner_twist;
-        let load = Vec2::new(0.0, t.weight).rotated(-phi);
-        two_hands_can_hold(contacts, t.cone, t.max_force, load, 0.0)
+        self.partner_twist.carry(contacts, phi, 0.0)
     }
 
     /// The contact at `slot` (object frame).
