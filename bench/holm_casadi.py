@@ -2,7 +2,7 @@
 """CasADi + IPOPT baseline of `dcm bench holm`.
 
 Builds, for each group of a task file written by `dcm bench holm --export-tasks`
-(`crates/dcm-server/src/bench/holm_export.rs`), the same NLP as the phase-based
+(`crates/dcm-bench/src/holm_export.rs`), the same NLP as the phase-based
 transcription of `crates/dcm-core/src/transcription/mod.rs` (`Segment::new`): the same
 variables in the same order, the same bounds, constraint rows, cost terms and initial
 point (`Seed::Rest`). The goal pose is a parameter, so one solver serves every goal of a

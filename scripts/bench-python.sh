@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 python=${PYTHON:-python3}
 venv=target/py-bench
-cargo build --release -p dcm-server --bin dcm
+cargo build --release -p dcm-cli --bin dcm
 [ -x "$venv/bin/maturin" ] || { "$python" -m venv "$venv"; "$venv/bin/pip" install --quiet maturin==1.16.0; }
 rm -rf target/wheels/release
 "$venv/bin/maturin" build --quiet --release -m crates/dcm-py/Cargo.toml -o target/wheels/release --interpreter "$venv/bin/python"

@@ -39,7 +39,7 @@ def dcm_binary() -> Path:
     for c in candidates:
         if c and Path(c).is_file():
             return Path(c)
-    pytest.fail("no dcm binary: build it (cargo build -p dcm-server) or set DCM_BIN")
+    pytest.fail("no dcm binary: build it (cargo build -p dcm-cli) or set DCM_BIN")
 
 
 @pytest.fixture(scope="session")

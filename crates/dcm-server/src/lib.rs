@@ -1,18 +1,22 @@
 //! # dcm-server
 //!
-//! The `dcm` command-line tool: the bilevel planner (`dcm plan`), the hybrid TO for a fixed
-//! structure (`dcm solve`), simulation of plans (`dcm sim`), scenario checks (`dcm scenario
-//! check`), benchmarks (`dcm bench nlp|holm|scaling|accuracy|bilevel|execution|…`), verified
-//! plans (a plan executed in dcm-sim and held to tolerances: [`verify`], `dcm plan --verify`),
-//! and the planner daemon on iceoryx2 (`dcm serve`) with its client (`dcm request`): see
-//! [`daemon`].
+//! dcm's application layer and its service: what every user-facing front end calls (the `dcm`
+//! binary in dcm-cli, the Python wheel in dcm-py, the benches in dcm-bench).
+//!
+//! - [`planning`]: the bilevel planner on a scenario's task (`dcm plan`), its replanning
+//!   session and the one summary of a plan.
+//! - [`solve`]: the hybrid TO for a fixed structure (`dcm solve`).
+//! - [`sim`] and [`verify`]: a plan simulated in dcm-sim, by playback or executed and held to
+//!   tolerances (`dcm sim`, `dcm plan --verify`).
+//! - [`daemon`]: the planner daemon on iceoryx2 (`dcm serve`), its protocol and client;
+//!   [`request`] is the client's side of `dcm request`.
+//! - [`record`]: MCAP recording of requests, plans and simulations, and its inspection.
+//!
+//! It parses no arguments, draws no plots and runs no benchmarks: those live in dcm-cli and
+//! dcm-bench, above it.
 
-pub mod bench;
-pub mod cli;
 pub mod daemon;
-pub mod demo;
 pub mod planning;
-pub mod plot;
 pub mod record;
 pub mod request;
 pub mod sim;

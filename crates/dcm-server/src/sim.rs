@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use dcm_core::impact::{ImpactMethod, ImpactSettings, plan_impact};
+use dcm_core::impact::{Approach, ImpactMethod, ImpactPlan, ImpactSettings, plan_impact};
 use dcm_core::{Plan, Scenario, Task};
 use dcm_sim::{Backend, ExecuteSettings, PartnerNoise, PlaybackSettings, PlaybackTrace, Profile, Rmse, SimPartner};
 use serde::Serialize;
@@ -13,11 +13,53 @@ use serde::Serialize;
 use crate::solve::{SolveOptions, pick_task};
 
 /// The execution settings the daemon and `dcm sim` simulate a plan of `task` with: the defaults with
-/// the task's force bound, or for an impact task those of the impact comparison ([`crate::bench::impact::execution_settings`]).
+/// the task's force bound, or for an impact task those of the impact comparison ([`execution_settings`]).
 pub fn execution_settings_for(task: &Task) -> ExecuteSettings {
     match dcm_core::impact::Approach::of(task) {
-        Ok(approach) if task.impact.is_some() => crate::bench::impact::execution_settings(&approach),
+        Ok(approach) if task.impact.is_some() => execution_settings(&approach),
         _ => ExecuteSettings { max_force: Some(task.agent.max_force()), ..ExecuteSettings::default() },
+    }
+}
+
+// An impact task is executed as SPEC §6's comparison measures it (`dcm bench impact`).
+
+/// Simulation step of an impact task (s): the stiff gains on a 0.5 kg hand need it below 1 ms
+/// for the explicit control law to stay well damped (D·dt/m = 0.4 at 800 N·s/m).
+pub const STEP: f64 = 2.5e-4;
+/// Simulated time after each plan's end (and, for compliance, after the object would have
+/// been halted), to see whether the object stays.
+pub const SETTLE: f64 = 1.5;
+/// A measured force above this counts as contact (N), in an impact task.
+pub const CONTACT: f64 = 0.5;
+
+/// The stiff gains of a task: `(K, D)` at its upper α.
+pub fn stiff_gains(approach: &Approach) -> (f64, f64) {
+    ImpactPlan::impedance(approach.alpha_bounds[1], approach.mass)
+}
+
+/// How an impact plan is executed: the stiff gains wherever the plan sets none (its free
+/// approach; everywhere for the baseline), [`STEP`], no clearance for the free hand, and
+/// [`SETTLE`] seconds simulated after the plan.
+pub fn execution_settings(approach: &Approach) -> ExecuteSettings {
+    let (k, d) = stiff_gains(approach);
+    ExecuteSettings {
+        step: STEP,
+        stiffness: Profile::Constant(k),
+        damping: Some(Profile::Constant(d)),
+        contact_threshold: CONTACT,
+        settle: SETTLE,
+        // The approach is along a straight line: no corner for a free hand to cut, so the hand
+        // follows the planned approach itself (a clearance would leave it short at the make).
+        free_clearance: 0.0,
+        // The impact bench's figures are of the isotropic hand it was measured with.
+        contact_normal_ratio: 1.0,
+        // The impact force is the bench's measurement: the step's, unfiltered.
+        force_window: 0.0,
+        contact_preload: 0.0,
+        // The impact bench measures the hand's own impedance at the make, with nothing else
+        // correcting the object.
+        object_impedance: None,
+        ..ExecuteSettings::default()
     }
 }
 

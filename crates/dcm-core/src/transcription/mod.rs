@@ -21,7 +21,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 pub use checker::{CheckReport, CheckTolerances, check_plan};
-pub use primitive::{ArmPhases, Primitive, PrimitiveTask, bench_partner, bench_tasks};
+pub use primitive::{ArmPhases, Primitive};
 
 use crate::friction::FrictionCone;
 use crate::geometry::{PolarSpline, Vec2};

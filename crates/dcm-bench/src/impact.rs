@@ -17,19 +17,13 @@ use std::path::Path;
 
 use dcm_core::impact::{Approach, ImpactMethod, ImpactPlan, ImpactSettings, plan_impact};
 use dcm_core::{Scenario, State, Task, Vec2};
-use dcm_sim::{Compliance, ExecuteSettings, Profile, comply, execute};
+use dcm_sim::{Compliance, comply, execute};
 use serde::Serialize;
 
-/// Simulation step of the comparison (s): the stiff gains on a 0.5 kg hand need it below 1 ms
-/// for the explicit control law to stay well damped (D·dt/m = 0.4 at 800 N·s/m).
-pub const STEP: f64 = 2.5e-4;
-/// Simulated time after each plan's end (and, for compliance, after the object would have
-/// been halted), to see whether the object stays.
-pub const SETTLE: f64 = 1.5;
+pub use dcm_server::sim::{CONTACT, SETTLE, STEP, execution_settings, stiff_gains};
+
 /// Speed below which the object counts as at rest (m/s).
 pub const AT_REST: f64 = 0.005;
-/// A measured force above this counts as contact (N).
-pub const CONTACT: f64 = 0.5;
 /// A hand further than this from the face after the first touch has lost contact (m).
 pub const KEPT: f64 = 0.005;
 
@@ -109,11 +103,6 @@ pub struct ImpactReport {
     pub sweep: Vec<SweepRow>,
 }
 
-/// The stiff gains of a task: `(K, D)` at its upper α.
-pub fn stiff_gains(approach: &Approach) -> (f64, f64) {
-    ImpactPlan::impedance(approach.alpha_bounds[1], approach.mass)
-}
-
 /// Plans `task` with `method` `repeat` times; the last plan and the median time.
 pub fn plan_timed(task: &Task, method: ImpactMethod, repeat: usize) -> Result<(ImpactPlan, f64), String> {
     let settings = ImpactSettings::for_task(task, method);
@@ -126,32 +115,6 @@ pub fn plan_timed(task: &Task, method: ImpactMethod, repeat: usize) -> Result<(I
     }
     let plan = last.ok_or("no plan")?;
     Ok((plan, super::percentile(ms, 0.5)))
-}
-
-/// How an impact plan is executed: the stiff gains wherever the plan sets none (its free
-/// approach; everywhere for the baseline), [`STEP`], no clearance for the free hand, and
-/// [`SETTLE`] seconds simulated after the plan.
-pub fn execution_settings(approach: &Approach) -> ExecuteSettings {
-    let (k, d) = stiff_gains(approach);
-    ExecuteSettings {
-        step: STEP,
-        stiffness: Profile::Constant(k),
-        damping: Some(Profile::Constant(d)),
-        contact_threshold: CONTACT,
-        settle: SETTLE,
-        // The approach is along a straight line: no corner for a free hand to cut, so the hand
-        // follows the planned approach itself (a clearance would leave it short at the make).
-        free_clearance: 0.0,
-        // The impact bench's figures are of the isotropic hand it was measured with.
-        contact_normal_ratio: 1.0,
-        // The impact force is the bench's measurement: the step's, unfiltered.
-        force_window: 0.0,
-        contact_preload: 0.0,
-        // The impact bench measures the hand's own impedance at the make, with nothing else
-        // correcting the object.
-        object_impedance: None,
-        ..ExecuteSettings::default()
-    }
 }
 
 /// The largest gap between hand and face, along the line, in the samples after `first`.

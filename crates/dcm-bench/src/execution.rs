@@ -11,7 +11,7 @@ use dcm_search::PlannerSettings;
 use dcm_sim::Rmse;
 use serde::Serialize;
 
-use crate::verify::{Tolerances, Verification, verify};
+use dcm_server::verify::{Tolerances, Verification, verify};
 
 /// One task planned and executed.
 #[derive(Clone, Debug, Serialize)]
@@ -106,7 +106,7 @@ fn scenario_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
 /// Plans `task` and executes the plan.
 pub fn run_task(task: &Task, tolerances: &Tolerances) -> ExecutionRow {
     let started = Instant::now();
-    let planned = crate::planning::plan_task(task, PlannerSettings::for_task(task), &mut |_, _| {});
+    let planned = dcm_server::planning::plan_task(task, PlannerSettings::for_task(task), &mut |_, _| {});
     let plan_ms = started.elapsed().as_secs_f64() * 1e3;
     let mut row = ExecutionRow {
         scenario: task.name.clone(),
@@ -139,7 +139,7 @@ pub fn run_task(task: &Task, tolerances: &Tolerances) -> ExecutionRow {
             return row;
         }
     };
-    let summary = crate::planning::summarise(task, &session, &first);
+    let summary = dcm_server::planning::summarise(task, &session, &first);
     (row.status, row.reason) = (summary.status.clone(), summary.reason.clone());
     (row.segments, row.contact_changes, row.fallbacks) =
         (summary.segments.len(), summary.contact_changes, summary.fallbacks);

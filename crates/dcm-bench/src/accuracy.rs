@@ -7,9 +7,9 @@ use std::path::Path;
 use dcm_sim::Backend;
 use serde::Serialize;
 
-use crate::sim::{Mode, SimOptions, sim_task};
-use crate::solve::{SolveOptions, pick_task};
 use dcm_core::Scenario;
+use dcm_server::sim::{Mode, SimOptions, sim_task};
+use dcm_server::solve::{SolveOptions, pick_task};
 
 /// SPEC §2 [ref]: knots per phase, RMSE x (m), z (m), φ (°), s per iteration.
 pub const REFERENCE: [(usize, f64, f64, f64, f64); 3] =

@@ -10,9 +10,9 @@ use std::time::Instant;
 use dcm_core::{Plan, Scenario};
 use dcm_sim::{ExecuteSettings, SimPartner};
 
-use crate::daemon::protocol::{pb, status_name};
-use crate::daemon::{Client, InProcess, ServeOptions};
-use crate::record::{Recorder, now_ns};
+use dcm_server::daemon::protocol::{pb, status_name};
+use dcm_server::daemon::{Client, InProcess, ServeOptions};
+use dcm_server::record::{Recorder, now_ns};
 
 /// Where the demo reads and writes.
 #[derive(Clone, Debug)]

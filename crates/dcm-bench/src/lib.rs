@@ -1,4 +1,9 @@
-//! `dcm bench …`: benchmarks that report medians and ratios (never assertions).
+//! # dcm-bench
+//!
+//! Every `dcm bench …`: benchmarks that report medians and ratios (never assertions), their
+//! task sets ([`tasks`]: the HOLM bench's seeded goals and partner) and baselines (CasADi +
+//! IPOPT in [`holm`]). It sits above dcm-server's application layer and nothing the planner
+//! needs at run time lives here.
 
 pub mod accuracy;
 pub mod bilevel;
@@ -9,6 +14,7 @@ pub mod impact;
 pub mod ipc;
 pub mod plan;
 pub mod scaling;
+pub mod tasks;
 
 use std::time::Instant;
 

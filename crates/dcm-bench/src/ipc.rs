@@ -9,8 +9,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::daemon::protocol::pb;
-use crate::daemon::{Client, InProcess, ServeOptions};
+use dcm_server::daemon::protocol::pb;
+use dcm_server::daemon::{Client, InProcess, ServeOptions};
 
 /// Medians and tails of one kind of request.
 #[derive(Clone, Debug, Serialize)]

@@ -125,7 +125,7 @@ pub fn hybrid_plan(plan: &Plan, object: &Object, path: &Path) -> Result<(), Stri
 }
 
 /// Draws planned (dashed) against simulated (solid) x, z and φ of a `dcm sim` run.
-pub fn sim_overlay(summary: &crate::sim::SimSummary, path: &Path) -> Result<(), String> {
+pub fn sim_overlay(summary: &dcm_server::sim::SimSummary, path: &Path) -> Result<(), String> {
     load_font()?;
     let draw = || -> Result<(), Box<dyn std::error::Error>> {
         let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();

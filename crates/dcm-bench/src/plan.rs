@@ -42,8 +42,8 @@ pub fn run(scenarios: &[PathBuf], repeat: usize) -> Result<Vec<PlanTiming>, Stri
             for i in 0..=repeat {
                 let started = Instant::now();
                 let settings = PlannerSettings::for_task(task);
-                let (session, first) = crate::planning::plan_task(task, settings, &mut |_, _| {})?;
-                let summary = crate::planning::summarise(task, &session, &first);
+                let (session, first) = dcm_server::planning::plan_task(task, settings, &mut |_, _| {})?;
+                let summary = dcm_server::planning::summarise(task, &session, &first);
                 if i > 0 {
                     ms.push(started.elapsed().as_secs_f64() * 1e3);
                 }

@@ -2,13 +2,15 @@
 //! everything the transcription reads (object spline, dynamics, bounds, weights, start) so the
 //! baseline can build the same NLP.
 
-use dcm_core::transcription::{EndEffectorStart, Primitive, PrimitiveTask, SegmentSpec, TranscriptionOptions};
+use dcm_core::transcription::{EndEffectorStart, Primitive, SegmentSpec, TranscriptionOptions};
+
+use crate::tasks::{PrimitiveTask, primitive_spec};
 use serde_json::{Value, json};
 
 /// One group: a primitive on one reference object, with the goals of its tasks. The NLP of a
 /// group is the same for all its tasks but for the goal (a parameter).
 pub fn group(primitive: Primitive, tasks: &[PrimitiveTask], options: &TranscriptionOptions) -> Value {
-    let spec = primitive.bench_spec(&tasks[0]);
+    let spec = primitive_spec(primitive, &tasks[0]);
     json!({
         "primitive": primitive.name(),
         "object_name": tasks[0].object.name(),

@@ -94,7 +94,7 @@ enum Command {
     /// Cancel, Health; segments stream as they are solved). Stops on SIGINT or SIGTERM.
     Serve {
         /// The iceoryx2 service name.
-        #[arg(long, default_value = crate::daemon::DEFAULT_SERVICE)]
+        #[arg(long, default_value = dcm_server::daemon::DEFAULT_SERVICE)]
         service: String,
         /// Worker threads that plan (Health and Cancel never wait for them).
         #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=256))]
@@ -118,7 +118,7 @@ enum Command {
         #[arg(required_unless_present = "health")]
         scenario: Option<PathBuf>,
         /// The iceoryx2 service name.
-        #[arg(long, default_value = crate::daemon::DEFAULT_SERVICE)]
+        #[arg(long, default_value = dcm_server::daemon::DEFAULT_SERVICE)]
         service: String,
         /// Plan this variant of the scenario.
         #[arg(long)]
@@ -359,20 +359,20 @@ pub fn run() -> ExitCode {
     match cli.command {
         Command::Scenario { command: ScenarioCommand::Check { files } } => scenario_check(&files),
         Command::Bench { command: BenchCommand::Impact { json, halt, push, repeat } } => {
-            print_report(crate::bench::impact::run(&halt, &push, repeat as usize), json, crate::bench::impact::table)
+            print_report(dcm_bench::impact::run(&halt, &push, repeat as usize), json, dcm_bench::impact::table)
         }
         Command::Bench { command: BenchCommand::Nlp { json, repeats } } => bench_nlp(json, repeats as usize),
         Command::Bench { command: BenchCommand::Plan { scenarios, repeat, json } } => {
-            print_report(crate::bench::plan::run(&scenarios, repeat as usize), json, crate::bench::plan::table)
+            print_report(dcm_bench::plan::run(&scenarios, repeat as usize), json, dcm_bench::plan::table)
         }
         Command::Bench { command: BenchCommand::Ipc { json, health, plans } } => {
-            print_report(crate::bench::ipc::run(health as usize, plans as usize), json, crate::bench::ipc::table)
+            print_report(dcm_bench::ipc::run(health as usize, plans as usize), json, dcm_bench::ipc::table)
         }
         Command::Bench {
             command:
                 BenchCommand::Holm { json, per_object, seed, primitives, knots, max_iterations, no_baseline, export_tasks },
         } => {
-            let options = crate::bench::holm::HolmOptions {
+            let options = dcm_bench::holm::HolmOptions {
                 per_object: per_object as usize,
                 seed,
                 primitives,
@@ -387,12 +387,12 @@ pub fn run() -> ExitCode {
             command: BenchCommand::Bilevel { json, per_group, seed, scenario, goal_change, simultaneous_regrasp },
         } => {
             let grid = dcm_search::GridSettings { simultaneous_regrasp, ..Default::default() };
-            let report = crate::bench::bilevel::run(&scenario, &goal_change, per_group as usize, seed, grid);
-            print_report(report, json, crate::bench::bilevel::table)
+            let report = dcm_bench::bilevel::run(&scenario, &goal_change, per_group as usize, seed, grid);
+            print_report(report, json, dcm_bench::bilevel::table)
         }
         Command::Bench { command: BenchCommand::Execution { json, scenarios, only, carrying } } => {
-            let report = crate::bench::execution::run(&scenarios, &only, carrying);
-            print_report(report, json, crate::bench::execution::table)
+            let report = dcm_bench::execution::run(&scenarios, &only, carrying);
+            print_report(report, json, dcm_bench::execution::table)
         }
         Command::Bench { command: BenchCommand::Accuracy { json, scenario, backend } } => {
             let backends = match backend.as_str() {
@@ -400,12 +400,12 @@ pub fn run() -> ExitCode {
                 "3d" => vec![dcm_sim::Backend::ThreeD],
                 _ => dcm_sim::Backend::ALL.to_vec(),
             };
-            let report = crate::bench::accuracy::run(&scenario, &backends);
-            print_report(report, json, crate::bench::accuracy::table)
+            let report = dcm_bench::accuracy::run(&scenario, &backends);
+            print_report(report, json, dcm_bench::accuracy::table)
         }
         Command::Bench { command: BenchCommand::Scaling { json, scenario, iterations, repeats } } => {
-            let report = crate::bench::scaling::run(&scenario, iterations as usize, repeats as usize);
-            print_report(report, json, crate::bench::scaling::table)
+            let report = dcm_bench::scaling::run(&scenario, iterations as usize, repeats as usize);
+            print_report(report, json, dcm_bench::scaling::table)
         }
         Command::Demo { out } => {
             let options = crate::demo::DemoOptions { out, ..Default::default() };
@@ -426,11 +426,13 @@ pub fn run() -> ExitCode {
                 Err(e) => failure(e),
             }
         }
-        Command::Inspect { file, json } => print_report(crate::record::inspect(&file), json, crate::record::describe),
+        Command::Inspect { file, json } => {
+            print_report(dcm_server::record::inspect(&file), json, dcm_server::record::describe)
+        }
         Command::Serve { service, workers, record } => {
             let options =
-                crate::daemon::ServeOptions { service, workers: workers as usize, record, ..Default::default() };
-            let mut ready = |s: &crate::daemon::ServeSummary| {
+                dcm_server::daemon::ServeOptions { service, workers: workers as usize, record, ..Default::default() };
+            let mut ready = |s: &dcm_server::daemon::ServeSummary| {
                 eprintln!(
                     "dcm serve: serving `{}` with {} workers (pid {}){}{}",
                     options.service,
@@ -444,7 +446,7 @@ pub fn run() -> ExitCode {
                     }
                 );
             };
-            match crate::daemon::serve(&options, None, &mut ready) {
+            match dcm_server::daemon::serve(&options, None, &mut ready) {
                 Ok(s) => {
                     eprintln!(
                         "dcm serve: stopped after {:.1} s, {} requests{}",
@@ -471,28 +473,28 @@ pub fn run() -> ExitCode {
             out,
         } => {
             let summary = if health {
-                crate::request::health(&service)
+                dcm_server::request::health(&service)
             } else {
-                let options = crate::request::RequestOptions {
+                let options = dcm_server::request::RequestOptions {
                     service,
                     variant,
                     deadline_s: deadline,
                     simultaneous_regrasp,
                     simulate,
                 };
-                let mut progress = |line: &crate::request::SegmentLine| {
+                let mut progress = |line: &dcm_server::request::SegmentLine| {
                     if !json {
-                        println!("{}", crate::request::segment_line(line));
+                        println!("{}", dcm_server::request::segment_line(line));
                     }
                 };
                 let path = scenario.unwrap_or_else(|| unreachable!("clap requires a scenario without --health"));
-                crate::request::plan(&path, &options, &mut progress)
+                dcm_server::request::plan(&path, &options, &mut progress)
             };
             let summary = match summary {
                 Ok(s) => s,
                 Err(e) => return failure(e),
             };
-            let printed = print_result(&summary, json, crate::request::describe);
+            let printed = print_result(&summary, json, dcm_server::request::describe);
             if let Some(plan) = &summary.plan
                 && !write_plan(plan, out.as_deref())
             {
@@ -527,22 +529,22 @@ pub fn run() -> ExitCode {
                 [f, t] => Some((*f, *t)),
                 _ => unreachable!("clap takes one or two values"),
             };
-            let options = crate::sim::SimOptions {
+            let options = dcm_server::sim::SimOptions {
                 scenario,
                 variant,
-                mode: if mode == "execute" { crate::sim::Mode::Execute } else { crate::sim::Mode::Playback },
+                mode: if mode == "execute" { dcm_server::sim::Mode::Execute } else { dcm_server::sim::Mode::Playback },
                 backend: if backend == "3d" { dcm_sim::Backend::ThreeD } else { dcm_sim::Backend::TwoD },
                 step,
                 stiffness,
                 partner_noise,
                 seed,
                 object_impedance: !no_object_impedance,
-                solve: crate::solve::SolveOptions { max_iterations: 300, ..Default::default() },
+                solve: dcm_server::solve::SolveOptions { max_iterations: 300, ..Default::default() },
             };
             sim(&input, &options, json, plot.as_deref())
         }
         Command::Solve { scenario, structure, knots, variant, max_iterations, method, hessian, json, plot, out } => {
-            let options = crate::solve::SolveOptions {
+            let options = dcm_server::solve::SolveOptions {
                 structure,
                 knots: knots.map(|k| k as usize),
                 max_iterations: max_iterations as usize,
@@ -566,14 +568,14 @@ fn plan(
 ) -> ExitCode {
     let mut progress = |line: &dcm_search::SegmentReport| {
         if !json {
-            println!("{}", crate::planning::progress_line(line));
+            println!("{}", dcm_server::planning::progress_line(line));
         }
     };
-    let summary = match crate::planning::plan(scenario, variant, grid, verify, &mut progress) {
+    let summary = match dcm_server::planning::plan(scenario, variant, grid, verify, &mut progress) {
         Ok(s) => s,
         Err(e) => return failure(e),
     };
-    let printed = print_result(&summary, json, crate::planning::describe);
+    let printed = print_result(&summary, json, dcm_server::planning::describe);
     if let Some(plan) = &summary.plan
         && !(write_plan(plan, out) && draw_plan(plan, scenario, variant, plot))
     {
@@ -585,12 +587,12 @@ fn plan(
     printed
 }
 
-fn sim(input: &Path, options: &crate::sim::SimOptions, json: bool, plot: Option<&Path>) -> ExitCode {
-    let summary = match crate::sim::sim(input, options) {
+fn sim(input: &Path, options: &dcm_server::sim::SimOptions, json: bool, plot: Option<&Path>) -> ExitCode {
+    let summary = match dcm_server::sim::sim(input, options) {
         Ok(summary) => summary,
         Err(e) => return failure(e),
     };
-    let printed = print_result(&summary, json, crate::sim::describe);
+    let printed = print_result(&summary, json, dcm_server::sim::describe);
     if let Some(path) = plot
         && !written("plot", path, crate::plot::sim_overlay(&summary, path))
     {
@@ -601,16 +603,16 @@ fn sim(input: &Path, options: &crate::sim::SimOptions, json: bool, plot: Option<
 
 fn solve(
     scenario: &Path,
-    options: &crate::solve::SolveOptions,
+    options: &dcm_server::solve::SolveOptions,
     json: bool,
     plot: Option<&Path>,
     out: Option<&Path>,
 ) -> ExitCode {
-    let summary = match crate::solve::solve(scenario, options) {
+    let summary = match dcm_server::solve::solve(scenario, options) {
         Ok(s) => s,
         Err(e) => return failure(e),
     };
-    let printed = print_result(&summary, json, crate::solve::describe);
+    let printed = print_result(&summary, json, dcm_server::solve::describe);
     let Some(plan) = &summary.plan else { return ExitCode::FAILURE };
     if !(write_plan(plan, out) && draw_plan(plan, scenario, options.variant.as_deref(), plot)) {
         return ExitCode::FAILURE;
@@ -650,7 +652,7 @@ fn draw_plan(plan: &dcm_core::Plan, scenario: &Path, variant: Option<&str>, path
     path.is_none_or(|path| {
         let drawn = dcm_core::Scenario::load(scenario)
             .map_err(|e| e.to_string())
-            .and_then(|s| crate::solve::pick_task(&s, variant).map(|t| t.object.clone()))
+            .and_then(|s| dcm_server::solve::pick_task(&s, variant).map(|t| t.object.clone()))
             .and_then(|object| crate::plot::hybrid_plan(plan, &object, path));
         written("plot", path, drawn)
     })
@@ -692,9 +694,9 @@ fn print_json<T: serde::Serialize>(value: &T) -> ExitCode {
     }
 }
 
-fn bench_holm(options: &crate::bench::holm::HolmOptions, json: bool, export: Option<&Path>) -> ExitCode {
+fn bench_holm(options: &dcm_bench::holm::HolmOptions, json: bool, export: Option<&Path>) -> ExitCode {
     if let Some(path) = export {
-        return match crate::bench::holm::export(options, path) {
+        return match dcm_bench::holm::export(options, path) {
             Ok(()) => {
                 eprintln!("tasks written to {}", path.display());
                 ExitCode::SUCCESS
@@ -705,15 +707,15 @@ fn bench_holm(options: &crate::bench::holm::HolmOptions, json: bool, export: Opt
             }
         };
     }
-    print_report(crate::bench::holm::run(options), json, crate::bench::holm::table)
+    print_report(dcm_bench::holm::run(options), json, dcm_bench::holm::table)
 }
 
 fn bench_nlp(json: bool, repeats: usize) -> ExitCode {
-    let report = crate::bench::nlp(repeats);
+    let report = dcm_bench::nlp(repeats);
     if json {
         return print_json(&report);
     }
-    print!("{}", crate::bench::nlp_table(&report));
+    print!("{}", dcm_bench::nlp_table(&report));
     ExitCode::SUCCESS
 }
 

@@ -6,7 +6,9 @@ use std::process::Command;
 use std::time::Instant;
 
 use dcm_core::nlp::Settings;
-use dcm_core::transcription::{Primitive, PrimitiveTask, Seed, Segment, TranscriptionOptions, bench_tasks};
+use dcm_core::transcription::{Primitive, Seed, Segment, TranscriptionOptions};
+
+use crate::tasks::{PrimitiveTask, bench_tasks, primitive_spec};
 use serde::{Deserialize, Serialize};
 
 use super::{median, percentile};
@@ -182,7 +184,7 @@ pub fn run(options: &HolmOptions) -> Result<HolmReport, HolmError> {
         let mut outcomes = Vec::with_capacity(tasks.len());
         let mut variables = 0;
         for task in &tasks {
-            let segment = Segment::new(primitive.bench_spec(task), transcription.clone())
+            let segment = Segment::new(primitive_spec(*primitive, task), transcription.clone())
                 .map_err(|e| HolmError::Transcription(e.to_string()))?;
             variables = variables.max(segment.variables());
             let started = Instant::now();
