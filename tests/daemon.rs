@@ -688,3 +688,13 @@ fn impact_aware_plans_are_served_and_simulated() {
     assert!(execution.peak_contact_force < 40.0, "{}", execution.peak_contact_force);
     health_is_ok(&client);
 }
+
+/// `dcm inspect` of a file that is not MCAP refuses it (exit 1, the reason), rather than
+/// reporting an empty recording.
+#[test]
+fn inspect_refuses_a_file_that_is_not_mcap() {
+    let out = dcm(&["inspect", "examples/scenarios/box_translate_rotate.toml"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("not an MCAP file"), "{stderr}");
+}

@@ -163,3 +163,13 @@ fn bench_accuracy_prints_the_table_with_the_reference() {
     assert_eq!(four["within_reference"], true, "{four}");
     assert_eq!(four["reference"][0].as_f64(), Some(0.027));
 }
+
+/// `dcm sim` of a scenario without a structure says what is missing without suggesting a flag
+/// `dcm sim` does not have.
+#[test]
+fn a_scenario_without_a_structure_is_refused_without_a_flag_sim_lacks() {
+    let out = dcm(&["sim", "examples/scenarios/dyadic_box_rotate_180.toml"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("no [structure]") && !stderr.contains("--structure"), "{stderr}");
+}

@@ -140,3 +140,29 @@ fn plot_writes_the_hybrid_plan_figure() {
     assert_eq!(out.status.code(), Some(1));
     assert!(!path.exists());
 }
+
+/// `dcm solve --check-derivatives --json`: every block of a whole path and of both impact
+/// transcriptions, each with its Jacobian and Hessian errors, all small, and the largest named.
+#[test]
+fn the_derivative_check_lists_every_block_and_passes() {
+    for (scenario, at_least, prefix) in [
+        ("examples/scenarios/box_translate_rotate.toml", 100, "dynamics/"),
+        ("examples/scenarios/halt_moving_object.toml", 100, "impact_aware/"),
+    ] {
+        let out = dcm(&["solve", scenario, "--check-derivatives", "--json"]);
+        assert!(out.status.success(), "{scenario}: {}", String::from_utf8_lossy(&out.stderr));
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+        let blocks = report["blocks"].as_array().expect("blocks");
+        assert!(blocks.len() >= at_least, "{scenario}: {} blocks", blocks.len());
+        assert!(blocks.iter().any(|b| b["name"].as_str().is_some_and(|n| n.starts_with(prefix))), "{scenario}");
+        let max = report["max_error"].as_f64().expect("max_error");
+        let largest = blocks
+            .iter()
+            .map(|b| b["jacobian_error"].as_f64().expect("number").max(b["hessian_error"].as_f64().expect("number")))
+            .fold(0.0, f64::max);
+        assert_eq!(max, largest, "{scenario}: max_error is the largest block error");
+        assert!(max < 1e-6, "{scenario}: {max:e} in {}", report["worst_block"]);
+    }
+    let out = dcm(&["solve", "examples/scenarios/box_translate_rotate.toml", "--check-derivatives", "--out", "x.json"]);
+    assert_eq!(out.status.code(), Some(2), "a check writes no plan");
+}

@@ -18,7 +18,7 @@ pub mod tasks;
 
 use std::time::Instant;
 
-use dcm_core::nlp::{Settings, Sqp, hock_schittkowski};
+use dcm_core::nlp::{Settings, Solver, Sqp, hock_schittkowski};
 use serde::Serialize;
 
 /// One row of `dcm bench nlp`.
@@ -135,7 +135,7 @@ pub fn nlp(repeats: usize) -> NlpReport {
             kkt: r.kkt.max(),
             median_ms: median(fresh),
             median_reuse_ms: median(reuse),
-            qp_share: r.qp_ms() / r.solve_ms,
+            qp_share: r.step_ms() / r.solve_ms,
             derivatives_share: r.derivatives_ms() / r.solve_ms,
             convexification_share: r.convexification_ms() / r.solve_ms,
         });

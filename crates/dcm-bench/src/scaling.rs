@@ -85,7 +85,7 @@ pub fn run(scenario: &Path, iterations: usize, repeats: usize) -> Result<Scaling
             let r = &solution.result;
             timed = r.iteration_count().max(1);
             per_iteration.push(r.solve_ms / timed as f64);
-            qp_per_iteration.push(r.qp_ms() / timed as f64);
+            qp_per_iteration.push(r.step_ms() / timed as f64);
             status = r.status.name().to_string();
         }
         let full_settings = Settings::builder().max_iterations(500).build().map_err(|e| e.to_string())?;

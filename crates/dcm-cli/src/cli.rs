@@ -54,6 +54,12 @@ enum Command {
         /// Write the plan as JSON into this file (when the solve converged), for `dcm sim`.
         #[arg(long, value_name = "FILE.json")]
         out: Option<PathBuf>,
+        /// Instead of solving, check the problem's derivatives: per block (for an impact task,
+        /// of both impact transcriptions), the largest relative error of its Jacobian and of
+        /// its Hessian against central differences, at the seed slightly moved. Exits non-zero
+        /// when an error exceeds 1e-4.
+        #[arg(long, conflicts_with_all = ["plot", "out"])]
+        check_derivatives: bool,
     },
     /// Plan a scenario's task with the bilevel planner: the graph search over the structure
     /// of the motion and HOLM segments solved in order, one line per segment, then a summary.
@@ -543,7 +549,19 @@ pub fn run() -> ExitCode {
             };
             sim(&input, &options, json, plot.as_deref())
         }
-        Command::Solve { scenario, structure, knots, variant, max_iterations, method, hessian, json, plot, out } => {
+        Command::Solve {
+            scenario,
+            structure,
+            knots,
+            variant,
+            max_iterations,
+            method,
+            hessian,
+            json,
+            plot,
+            out,
+            check_derivatives,
+        } => {
             let options = dcm_server::solve::SolveOptions {
                 structure,
                 knots: knots.map(|k| k as usize),
@@ -552,8 +570,33 @@ pub fn run() -> ExitCode {
                 sqp: method == "sqp",
                 variant,
             };
+            if check_derivatives {
+                return derivatives(&scenario, &options, json);
+            }
             solve(&scenario, &options, json, plot.as_deref(), out.as_deref())
         }
+    }
+}
+
+fn derivatives(scenario: &Path, options: &dcm_server::solve::SolveOptions, json: bool) -> ExitCode {
+    let report = match dcm_server::solve::check_derivatives(scenario, options) {
+        Ok(r) => r,
+        Err(e) => return failure(e),
+    };
+    let printed = print_result(&report, json, dcm_server::solve::describe_derivatives);
+    if printed != ExitCode::SUCCESS {
+        return printed;
+    }
+    if report.ok {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!(
+            "error: {}: derivatives off by {:.2e} in block `{}`",
+            report.task,
+            report.max_error,
+            report.worst_block.as_deref().unwrap_or("?")
+        );
+        ExitCode::FAILURE
     }
 }
 

@@ -34,16 +34,31 @@ fn load_font() -> Result<(), String> {
 
 const ARM_COLOURS: [RGBColor; 2] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
 
+/// The figure's title: the task, and the plan's one primitive, or its segments' primitives in
+/// order (the first six, then how many more).
+fn title(plan: &Plan) -> String {
+    const SHOWN: usize = 6;
+    let names: Vec<&str> = plan.segments.iter().map(|s| s.primitive.as_str()).collect();
+    match names.as_slice() {
+        [] => plan.task.clone(),
+        [one] => format!("{} — {one}", plan.task),
+        many => {
+            let mut shown = many.iter().take(SHOWN).copied().collect::<Vec<_>>().join(" → ");
+            if many.len() > SHOWN {
+                shown.push_str(&format!(" → … ({} more)", many.len() - SHOWN));
+            }
+            format!("{} — {} segments: {shown}", plan.task, many.len())
+        }
+    }
+}
+
 /// Draws the figure of `plan` for `object` into a PNG at `path`.
 pub fn hybrid_plan(plan: &Plan, object: &Object, path: &Path) -> Result<(), String> {
     load_font()?;
     let draw = || -> Result<(), Box<dyn std::error::Error>> {
         let root = BitMapBackend::new(path, (1000, 1100)).into_drawing_area();
         root.fill(&WHITE)?;
-        let root = root.titled(
-            &format!("{} — {}", plan.task, plan.segments.first().map_or("", |s| s.primitive.as_str())),
-            ("sans-serif", 22),
-        )?;
+        let root = root.titled(&title(plan), ("sans-serif", 22))?;
         let panels = root.split_evenly((4, 1));
         let t: Vec<f64> = plan.knots.iter().map(|k| k.t).collect();
         let (t0, t1) = (t[0], *t.last().unwrap_or(&t[0]));
@@ -170,4 +185,36 @@ pub fn sim_overlay(summary: &dcm_server::sim::SimSummary, path: &Path) -> Result
         Ok(())
     };
     draw().map_err(|e| format!("{}: cannot draw the plot: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_title_names_every_segment_of_a_many_segment_plan() {
+        let mut plan = Plan {
+            format_version: dcm_core::plan::PLAN_FORMAT_VERSION,
+            task: "scenario/variant".into(),
+            object: String::new(),
+            end_effectors: Vec::new(),
+            knots: Vec::new(),
+            phases: Vec::new(),
+            structure: dcm_core::Structure { rows: Vec::new() },
+            segments: Vec::new(),
+        };
+        assert_eq!(title(&plan), "scenario/variant");
+        let segment = |name: &str| dcm_core::plan::Segment {
+            primitive: name.to_string(),
+            start: 0.0,
+            end: 1.0,
+            origin: dcm_core::plan::SegmentOrigin::Hold,
+        };
+        plan.segments = vec![segment("Cnt&Cnt")];
+        assert_eq!(title(&plan), "scenario/variant — Cnt&Cnt");
+        plan.segments = ["Cnt2Sw&Cnt", "Sw2Cnt&Cnt", "Cnt&Cnt"].map(segment).to_vec();
+        assert_eq!(title(&plan), "scenario/variant — 3 segments: Cnt2Sw&Cnt → Sw2Cnt&Cnt → Cnt&Cnt");
+        plan.segments = (0..8).map(|_| segment("Cnt&Cnt")).collect();
+        assert!(title(&plan).ends_with("Cnt&Cnt → … (2 more)"), "{}", title(&plan));
+    }
 }

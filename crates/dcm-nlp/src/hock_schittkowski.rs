@@ -143,8 +143,16 @@ residual!(RosenbrockDisk, |x| [x[0].powi(2) + x[1].powi(2)]);
 
 /// The collection, each problem at its standard start point.
 pub fn collection() -> Vec<TestProblem> {
-    let sqrt7 = 7f64.sqrt();
     let mut all = Vec::new();
+    two_variables(&mut all);
+    three_and_four_variables(&mut all);
+    five_or_more_variables(&mut all);
+    all
+}
+
+/// HS6–HS21.
+fn two_variables(all: &mut Vec<TestProblem>) {
+    let sqrt7 = 7f64.sqrt();
     let mut add = |name, problem, reference_objective, reference_x: Option<Vec<f64>>| {
         all.push(TestProblem { name, problem, reference_objective, reference_x });
     };
@@ -213,6 +221,13 @@ pub fn collection() -> Vec<TestProblem> {
         -99.96,
         Some(vec![2.0, 0.0]),
     );
+}
+
+/// HS27–HS43.
+fn three_and_four_variables(all: &mut Vec<TestProblem>) {
+    let mut add = |name, problem, reference_objective, reference_x: Option<Vec<f64>>| {
+        all.push(TestProblem { name, problem, reference_objective, reference_x });
+    };
     let (l3, u3) = free(3);
     add(
         "HS27",
@@ -279,6 +294,13 @@ pub fn collection() -> Vec<TestProblem> {
         -44.0,
         Some(vec![0.0, 1.0, 2.0, -1.0]),
     );
+}
+
+/// HS48–HS100 and Rosenbrock on a disk.
+fn five_or_more_variables(all: &mut Vec<TestProblem>) {
+    let mut add = |name, problem, reference_objective, reference_x: Option<Vec<f64>>| {
+        all.push(TestProblem { name, problem, reference_objective, reference_x });
+    };
     let (l5, u5) = free(5);
     add(
         "HS48",
@@ -347,5 +369,4 @@ pub fn collection() -> Vec<TestProblem> {
         0.0,
         Some(vec![1.0, 1.0]),
     );
-    all
 }

@@ -62,10 +62,25 @@ fn returned_multipliers_satisfy_the_kkt_conditions_of_the_problem_as_given() {
     stationarity.iter_mut().zip(&r.bound_multipliers).for_each(|(s, z)| *s += z);
     let worst = stationarity.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     assert!(worst < 1e-6, "stationarity residual {worst:.2e}");
-    // The product constraint is active at its lower bound: λ < 0 there.
-    let (lo, _) = p.constraint_bounds();
-    let active: Vec<usize> = (0..c.len()).filter(|&i| (c[i] - lo[i]).abs() < 1e-6).collect();
-    assert!(!active.is_empty());
+    // The product constraint (row 0) is active at its lower bound: λ < 0 there (∇f + Jᵀλ = 0
+    // with λ > 0 at an active upper bound). Complementarity: λ·(c − c_L) = 0 on it.
+    let (lo, hi) = p.constraint_bounds();
+    let inequality = (0..c.len()).find(|&i| lo[i] != hi[i]).expect("the product row");
+    assert!((c[inequality] - lo[inequality]).abs() < 1e-6, "active: c = {}", c[inequality]);
+    assert!(r.constraint_multipliers[inequality] < -1e-3, "λ = {}", r.constraint_multipliers[inequality]);
+    assert!((r.constraint_multipliers[inequality] * (c[inequality] - lo[inequality])).abs() < 1e-7);
+    // Bounds: x₀ sits at its lower bound 1 (ζ < 0 there); the others are inside (ζ ≈ 0).
+    let (xl, xu) = p.variable_bounds();
+    for (j, (&x, &z)) in r.x.iter().zip(&r.bound_multipliers).enumerate() {
+        if (x - xl[j]).abs() < 1e-6 {
+            assert!(z < -1e-3, "x{j} at its lower bound with ζ = {z}");
+        } else if (xu[j] - x).abs() < 1e-6 {
+            assert!(z > 1e-3, "x{j} at its upper bound with ζ = {z}");
+        } else {
+            assert!(z.abs() < 1e-6, "x{j} = {x} inside its bounds with ζ = {z}");
+        }
+    }
+    assert!((r.x[0] - 1.0).abs() < 1e-6, "HS71's x₀* = 1, got {}", r.x[0]);
 }
 
 #[test]
@@ -76,7 +91,7 @@ fn limits_and_bad_starts_end_with_their_status() {
     assert_eq!(r.status, Status::MaxIterations);
     assert_eq!(r.iteration_count(), 2);
     let bad = vec![f64::NAN; t.problem.num_variables()];
-    let r = InteriorPoint::new(&t.problem, Settings::default()).solve_from(&bad);
+    let r = InteriorPoint::new(&t.problem, Settings::default()).solve_from(&bad, None);
     assert_eq!(r.status, Status::NumericalError);
     assert!(r.message.contains("finite"), "{}", r.message);
 }
@@ -86,7 +101,34 @@ fn a_solver_solves_again_from_another_start() {
     let t = collection().into_iter().find(|t| t.name == "HS43").expect("HS43");
     let mut solver = InteriorPoint::new(&t.problem, Settings::default());
     let first = solver.solve();
-    let second = solver.solve_from(&first.x);
+    let second = solver.solve_from(&first.x, None);
     assert!(first.status.is_success() && second.status.is_success());
     assert!((first.objective - second.objective).abs() < 1e-7);
+}
+
+/// A warm start from a solution and its multipliers (IPOPT's `warm_start_init_point`) needs
+/// far fewer iterations than the cold start, on every problem of the collection it solves; bad
+/// multipliers are refused.
+#[test]
+fn a_warm_start_from_the_solution_converges_in_a_few_iterations() {
+    let mut cold_total = 0;
+    let mut warm_total = 0;
+    for t in collection() {
+        let mut solver = InteriorPoint::new(&t.problem, Settings::default());
+        let cold = solver.solve();
+        if !cold.status.is_success() {
+            continue;
+        }
+        let warm = solver.solve_from(&cold.x, Some(cold.multipliers()));
+        assert!(warm.status.is_success(), "{}: {}", t.name, warm.message);
+        assert!((warm.objective - cold.objective).abs() < 1e-6 * cold.objective.abs().max(1.0), "{}", t.name);
+        cold_total += cold.iteration_count();
+        warm_total += warm.iteration_count();
+    }
+    assert!(2 * warm_total < cold_total, "{warm_total} warm against {cold_total} cold iterations");
+    let t = collection().into_iter().find(|t| t.name == "HS71").expect("HS71");
+    let short = Multipliers { constraints: &[1.0], bounds: &[0.0; 4] };
+    let r = InteriorPoint::new(&t.problem, Settings::default()).solve_from(t.problem.initial_point(), Some(short));
+    assert_eq!(r.status, Status::NumericalError);
+    assert!(r.message.contains("multipliers"), "{}", r.message);
 }

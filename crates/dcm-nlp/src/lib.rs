@@ -7,19 +7,26 @@
 //! - [`ProblemBuilder`] assembles a problem from variable sets, constraint blocks and cost
 //!   terms; each block is a [`Residual`] on a few local variables, written once for every
 //!   [`crate::Scalar`], so its exact first and second derivatives come from dual numbers.
-//! - [`Sqp`] solves it: exact Hessian of the Lagrangian (convexified per block where needed),
+//! - Two methods solve it behind one [`Solver`] trait, both warm-startable from a primal point
+//!   and multipliers ([`Solver::solve_from`]); [`solver_for`] picks the one the settings name.
+//! - [`Sqp`]: exact Hessian of the Lagrangian (convexified per block where needed),
 //!   one Clarabel QP per iteration (built once, updated in place), ℓ1 merit line search with a
 //!   second-order correction, elastic mode for inconsistent linearisations.
-//! - [`InteriorPoint`] solves the same problem by IPOPT's method: a barrier on the bounds,
+//! - [`InteriorPoint`]: IPOPT's method, a barrier on the bounds,
 //!   one sparse LDLᵀ (QDLDL, Clarabel's) of the primal-dual system per iteration, inertia
 //!   correction with an augmentation ρJᵀJ that keeps the system quasi-definite, a filter line
 //!   search with second-order corrections. The transcriptions use it by default
 //!   ([`Method`]).
-//! - [`Settings`] (with a builder) and [`SolveResult`] (status, solution, multipliers, KKT
-//!   residuals, per-iteration statistics) are separate types, as in Clarabel.
+//! - [`Settings`] (with a builder: what both methods share, [`SqpSettings`] and
+//!   [`InteriorPointSettings`] with IPOPT's names and defaults) and [`SolveResult`] (status,
+//!   solution, multipliers, KKT residuals, per-iteration [`IterationStats`] with each method's
+//!   own part) are separate types, as in Clarabel.
+//! - [`check_derivatives`] tests a problem's derivatives against finite differences, as
+//!   IPOPT's `derivative_test`; [`check_blocks`] does it block by block, the full local
+//!   Hessian included, so a second derivative a block leaves out of its declared pairs shows.
 //!
 //! ```
-//! use dcm_nlp::{ProblemBuilder, Settings, Sqp, Status};
+//! use dcm_nlp::{InteriorPoint, ProblemBuilder, Settings, Solver, Sqp, Status};
 //! use dcm_nlp::residual;
 //!
 //! // minimise (x − 1)² + (y − 2)²  subject to  x + y ≤ 1
@@ -33,6 +40,12 @@
 //! let result = Sqp::new(&problem, Settings::default()).solve();
 //! assert_eq!(result.status, Status::Converged);
 //! assert!((result.x[0] - 0.0).abs() < 1e-8 && (result.x[1] - 1.0).abs() < 1e-8);
+//!
+//! // The same problem by the interior point, warm-started from the SQP's solution.
+//! let mut interior = InteriorPoint::new(&problem, Settings::default());
+//! let warm = interior.solve_from(&result.x, Some(result.multipliers()));
+//! assert_eq!(warm.status, Status::Converged);
+//! assert!((warm.x[1] - 1.0).abs() < 1e-6);
 //! ```
 
 mod derivatives;
@@ -44,16 +57,25 @@ mod problem;
 mod qp;
 pub mod scalar;
 mod settings;
+mod solution;
+mod solver;
 mod sqp;
 #[cfg(test)]
 mod tests;
 
-pub use derivatives::{DerivativeMismatch, DerivativeTerm, check_derivatives};
+pub use derivatives::{BlockCheck, DerivativeMismatch, DerivativeTerm, check_blocks, check_derivatives};
 pub use interior::InteriorPoint;
 pub use problem::{NonFinite, Problem, ProblemBuilder, ProblemError, Residual, VarRange};
 pub use scalar::Scalar;
-pub use settings::{Convexification, Method, Settings, SettingsBuilder, SettingsError};
-pub use sqp::{IterationStats, KktResiduals, SolveResult, Sqp, Status};
+pub use settings::{
+    Convexification, InteriorPointSettings, Method, Settings, SettingsBuilder, SettingsError, SqpSettings,
+};
+pub use solution::{
+    InteriorPointIteration, IterationStats, KktResiduals, MethodIteration, Multipliers, SolveResult, SqpIteration,
+    Status,
+};
+pub use solver::{Solver, solver_for};
+pub use sqp::Sqp;
 
 /// Defines a unit struct implementing [`Residual`] from an array of expressions in the local
 /// variables: `residual!(Name, |x| [expr, …])`, or `residual!(linear Name, |x| [...])` for an

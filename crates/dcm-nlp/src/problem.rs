@@ -304,6 +304,43 @@ impl ProblemBuilder {
         if n == 0 {
             return Err(ProblemError::Empty);
         }
+        self.check_variables()?;
+        for (b, lo, hi) in &self.constraints {
+            check_vars(b.as_ref(), n)?;
+            check_rows(b.as_ref(), lo, hi)?;
+        }
+        for b in &self.costs {
+            check_vars(b.as_ref(), n)?;
+        }
+        let jacobian = JacobianPattern::of(&self.constraints);
+        let blocks = self.constraints.iter().map(|(b, _, _)| b.as_ref()).chain(self.costs.iter().map(|b| b.as_ref()));
+        let hessian = HessianPattern::of(n, blocks);
+        let constraint_hess_map = self.constraints.iter().map(|(b, _, _)| hessian.block_map(b.as_ref())).collect();
+        let cost_hess_map = self.costs.iter().map(|b| hessian.block_map(b.as_ref())).collect();
+        let (hess_rows, hess_cols): (Vec<usize>, Vec<usize>) = hessian.keys.iter().copied().unzip();
+        Ok(Problem {
+            n,
+            sets: self.sets,
+            x_lower: self.x_lower,
+            x_upper: self.x_upper,
+            x_initial: self.x_initial,
+            c_lower: jacobian.c_lower,
+            c_upper: jacobian.c_upper,
+            constraints: self.constraints.into_iter().map(|(b, _, _)| b).collect(),
+            costs: self.costs,
+            row_offset: jacobian.row_offset,
+            jac_offset: jacobian.jac_offset,
+            jac_rows: jacobian.rows,
+            jac_cols: jacobian.cols,
+            hess_rows,
+            hess_cols,
+            constraint_hess_map,
+            cost_hess_map,
+        })
+    }
+
+    /// Every variable's bounds an interval, every initial value finite.
+    fn check_variables(&self) -> Result<(), ProblemError> {
         for (name, r) in &self.sets {
             for i in 0..r.len {
                 let (lo, hi, x0) = (self.x_lower[r.at(i)], self.x_upper[r.at(i)], self.x_initial[r.at(i)]);
@@ -321,144 +358,148 @@ impl ProblemBuilder {
                 }
             }
         }
-        let check_vars = |b: &dyn Block| -> Result<(), ProblemError> {
-            let mut seen = std::collections::BTreeSet::new();
-            for &v in b.vars() {
-                if v >= n {
-                    return Err(ProblemError::BadBlock {
-                        name: b.name().into(),
-                        problem: format!("variable {v} does not exist ({n} variables)"),
-                    });
-                }
-                if !seen.insert(v) {
-                    return Err(ProblemError::BadBlock {
-                        name: b.name().into(),
-                        problem: format!("variable {v} given twice"),
-                    });
-                }
-            }
-            Ok(())
-        };
-        for (b, lo, hi) in &self.constraints {
-            check_vars(b.as_ref())?;
-            if lo.len() != hi.len() {
-                return Err(ProblemError::BadBlock {
-                    name: b.name().into(),
-                    problem: "lower and upper bounds differ in length".into(),
-                });
-            }
-            for (i, (l, u)) in lo.iter().zip(hi).enumerate() {
-                if l.is_nan() || u.is_nan() || l > u || *l == f64::INFINITY || *u == f64::NEG_INFINITY {
-                    return Err(ProblemError::BadBound {
-                        what: "constraint",
-                        name: b.name().into(),
-                        index: i,
-                        problem: format!("bounds [{l}, {u}] are not an interval"),
-                    });
-                }
-            }
-        }
-        for b in &self.costs {
-            check_vars(b.as_ref())?;
-        }
+        Ok(())
+    }
+}
 
-        // Rows, bounds and the Jacobian pattern (row-major per block, dense over its variables).
-        let mut row_offset = Vec::with_capacity(self.constraints.len());
-        let mut jac_offset = Vec::with_capacity(self.constraints.len());
-        let (mut c_lower, mut c_upper) = (Vec::new(), Vec::new());
-        let (mut jac_rows, mut jac_cols) = (Vec::new(), Vec::new());
-        for (b, lo, hi) in &self.constraints {
-            row_offset.push(c_lower.len());
-            jac_offset.push(jac_rows.len());
+/// A block's variables exist (of `n`) and appear once each.
+fn check_vars(b: &dyn Block, n: usize) -> Result<(), ProblemError> {
+    let mut seen = std::collections::BTreeSet::new();
+    for &v in b.vars() {
+        if v >= n {
+            return Err(ProblemError::BadBlock {
+                name: b.name().into(),
+                problem: format!("variable {v} does not exist ({n} variables)"),
+            });
+        }
+        if !seen.insert(v) {
+            return Err(ProblemError::BadBlock { name: b.name().into(), problem: format!("variable {v} given twice") });
+        }
+    }
+    Ok(())
+}
+
+/// A constraint block's rows have bounds that are intervals.
+fn check_rows(b: &dyn Block, lo: &[f64], hi: &[f64]) -> Result<(), ProblemError> {
+    if lo.len() != hi.len() {
+        return Err(ProblemError::BadBlock {
+            name: b.name().into(),
+            problem: "lower and upper bounds differ in length".into(),
+        });
+    }
+    for (i, (l, u)) in lo.iter().zip(hi).enumerate() {
+        if l.is_nan() || u.is_nan() || l > u || *l == f64::INFINITY || *u == f64::NEG_INFINITY {
+            return Err(ProblemError::BadBound {
+                what: "constraint",
+                name: b.name().into(),
+                index: i,
+                problem: format!("bounds [{l}, {u}] are not an interval"),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Rows, bounds and the Jacobian pattern (row-major per block, dense over its variables).
+struct JacobianPattern {
+    row_offset: Vec<usize>,
+    jac_offset: Vec<usize>,
+    c_lower: Vec<f64>,
+    c_upper: Vec<f64>,
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+}
+
+impl JacobianPattern {
+    fn of(constraints: &[BoundedBlock]) -> Self {
+        let mut pattern = Self {
+            row_offset: Vec::with_capacity(constraints.len()),
+            jac_offset: Vec::with_capacity(constraints.len()),
+            c_lower: Vec::new(),
+            c_upper: Vec::new(),
+            rows: Vec::new(),
+            cols: Vec::new(),
+        };
+        for (b, lo, hi) in constraints {
+            pattern.row_offset.push(pattern.c_lower.len());
+            pattern.jac_offset.push(pattern.rows.len());
             for i in 0..b.rows() {
                 for &v in b.vars() {
-                    jac_rows.push(c_lower.len() + i);
-                    jac_cols.push(v);
+                    pattern.rows.push(pattern.c_lower.len() + i);
+                    pattern.cols.push(v);
                 }
             }
-            c_lower.extend_from_slice(lo);
-            c_upper.extend_from_slice(hi);
+            pattern.c_lower.extend_from_slice(lo);
+            pattern.c_upper.extend_from_slice(hi);
         }
+        pattern
+    }
+}
 
-        // Hessian pattern: the diagonal (for regularisation), then per nonlinear block the upper
-        // triangle over its Hessian variables (all pairs, or the declared ones plus their
-        // diagonal), merged; each block keeps where its local pairs land.
+/// The Hessian pattern: the diagonal (for regularisation), then per nonlinear block the upper
+/// triangle over its Hessian variables (all pairs, or the declared ones plus their diagonal),
+/// merged, in column-major order for CSC.
+struct HessianPattern {
+    /// (row, column) of each entry, row ≤ column, sorted by (column, row).
+    keys: Vec<(usize, usize)>,
+    /// Each key's position in `keys`.
+    entries: BTreeMap<(usize, usize), usize>,
+}
+
+impl HessianPattern {
+    fn of<'b>(n: usize, blocks: impl Iterator<Item = &'b dyn Block>) -> Self {
         let mut entries: BTreeMap<(usize, usize), usize> = BTreeMap::new();
         for j in 0..n {
             entries.insert((j, j), 0);
         }
-        let block_pairs = |b: &dyn Block| -> Vec<(usize, usize)> {
-            let hv = b.hessian_vars();
-            let global = |a: usize| b.vars()[hv[a]];
-            let mut pairs: Vec<(usize, usize)> = match b.hessian_pairs() {
-                Some(p) => p.iter().copied().chain((0..hv.len()).map(|a| (a, a))).collect(),
-                None => (0..hv.len()).flat_map(|a| (a..hv.len()).map(move |c| (a, c))).collect(),
-            };
-            pairs.sort_unstable();
-            pairs.dedup();
-            pairs.into_iter().map(|(a, c)| (global(a).min(global(c)), global(a).max(global(c)))).collect()
-        };
-        let all_blocks =
-            self.constraints.iter().map(|(b, _, _)| b.as_ref()).chain(self.costs.iter().map(|b| b.as_ref()));
-        for b in all_blocks.clone() {
-            for key in block_pairs(b) {
+        for b in blocks {
+            for key in Self::block_pairs(b) {
                 entries.insert(key, 0);
             }
         }
-        // Column-major order for CSC: sort by (col, row).
         let mut keys: Vec<(usize, usize)> = entries.keys().copied().collect();
         keys.sort_by_key(|&(r, c)| (c, r));
         for (k, key) in keys.iter().enumerate() {
             entries.insert(*key, k);
         }
-        // Per block: for each (a, c) of its dense h × h local Hessian, the pattern entry, or
-        // `usize::MAX` for pairs a sparse block leaves out (always zero).
-        let hess_map = |b: &dyn Block| -> Vec<usize> {
-            let hv = b.hessian_vars();
-            let h = hv.len();
-            let mut map = vec![usize::MAX; h * h];
-            let allowed = |a: usize, c: usize| match b.hessian_pairs() {
-                None => true,
-                Some(p) => a == c || p.binary_search(&(a.min(c), a.max(c))).is_ok(),
-            };
-            for a in 0..h {
-                for c in 0..h {
-                    if allowed(a, c) {
-                        let (ga, gc) = (b.vars()[hv[a]], b.vars()[hv[c]]);
-                        map[a * h + c] = entries[&(ga.min(gc), ga.max(gc))];
-                    }
+        Self { keys, entries }
+    }
+
+    /// The global pairs (row ≤ column) a block's second derivatives may fill.
+    fn block_pairs(b: &dyn Block) -> Vec<(usize, usize)> {
+        let hv = b.hessian_vars();
+        let global = |a: usize| b.vars()[hv[a]];
+        let mut pairs: Vec<(usize, usize)> = match b.hessian_pairs() {
+            Some(p) => p.iter().copied().chain((0..hv.len()).map(|a| (a, a))).collect(),
+            None => (0..hv.len()).flat_map(|a| (a..hv.len()).map(move |c| (a, c))).collect(),
+        };
+        pairs.sort_unstable();
+        pairs.dedup();
+        pairs.into_iter().map(|(a, c)| (global(a).min(global(c)), global(a).max(global(c)))).collect()
+    }
+
+    /// For each (a, c) of a block's dense h × h local Hessian, the pattern entry, or
+    /// `usize::MAX` for pairs a sparse block leaves out (always zero); empty for a linear block.
+    fn block_map(&self, b: &dyn Block) -> Vec<usize> {
+        if b.is_linear() {
+            return Vec::new();
+        }
+        let hv = b.hessian_vars();
+        let h = hv.len();
+        let mut map = vec![usize::MAX; h * h];
+        let allowed = |a: usize, c: usize| match b.hessian_pairs() {
+            None => true,
+            Some(p) => a == c || p.binary_search(&(a.min(c), a.max(c))).is_ok(),
+        };
+        for a in 0..h {
+            for c in 0..h {
+                if allowed(a, c) {
+                    let (ga, gc) = (b.vars()[hv[a]], b.vars()[hv[c]]);
+                    map[a * h + c] = self.entries[&(ga.min(gc), ga.max(gc))];
                 }
             }
-            map
-        };
-        let constraint_hess_map = self
-            .constraints
-            .iter()
-            .map(|(b, _, _)| if b.is_linear() { Vec::new() } else { hess_map(b.as_ref()) })
-            .collect();
-        let cost_hess_map =
-            self.costs.iter().map(|b| if b.is_linear() { Vec::new() } else { hess_map(b.as_ref()) }).collect();
-        let (hess_rows, hess_cols): (Vec<usize>, Vec<usize>) = keys.iter().copied().unzip();
-
-        Ok(Problem {
-            n,
-            sets: self.sets,
-            x_lower: self.x_lower,
-            x_upper: self.x_upper,
-            x_initial: self.x_initial,
-            c_lower,
-            c_upper,
-            constraints: self.constraints.into_iter().map(|(b, _, _)| b).collect(),
-            costs: self.costs,
-            row_offset,
-            jac_offset,
-            jac_rows,
-            jac_cols,
-            hess_rows,
-            hess_cols,
-            constraint_hess_map,
-            cost_hess_map,
-        })
+        }
+        map
     }
 }
 
@@ -537,6 +578,31 @@ impl Problem {
     /// Constraint bounds.
     pub fn constraint_bounds(&self) -> (&[f64], &[f64]) {
         (&self.c_lower, &self.c_upper)
+    }
+
+    /// The Jacobian's sparsity: row and column of each structural nonzero, in the order
+    /// [`Problem::constraint_jacobian`] fills them.
+    pub fn jacobian_structure(&self) -> (&[usize], &[usize]) {
+        (&self.jac_rows, &self.jac_cols)
+    }
+
+    /// The sparsity of the Lagrangian Hessian's upper triangle (row ≤ column): row and column
+    /// of each structural nonzero, in the order [`Problem::lagrangian_hessian`] fills them
+    /// (column-major, as a CSC matrix).
+    pub fn hessian_structure(&self) -> (&[usize], &[usize]) {
+        (&self.hess_rows, &self.hess_cols)
+    }
+
+    /// The names of the constraint blocks, with the first row of each, and of the cost terms.
+    pub fn block_names(&self) -> (Vec<(&str, usize)>, Vec<&str>) {
+        let constraints = self.constraints.iter().zip(&self.row_offset).map(|(b, &r)| (b.name(), r)).collect();
+        (constraints, self.costs.iter().map(|b| b.name()).collect())
+    }
+
+    /// Every block with the first row of a constraint block (`None` for a cost term).
+    pub(crate) fn blocks(&self) -> impl Iterator<Item = (&dyn Block, Option<usize>)> {
+        let constraints = self.constraints.iter().zip(&self.row_offset).map(|(b, &r)| (b.as_ref(), Some(r)));
+        constraints.chain(self.costs.iter().map(|b| (b.as_ref(), None)))
     }
 
     /// Objective value.

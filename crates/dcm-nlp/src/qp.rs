@@ -175,6 +175,108 @@ fn csc_from_triplets<S: Copy>(rows: usize, cols: usize, mut t: Vec<(usize, usize
     (CscMatrix::new(rows, cols, colptr, rowval, vec![0.0; nnz]), sources)
 }
 
+/// The pattern of P: the Hessian's, joined (when augmented) by that of J_Eᵀ J_E, with where
+/// each source lands.
+struct HessianLayout {
+    p: CscMatrix<f64>,
+    hess_to_p: Vec<usize>,
+    jtj: Vec<(usize, usize, usize, Member)>,
+    p_diagonal: Vec<usize>,
+}
+
+/// A = the linearised constraints, one QP row per [`QpRow`], then the elastic slacks' own
+/// nonnegativity rows.
+fn constraint_matrix(layout: &Layout, by_row: &[Vec<(usize, usize)>], elastic: bool) -> (CscMatrix<f64>, Vec<Source>) {
+    let (n, cols) = (layout.n, layout.columns());
+    let mut t: Vec<(usize, usize, Source)> = Vec::new();
+    let mut row = 0;
+    let mut slack = n;
+    for kind in layout.qp_rows() {
+        match kind {
+            QpRow::Equality(i) => {
+                t.extend(by_row[i].iter().map(|&(c, k)| (row, c, Source::Jacobian(k, 1.0))));
+                if elastic {
+                    t.push((row, slack, Source::Constant(1.0)));
+                    t.push((row, slack + 1, Source::Constant(-1.0)));
+                    slack += 2;
+                }
+            }
+            QpRow::Upper(i) | QpRow::Lower(i) => {
+                let sign = if matches!(kind, QpRow::Upper(_)) { 1.0 } else { -1.0 };
+                t.extend(by_row[i].iter().map(|&(c, k)| (row, c, Source::Jacobian(k, sign))));
+                if elastic {
+                    t.push((row, slack, Source::Constant(-1.0)));
+                    slack += 1;
+                }
+            }
+            QpRow::Fixed(j) | QpRow::VariableUpper(j) => t.push((row, j, Source::Constant(1.0))),
+            QpRow::VariableLower(j) => t.push((row, j, Source::Constant(-1.0))),
+        }
+        row += 1;
+    }
+    for s in n..cols {
+        t.push((row, s, Source::Constant(-1.0)));
+        row += 1;
+    }
+    csc_from_triplets(layout.rows(), cols, t)
+}
+
+/// P: the Hessian pattern, joined (when `augmented`) by the pattern of J_Eᵀ J_E over the
+/// equality rows and the fixed variables, upper triangular, column-major, padded with empty
+/// slack columns.
+fn hessian_layout(
+    problem: &Problem,
+    layout: &Layout,
+    by_row: &[Vec<(usize, usize)>],
+    augmented: bool,
+) -> HessianLayout {
+    let cols = layout.columns();
+    let mut keys: std::collections::BTreeMap<(usize, usize), usize> = std::collections::BTreeMap::new();
+    for (&r, &c) in problem.hess_rows.iter().zip(&problem.hess_cols) {
+        keys.insert((c, r), 0);
+    }
+    // Terms of the augmentation: per equality row, every pair of its Jacobian nonzeros; per
+    // variable, its diagonal. (Inequality rows stay out of the pattern: every pair they
+    // added would make the KKT system denser.) Which rows and variables take part is
+    // decided per composition.
+    let mut jtj_pairs: Vec<((usize, usize), usize, usize, Member)> = Vec::new();
+    if augmented {
+        for &i in &layout.eq_rows {
+            let row = &by_row[i];
+            for &(c1, k1) in row {
+                for &(c2, k2) in row {
+                    if c1 <= c2 {
+                        keys.insert((c2, c1), 0);
+                        jtj_pairs.push(((c2, c1), k1, k2, Member::Row(i)));
+                    }
+                }
+            }
+        }
+        for j in 0..layout.n {
+            keys.insert((j, j), 0);
+            jtj_pairs.push(((j, j), usize::MAX, usize::MAX, Member::Variable(j)));
+        }
+    }
+    let ordered: Vec<(usize, usize)> = keys.keys().copied().collect();
+    for (k, key) in ordered.iter().enumerate() {
+        keys.insert(*key, k);
+    }
+    let mut colptr = vec![0usize; cols + 1];
+    for &(c, _) in &ordered {
+        colptr[c + 1] += 1;
+    }
+    for c in 0..cols {
+        colptr[c + 1] += colptr[c];
+    }
+    let rowval: Vec<usize> = ordered.iter().map(|&(_, r)| r).collect();
+    HessianLayout {
+        p: CscMatrix::new(cols, cols, colptr, rowval, vec![0.0; ordered.len()]),
+        hess_to_p: problem.hess_rows.iter().zip(&problem.hess_cols).map(|(&r, &c)| keys[&(c, r)]).collect(),
+        jtj: jtj_pairs.into_iter().map(|(key, k1, k2, member)| (keys[&key], k1, k2, member)).collect(),
+        p_diagonal: (0..layout.n).map(|j| keys[&(j, j)]).collect(),
+    }
+}
+
 impl StepQp {
     pub fn new(
         problem: &Problem,
@@ -185,88 +287,14 @@ impl StepQp {
         refinement: bool,
     ) -> Result<Self, String> {
         let layout = Layout::new(problem, elastic);
-        let (n, cols) = (layout.n, layout.columns());
+        let cols = layout.columns();
         // Jacobian nonzeros by constraint row.
         let mut by_row: Vec<Vec<(usize, usize)>> = vec![Vec::new(); problem.num_constraints()];
         for (k, (&r, &c)) in problem.jac_rows.iter().zip(&problem.jac_cols).enumerate() {
             by_row[r].push((c, k));
         }
-        let mut t: Vec<(usize, usize, Source)> = Vec::new();
-        let mut row = 0;
-        let mut slack = n;
-        for kind in layout.qp_rows() {
-            match kind {
-                QpRow::Equality(i) => {
-                    t.extend(by_row[i].iter().map(|&(c, k)| (row, c, Source::Jacobian(k, 1.0))));
-                    if elastic {
-                        t.push((row, slack, Source::Constant(1.0)));
-                        t.push((row, slack + 1, Source::Constant(-1.0)));
-                        slack += 2;
-                    }
-                }
-                QpRow::Upper(i) | QpRow::Lower(i) => {
-                    let sign = if matches!(kind, QpRow::Upper(_)) { 1.0 } else { -1.0 };
-                    t.extend(by_row[i].iter().map(|&(c, k)| (row, c, Source::Jacobian(k, sign))));
-                    if elastic {
-                        t.push((row, slack, Source::Constant(-1.0)));
-                        slack += 1;
-                    }
-                }
-                QpRow::Fixed(j) | QpRow::VariableUpper(j) => t.push((row, j, Source::Constant(1.0))),
-                QpRow::VariableLower(j) => t.push((row, j, Source::Constant(-1.0))),
-            }
-            row += 1;
-        }
-        for s in n..cols {
-            t.push((row, s, Source::Constant(-1.0)));
-            row += 1;
-        }
-        let (a, a_sources) = csc_from_triplets(layout.rows(), cols, t);
-        // P: the Hessian pattern, joined (when `augmented`) by the pattern of J_Eᵀ J_E over the
-        // equality rows and the fixed variables, upper triangular, column-major, padded with
-        // empty slack columns.
-        let mut keys: std::collections::BTreeMap<(usize, usize), usize> = std::collections::BTreeMap::new();
-        for (&r, &c) in problem.hess_rows.iter().zip(&problem.hess_cols) {
-            keys.insert((c, r), 0);
-        }
-        // Terms of the augmentation: per equality row, every pair of its Jacobian nonzeros; per
-        // variable, its diagonal. (Inequality rows stay out of the pattern: every pair they
-        // added would make the KKT system denser.) Which rows and variables take part is
-        // decided per composition.
-        let mut jtj_pairs: Vec<((usize, usize), usize, usize, Member)> = Vec::new();
-        if augmented {
-            for &i in &layout.eq_rows {
-                let row = &by_row[i];
-                for &(c1, k1) in row {
-                    for &(c2, k2) in row {
-                        if c1 <= c2 {
-                            keys.insert((c2, c1), 0);
-                            jtj_pairs.push(((c2, c1), k1, k2, Member::Row(i)));
-                        }
-                    }
-                }
-            }
-            for j in 0..layout.n {
-                keys.insert((j, j), 0);
-                jtj_pairs.push(((j, j), usize::MAX, usize::MAX, Member::Variable(j)));
-            }
-        }
-        let ordered: Vec<(usize, usize)> = keys.keys().copied().collect();
-        for (k, key) in ordered.iter().enumerate() {
-            keys.insert(*key, k);
-        }
-        let mut colptr = vec![0usize; cols + 1];
-        for &(c, _) in &ordered {
-            colptr[c + 1] += 1;
-        }
-        for c in 0..cols {
-            colptr[c + 1] += colptr[c];
-        }
-        let rowval: Vec<usize> = ordered.iter().map(|&(_, r)| r).collect();
-        let p = CscMatrix::new(cols, cols, colptr, rowval, vec![0.0; ordered.len()]);
-        let hess_to_p = problem.hess_rows.iter().zip(&problem.hess_cols).map(|(&r, &c)| keys[&(c, r)]).collect();
-        let jtj = jtj_pairs.into_iter().map(|(key, k1, k2, member)| (keys[&key], k1, k2, member)).collect();
-        let p_diagonal = (0..layout.n).map(|j| keys[&(j, j)]).collect();
+        let (a, a_sources) = constraint_matrix(&layout, &by_row, elastic);
+        let HessianLayout { p, hess_to_p, jtj, p_diagonal } = hessian_layout(problem, &layout, &by_row, augmented);
         let mut cones = Vec::new();
         if layout.equalities() > 0 {
             cones.push(SupportedConeT::ZeroConeT(layout.equalities()));

@@ -13,174 +13,13 @@ use std::time::Instant;
 use clarabel::solver::SolverStatus;
 use nalgebra::{DMatrix, SymmetricEigen};
 
-use super::problem::{NonFinite, Problem, scatter_upper};
-use super::qp::StepQp;
-use super::settings::{Convexification, Settings};
-
-/// How a solve ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum Status {
-    /// KKT residuals at or below `tolerance`.
-    Converged,
-    /// Stopped (iteration or time limit, or no further progress) with residuals at or below
-    /// `acceptable_tolerance`.
-    Acceptable,
-    /// Iteration limit reached.
-    MaxIterations,
-    /// Time limit reached.
-    TimeLimit,
-    /// The constraints cannot be satisfied (a stationary point of the constraint violation).
-    Infeasible,
-    /// The objective decreases without bound on the feasible set.
-    Unbounded,
-    /// A block returned NaN or infinity, or the QP solver failed.
-    NumericalError,
-}
-
-impl Status {
-    /// The name, e.g. `Converged`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Status::Converged => "Converged",
-            Status::Acceptable => "Acceptable",
-            Status::MaxIterations => "MaxIterations",
-            Status::TimeLimit => "TimeLimit",
-            Status::Infeasible => "Infeasible",
-            Status::Unbounded => "Unbounded",
-            Status::NumericalError => "NumericalError",
-        }
-    }
-
-    /// Converged or acceptable.
-    pub fn is_success(self) -> bool {
-        matches!(self, Status::Converged | Status::Acceptable)
-    }
-}
-
-/// Scaled KKT residuals (as in IPOPT: dual and complementarity divided by a multiplier scale).
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct KktResiduals {
-    /// Largest constraint violation.
-    pub primal: f64,
-    /// Largest entry of the Lagrangian's gradient, scaled.
-    pub dual: f64,
-    /// Largest complementarity product (and multiplier sign violation), scaled.
-    pub complementarity: f64,
-}
-
-impl KktResiduals {
-    /// The largest of the three.
-    pub fn max(&self) -> f64 {
-        self.primal.max(self.dual).max(self.complementarity)
-    }
-}
-
-/// What one iteration did.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct IterationStats {
-    /// Iteration number, from 0.
-    pub iteration: usize,
-    /// Objective at the start of the iteration.
-    pub objective: f64,
-    /// ℓ∞ constraint violation at the start of the iteration.
-    pub constraint_violation: f64,
-    /// KKT residuals at the start of the iteration.
-    pub kkt: KktResiduals,
-    /// Accepted step length α.
-    pub step_length: f64,
-    /// Merit penalty ν.
-    pub penalty: f64,
-    /// Whether the QP was the elastic one.
-    pub elastic: bool,
-    /// Whether the accepted step came from a second-order correction.
-    pub second_order_correction: bool,
-    /// Wall time in QP solves (ms), including Clarabel's setup or update.
-    pub qp_ms: f64,
-    /// Clarabel iterations, summed over the iteration's QPs.
-    pub qp_iterations: u32,
-    /// Wall time evaluating gradients, Jacobian and Hessian (ms).
-    pub derivatives_ms: f64,
-    /// Wall time evaluating values in the line search (ms).
-    pub line_search_ms: f64,
-    /// δ added to the exact Hessian's diagonal for the step.
-    pub regularization: f64,
-    /// ρ of the augmentation ρ·J_Eᵀ J_E for the step.
-    pub augmentation: f64,
-    /// Whether the step used the per-block convexified Hessian.
-    pub convexified: bool,
-    /// Wall time making the QP convex: factorisations while searching ρ and δ (ms).
-    pub convexification_ms: f64,
-    /// The barrier parameter μ (interior point; 0 for the SQP).
-    #[serde(default)]
-    pub barrier: f64,
-    /// Whether the interior point went through feasibility restoration in this iteration.
-    #[serde(default)]
-    pub restoration: bool,
-}
-
-/// The result of a solve. A solve that did not converge says so in `status`; `x` is then the
-/// last iterate, not a solution.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct SolveResult {
-    /// How the solve ended.
-    pub status: Status,
-    /// A sentence on why (which block returned NaN, which limit was hit, …).
-    pub message: String,
-    /// Final iterate.
-    pub x: Vec<f64>,
-    /// Constraint multipliers λ, one per row (∇f + Jᵀλ + ζ = 0; λ > 0 at an active upper bound).
-    pub constraint_multipliers: Vec<f64>,
-    /// Bound multipliers ζ, one per variable.
-    pub bound_multipliers: Vec<f64>,
-    /// Objective at `x`.
-    pub objective: f64,
-    /// Final KKT residuals.
-    pub kkt: KktResiduals,
-    /// Per-iteration statistics.
-    pub iterations: Vec<IterationStats>,
-    /// Total wall time (ms).
-    pub solve_ms: f64,
-    /// How many Clarabel solvers were built during this solve (the rest were updated in place).
-    pub qp_builds: usize,
-}
-
-impl SolveResult {
-    /// A solve that ended before its first iteration: no multipliers, NaN residuals.
-    pub(crate) fn failed(problem: &Problem, status: Status, message: String, x: Vec<f64>, start: Instant) -> Self {
-        Self {
-            status,
-            message,
-            objective: problem.objective(&x).unwrap_or(f64::NAN),
-            x,
-            constraint_multipliers: vec![0.0; problem.num_constraints()],
-            bound_multipliers: vec![0.0; problem.num_variables()],
-            kkt: KktResiduals { primal: f64::NAN, dual: f64::NAN, complementarity: f64::NAN },
-            iterations: Vec::new(),
-            solve_ms: elapsed_ms(start),
-            qp_builds: 0,
-        }
-    }
-
-    /// Number of SQP iterations.
-    pub fn iteration_count(&self) -> usize {
-        self.iterations.len()
-    }
-
-    /// Total time in QP solves (ms).
-    pub fn qp_ms(&self) -> f64 {
-        self.iterations.iter().map(|i| i.qp_ms).sum()
-    }
-
-    /// Total time evaluating derivatives (ms).
-    pub fn derivatives_ms(&self) -> f64 {
-        self.iterations.iter().map(|i| i.derivatives_ms).sum()
-    }
-
-    /// Total time making the QPs convex (ms).
-    pub fn convexification_ms(&self) -> f64 {
-        self.iterations.iter().map(|i| i.convexification_ms).sum()
-    }
-}
+use crate::problem::{NonFinite, Problem, scatter_upper};
+use crate::qp::{QpOutcome, StepQp};
+use crate::settings::{Convexification, Settings};
+use crate::solution::{
+    IterationStats, KktResiduals, MethodIteration, Multipliers, SolveResult, SqpIteration, Status, elapsed_ms,
+};
+use crate::solver::Solver;
 
 /// The SQP solver for one problem. Keep it to solve the same problem again from other starts:
 /// its QP solvers are reused and updated in place.
@@ -201,8 +40,109 @@ struct Point {
     jac: Vec<f64>,
 }
 
-fn elapsed_ms(t: Instant) -> f64 {
-    t.elapsed().as_secs_f64() * 1e3
+/// What one solve carries from iteration to iteration besides the iterate.
+struct Carry {
+    /// The ℓ1 merit's penalty ν.
+    penalty: f64,
+    /// A shift of the QP's Hessian after a failed QP or line search (÷10 per good step).
+    regularization: f64,
+    /// QP failures so far.
+    stalls: usize,
+    /// The last iteration's δ for the exact Hessian (÷4).
+    exact_delta: f64,
+    /// The augmentation ρ to start from.
+    augmentation: f64,
+    /// A Levenberg–Marquardt shift, raised when the line search has to shorten the step and
+    /// lowered when full steps are accepted: it plays the part of a trust region (a floor on
+    /// δ with the exact Hessian, a shift of the convexified one otherwise).
+    trust_delta: f64,
+}
+
+/// Why an iteration ends the solve, and whether the iteration is recorded.
+struct Stop {
+    status: Status,
+    message: String,
+    record: bool,
+}
+
+impl Stop {
+    fn new(status: Status, message: String) -> Self {
+        Self { status, message, record: false }
+    }
+
+    fn recorded(status: Status, message: String) -> Self {
+        Self { status, message, record: true }
+    }
+}
+
+/// How an iteration went on: a step to move by, or another try with more regularisation.
+enum Next {
+    /// The step, the QP's multipliers, and the linearised violation it leaves.
+    Step { d: Vec<f64>, lambda: Vec<f64>, zeta: Vec<f64>, linear_violation: f64 },
+    /// Recorded and retried with the carried state changed.
+    Retry,
+}
+
+/// The rows and variables the augmentation ρ·J_Eᵀ J_E acts on: equalities and fixed variables.
+/// (Active inequalities and bounds do not take part: a constant ρ on them holds the iterate
+/// at a bound it should leave.)
+struct Augmented {
+    rows: Vec<bool>,
+    vars: Vec<bool>,
+    /// Without equalities or fixed variables the augmentation is empty: only δ can help.
+    anything: bool,
+}
+
+impl Augmented {
+    fn of(p: &Problem) -> Self {
+        let (c_lo, c_hi) = p.constraint_bounds();
+        let (v_lo, v_hi) = p.variable_bounds();
+        let rows: Vec<bool> = (0..p.num_constraints()).map(|i| c_lo[i] == c_hi[i]).collect();
+        let vars: Vec<bool> = (0..p.num_variables()).map(|j| v_lo[j] == v_hi[j]).collect();
+        let anything = rows.iter().chain(&vars).any(|a| *a);
+        Self { rows, vars, anything }
+    }
+}
+
+impl Solver for Sqp<'_> {
+    fn problem(&self) -> &Problem {
+        self.problem
+    }
+
+    fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    fn solve_from(&mut self, x0: &[f64], multipliers: Option<Multipliers<'_>>) -> SolveResult {
+        let start = Instant::now();
+        let p = self.problem;
+        let (n, m) = (p.num_variables(), p.num_constraints());
+        let fail = |status: Status, message: String, x: Vec<f64>| SolveResult::failed(p, status, message, x, start);
+        if x0.len() != n || x0.iter().any(|v| !v.is_finite()) {
+            return fail(Status::NumericalError, format!("the start point needs {n} finite values"), vec![0.0; n]);
+        }
+        let (lambda, zeta) = match multipliers {
+            Some(given) if given.fit(n, m) => (given.constraints.to_vec(), given.bounds.to_vec()),
+            Some(_) => {
+                return fail(
+                    Status::NumericalError,
+                    format!("warm-start multipliers need {m} + {n} finite values"),
+                    x0.to_vec(),
+                );
+            }
+            None => (vec![0.0; m], vec![0.0; n]),
+        };
+        let (xl, xu) = p.variable_bounds();
+        let x: Vec<f64> = x0.iter().enumerate().map(|(j, v)| v.clamp(xl[j], xu[j])).collect();
+        let point = match self.evaluate(x) {
+            Ok(pt) => pt,
+            Err((e, x)) => return fail(Status::NumericalError, format!("{e} at the start point"), x),
+        };
+        if let Err(e) = self.ensure_qps() {
+            return fail(Status::NumericalError, e, point.x);
+        }
+        self.iterate(point, lambda, zeta, start)
+    }
 }
 
 impl<'p> Sqp<'p> {
@@ -219,349 +159,67 @@ impl<'p> Sqp<'p> {
         Self { problem, settings, qp: None, elastic_qp: None, diagonal }
     }
 
-    /// The settings.
-    pub fn settings(&self) -> &Settings {
-        &self.settings
-    }
-
-    /// Solves from the problem's initial point.
-    pub fn solve(&mut self) -> SolveResult {
-        let x0 = self.problem.initial_point().to_vec();
-        self.solve_from(&x0, None)
-    }
-
-    /// Solves from `x0`, optionally warm-started with constraint and bound multipliers.
-    pub fn solve_from(&mut self, x0: &[f64], multipliers: Option<(&[f64], &[f64])>) -> SolveResult {
-        let start = Instant::now();
-        let p = self.problem;
-        let (n, m) = (p.num_variables(), p.num_constraints());
-        let fail = |status: Status, message: String, x: Vec<f64>| SolveResult::failed(p, status, message, x, start);
-        if x0.len() != n || x0.iter().any(|v| !v.is_finite()) {
-            return fail(Status::NumericalError, format!("the start point needs {n} finite values"), vec![0.0; n]);
-        }
-        let (mut lambda, mut zeta) = match multipliers {
-            Some((l, z)) if l.len() == m && z.len() == n && l.iter().chain(z).all(|v| v.is_finite()) => {
-                (l.to_vec(), z.to_vec())
-            }
-            Some(_) => {
-                return fail(
-                    Status::NumericalError,
-                    format!("warm-start multipliers need {m} + {n} finite values"),
-                    x0.to_vec(),
-                );
-            }
-            None => (vec![0.0; m], vec![0.0; n]),
-        };
-        let (xl, xu) = p.variable_bounds();
-        let x: Vec<f64> = x0.iter().enumerate().map(|(j, v)| v.clamp(xl[j], xu[j])).collect();
-        let mut point = match self.evaluate(x) {
-            Ok(pt) => pt,
-            Err((e, x)) => return fail(Status::NumericalError, format!("{e} at the start point"), x),
-        };
-        if let Err(e) = self.ensure_qps() {
-            return fail(Status::NumericalError, e, point.x);
-        }
+    /// The iterations from an evaluated start, to the end of the solve.
+    fn iterate(&mut self, mut point: Point, mut lambda: Vec<f64>, mut zeta: Vec<f64>, start: Instant) -> SolveResult {
         let mut builds_before = self.qp_builds();
         let mut stats: Vec<IterationStats> = Vec::new();
-        let mut penalty = self.settings.initial_penalty;
-        let mut regularization = 0.0f64;
+        let mut carry = Carry {
+            penalty: self.settings.sqp.initial_penalty,
+            regularization: 0.0,
+            stalls: 0,
+            exact_delta: 0.0,
+            augmentation: 1.0,
+            trust_delta: 0.0,
+        };
+        let augmented = Augmented::of(self.problem);
         let mut status = Status::MaxIterations;
         let mut message = format!("iteration limit ({}) reached", self.settings.max_iterations);
         let mut kkt = self.kkt(&point, &lambda, &zeta);
-        let mut stalls = 0usize;
-        let mut exact_delta = 0.0f64;
-        let mut augmentation = 1.0f64;
-        // A Levenberg–Marquardt shift, raised when the line search has to shorten the step and
-        // lowered when full steps are accepted: it plays the part of a trust region (a floor on
-        // δ with the exact Hessian, a shift of the convexified one otherwise).
-        let mut trust_delta = 0.0f64;
-        // Ends the solve with the loop's current state.
-        macro_rules! finish {
-            ($status:expr, $message:expr) => {
-                return self.finish($status, $message, point, lambda, zeta, kkt, stats, start, builds_before)
-            };
-        }
         for k in 0..self.settings.max_iterations {
             kkt = self.kkt(&point, &lambda, &zeta);
-            if kkt.max() <= self.settings.tolerance {
-                status = Status::Converged;
-                message = format!("converged in {k} iterations");
+            if let Some((s, why)) = self.stopping(k, &point, &kkt, start) {
+                (status, message) = (s, why);
                 break;
             }
-            if start.elapsed().as_secs_f64() > self.settings.max_time {
-                status = Status::TimeLimit;
-                message = format!("time limit ({} s) reached", self.settings.max_time);
-                break;
-            }
-            if point.f < self.settings.unbounded_objective && kkt.primal <= self.settings.tolerance {
-                status = Status::Unbounded;
-                message = format!("objective {} is below the unboundedness threshold", point.f);
-                break;
-            }
-            let mut it = IterationStats {
-                iteration: k,
-                objective: point.f,
-                constraint_violation: kkt.primal,
-                kkt,
-                penalty,
-                convexified: self.settings.convexification == Convexification::BlockEigenvalues,
+            let own = SqpIteration {
+                penalty: carry.penalty,
+                convexified: self.settings.sqp.convexification == Convexification::BlockEigenvalues,
                 ..Default::default()
             };
-
-            // Hessian of the Lagrangian into the QP. `Exact`: the exact Hessian, augmented by
-            // ρ·J_Eᵀ J_E (which leaves the step unchanged) and, if that is not enough, shifted by
-            // δ·I, with ρ and δ raised until Clarabel solves the QP with positive curvature along
-            // the step; per-block convexification when neither helps. `BlockEigenvalues`: the
-            // convexified Hessian at once.
-            let mut exact = self.settings.convexification == Convexification::Exact;
-            let mut unbounded_probe: Option<super::qp::QpOutcome> = None;
-            let mut probed = false;
-            let t = Instant::now();
-            // With per-block convexification the trust-region shift is added to the Hessian
-            // itself (with `Exact` it is a floor on δ, below).
-            let block_shift = if exact { 0.0 } else { trust_delta };
-            if let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization + block_shift, exact) {
-                finish!(Status::NumericalError, format!("{e} at iteration {k}"));
-            }
-            // Equalities and fixed variables take part in the augmentation. (Active inequalities
-            // and bounds do not: a constant ρ on them holds the iterate at a bound it should
-            // leave.)
-            let (c_lo, c_hi) = p.constraint_bounds();
-            let (v_lo, v_hi) = p.variable_bounds();
-            let active_rows: Vec<bool> = (0..m).map(|i| c_lo[i] == c_hi[i]).collect();
-            let active_vars: Vec<bool> = (0..n).map(|j| v_lo[j] == v_hi[j]).collect();
-            // Without equalities or fixed variables the augmentation is empty: only δ can help.
-            let augmented_anything = active_rows.iter().chain(&active_vars).any(|a| *a);
-            it.derivatives_ms += elapsed_ms(t);
-            let t = Instant::now();
-            let qp = self.qp.as_mut().expect("QP built by ensure_qps");
-            qp.set_jacobian(&point.jac);
-            if exact {
-                // The smallest shift δ (from the last iteration's, ÷4) for which some
-                // augmentation ρ ≤ 1e6 makes P positive definite (checked by factorisation),
-                // and the smallest such ρ (from the last iteration's, ÷10).
-                let rho_start = augmentation;
-                let (mut rho, mut delta) = (rho_start, exact_delta.max(trust_delta));
-                loop {
-                    qp.compose(rho, delta, &point.jac, &active_rows, &active_vars);
-                    if qp.is_positive_definite() {
-                        break;
-                    }
-                    if rho < 1e6 && augmented_anything {
-                        rho *= 10.0;
-                    } else if delta == 0.0 && !probed {
-                        // Before shifting: is the QP unbounded as it stands? Then the problem
-                        // may be, and the shift would only hide it.
-                        qp.compose(rho_start, 0.0, &point.jac, &active_rows, &active_vars);
-                        qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
-                        let t = Instant::now();
-                        let probe = qp.solve();
-                        it.qp_ms += elapsed_ms(t);
-                        match probe {
-                            Ok(o)
-                                if matches!(
-                                    o.status,
-                                    SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible
-                                ) =>
-                            {
-                                unbounded_probe = Some(o);
-                                break;
-                            }
-                            Ok(o) => it.qp_iterations += o.iterations,
-                            Err(_) => {}
-                        }
-                        rho = rho_start;
-                        delta = 1e-4;
-                        probed = true;
-                    } else if delta < 1e4 {
-                        rho = rho_start;
-                        delta = if delta == 0.0 { 1e-4 } else { delta * 10.0 };
-                    } else {
-                        exact = false;
-                        break;
-                    }
-                }
-                if exact {
-                    it.regularization = delta;
-                    it.augmentation = rho;
-                    augmentation = (rho / 10.0).max(1e-2);
-                    exact_delta = if delta > 1e-12 { delta / 4.0 } else { 0.0 };
-                } else {
-                    // No shift and augmentation up to the limits made P convex: this iteration
-                    // uses the per-block convexified Hessian.
-                    it.convexified = true;
-                    augmentation = 1.0;
-                    exact_delta = 0.0;
-                }
-            }
-            if !exact {
-                // Falling back from the exact Hessian: assemble the convexified one (with
-                // per-block convexification throughout it is already there).
-                if self.settings.convexification == Convexification::Exact
-                    && let Err(e) = self.assemble_hessian(&point.x, &lambda, regularization + trust_delta, false)
-                {
-                    finish!(Status::NumericalError, format!("{e} at iteration {k}"));
-                }
-                let qp = self.qp.as_mut().expect("QP built by ensure_qps");
-                qp.compose(0.0, 0.0, &point.jac, &active_rows, &active_vars);
-            }
-            // The search for ρ and δ (factorisations, and the one unbounded probe's QP, which
-            // is also counted in the QP time).
-            it.convexification_ms += elapsed_ms(t);
-            let qp = self.qp.as_mut().expect("QP built by ensure_qps");
-            let outcome = match unbounded_probe {
-                Some(o) => o,
-                None => {
-                    qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
-                    let t = Instant::now();
-                    let outcome = match qp.solve() {
-                        Ok(o) => o,
-                        Err(e) => {
-                            finish!(Status::NumericalError, e);
-                        }
-                    };
-                    it.qp_ms += elapsed_ms(t);
-                    it.qp_iterations += outcome.iterations;
-                    outcome
-                }
-            };
-            let qp = self.qp.as_mut().expect("QP built by ensure_qps");
-            let violation = l1_violation(p, &point.c);
-            let (d, lambda_qp, zeta_qp, linear_violation) = match outcome.status {
-                SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                    let (l, z) = qp.multipliers(&outcome.z, m, &outcome.x[..n], &point.jac);
-                    (outcome.x[..n].to_vec(), l, z, 0.0)
-                }
-                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                    it.elastic = true;
-                    match self.elastic_step(&point, &lambda, &mut penalty, violation, &mut it) {
-                        Ok(Some(step)) => step,
-                        Ok(None) => {
-                            stats.push(it);
-                            finish!(
-                                Status::Infeasible,
-                                format!(
-                                    "locally infeasible: at iteration {k} no step reduces the constraint violation ({:.3e}) any further",
-                                    kkt.primal
-                                )
-                            );
-                        }
-                        Err(e) => {
-                            finish!(Status::NumericalError, e);
-                        }
-                    }
-                }
-                SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
-                    // The QP is unbounded along a direction; see whether the NLP is too.
-                    let direction = outcome.x[..n].to_vec();
-                    if self.unbounded_along(&point, &direction, violation) {
+            let mut it = IterationStats::start(k, point.f, kkt.primal, kkt, MethodIteration::Sqp(own));
+            let next =
+                self.direction(k, &point, &lambda, &kkt, &augmented, &mut carry, &mut it).and_then(|next| match next {
+                    Next::Retry => Ok(None),
+                    Next::Step { d, lambda, zeta, linear_violation } => self
+                        .advance(k, &point, &d, &lambda, linear_violation, &kkt, &mut carry, &mut it)
+                        .map(|moved| moved.map(|p| (p, lambda, zeta))),
+                });
+            match next {
+                Err(stop) => {
+                    if stop.record {
                         stats.push(it);
-                        finish!(
-                            Status::Unbounded,
-                            format!("the objective decreases without bound along a feasible direction (iteration {k})")
-                        );
                     }
-                    regularization = (regularization * 100.0).max(1e-6);
+                    return self.finish(
+                        stop.status,
+                        stop.message,
+                        point,
+                        lambda,
+                        zeta,
+                        kkt,
+                        stats,
+                        start,
+                        builds_before,
+                    );
+                }
+                Ok(None) => stats.push(it),
+                Ok(Some((moved, lambda_qp, zeta_qp))) => {
                     stats.push(it);
-                    continue;
-                }
-                other => {
-                    regularization = (regularization * 100.0).max(1e-8);
-                    stalls += 1;
-                    stats.push(it);
-                    if stalls > 5 {
-                        finish!(
-                            Status::NumericalError,
-                            format!("the QP solver failed repeatedly ({other:?}) at iteration {k}")
-                        );
-                    }
-                    continue;
-                }
-            };
-
-            // Merit penalty: large enough for the step to be a descent direction.
-            let lambda_max = lambda_qp.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            if penalty < 1.1 * lambda_max {
-                penalty = (1.5 * lambda_max).max(penalty);
-            }
-            it.penalty = penalty;
-            let merit0 = point.f + penalty * violation;
-            let slope = dot(&point.g, &d) + penalty * (linear_violation - violation);
-            let tiny = 1e-14 * (1.0 + merit0.abs());
-
-            // Backtracking line search on the ℓ1 merit, with one second-order correction.
-            let t = Instant::now();
-            let mut alpha = 1.0;
-            let mut accepted: Option<(Vec<f64>, f64, Vec<f64>)> = None;
-            let mut last_non_finite: Option<NonFinite> = None;
-            let mut soc_tried = !self.settings.second_order_correction;
-            while alpha >= self.settings.min_step {
-                let trial = step(&point.x, &d, alpha, xl, xu);
-                match self.values(&trial) {
-                    Ok((f, c)) => {
-                        let merit = f + penalty * l1_violation(p, &c);
-                        if merit <= merit0 + self.settings.armijo * alpha * slope.min(0.0) + tiny {
-                            accepted = Some((trial, f, c));
-                            break;
-                        }
-                        if alpha == 1.0 && !soc_tried {
-                            soc_tried = true;
-                            if let Some(found) =
-                                self.second_order_correction(&point, &d, &c, penalty, merit0, slope, &mut it)
-                            {
-                                accepted = Some(found);
-                                it.second_order_correction = true;
-                                break;
-                            }
-                        }
-                    }
-                    Err(e) => last_non_finite = Some(e),
-                }
-                alpha *= 0.5;
-            }
-            it.line_search_ms += elapsed_ms(t);
-            let Some((x_new, f_new, c_new)) = accepted else {
-                stats.push(it);
-                if kkt.max() <= self.settings.acceptable_tolerance {
-                    finish!(Status::Acceptable, format!("no further progress at iteration {k}; residuals acceptable"));
-                }
-                if regularization < 1e4 {
-                    // Shorten the next step by regularising the QP, as a trust region would.
-                    regularization = (regularization * 100.0).max(1e-4);
-                    continue;
-                }
-                let why = match last_non_finite {
-                    Some(e) => format!("{e} at every trial point of the line search (iteration {k})"),
-                    None => format!("the line search found no decrease of the merit function (iteration {k})"),
-                };
-                finish!(Status::NumericalError, why);
-            };
-            it.step_length = if it.second_order_correction { 1.0 } else { alpha };
-            if self.settings.convexification != Convexification::None {
-                if it.step_length < 1.0 {
-                    trust_delta = trust_delta.max(it.regularization).max(1e-6) * 4.0;
-                } else {
-                    trust_delta = if trust_delta > 1e-8 { trust_delta / 4.0 } else { 0.0 };
+                    point = moved;
+                    lambda = lambda_qp;
+                    zeta = zeta_qp;
+                    carry.regularization = if carry.regularization > 1e-12 { carry.regularization / 10.0 } else { 0.0 };
                 }
             }
-
-            // Move, and evaluate derivatives at the new point.
-            let t = Instant::now();
-            let mut g = vec![0.0; n];
-            let mut jac = vec![0.0; p.jacobian_nonzeros()];
-            let mut c_check = vec![0.0; m];
-            let derivatives = p
-                .objective_gradient(&x_new, &mut g)
-                .and_then(|_| p.constraint_jacobian(&x_new, &mut c_check, &mut jac));
-            it.derivatives_ms += elapsed_ms(t);
-            stats.push(it);
-            if let Err(e) = derivatives {
-                finish!(Status::NumericalError, format!("{e} at iteration {k}"));
-            }
-            point = Point { x: x_new, f: f_new, g, c: c_new, jac };
-            lambda = lambda_qp;
-            zeta = zeta_qp;
-            regularization = if regularization > 1e-12 { regularization / 10.0 } else { 0.0 };
         }
         if status == Status::MaxIterations || status == Status::TimeLimit {
             kkt = self.kkt(&point, &lambda, &zeta);
@@ -575,6 +233,319 @@ impl<'p> Sqp<'p> {
         }
         builds_before = builds_before.min(self.qp_builds());
         self.finish(status, message, point, lambda, zeta, kkt, stats, start, builds_before)
+    }
+
+    /// Whether the solve ends before iteration `k`: converged, out of time, or unbounded.
+    fn stopping(&self, k: usize, point: &Point, kkt: &KktResiduals, start: Instant) -> Option<(Status, String)> {
+        if kkt.max() <= self.settings.tolerance {
+            return Some((Status::Converged, format!("converged in {k} iterations")));
+        }
+        if start.elapsed().as_secs_f64() > self.settings.max_time {
+            return Some((Status::TimeLimit, format!("time limit ({} s) reached", self.settings.max_time)));
+        }
+        if point.f < self.settings.sqp.unbounded_objective && kkt.primal <= self.settings.tolerance {
+            return Some((Status::Unbounded, format!("objective {} is below the unboundedness threshold", point.f)));
+        }
+        None
+    }
+
+    /// The step of iteration `k`: the Hessian made convex for the QP, the QP solved (elastic
+    /// when its linearisation is inconsistent), its outcome judged.
+    #[allow(clippy::too_many_arguments)]
+    fn direction(
+        &mut self,
+        k: usize,
+        point: &Point,
+        lambda: &[f64],
+        kkt: &KktResiduals,
+        augmented: &Augmented,
+        carry: &mut Carry,
+        it: &mut IterationStats,
+    ) -> Result<Next, Stop> {
+        let p = self.problem;
+        let (n, m) = (p.num_variables(), p.num_constraints());
+        let unbounded_probe = self.convex_qp(k, point, lambda, augmented, carry, it)?;
+        let qp = self.qp.as_mut().expect("QP built by ensure_qps");
+        let outcome = match unbounded_probe {
+            Some(o) => o,
+            None => {
+                qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
+                let t = Instant::now();
+                let outcome = qp.solve().map_err(|e| Stop::new(Status::NumericalError, e))?;
+                it.step_ms += elapsed_ms(t);
+                it.sqp_mut().qp_iterations += outcome.iterations;
+                outcome
+            }
+        };
+        let qp = self.qp.as_mut().expect("QP built by ensure_qps");
+        let violation = l1_violation(p, &point.c);
+        match outcome.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                let (l, z) = qp.multipliers(&outcome.z, m, &outcome.x[..n], &point.jac);
+                Ok(Next::Step { d: outcome.x[..n].to_vec(), lambda: l, zeta: z, linear_violation: 0.0 })
+            }
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                it.sqp_mut().elastic = true;
+                match self.elastic_step(point, lambda, &mut carry.penalty, violation, it) {
+                    Ok(Some((d, lambda, zeta, linear_violation))) => {
+                        Ok(Next::Step { d, lambda, zeta, linear_violation })
+                    }
+                    Ok(None) => Err(Stop::recorded(
+                        Status::Infeasible,
+                        format!(
+                            "locally infeasible: at iteration {k} no step reduces the constraint violation ({:.3e}) any further",
+                            kkt.primal
+                        ),
+                    )),
+                    Err(e) => Err(Stop::new(Status::NumericalError, e)),
+                }
+            }
+            SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
+                // The QP is unbounded along a direction; see whether the NLP is too.
+                let direction = outcome.x[..n].to_vec();
+                if self.unbounded_along(point, &direction, violation) {
+                    return Err(Stop::recorded(
+                        Status::Unbounded,
+                        format!("the objective decreases without bound along a feasible direction (iteration {k})"),
+                    ));
+                }
+                carry.regularization = (carry.regularization * 100.0).max(1e-6);
+                Ok(Next::Retry)
+            }
+            other => {
+                carry.regularization = (carry.regularization * 100.0).max(1e-8);
+                carry.stalls += 1;
+                if carry.stalls > 5 {
+                    return Err(Stop::recorded(
+                        Status::NumericalError,
+                        format!("the QP solver failed repeatedly ({other:?}) at iteration {k}"),
+                    ));
+                }
+                Ok(Next::Retry)
+            }
+        }
+    }
+
+    /// The Hessian of the Lagrangian into the QP, made convex. `Exact`: the exact Hessian,
+    /// augmented by ρ·J_Eᵀ J_E (which leaves the step unchanged) and, if that is not enough,
+    /// shifted by δ·I, with ρ and δ raised until a factorisation shows P positive definite;
+    /// per-block convexification when neither helps. `BlockEigenvalues`: the convexified
+    /// Hessian at once. Returns the outcome of the unbounded probe when it found the QP
+    /// unbounded as it stands.
+    fn convex_qp(
+        &mut self,
+        k: usize,
+        point: &Point,
+        lambda: &[f64],
+        augmented: &Augmented,
+        carry: &mut Carry,
+        it: &mut IterationStats,
+    ) -> Result<Option<QpOutcome>, Stop> {
+        let mut exact = self.settings.sqp.convexification == Convexification::Exact;
+        let t = Instant::now();
+        // With per-block convexification the trust-region shift is added to the Hessian
+        // itself (with `Exact` it is a floor on δ, below).
+        let block_shift = if exact { 0.0 } else { carry.trust_delta };
+        self.assemble_hessian(&point.x, lambda, carry.regularization + block_shift, exact)
+            .map_err(|e| Stop::new(Status::NumericalError, format!("{e} at iteration {k}")))?;
+        it.derivatives_ms += elapsed_ms(t);
+        let t = Instant::now();
+        let qp = self.qp.as_mut().expect("QP built by ensure_qps");
+        qp.set_jacobian(&point.jac);
+        let mut unbounded_probe = None;
+        if exact {
+            match self.exact_shift(point, augmented, carry, it) {
+                Shifted::Convex => {}
+                Shifted::Unbounded(o) => unbounded_probe = Some(o),
+                Shifted::GaveUp => {
+                    // No shift and augmentation up to the limits made P convex: this iteration
+                    // uses the per-block convexified Hessian.
+                    it.sqp_mut().convexified = true;
+                    carry.augmentation = 1.0;
+                    carry.exact_delta = 0.0;
+                    exact = false;
+                }
+            }
+        }
+        if !exact {
+            // Falling back from the exact Hessian: assemble the convexified one (with
+            // per-block convexification throughout it is already there).
+            if self.settings.sqp.convexification == Convexification::Exact {
+                self.assemble_hessian(&point.x, lambda, carry.regularization + carry.trust_delta, false)
+                    .map_err(|e| Stop::new(Status::NumericalError, format!("{e} at iteration {k}")))?;
+            }
+            let qp = self.qp.as_mut().expect("QP built by ensure_qps");
+            qp.compose(0.0, 0.0, &point.jac, &augmented.rows, &augmented.vars);
+        }
+        // The search for ρ and δ (factorisations, and the one unbounded probe's QP, which
+        // is also counted in the QP time).
+        it.sqp_mut().convexification_ms += elapsed_ms(t);
+        Ok(unbounded_probe)
+    }
+
+    /// The smallest shift δ (from the last iteration's, ÷4) for which some augmentation
+    /// ρ ≤ 1e6 makes P positive definite (checked by factorisation), and the smallest such ρ
+    /// (from the last iteration's, ÷10). Before the first shift, a probe: is the QP unbounded
+    /// as it stands? Then the problem may be, and the shift would only hide it.
+    fn exact_shift(
+        &mut self,
+        point: &Point,
+        augmented: &Augmented,
+        carry: &mut Carry,
+        it: &mut IterationStats,
+    ) -> Shifted {
+        let p = self.problem;
+        let qp = self.qp.as_mut().expect("QP built by ensure_qps");
+        let rho_start = carry.augmentation;
+        let (mut rho, mut delta) = (rho_start, carry.exact_delta.max(carry.trust_delta));
+        let mut probed = false;
+        let mut unbounded = None;
+        loop {
+            qp.compose(rho, delta, &point.jac, &augmented.rows, &augmented.vars);
+            if qp.is_positive_definite() {
+                break;
+            }
+            if rho < 1e6 && augmented.anything {
+                rho *= 10.0;
+            } else if delta == 0.0 && !probed {
+                qp.compose(rho_start, 0.0, &point.jac, &augmented.rows, &augmented.vars);
+                qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
+                let t = Instant::now();
+                let probe = qp.solve();
+                it.step_ms += elapsed_ms(t);
+                match probe {
+                    Ok(o) if matches!(o.status, SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible) => {
+                        unbounded = Some(o);
+                        break;
+                    }
+                    Ok(o) => it.sqp_mut().qp_iterations += o.iterations,
+                    Err(_) => {}
+                }
+                rho = rho_start;
+                delta = 1e-4;
+                probed = true;
+            } else if delta < 1e4 {
+                rho = rho_start;
+                delta = if delta == 0.0 { 1e-4 } else { delta * 10.0 };
+            } else {
+                return Shifted::GaveUp;
+            }
+        }
+        it.regularization = delta;
+        it.augmentation = rho;
+        carry.augmentation = (rho / 10.0).max(1e-2);
+        carry.exact_delta = if delta > 1e-12 { delta / 4.0 } else { 0.0 };
+        match unbounded {
+            Some(o) => Shifted::Unbounded(o),
+            None => Shifted::Convex,
+        }
+    }
+
+    /// The merit penalty raised for the step, a backtracking line search on the ℓ1 merit with
+    /// one second-order correction, the trust shift adapted, and the new point evaluated.
+    /// `None`: no acceptable step, retried with more regularisation.
+    #[allow(clippy::too_many_arguments)]
+    fn advance(
+        &mut self,
+        k: usize,
+        point: &Point,
+        d: &[f64],
+        lambda_qp: &[f64],
+        linear_violation: f64,
+        kkt: &KktResiduals,
+        carry: &mut Carry,
+        it: &mut IterationStats,
+    ) -> Result<Option<Point>, Stop> {
+        let p = self.problem;
+        let (n, m) = (p.num_variables(), p.num_constraints());
+        let violation = l1_violation(p, &point.c);
+        // Merit penalty: large enough for the step to be a descent direction.
+        let lambda_max = lambda_qp.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if carry.penalty < 1.1 * lambda_max {
+            carry.penalty = (1.5 * lambda_max).max(carry.penalty);
+        }
+        it.sqp_mut().penalty = carry.penalty;
+        let merit0 = point.f + carry.penalty * violation;
+        let slope = dot(&point.g, d) + carry.penalty * (linear_violation - violation);
+        let t = Instant::now();
+        let (accepted, alpha, last_non_finite) = self.line_search(point, d, carry.penalty, merit0, slope, it);
+        it.line_search_ms += elapsed_ms(t);
+        let Some((x_new, f_new, c_new)) = accepted else {
+            if kkt.max() <= self.settings.acceptable_tolerance {
+                let why = format!("no further progress at iteration {k}; residuals acceptable");
+                return Err(Stop::recorded(Status::Acceptable, why));
+            }
+            if carry.regularization < 1e4 {
+                // Shorten the next step by regularising the QP, as a trust region would.
+                carry.regularization = (carry.regularization * 100.0).max(1e-4);
+                return Ok(None);
+            }
+            let why = match last_non_finite {
+                Some(e) => format!("{e} at every trial point of the line search (iteration {k})"),
+                None => format!("the line search found no decrease of the merit function (iteration {k})"),
+            };
+            return Err(Stop::recorded(Status::NumericalError, why));
+        };
+        it.step_length = if it.second_order_correction { 1.0 } else { alpha };
+        if self.settings.sqp.convexification != Convexification::None {
+            if it.step_length < 1.0 {
+                carry.trust_delta = carry.trust_delta.max(it.regularization).max(1e-6) * 4.0;
+            } else {
+                carry.trust_delta = if carry.trust_delta > 1e-8 { carry.trust_delta / 4.0 } else { 0.0 };
+            }
+        }
+        // Move, and evaluate derivatives at the new point.
+        let t = Instant::now();
+        let mut g = vec![0.0; n];
+        let mut jac = vec![0.0; p.jacobian_nonzeros()];
+        let mut c_check = vec![0.0; m];
+        let derivatives =
+            p.objective_gradient(&x_new, &mut g).and_then(|_| p.constraint_jacobian(&x_new, &mut c_check, &mut jac));
+        it.derivatives_ms += elapsed_ms(t);
+        derivatives.map_err(|e| Stop::recorded(Status::NumericalError, format!("{e} at iteration {k}")))?;
+        Ok(Some(Point { x: x_new, f: f_new, g, c: c_new, jac }))
+    }
+
+    /// Backtracking from the full step on the ℓ1 merit, with one second-order correction at
+    /// the full step: the accepted point (with its objective and constraints), the last step
+    /// length tried, and the last non-finite value met.
+    #[allow(clippy::type_complexity)]
+    fn line_search(
+        &mut self,
+        point: &Point,
+        d: &[f64],
+        penalty: f64,
+        merit0: f64,
+        slope: f64,
+        it: &mut IterationStats,
+    ) -> (Option<(Vec<f64>, f64, Vec<f64>)>, f64, Option<NonFinite>) {
+        let p = self.problem;
+        let (xl, xu) = p.variable_bounds();
+        let tiny = 1e-14 * (1.0 + merit0.abs());
+        let mut alpha = 1.0;
+        let mut last_non_finite: Option<NonFinite> = None;
+        let mut soc_tried = !self.settings.sqp.second_order_correction;
+        while alpha >= self.settings.sqp.min_step {
+            let trial = step(&point.x, d, alpha, xl, xu);
+            match self.values(&trial) {
+                Ok((f, c)) => {
+                    let merit = f + penalty * l1_violation(p, &c);
+                    if merit <= merit0 + self.settings.sqp.armijo * alpha * slope.min(0.0) + tiny {
+                        return (Some((trial, f, c)), alpha, last_non_finite);
+                    }
+                    if alpha == 1.0 && !soc_tried {
+                        soc_tried = true;
+                        if let Some(found) = self.second_order_correction(point, d, &c, penalty, merit0, slope, it) {
+                            it.second_order_correction = true;
+                            return (Some(found), alpha, last_non_finite);
+                        }
+                    }
+                }
+                Err(e) => last_non_finite = Some(e),
+            }
+            alpha *= 0.5;
+        }
+        (None, alpha, last_non_finite)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -618,10 +589,10 @@ impl<'p> Sqp<'p> {
             self.qp = Some(StepQp::new(
                 self.problem,
                 false,
-                self.settings.convexification == Convexification::Exact,
-                self.settings.qp_tolerance,
-                self.settings.qp_max_iterations,
-                self.settings.qp_iterative_refinement,
+                self.settings.sqp.convexification == Convexification::Exact,
+                self.settings.sqp.qp_tolerance,
+                self.settings.sqp.qp_max_iterations,
+                self.settings.sqp.qp_iterative_refinement,
             )?);
         }
         Ok(())
@@ -657,8 +628,8 @@ impl<'p> Sqp<'p> {
         regularization: f64,
         exact: bool,
     ) -> Result<(), NonFinite> {
-        let convexify_blocks = !exact && self.settings.convexification != Convexification::None;
-        let floor = self.settings.min_curvature;
+        let convexify_blocks = !exact && self.settings.sqp.convexification != Convexification::None;
+        let floor = self.settings.sqp.min_curvature;
         let qp = self.qp.as_mut().expect("QP built by ensure_qps");
         let hess = qp.hessian_mut();
         hess.iter_mut().for_each(|h| *h = 0.0);
@@ -691,13 +662,13 @@ impl<'p> Sqp<'p> {
                 p,
                 true,
                 false,
-                self.settings.qp_tolerance,
-                self.settings.qp_max_iterations,
-                self.settings.qp_iterative_refinement,
+                self.settings.sqp.qp_tolerance,
+                self.settings.sqp.qp_max_iterations,
+                self.settings.sqp.qp_iterative_refinement,
             )?);
         }
         // The elastic QP has no augmentation to rely on: it always gets the convexified Hessian.
-        if self.settings.convexification == Convexification::Exact {
+        if self.settings.sqp.convexification == Convexification::Exact {
             self.assemble_hessian(&point.x, lambda, 0.0, false).map_err(|e| e.to_string())?;
         }
         let hess = self.qp.as_ref().expect("QP built").hessian_values().to_vec();
@@ -711,8 +682,8 @@ impl<'p> Sqp<'p> {
             eqp.set_point(p, &point.g, &point.c, &point.x, weight);
             let t = Instant::now();
             let outcome = eqp.solve()?;
-            it.qp_ms += elapsed_ms(t);
-            it.qp_iterations += outcome.iterations;
+            it.step_ms += elapsed_ms(t);
+            it.sqp_mut().qp_iterations += outcome.iterations;
             if matches!(outcome.status, SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible)
                 && shift < 1.0
             {
@@ -736,7 +707,7 @@ impl<'p> Sqp<'p> {
                 let (l, z) = eqp.multipliers(&outcome.z, m, &outcome.x[..n], &point.jac);
                 return Ok(Some((outcome.x[..n].to_vec(), l, z, slack)));
             }
-            if weight >= self.settings.max_penalty {
+            if weight >= self.settings.sqp.max_penalty {
                 return Ok(None);
             }
             weight *= 10.0;
@@ -766,8 +737,8 @@ impl<'p> Sqp<'p> {
         qp.set_point(p, &point.g, &c_soc, &point.x, 0.0);
         let t = Instant::now();
         let outcome = qp.solve().ok()?;
-        it.qp_ms += elapsed_ms(t);
-        it.qp_iterations += outcome.iterations;
+        it.step_ms += elapsed_ms(t);
+        it.sqp_mut().qp_iterations += outcome.iterations;
         if !matches!(outcome.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
             return None;
         }
@@ -775,7 +746,7 @@ impl<'p> Sqp<'p> {
         let trial = step(&point.x, &outcome.x[..n], 1.0, xl, xu);
         let (f, c) = self.values(&trial).ok()?;
         let merit = f + penalty * l1_violation(p, &c);
-        (merit <= merit0 + self.settings.armijo * slope.min(0.0)).then_some((trial, f, c))
+        (merit <= merit0 + self.settings.sqp.armijo * slope.min(0.0)).then_some((trial, f, c))
     }
 
     /// Whether the objective goes below the unboundedness threshold along `direction` without
@@ -795,7 +766,7 @@ impl<'p> Sqp<'p> {
             if l1_violation(self.problem, &c) > violation * (1.0 + 1e-6) + self.settings.tolerance || f >= previous {
                 return false;
             }
-            if f < self.settings.unbounded_objective {
+            if f < self.settings.sqp.unbounded_objective {
                 return true;
             }
             previous = f;
@@ -833,6 +804,16 @@ impl<'p> Sqp<'p> {
         let scale = s_max.max(mean) / s_max;
         KktResiduals { primal, dual: dual / scale, complementarity: comp / scale }
     }
+}
+
+/// How the search for ρ and δ ended.
+enum Shifted {
+    /// P is positive definite with the ρ and δ found.
+    Convex,
+    /// The unshifted QP is unbounded (the probe's outcome).
+    Unbounded(QpOutcome),
+    /// No ρ and δ within the limits: per-block convexification instead.
+    GaveUp,
 }
 
 /// Complementarity of multiplier `mu` (positive: upper side, negative: lower side) with value

@@ -66,7 +66,7 @@ fn warm_start_from_the_solution_converges_at_once() {
     let t = collection().into_iter().find(|t| t.name == "HS43").expect("HS43");
     let mut sqp = Sqp::new(&t.problem, Settings::default());
     let cold = sqp.solve();
-    let warm = sqp.solve_from(&cold.x, Some((&cold.constraint_multipliers, &cold.bound_multipliers)));
+    let warm = sqp.solve_from(&cold.x, Some(cold.multipliers()));
     assert_eq!(warm.status, Status::Converged);
     assert!(warm.iteration_count() <= 1, "{} iterations", warm.iteration_count());
 }
@@ -183,6 +183,54 @@ fn the_derivative_test_finds_lost_derivatives() {
     assert!(mismatches.iter().all(|d| d.col == 0 && (d.finite_difference - 1.4).abs() < 1e-6), "{mismatches:?}");
 }
 
+/// x₀² x₁ with a declared Hessian that leaves out the cross pair (0, 1): wrong, and the
+/// problem-wide test (which checks declared pairs only) cannot see it.
+struct MissingPair;
+impl Residual for MissingPair {
+    fn eval<T: crate::Scalar>(&self, x: &[T], out: &mut [T]) {
+        out[0] = x[0] * x[0] * x[1];
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        Some(vec![(0, 0)])
+    }
+}
+
+/// The block-wise check finds a lost derivative, a Hessian pair left out and nothing else: the
+/// flattened block's Jacobian, the missing pair's Hessian, and the exact block clean.
+#[test]
+fn the_block_check_finds_lost_derivatives_and_pairs_left_out() {
+    let mut b = ProblemBuilder::new();
+    let x = b.add_free_variables("x", 4, 0.0).indices();
+    b.add_constraint("flattened", &x[..1], &[0.0], &[1.0], Flattened);
+    b.add_constraint("missing pair", &x[1..3], &[0.0], &[1.0], MissingPair);
+    b.add_constraint("exact", &x[3..], &[0.0], &[1.0], QuadraticOne);
+    b.add_cost("cost", &x[1..3], MissingPair);
+    let p = b.build().expect("problem");
+    let at = [0.7, 0.3, -0.4, 0.9];
+    let checks = check_blocks(&p, &at, &[2.0, 3.0, 0.5], 1e-6).expect("finite");
+    let of = |name: &str, cost: bool| checks.iter().find(|c| c.name == name && c.cost == cost).expect("block").clone();
+    assert!(of("flattened", false).jacobian_error > 0.1, "{checks:?}");
+    let missing = of("missing pair", false);
+    // ∂²(x₁² x₂)/∂x₁∂x₂ = 2 x₁ = 0.6, declared 0, weighted by 3: error 1.8 / 1.8 = 1.
+    assert!(missing.jacobian_error < 1e-6 && missing.hessian_error > 0.5, "{missing:?}");
+    assert!(of("cost", true).hessian_error > 0.5, "{checks:?}");
+    let exact = of("exact", false);
+    assert!(exact.jacobian_error < 1e-6 && exact.hessian_error < 1e-6, "{exact:?}");
+    // The problem-wide test sees the cross pair only where some block declares it: here none.
+    let mismatches = check_derivatives(&p, &at, &[2.0, 3.0, 0.5], 1e-6, 1e-5).expect("finite");
+    assert!(mismatches.iter().all(|d| d.term != DerivativeTerm::Hessian || d.row == d.col), "{mismatches:?}");
+}
+
+#[test]
+fn per_method_settings_are_checked_with_their_names() {
+    let bad = InteriorPointSettings { mu_init: 0.0, ..Default::default() };
+    let e = Settings::builder().interior_point(bad).build().expect_err("mu_init 0");
+    assert_eq!(e.name, "interior_point.mu_init");
+    let bad = SqpSettings { armijo: 0.7, ..Default::default() };
+    assert_eq!(Settings::builder().sqp(bad).build().expect_err("armijo").name, "sqp.armijo");
+    assert!(Settings::builder().interior_point(InteriorPointSettings::default()).build().is_ok());
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
     #[test]
@@ -200,6 +248,12 @@ proptest! {
             let w: Vec<f64> = (0..p.num_constraints()).map(|i| weights[i % weights.len()]).collect();
             if let Err(e) = check_block_derivatives(p, &x, &w) {
                 prop_assert!(false, "{}: {}", t.name, e);
+            }
+            for block in check_blocks(p, &x, &w, 1e-5).expect("finite") {
+                prop_assert!(
+                    block.jacobian_error < 1e-5 && block.hessian_error < 1e-4,
+                    "{}: {:?}", t.name, block
+                );
             }
         }
     }
@@ -236,7 +290,8 @@ fn iteration_statistics_are_recorded() {
     let r = solve(&t.problem);
     assert!(!r.iterations.is_empty());
     for it in &r.iterations {
-        assert!(it.qp_iterations > 0 && it.qp_ms > 0.0 && it.step_length > 0.0 && it.step_length <= 1.0);
+        let own = it.sqp().expect("an SQP iteration");
+        assert!(own.qp_iterations > 0 && it.step_ms > 0.0 && it.step_length > 0.0 && it.step_length <= 1.0);
         assert!(it.objective.is_finite() && it.constraint_violation >= 0.0);
     }
     // The residuals fall by orders of magnitude from the first iteration to the solution.

@@ -37,6 +37,9 @@ pub enum RecordError {
     /// The MCAP writer or reader.
     #[error("{0}: {1}")]
     Mcap(String, mcap::McapError),
+    /// A file that does not start as an MCAP file does.
+    #[error("{0}: not an MCAP file (it does not start with the MCAP magic bytes)")]
+    NotMcap(String),
 }
 
 /// Nanoseconds since the Unix epoch, now.
@@ -393,6 +396,9 @@ pub struct Inspection {
 pub fn inspect(path: &Path) -> Result<Inspection, RecordError> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| RecordError::Io(name.clone(), e))?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(RecordError::NotMcap(name));
+    }
     let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
     let mut channels: BTreeMap<u16, (String, String, String)> = BTreeMap::new();
     let (mut start, mut end, mut stopped) = (u64::MAX, 0u64, None);

@@ -2,8 +2,10 @@
 
 use std::path::Path;
 
+use dcm_core::impact::{ImpactMethod, ImpactSettings, problem_of};
 use dcm_core::model::{Structure, StructureRow};
-use dcm_core::nlp::{Convexification, Method, Settings};
+use dcm_core::nlp::{Convexification, Method, Settings, SqpSettings, check_blocks};
+use dcm_core::rng::SplitMix64;
 use dcm_core::transcription::{Seed, Segment, SegmentSpec, TranscriptionOptions, check_plan};
 use dcm_core::{Scenario, Side, Task};
 use serde::Serialize;
@@ -111,9 +113,9 @@ pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String
     solve_task(task, options)
 }
 
-/// Solves `task` for its structure (or `options.structure`) and returns the summary.
-pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, String> {
-    let (structure, knots, max_iterations) = (options.structure.as_deref(), options.knots, options.max_iterations);
+/// The segment `dcm solve` solves for `task`: its structure (or `options.structure`), the
+/// scenario's phase bounds, the knots asked for.
+fn segment_of(task: &Task, options: &SolveOptions) -> Result<(Segment, Structure, SegmentSpec), String> {
     if task.impact.is_some() {
         return Err(format!(
             "{}: impact-aware tasks are not a fixed-structure solve: plan them with `dcm plan`",
@@ -121,11 +123,11 @@ pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, S
         ));
     }
     let sides = task.agent.sides();
-    let structure = match structure {
+    let structure = match options.structure.as_deref() {
         Some(text) => parse_structure(text, &sides)?,
         None => task.structure.clone().ok_or_else(|| {
             format!(
-                "{}: the scenario has no [structure]; give one with --structure (e.g. left=CFC,right=CCC)",
+                "{}: the scenario has no [structure] to solve for: give a structure (e.g. left=CFC,right=CCC), or plan the task (the bilevel planner finds one)",
                 task.full_name()
             )
         })?,
@@ -135,18 +137,25 @@ pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, S
     // bound the whole motion, so a whole-path solve keeps the scenario's phase bounds (the
     // reference formulation; SPEC §2's tables are posed this way).
     let transcription = TranscriptionOptions {
-        knots_per_phase: knots.unwrap_or(task.knots_per_phase),
+        knots_per_phase: options.knots.unwrap_or(task.knots_per_phase),
         max_knot_interval: None,
         ..TranscriptionOptions::for_task(task)
     };
     let segment = Segment::new(spec.clone(), transcription).map_err(|e| format!("{}: {e}", task.full_name()))?;
+    Ok((segment, structure, spec))
+}
+
+/// Solves `task` for its structure (or `options.structure`) and returns the summary.
+pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, String> {
+    let (segment, structure, spec) = segment_of(task, options)?;
+    let sides = task.agent.sides();
     let convexification =
         if options.block_hessian { Convexification::BlockEigenvalues } else { Convexification::Exact };
     let method = if options.sqp { Method::Sqp } else { Method::InteriorPoint };
     let settings = Settings::builder()
         .method(method)
-        .max_iterations(max_iterations)
-        .convexification(convexification)
+        .max_iterations(options.max_iterations)
+        .sqp(SqpSettings { convexification, ..SqpSettings::default() })
         .build()
         .map_err(|e| format!("--max-iterations: {e}"))?;
     let solution = segment.solve(&Seed::Interpolated, &settings).map_err(|e| e.to_string())?;
@@ -223,5 +232,129 @@ pub fn describe(s: &SolveSummary) -> String {
     } else {
         out.push_str("no plan: the solve did not converge\n");
     }
+    out
+}
+
+/// One block of `dcm solve --check-derivatives`.
+#[derive(Clone, Debug, Serialize)]
+pub struct BlockDerivatives {
+    /// The block's name, e.g. `dynamics/3`.
+    pub name: String,
+    /// Largest relative error of its Jacobian: |AD − FD| / max(1, |AD|, |FD|).
+    pub jacobian_error: f64,
+    /// Largest relative error of its weighted Hessian, over every pair of its free variables.
+    pub hessian_error: f64,
+}
+
+/// What `dcm solve --check-derivatives` prints.
+#[derive(Clone, Debug, Serialize)]
+pub struct DerivativeReport {
+    /// Task (scenario/variant).
+    pub task: String,
+    /// The problem checked: the HOLM name or `whole-path`, or the impact transcriptions.
+    pub problem: String,
+    /// Decision variables.
+    pub variables: usize,
+    /// Where: the solver's seed, each free variable moved by up to `perturbation` (seeded).
+    pub perturbation: f64,
+    /// Central-difference step.
+    pub step: f64,
+    /// Errors at or below this pass.
+    pub tolerance: f64,
+    /// Every block, in the problem's order (a cost term's name is prefixed `cost:`).
+    pub blocks: Vec<BlockDerivatives>,
+    /// The largest error of any block.
+    pub max_error: f64,
+    /// The block with it.
+    pub worst_block: Option<String>,
+    /// `max_error ≤ tolerance`.
+    pub ok: bool,
+}
+
+const DERIVATIVE_STEP: f64 = 1e-6;
+const DERIVATIVE_TOLERANCE: f64 = 1e-4;
+const PERTURBATION: f64 = 1e-2;
+
+/// Loads the scenario and checks the derivatives of its base task's (or `options.variant`'s)
+/// problem: every block's Jacobian and Hessian against central differences.
+pub fn check_derivatives(path: &Path, options: &SolveOptions) -> Result<DerivativeReport, String> {
+    let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
+    let task = pick_task(&scenario, options.variant.as_deref())?;
+    check_task_derivatives(task, options)
+}
+
+/// Checks every block of the problem `dcm solve` would solve for `task` (for an impact task:
+/// of both impact transcriptions, aware and agnostic), at the seed moved by up to 1e-2 in each
+/// free variable, with constraint weights in [−1, 1] (both from a fixed seed).
+pub fn check_task_derivatives(task: &Task, options: &SolveOptions) -> Result<DerivativeReport, String> {
+    let label = task.full_name();
+    let mut rng = SplitMix64::new(1);
+    let mut blocks = Vec::new();
+    let mut variables = 0;
+    let mut check = |prefix: &str, problem: &dcm_core::nlp::Problem, seed: &[f64]| -> Result<(), String> {
+        variables += problem.num_variables();
+        let (lo, hi) = problem.variable_bounds();
+        let x: Vec<f64> = seed
+            .iter()
+            .enumerate()
+            .map(|(j, v)| (v + PERTURBATION * (2.0 * rng.unit() - 1.0)).clamp(lo[j], hi[j]))
+            .collect();
+        let weights: Vec<f64> = (0..problem.num_constraints()).map(|_| 2.0 * rng.unit() - 1.0).collect();
+        let checks = check_blocks(problem, &x, &weights, DERIVATIVE_STEP).map_err(|e| format!("{label}: {e}"))?;
+        blocks.extend(checks.into_iter().map(|c| BlockDerivatives {
+            name: format!("{prefix}{}{}", if c.cost { "cost:" } else { "" }, c.name),
+            jacobian_error: c.jacobian_error,
+            hessian_error: c.hessian_error,
+        }));
+        Ok(())
+    };
+    let problem_name = if task.impact.is_some() {
+        for method in ImpactMethod::ALL {
+            let settings = ImpactSettings::for_task(task, method);
+            let (problem, seed) = problem_of(task, &settings).map_err(|e| format!("{label}: {e}"))?;
+            check(&format!("{}/", method.name()), &problem, &seed)?;
+        }
+        "impact-aware and impact-agnostic".to_string()
+    } else {
+        let (segment, _, _) = segment_of(task, options)?;
+        let seed = segment.seed(&Seed::Interpolated).map_err(|e| format!("{label}: {e}"))?;
+        check("", segment.problem(), &seed)?;
+        segment.name()
+    };
+    let worst = blocks
+        .iter()
+        .max_by(|a, b| a.jacobian_error.max(a.hessian_error).total_cmp(&b.jacobian_error.max(b.hessian_error)));
+    let max_error = worst.map_or(0.0, |b| b.jacobian_error.max(b.hessian_error));
+    Ok(DerivativeReport {
+        task: task.full_name(),
+        problem: problem_name,
+        variables,
+        perturbation: PERTURBATION,
+        step: DERIVATIVE_STEP,
+        tolerance: DERIVATIVE_TOLERANCE,
+        worst_block: worst.map(|b| b.name.clone()),
+        ok: max_error <= DERIVATIVE_TOLERANCE,
+        max_error,
+        blocks,
+    })
+}
+
+/// The derivative check in words: one line per block, then the verdict.
+pub fn describe_derivatives(r: &DerivativeReport) -> String {
+    let mut out = format!(
+        "{}: {} ({} variables), derivatives against central differences (step {:.0e}) at the seed moved by up to {:.0e}\n",
+        r.task, r.problem, r.variables, r.step, r.perturbation
+    );
+    out.push_str(&format!("{:<40} {:>14} {:>14}\n", "block", "jacobian", "hessian"));
+    for b in &r.blocks {
+        out.push_str(&format!("{:<40} {:>14.2e} {:>14.2e}\n", b.name, b.jacobian_error, b.hessian_error));
+    }
+    out.push_str(&format!(
+        "{} blocks; largest error {:.2e}{} — {}\n",
+        r.blocks.len(),
+        r.max_error,
+        r.worst_block.as_ref().map_or(String::new(), |b| format!(" ({b})")),
+        if r.ok { format!("ok (≤ {:.0e})", r.tolerance) } else { format!("FAILED (> {:.0e})", r.tolerance) }
+    ));
     out
 }

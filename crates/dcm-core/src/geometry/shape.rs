@@ -514,7 +514,10 @@ fn rounded_spline(vertices: &[Vec2], corner_radius: f64) -> Result<PolarSpline, 
         let (e1, e2) = ((prev - v).scale(1.0 / lp), (next - v).scale(1.0 / ln));
         let half = 0.5 * e1.dot(e2).clamp(-1.0, 1.0).acos(); // half the interior angle
         let mut arc = Vec::new();
-        if corner_radius > 0.0 && half < 0.5 * PI - 1e-9 {
+        // A vertex where the outline turns by less than a microradian (collinear vertices,
+        // up to rounding) is no corner: its fillet would be shorter than the rounding error
+        // in its centre, and that centre is where NaN came from.
+        if corner_radius > 0.0 && half < 0.5 * PI - 0.5e-6 {
             let radius = corner_radius.min(0.5 * lp.min(ln) * half.tan());
             let d = radius / half.tan();
             let (t1, t2) = (v + e1.scale(d), v + e2.scale(d));
@@ -691,5 +694,32 @@ mod tests {
         assert!(matches!(Shape::polygon(&comb, None), Err(ShapeError::NotStarShaped(_))));
         assert!(matches!(Shape::circle(-1.0), Err(ShapeError::BadDimension { .. })));
         assert!(matches!(Shape::rectangle(1.0, 1e6, None), Err(ShapeError::BadDimension { .. })));
+    }
+
+    /// Polygons up to the documented limit fit, whatever their vertex count: regular ones, and
+    /// rectangles traced with thousands of collinear vertices along their edges (which once
+    /// failed with "sample 0 is not a finite number" from 4 000 vertices on).
+    #[test]
+    fn polygons_of_up_to_ten_thousand_vertices_fit() {
+        for n in [1000usize, 4000, 8000, 9000, MAX_OUTLINE_POINTS] {
+            let regular: Vec<Vec2> = (0..n).map(|i| Vec2::polar(TAU * i as f64 / n as f64).scale(0.3)).collect();
+            let traced: Vec<Vec2> = (0..n)
+                .map(|i| {
+                    let t = 4.0 * i as f64 / n as f64;
+                    let f = t.fract();
+                    match t.floor() as usize {
+                        0 => Vec2::new(-0.2 + 0.4 * f, -0.1),
+                        1 => Vec2::new(0.2, -0.1 + 0.2 * f),
+                        2 => Vec2::new(0.2 - 0.4 * f, 0.1),
+                        _ => Vec2::new(-0.2, 0.1 - 0.2 * f),
+                    }
+                })
+                .collect();
+            for (what, vertices) in [("regular", regular), ("traced rectangle", traced)] {
+                let shape = Shape::polygon(&vertices, None).unwrap_or_else(|e| panic!("{n} vertices, {what}: {e}"));
+                let spline = shape.spline();
+                assert!(spline.max_radius().is_finite() && spline.min_radius() > 0.05, "{n} {what}");
+            }
+        }
     }
 }

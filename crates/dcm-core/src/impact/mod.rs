@@ -47,7 +47,7 @@ use blocks::{
 
 use crate::geometry::Vec2;
 use crate::model::{FieldError, ImpactObjective, Pose, Side, Structure, StructureRow, Task, Twist};
-use crate::nlp::{InteriorPoint, Method, ProblemBuilder, ProblemError, Settings, SolveResult, Sqp, VarRange};
+use crate::nlp::{ProblemBuilder, ProblemError, Settings, SolveResult, VarRange, solver_for};
 use crate::plan::{EndEffectorKnot, Knot, PLAN_FORMAT_VERSION, PhaseTiming, Plan, Segment, SegmentOrigin, SolverStats};
 
 /// Which model plans the contact.
@@ -461,10 +461,7 @@ pub fn plan_impact(task: &Task, settings: &ImpactSettings) -> Result<ImpactPlan,
     let problem = builder.build()?;
     let solve = |x0: &[f64], max_time: f64| {
         let solver = Settings { max_time, ..settings.solver.clone() };
-        match solver.method {
-            Method::InteriorPoint => InteriorPoint::new(&problem, solver).solve_from(x0),
-            Method::Sqp => Sqp::new(&problem, solver).solve_from(x0, None),
-        }
+        solver_for(&problem, solver).solve_from(x0, None)
     };
     // Where to bring the object to rest before a push is a choice the local solver does not
     // revisit: as deep into the workspace as the seed goes (a long, soft absorption and a long
@@ -490,12 +487,8 @@ pub fn plan_impact(task: &Task, settings: &ImpactSettings) -> Result<ImpactPlan,
     Ok(layout.read(task, &approach, settings.method, result, plan_ms, problem.num_variables()))
 }
 
-/// The problem `plan_impact` solves, and its first seed (for the derivative tests).
-#[cfg(test)]
-pub(crate) fn problem_of(
-    task: &Task,
-    settings: &ImpactSettings,
-) -> Result<(crate::nlp::Problem, Vec<f64>), ImpactError> {
+/// The problem `plan_impact` solves, and its first seed (for derivative checks).
+pub fn problem_of(task: &Task, settings: &ImpactSettings) -> Result<(crate::nlp::Problem, Vec<f64>), ImpactError> {
     let approach = Approach::of(task)?;
     let (builder, layout) = match settings.method {
         ImpactMethod::Aware => aware(&approach, task, settings),

@@ -5,7 +5,7 @@ use proptest::prelude::*;
 use super::*;
 use crate::Scenario;
 use crate::model::ImpactTask;
-use dcm_nlp::check_derivatives;
+use dcm_nlp::{check_blocks, check_derivatives};
 
 fn catalogue(name: &str) -> Scenario {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios").join(format!("{name}.toml"));
@@ -45,6 +45,10 @@ proptest! {
                 let w: Vec<f64> = (0..p.num_constraints()).map(|i| weights[i % weights.len()]).collect();
                 let mismatches = check_derivatives(&p, &x, &w, 1e-6, 1e-5).expect("finite");
                 prop_assert!(mismatches.is_empty(), "{name} {}: {:?}", method.name(), mismatches.first());
+                // Block by block, every pair of local variables (a pair left out shows here).
+                let blocks = check_blocks(&p, &x, &w, 1e-6).expect("finite");
+                let bad = blocks.iter().find(|b| b.jacobian_error > 1e-5 || b.hessian_error > 1e-4);
+                prop_assert!(bad.is_none(), "{name} {}: {:?}", method.name(), bad);
             }
         }
     }

@@ -28,7 +28,7 @@ use crate::geometry::{PolarSpline, Vec2};
 use crate::model::{
     Carrying, Corridor, Goal, Object, PartnerParams, Pose, Side, State, Structure, Task, TimeBounds, Twist, Workspace,
 };
-use crate::nlp::{InteriorPoint, Method, Problem, ProblemBuilder, ProblemError, Settings, SolveResult, Sqp};
+use crate::nlp::{Problem, ProblemBuilder, ProblemError, Settings, SolveResult, solver_for};
 use crate::plan::{
     EndEffectorKnot, Knot, PLAN_FORMAT_VERSION, PhaseTiming, Plan, Segment as PlanSegment, SegmentOrigin, SolverStats,
 };
@@ -1048,10 +1048,7 @@ impl Segment {
     /// Solves from a seed with the given settings, by the method they name.
     pub fn solve(&self, seed: &Seed, settings: &Settings) -> Result<SegmentSolution, TranscriptionError> {
         let x0 = self.seed(seed)?;
-        let result = match settings.method {
-            Method::InteriorPoint => InteriorPoint::new(&self.problem, settings.clone()).solve_from(&x0),
-            Method::Sqp => Sqp::new(&self.problem, settings.clone()).solve_from(&x0, None),
-        };
+        let result = solver_for(&self.problem, settings.clone()).solve_from(&x0, None);
         Ok(self.solution(result))
     }
 

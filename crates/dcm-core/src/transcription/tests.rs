@@ -1,9 +1,11 @@
 //! Tests of the transcription: its blocks' derivatives, plans that pass the independent checker,
 //! and the checker catching what is wrong.
 
+use proptest::prelude::*;
+
 use super::*;
-use crate::model::{Gravity, ReferenceObject};
-use crate::nlp::Status;
+use crate::model::{Gravity, ReferenceObject, StructureRow};
+use crate::nlp::{Status, check_blocks};
 
 pub(crate) fn partner(goal: Pose) -> PartnerParams {
     PartnerParams { goal, goal_velocity: Twist::default(), stiffness: [20.0, 20.0, 2.0], damping: [10.0, 10.0, 1.0] }
@@ -362,5 +364,60 @@ fn bad_carrying_limits_are_refused() {
         assert!(
             matches!(Segment::new(spec.clone(), options), Err(TranscriptionError::Structure(m)) if m.contains("carrying"))
         );
+    }
+}
+
+/// Every block of `segment` at random points around its seed: its Jacobian, and its weighted
+/// Hessian over every pair of its local variables (declared or not), against central
+/// differences. `Err` names the first block that disagrees.
+fn check_every_block(segment: &Segment, shift: &[f64], weights: &[f64]) -> Result<usize, String> {
+    let p = segment.problem();
+    let seed = segment.seed(&Seed::Interpolated).map_err(|e| e.to_string())?;
+    let (lo, hi) = p.variable_bounds();
+    let x: Vec<f64> = seed.iter().enumerate().map(|(j, v)| (v + shift[j % shift.len()]).clamp(lo[j], hi[j])).collect();
+    let w: Vec<f64> = (0..p.num_constraints()).map(|i| weights[i % weights.len()]).collect();
+    let checks = check_blocks(p, &x, &w, 1e-6).map_err(|e| e.to_string())?;
+    match checks.iter().find(|c| c.jacobian_error > 1e-5 || c.hessian_error > 1e-4) {
+        Some(bad) => Err(format!("{}: {bad:?}", segment.spec().task)),
+        None => Ok(checks.len()),
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(16))]
+    /// The phase-based transcription's derivatives: every block of every primitive on every
+    /// reference object, and of a whole path (four phases, both hands) with the corridor and
+    /// the carrying limits on, so their blocks are checked too.
+    #[test]
+    fn every_block_of_the_transcription_matches_finite_differences(
+        shift in proptest::collection::vec(-0.2f64..0.2, 13),
+        weights in proptest::collection::vec(-2.0f64..2.0, 7),
+    ) {
+        let goal = Pose::new(0.3, -0.1, 0.6);
+        let options = TranscriptionOptions { knots_per_phase: 3, ..Default::default() };
+        for object in ReferenceObject::ALL {
+            for primitive in Primitive::all() {
+                let spec = spec_for(primitive, object, goal);
+                let segment = Segment::new(spec, options.clone()).expect("segment");
+                let checked = check_every_block(&segment, &shift, &weights);
+                prop_assert!(checked.is_ok(), "{checked:?}");
+            }
+        }
+        let mut path = spec_for(Primitive::parse("Cnt&Cnt").expect("primitive"), ReferenceObject::Box, goal);
+        path.structure = Structure {
+            rows: vec![
+                StructureRow { end_effector: Side::Left, in_contact: vec![true, false, true, true] },
+                StructureRow { end_effector: Side::Right, in_contact: vec![true, true, false, true] },
+            ],
+        };
+        let corridor = Corridor { half_width: 0.05, angle_margin: 10f64.to_radians() };
+        let options = TranscriptionOptions {
+            object_corridor: Some(corridor),
+            carrying: Some(Carrying::default()),
+            ..options
+        };
+        let segment = Segment::new(path, options).expect("a whole path");
+        let checked = check_every_block(&segment, &shift, &weights);
+        prop_assert!(checked.as_ref().is_ok_and(|n| *n > 20), "{checked:?}");
     }
 }

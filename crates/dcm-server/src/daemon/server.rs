@@ -163,19 +163,35 @@ type Server = iceoryx2::port::server::Server<ipc_threadsafe::Service, [u8], (), 
 impl Shared {
     /// Writes `response` onto a request's stream (recording it first, so a killed daemon's
     /// file holds every response a client saw) and wakes the clients; whether it went out.
+    /// The response is encoded straight into the loaned shared-memory sample (zeroed first:
+    /// the crate has no `unsafe` to take the loan uninitialised), and recorded from there: no
+    /// intermediate buffer.
     fn send(&self, active: &Active, response: &pb::Response) -> bool {
-        let bytes = response.encode_to_vec();
-        if let Some(r) = locked(&self.recorder).as_mut()
-            && let Err(e) = r.response(&bytes, response.last)
-        {
-            eprintln!("dcm serve: recording: {e}");
-        }
-        let sent = match active.loan_slice_uninit(bytes.len()) {
-            Ok(slot) => slot.write_from_slice(&bytes).send().is_ok(),
-            Err(_) => false,
+        let len = response.encoded_len();
+        let sent = match active.loan_slice_uninit(len) {
+            Ok(slot) => {
+                let mut sample = slot.write_from_fn(|_| 0u8);
+                let mut target: &mut [u8] = sample.payload_mut();
+                let encoded = response.encode(&mut target).is_ok();
+                self.record(sample.payload(), response.last);
+                encoded && sample.send().is_ok()
+            }
+            Err(_) => {
+                // Nothing to send it with; the recording still holds what the client missed.
+                self.record(&response.encode_to_vec(), response.last);
+                false
+            }
         };
         let _ = self.responses_sent.notify();
         sent
+    }
+
+    fn record(&self, bytes: &[u8], last: bool) {
+        if let Some(r) = locked(&self.recorder).as_mut()
+            && let Err(e) = r.response(bytes, last)
+        {
+            eprintln!("dcm serve: recording: {e}");
+        }
     }
 
     /// Takes every request waiting on the server port and answers or queues it; how many.
