@@ -37,13 +37,19 @@ fn the_report_has_the_named_fields_and_consistent_figures() {
         assert_eq!(row["tasks"], 6);
         let outcomes = row["outcomes"].as_array().expect("outcomes");
         assert_eq!(outcomes.len(), 6);
+        // The interior point solves every task of these primitives (as IPOPT does on the
+        // same NLP): a bench whose tasks stop solving fails here.
         let solved = outcomes.iter().filter(|o| o["success"] == true).count();
+        assert_eq!(solved, 6, "{}: {outcomes:?}", row["name"]);
         let rate = row["success_rate"].as_f64().expect("rate");
         assert!((rate - solved as f64 / 6.0).abs() < 1e-12);
-        if solved > 0 {
-            let median = row["median_ms"].as_f64().expect("median");
-            let p90 = row["p90_ms"].as_f64().expect("p90");
-            assert!(median > 0.0 && p90 >= median);
+        let median = row["median_ms"].as_f64().expect("median");
+        let p90 = row["p90_ms"].as_f64().expect("p90");
+        assert!(median > 0.0 && p90 >= median);
+        for o in outcomes {
+            let iterations = o["iterations"].as_u64().expect("iterations");
+            assert!((5..200).contains(&iterations), "{o}");
+            assert!(o["objective"].as_f64().is_some_and(f64::is_finite), "{o}");
         }
     }
     assert_eq!(rows[0]["name"], "Cnt2Sw");

@@ -140,6 +140,20 @@ pub struct SolverStats {
     pub variables: u32,
 }
 
+impl SolverStats {
+    /// The statistics of a solve of a problem of `variables` variables.
+    pub fn of(result: &crate::nlp::SolveResult, variables: usize) -> Self {
+        Self {
+            status: result.status.name().to_string(),
+            iterations: result.iteration_count() as u32,
+            solve_ms: result.solve_ms,
+            objective: result.objective,
+            constraint_violation: result.kkt.primal,
+            variables: variables as u32,
+        }
+    }
+}
+
 /// The plan evaluated at a time between knots.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanSample {

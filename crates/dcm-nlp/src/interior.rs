@@ -327,6 +327,20 @@ struct Direction {
     tau: f64,
 }
 
+/// Why feasibility restoration did not return to the filter.
+enum Restoration {
+    /// The violation is at a stationary point: no step reduces it to first order.
+    LocallyInfeasible(String),
+    /// Anything else (no decrease found, a singular system, a non-finite value).
+    Failed(String),
+}
+
+/// A restoration that fails while its last step's linearisation leaves at least this share of
+/// the violation has met a stationary point of the violation (to first order no step reduces
+/// it by more than a tenth; on the corridor test the restoration crept from 0.1260 to 0.1256
+/// in 50 steps with the linearisation promising 0.1175): the problem is locally infeasible.
+const LINEAR_PROGRESS: f64 = 0.9;
+
 /// A reason the solve ends, for `finish`.
 type End = (Status, String);
 
@@ -355,15 +369,10 @@ impl Solver for InteriorPoint<'_> {
     fn solve_from(&mut self, x0: &[f64], multipliers: Option<Multipliers<'_>>) -> SolveResult {
         let start = Instant::now();
         let p = self.problem;
-        let (n, m) = (p.num_variables(), p.num_constraints());
+        let n = p.num_variables();
         let early = |message: String| SolveResult::failed(p, Status::NumericalError, message, vec![0.0; n], start);
-        if x0.len() != n || x0.iter().any(|v| !v.is_finite()) {
-            return early(format!("the start point needs {n} finite values"));
-        }
-        if let Some(given) = multipliers
-            && !given.fit(n, m)
-        {
-            return early(format!("warm-start multipliers need {m} + {n} finite values"));
+        if let Some(refused) = SolveResult::refused_start(p, x0, multipliers, start) {
+            return refused;
         }
         let mut kkt = match self.kkt.take() {
             Some(k) => k,
@@ -993,9 +1002,15 @@ impl<'p> InteriorPoint<'p> {
         stat.line_search_ms += elapsed_ms(t_restore);
         stat.interior_point_mut().restoration = true;
         stats.push(stat);
-        if let Err(why) = outcome {
-            let why = format!("the line search found no acceptable step at iteration {k} and {why}");
-            return Err((Status::NumericalError, why));
+        match outcome {
+            Ok(()) => {}
+            Err(Restoration::LocallyInfeasible(why)) => {
+                return Err((Status::Infeasible, format!("locally infeasible at iteration {k}: {why}")));
+            }
+            Err(Restoration::Failed(why)) => {
+                let why = format!("the line search found no acceptable step at iteration {k} and {why}");
+                return Err((Status::NumericalError, why));
+            }
         }
         *point = restored;
         // Multipliers that fit the new point (IPOPT resets them after restoration too): least
@@ -1098,10 +1113,14 @@ impl<'p> InteriorPoint<'p> {
         barrier: &Barrier,
         tau: f64,
         careful: bool,
-    ) -> Result<(), String> {
+    ) -> Result<(), Restoration> {
         let p = self.problem;
         let s = &self.settings.interior_point;
         let mu = barrier.mu;
+        // Whether the last step's linearisation could reduce the violation at all: when it
+        // cannot (Jᵀr ≈ 0 in the restoration's metric, r orthogonal to what the constraints can
+        // move), the violation is at a stationary point and the problem locally infeasible.
+        let mut stuck = false;
         let (nw, m) = (self.unknowns.count(), p.num_constraints());
         let (lo, hi) = (&sc.lo, &sc.hi);
         let zero_hessian = vec![0.0; p.hessian_nonzeros()];
@@ -1119,23 +1138,33 @@ impl<'p> InteriorPoint<'p> {
             let delta_c = s.jacobian_regularization_value * mu.powf(s.jacobian_regularization_exponent);
             let shift = Shift { delta_w: 0.0, delta_c, rho: 0.0 };
             if kkt.factorise(&zero_hessian, &point.jac, &sc.rows, &metric, shift) != Some(nw) {
-                return Err("the restoration's system is singular".into());
+                return Err(Restoration::Failed("the restoration's system is singular".into()));
             }
             let mut step = vec![0.0; nw + m];
             for i in 0..m {
                 step[nw + i] = -residual[i];
             }
             kkt.solve(&mut step);
+            let predicted = self.theta(&self.linearised_residual(&residual, &point.jac, &sc.rows, &step[..nw]));
+            stuck = predicted >= LINEAR_PROGRESS * theta && theta > self.settings.tolerance;
             let Some((mut trial, f, theta_t)) = self.restoration_step(point, &step[..nw], &w_now, sc, theta, tau)
             else {
-                return Err(format!("the restoration phase could not reduce the violation below {theta:.2e}"));
+                return Err(if stuck {
+                    Restoration::LocallyInfeasible(format!(
+                        "the violation {theta:.2e} cannot be reduced: no step reduces it to first order (the linearised violation {predicted:.2e})"
+                    ))
+                } else {
+                    Restoration::Failed(format!(
+                        "the restoration phase could not reduce the violation below {theta:.2e}"
+                    ))
+                });
             };
             // Bound multipliers stay within the safeguard of the new slacks.
             let w_trial = self.primals(&trial);
             trial.safeguard_bound_multipliers(&w_trial, lo, hi, mu, s.kappa_sigma);
             p.objective_gradient(&trial.x, &mut point.g)
                 .and_then(|_| p.constraint_jacobian(&trial.x, &mut point.c, &mut point.jac))
-                .map_err(|e| format!("the restoration phase met {e}"))?;
+                .map_err(|e| Restoration::Failed(format!("the restoration phase met {e}")))?;
             point.it = trial;
             point.f = f;
             let phi = self.barrier_value(f, &w_trial, lo, hi, mu);
@@ -1146,10 +1175,34 @@ impl<'p> InteriorPoint<'p> {
                 return Ok(());
             }
         }
-        Err(format!(
+        let why = format!(
             "the restoration phase did not return to the filter in {} iterations",
             s.restoration_max_iterations
-        ))
+        );
+        Err(if stuck {
+            Restoration::LocallyInfeasible(format!(
+                "{why}, and its last step could not reduce the violation to first order"
+            ))
+        } else {
+            Restoration::Failed(why)
+        })
+    }
+
+    /// The scaled residual `r + J·dw` the step `dw` over the primals predicts (slacks enter
+    /// with −1).
+    fn linearised_residual(&self, residual: &[f64], jac: &[f64], row_scale: &[f64], dw: &[f64]) -> Vec<f64> {
+        let p = self.problem;
+        let mut out = residual.to_vec();
+        for (k, (&r, &v)) in p.jac_rows.iter().zip(&p.jac_cols).enumerate() {
+            if let Some(w) = self.unknowns.primal_of_variable[v] {
+                out[r] += jac[k] * row_scale[r] * dw[w];
+            }
+        }
+        let nx = self.unknowns.variables.len();
+        for (s, &r) in self.unknowns.slack_rows.iter().enumerate() {
+            out[r] -= dw[nx + s];
+        }
+        out
     }
 
     /// One restoration step backtracked from the fraction to the boundary until θ decreases:

@@ -7,6 +7,8 @@
 //! - [`ProblemBuilder`] assembles a problem from variable sets, constraint blocks and cost
 //!   terms; each block is a [`Residual`] on a few local variables, written once for every
 //!   [`crate::Scalar`], so its exact first and second derivatives come from dual numbers.
+//!   [`Locals`] declares a block's variables as it is assembled, so the positions its residual
+//!   reads and its Hessian pairs come from one declaration.
 //! - Two methods solve it behind one [`Solver`] trait, both warm-startable from a primal point
 //!   and multipliers ([`Solver::solve_from`]); [`solver_for`] picks the one the settings name.
 //! - [`Sqp`]: exact Hessian of the Lagrangian (convexified per block where needed),
@@ -53,6 +55,7 @@ pub mod hock_schittkowski;
 mod interior;
 #[cfg(test)]
 mod interior_tests;
+mod locals;
 mod problem;
 mod qp;
 pub mod scalar;
@@ -65,6 +68,7 @@ mod tests;
 
 pub use derivatives::{BlockCheck, DerivativeMismatch, DerivativeTerm, check_blocks, check_derivatives};
 pub use interior::InteriorPoint;
+pub use locals::{Locals, pairs_between, pairs_within};
 pub use problem::{NonFinite, Problem, ProblemBuilder, ProblemError, Residual, VarRange};
 pub use scalar::Scalar;
 pub use settings::{

@@ -260,6 +260,28 @@ pub(crate) fn elapsed_ms(t: Instant) -> f64 {
 }
 
 impl SolveResult {
+    /// The refusal of a start either method refuses: `x0` of the wrong length or not finite,
+    /// or multipliers that do not fit the problem. `None` for a start it can take.
+    pub(crate) fn refused_start(
+        problem: &Problem,
+        x0: &[f64],
+        multipliers: Option<Multipliers<'_>>,
+        start: Instant,
+    ) -> Option<Self> {
+        let (n, m) = (problem.num_variables(), problem.num_constraints());
+        if x0.len() != n || x0.iter().any(|v| !v.is_finite()) {
+            let message = format!("the start point needs {n} finite values");
+            return Some(Self::failed(problem, Status::NumericalError, message, vec![0.0; n], start));
+        }
+        match multipliers {
+            Some(given) if !given.fit(n, m) => {
+                let message = format!("warm-start multipliers need {m} + {n} finite values");
+                Some(Self::failed(problem, Status::NumericalError, message, x0.to_vec(), start))
+            }
+            _ => None,
+        }
+    }
+
     /// A solve that ended before its first iteration: no multipliers, NaN residuals.
     pub(crate) fn failed(problem: &Problem, status: Status, message: String, x: Vec<f64>, start: Instant) -> Self {
         Self {

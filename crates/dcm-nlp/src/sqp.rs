@@ -118,18 +118,11 @@ impl Solver for Sqp<'_> {
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
         let fail = |status: Status, message: String, x: Vec<f64>| SolveResult::failed(p, status, message, x, start);
-        if x0.len() != n || x0.iter().any(|v| !v.is_finite()) {
-            return fail(Status::NumericalError, format!("the start point needs {n} finite values"), vec![0.0; n]);
+        if let Some(refused) = SolveResult::refused_start(p, x0, multipliers, start) {
+            return refused;
         }
         let (lambda, zeta) = match multipliers {
-            Some(given) if given.fit(n, m) => (given.constraints.to_vec(), given.bounds.to_vec()),
-            Some(_) => {
-                return fail(
-                    Status::NumericalError,
-                    format!("warm-start multipliers need {m} + {n} finite values"),
-                    x0.to_vec(),
-                );
-            }
+            Some(given) => (given.constraints.to_vec(), given.bounds.to_vec()),
             None => (vec![0.0; m], vec![0.0; n]),
         };
         let (xl, xu) = p.variable_bounds();

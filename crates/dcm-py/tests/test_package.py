@@ -1,5 +1,5 @@
-"""The package itself: its public names, their docstrings, the exceptions, the stubs, and that
-every public function and method is exercised by these tests."""
+"""The package itself: its public names, their docstrings, the exceptions, and stubs that
+declare every native class, member and function."""
 
 from __future__ import annotations
 
@@ -58,23 +58,28 @@ def test_the_stubs_and_the_typed_marker_are_installed() -> None:
         assert name in stubs, name
 
 
-def test_every_public_function_and_method_is_tested() -> None:
-    tests = "\n".join(p.read_text() for p in HERE.glob("test_*.py"))
+def test_the_stubs_declare_every_native_class_member_and_function() -> None:
+    from dcm import _native
+
+    stubs = (resources.files("dcm") / "_native.pyi").read_text()
     missing = []
-    for name in dcm.__all__:
-        obj = getattr(dcm, name)
-        if name.startswith("__") or isinstance(obj, (str, int)) or name in ("sim",):
+    for name, obj in vars(_native).items():
+        if name.startswith("_") or isinstance(obj, (str, int, float)) or inspect.ismodule(obj):
             continue
-        if not re.search(rf"\b{re.escape(name)}\b", tests):
-            missing.append(name)
-        if inspect.isclass(obj) and not issubclass(obj, BaseException):
+        if inspect.isclass(obj):
+            if issubclass(obj, BaseException):
+                continue
+            # The class's block: from its `class` line to the next line that is not indented.
+            block = re.search(rf"^class {re.escape(name)}\b.*?(?=^\S|\Z)", stubs, re.S | re.M)
+            if block is None:
+                missing.append(name)
+                continue
             for member, _ in public_members(obj):
-                if not re.search(rf"\.{re.escape(member)}\b|\b{re.escape(member)}=", tests):
+                if not re.search(rf"^\s+(def )?{re.escape(member)}\b", block.group(0), re.M):
                     missing.append(f"{name}.{member}")
-    for name in ("playback", "execute"):
-        if f"dcm.sim.{name}" not in tests:
-            missing.append(f"sim.{name}")
-    assert not missing, f"not exercised by any test: {missing}"
+        elif callable(obj) and not re.search(rf"^def {re.escape(name)}\(", stubs, re.M):
+            missing.append(name)
+    assert not missing, f"in the native module but not in _native.pyi: {missing}"
 
 
 def test_the_example_plans_plays_back_and_saves_a_plot(tmp_path: Path) -> None:

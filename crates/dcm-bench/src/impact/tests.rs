@@ -40,33 +40,30 @@ fn the_impact_aware_plan_halts_the_object_softly_in_simulation() {
     }
 }
 
+/// The sweep's row says what the halt-and-push plan does: converged, stiffnesses within the
+/// task's bounds, a force and a contact, the target and workspace limit of the task; and the
+/// table names what it compares.
 #[test]
-fn the_report_has_the_documented_json_shape() {
-    let report = ImpactReport {
-        repeat: 1,
-        halt: compare(halting().base(), 1).expect("comparison"),
-        sweep: vec![
-            sweep_row(
-                Scenario::load(&root().join("examples/scenarios/halt_and_push.toml")).expect("scenario").base(),
-                1,
-            )
-            .expect("row"),
-        ],
-    };
-    let json = serde_json::to_value(&report).expect("json");
-    for row in json["halt"].as_array().expect("halt rows") {
-        for key in ["speed", "method", "peak_force", "contact_duration", "halted", "plan_ms"] {
-            assert!(row.get(key).is_some(), "{key} in {row}");
-        }
+fn a_sweep_row_reports_the_plan_it_made() {
+    let scenario = Scenario::load(&root().join("examples/scenarios/halt_and_push.toml")).expect("scenario");
+    let task = scenario.base();
+    let row = sweep_row(task, 1).expect("row");
+    let impact = task.impact.as_ref().expect("an impact task");
+    let [lo, hi] = impact.alpha_bounds;
+    assert!(row.converged, "{row:?}");
+    for alpha in [row.alpha_absorb, row.alpha_push] {
+        assert!((lo - 1e-9..=hi + 1e-9).contains(&alpha), "α = {alpha} outside [{lo}, {hi}]");
     }
-    let methods: Vec<&str> =
-        json["halt"].as_array().expect("rows").iter().filter_map(|r| r["method"].as_str()).collect();
+    assert!(row.peak_force > 0.0 && row.contact_duration > 0.0 && row.plan_ms > 0.0, "{row:?}");
+    match impact.objective {
+        dcm_core::ImpactObjective::HaltAndPush { target } => assert_eq!(row.target, target),
+        other => panic!("halt_and_push is a push, not {other:?}"),
+    }
+    let ws = task.agent.workspace;
+    assert!(row.workspace_limit > 0.0 && row.workspace_limit <= (ws.x[1] - ws.x[0]).max(ws.z[1] - ws.z[0]) + 1e-9);
+    let report = ImpactReport { repeat: 1, halt: compare(halting().base(), 1).expect("comparison"), sweep: vec![row] };
+    let methods: Vec<&str> = report.halt.iter().map(|r| r.method.as_str()).collect();
     assert_eq!(methods, ["compliance", "impact_agnostic", "impact_aware"]);
-    let sweep = &json["sweep"][0];
-    for key in ["alpha_absorb", "alpha_push", "peak_force", "contact_duration", "plan_ms", "workspace_limit", "target"]
-    {
-        assert!(sweep.get(key).is_some(), "{key} in {sweep}");
-    }
     let text = table(&report);
     assert!(text.contains("aware / compliance") && text.contains("halt_and_push"), "{text}");
 }

@@ -967,8 +967,56 @@ impl Layout {
         let n = self.knots() - 1;
         let mass = ap.mass;
         let alpha = self.alpha.map(|a| [x[a.at(0)], x[a.at(1)]]);
-        let object_frame_angle = ap.contact_angle;
-        // Per knot: end-effector position and velocity on the line, force f/M, contact, stage.
+        let rows = self.rows(x, ap);
+        let knots = self.plan_knots(x, ap, &rows, &times, alpha);
+        let phases = self.phases(x, &rows, &times);
+        let structure = Structure {
+            rows: vec![StructureRow {
+                end_effector: ap.side,
+                in_contact: phases.iter().map(|p| p.in_contact[0]).collect(),
+            }],
+        };
+        let stats = SolverStats::of(&result, variables);
+        let origin = if result.status.is_success() {
+            SegmentOrigin::Solved { stats }
+        } else {
+            SegmentOrigin::Fallback {
+                reason: format!("{}: {}", result.status.name(), result.message),
+                stats: Some(stats),
+            }
+        };
+        let end = times[n];
+        let plan = Plan {
+            format_version: PLAN_FORMAT_VERSION,
+            task: task.full_name(),
+            object: task.object.fingerprint(),
+            end_effectors: vec![ap.side],
+            knots,
+            phases,
+            structure,
+            segments: vec![Segment { primitive: method.name().to_string(), start: 0.0, end, origin }],
+        };
+        let (impact_velocity, contact_time, contact_duration) = self.contact_figures(x, ap, &rows, &times);
+        let peak_force = rows.iter().filter(|r| r.3).map(|r| r.2 * mass).fold(0.0, f64::max);
+        ImpactPlan {
+            method,
+            plan,
+            result,
+            alpha,
+            impact_velocity,
+            contact_time,
+            contact_duration,
+            peak_force,
+            plan_ms,
+            approach: *ap,
+        }
+    }
+
+    /// Per knot: the end-effector's position and velocity on the line, its force f/M, whether
+    /// it is in contact, and the controller stage.
+    fn rows(&self, x: &[f64], ap: &Approach) -> Vec<KnotRow> {
+        let n = self.knots() - 1;
+        let mass = ap.mass;
         let mut rows = Vec::with_capacity(n + 1);
         for kk in 0..=n {
             let (yk, vk) = (x[self.y.at(kk)], x[self.v.at(kk)]);
@@ -991,7 +1039,23 @@ impl Layout {
             };
             rows.push(row);
         }
-        let knots: Vec<Knot> = (0..=n)
+        rows
+    }
+
+    /// The plan's knots from the rows: the object on its line, the end-effector's state, its
+    /// gains in the stage it is in.
+    fn plan_knots(
+        &self,
+        x: &[f64],
+        ap: &Approach,
+        rows: &[KnotRow],
+        times: &[f64],
+        alpha: Option<[f64; 2]>,
+    ) -> Vec<Knot> {
+        let n = self.knots() - 1;
+        let mass = ap.mass;
+        let object_frame_angle = ap.contact_angle;
+        (0..=n)
             .map(|kk| {
                 let (yk, vk) = (x[self.y.at(kk)], x[self.v.at(kk)]);
                 let (ck, wk, fk, contact, stage) = rows[kk];
@@ -1020,8 +1084,12 @@ impl Layout {
                     Twist { x: vk * ap.axis.x, z: vk * ap.axis.z, phi: 0.0 },
                 )
             })
-            .collect();
-        // Phases: the aware transcription's three, or the runs of the baseline's contact.
+            .collect()
+    }
+
+    /// Phases: the aware transcription's three, or the runs of the baseline's contact.
+    fn phases(&self, x: &[f64], rows: &[KnotRow], times: &[f64]) -> Vec<PhaseTiming> {
+        let n = self.knots() - 1;
         let mut phases: Vec<PhaseTiming> = Vec::new();
         match self.make {
             Some(_) => {
@@ -1046,39 +1114,13 @@ impl Layout {
                 }
             }
         }
-        let structure = Structure {
-            rows: vec![StructureRow {
-                end_effector: ap.side,
-                in_contact: phases.iter().map(|p| p.in_contact[0]).collect(),
-            }],
-        };
-        let stats = SolverStats {
-            status: result.status.name().to_string(),
-            iterations: result.iteration_count() as u32,
-            solve_ms: result.solve_ms,
-            objective: result.objective,
-            constraint_violation: result.kkt.primal,
-            variables: variables as u32,
-        };
-        let origin = if result.status.is_success() {
-            SegmentOrigin::Solved { stats }
-        } else {
-            SegmentOrigin::Fallback {
-                reason: format!("{}: {}", result.status.name(), result.message),
-                stats: Some(stats),
-            }
-        };
-        let end = times[n];
-        let plan = Plan {
-            format_version: PLAN_FORMAT_VERSION,
-            task: task.full_name(),
-            object: task.object.fingerprint(),
-            end_effectors: vec![ap.side],
-            knots,
-            phases,
-            structure,
-            segments: vec![Segment { primitive: method.name().to_string(), start: 0.0, end, origin }],
-        };
+        phases
+    }
+
+    /// The relative velocity where contact is made, when, and for how long it is planned.
+    fn contact_figures(&self, x: &[f64], ap: &Approach, rows: &[KnotRow], times: &[f64]) -> (f64, Option<f64>, f64) {
+        let n = self.knots() - 1;
+        let mass = ap.mass;
         let first = rows.iter().position(|r| r.3);
         // The relative velocity where contact is made: the aware plan's pre-impact velocity at
         // the make knot; the baseline's at the knot before its first contact (at the contact
@@ -1103,21 +1145,13 @@ impl Layout {
                 last.map_or(0.0, |kk| (times[kk] - t0).max(0.0))
             }
         };
-        let peak_force = rows.iter().filter(|r| r.3).map(|r| r.2 * mass).fold(0.0, f64::max);
-        ImpactPlan {
-            method,
-            plan,
-            result,
-            alpha,
-            impact_velocity,
-            contact_time,
-            contact_duration,
-            peak_force,
-            plan_ms,
-            approach: *ap,
-        }
+        (impact_velocity, contact_time, contact_duration)
     }
 }
+
+/// One knot of an impact plan as read back: position and velocity on the line, force f/M,
+/// contact, controller stage.
+type KnotRow = (f64, f64, f64, bool, Option<usize>);
 
 impl EndEffectorKnot {
     fn into_knot(self, t: f64, pose: Pose, velocity: Twist) -> Knot {

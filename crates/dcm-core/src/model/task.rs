@@ -337,7 +337,16 @@ impl Task {
         positive("object.mass", self.object.mass, MAX_MASS)?;
         positive("object.inertia", self.object.inertia, MAX_INERTIA)?;
         positive("object.friction", self.object.friction, MAX_FRICTION)?;
+        self.validate_agent()?;
+        self.validate_start_and_goal()?;
+        self.validate_time_and_limits()?;
+        self.validate_structure()?;
+        self.validate_switches()?;
+        self.validate_impact()
+    }
 
+    /// The end-effectors, their bounds and the workspace.
+    fn validate_agent(&self) -> Result<(), FieldError> {
         let agent = &self.agent;
         match agent.end_effectors.as_slice() {
             [_] => {}
@@ -369,12 +378,24 @@ impl Task {
         }
         non_negative("agent.free_margin", agent.free_margin, 1.0)?;
 
+        Ok(())
+    }
+
+    /// The workspace as the start and goal see it, and its description for errors.
+    fn inside_workspace(&self) -> (impl Fn(Pose) -> bool, String) {
+        let ws = self.agent.workspace;
+        let describe = format!("[{}, {}] × [{}, {}] m", ws.x[0], ws.x[1], ws.z[0], ws.z[1]);
+        (move |p: Pose| ws.contains(Vec2::new(p.x, p.z)), describe)
+    }
+
+    /// Start and goal states, where they are, and the start contacts.
+    fn validate_start_and_goal(&self) -> Result<(), FieldError> {
+        let agent = &self.agent;
         check_pose("start.pose", self.start.pose)?;
         check_twist("start.velocity", self.start.velocity)?;
         check_pose("goal.pose", self.goal.pose)?;
         check_twist("goal.velocity", self.goal.velocity)?;
-        let inside = |p: Pose| ws.contains(Vec2::new(p.x, p.z));
-        let describe_ws = format!("[{}, {}] × [{}, {}] m", ws.x[0], ws.x[1], ws.z[0], ws.z[1]);
+        let (inside, describe_ws) = self.inside_workspace();
         // An impact task's object arrives from outside the workspace; any other starts inside it.
         if self.impact.is_none() && !inside(self.start.pose) {
             return Err(FieldError::new(
@@ -404,6 +425,11 @@ impl Task {
             }
         }
 
+        Ok(())
+    }
+
+    /// Time bounds, the corridor, the carrying limits and the knots.
+    fn validate_time_and_limits(&self) -> Result<(), FieldError> {
         let t = self.time;
         positive("time.max_total", t.max_total, MAX_TIME)?;
         positive("time.max_contact_phase", t.max_contact_phase, MAX_TIME)?;
@@ -447,6 +473,12 @@ impl Task {
             ));
         }
 
+        Ok(())
+    }
+
+    /// The structure's rows against the agent's end-effectors.
+    fn validate_structure(&self) -> Result<(), FieldError> {
+        let agent = &self.agent;
         if let Some(s) = &self.structure {
             let sides = agent.sides();
             for side in &sides {
@@ -474,6 +506,13 @@ impl Task {
             }
         }
 
+        Ok(())
+    }
+
+    /// The partner and its switches, and the goal's switches.
+    fn validate_switches(&self) -> Result<(), FieldError> {
+        let t = self.time;
+        let (inside, describe_ws) = self.inside_workspace();
         if let Some(p) = &self.partner {
             check_partner_params("partner", &p.initial)?;
             check_switch_times("switches", p.switches.iter().map(|(at, _)| at), t.max_total)?;
@@ -492,6 +531,12 @@ impl Task {
             }
         }
 
+        Ok(())
+    }
+
+    /// An impact task's stiffness bounds, acceleration bound and push target.
+    fn validate_impact(&self) -> Result<(), FieldError> {
+        let agent = &self.agent;
         if let Some(imp) = &self.impact {
             let [lo, hi] = imp.alpha_bounds;
             positive("impact.alpha_bounds[0]", lo, 1e3)?;

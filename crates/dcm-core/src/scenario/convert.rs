@@ -62,26 +62,7 @@ fn schema_fault(e: serde_path_to_error::Error<toml::de::Error>) -> Fault {
 fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result<Task, Fault> {
     let object = object(raw.object, base_dir)?;
     let corridor = corridor(raw.corridor, &object)?;
-    let end_effectors = raw
-        .agent
-        .end_effectors
-        .iter()
-        .enumerate()
-        .map(|(i, name)| {
-            let side = Side::parse(name).ok_or_else(|| {
-                Fault::invalid(
-                    format!("agent.end_effectors[{i}]"),
-                    format!("`{name}`: end-effectors are \"left\" and \"right\""),
-                )
-            })?;
-            Ok(EndEffector { side, max_force: raw.agent.max_force, max_acceleration: raw.agent.max_acceleration })
-        })
-        .collect::<Result<Vec<_>, Fault>>()?;
-    let agent = Agent {
-        end_effectors,
-        workspace: Workspace { x: raw.agent.workspace.x, z: raw.agent.workspace.z },
-        free_margin: raw.agent.free_margin.unwrap_or(DEFAULT_FREE_MARGIN),
-    };
+    let agent = agent(&raw.agent)?;
     let start = State {
         pose: pose("start.pose", &raw.start.pose)?,
         velocity: twist("start.velocity", raw.start.velocity.as_ref())?,
@@ -92,8 +73,64 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
         velocity: twist("goal.velocity", raw.goal.velocity.as_ref())?,
         as_constraint: raw.goal.constraint.unwrap_or(false),
     };
+    let time = time(raw.time);
+    let knots_per_phase = match raw.knots_per_phase {
+        None => DEFAULT_KNOTS_PER_PHASE,
+        Some(k) => usize::try_from(k)
+            .map_err(|_| Fault::invalid("knots_per_phase", format!("must be between 2 and 1000, got {k}")))?,
+    };
+    let structure = raw.structure.map(structure).transpose()?;
+    let (partner, goal_switches) = partner_and_switches(raw.partner, raw.switches, goal.pose)?;
+    let impact = impact(raw.impact)?;
+    Ok(Task {
+        name: raw.name,
+        variant,
+        description: raw.description.unwrap_or_default(),
+        object,
+        agent,
+        partner,
+        gravity: if raw.gravity { Gravity::VerticalPlane } else { Gravity::TableTop },
+        start,
+        start_contacts,
+        goal,
+        goal_switches,
+        time,
+        knots_per_phase,
+        corridor,
+        carrying: carrying(raw.carrying)?,
+        structure,
+        impact,
+    })
+}
+
+/// The agent: its end-effectors by name, their bounds, the workspace.
+fn agent(raw: &RawAgent) -> Result<Agent, Fault> {
+    let end_effectors = raw
+        .end_effectors
+        .iter()
+        .enumerate()
+        .map(|(i, name)| {
+            let side = Side::parse(name).ok_or_else(|| {
+                Fault::invalid(
+                    format!("agent.end_effectors[{i}]"),
+                    format!("`{name}`: end-effectors are \"left\" and \"right\""),
+                )
+            })?;
+            Ok(EndEffector { side, max_force: raw.max_force, max_acceleration: raw.max_acceleration })
+        })
+        .collect::<Result<Vec<_>, Fault>>()?;
+    let agent = Agent {
+        end_effectors,
+        workspace: Workspace { x: raw.workspace.x, z: raw.workspace.z },
+        free_margin: raw.free_margin.unwrap_or(DEFAULT_FREE_MARGIN),
+    };
+    Ok(agent)
+}
+
+/// The time bounds, each left out taking its default.
+fn time(raw: Option<RawTime>) -> TimeBounds {
     let defaults = TimeBounds::default();
-    let time = match raw.time {
+    match raw {
         None => defaults,
         Some(t) => TimeBounds {
             max_total: t.max_total.unwrap_or(defaults.max_total),
@@ -101,22 +138,24 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
             max_free_phase: t.max_free_phase.unwrap_or(defaults.max_free_phase),
             min_phase: t.min_phase.unwrap_or(defaults.min_phase),
         },
-    };
-    let knots_per_phase = match raw.knots_per_phase {
-        None => DEFAULT_KNOTS_PER_PHASE,
-        Some(k) => usize::try_from(k)
-            .map_err(|_| Fault::invalid("knots_per_phase", format!("must be between 2 and 1000, got {k}")))?,
-    };
-    let structure = raw.structure.map(structure).transpose()?;
+    }
+}
 
+/// The partner, its switches, and the goal's switches (at a time, a new goal).
+#[allow(clippy::type_complexity)]
+fn partner_and_switches(
+    raw: Option<RawPartner>,
+    switches: Option<Vec<RawSwitch>>,
+    goal: Pose,
+) -> Result<(Option<Partner>, Vec<(f64, Pose)>), Fault> {
     let mut goal_switches = Vec::new();
-    let mut partner = match raw.partner {
+    let mut partner = match raw {
         None => None,
         Some(p) => Some(Partner {
             initial: PartnerParams {
                 goal: match &p.goal {
                     Some(g) => pose("partner.goal", g)?,
-                    None => goal.pose,
+                    None => goal,
                 },
                 goal_velocity: twist("partner.goal_velocity", p.goal_velocity.as_ref())?,
                 stiffness: p.stiffness,
@@ -125,7 +164,7 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
             switches: Vec::new(),
         }),
     };
-    for (i, s) in raw.switches.unwrap_or_default().into_iter().enumerate() {
+    for (i, s) in switches.unwrap_or_default().into_iter().enumerate() {
         let field = format!("switches[{i}]");
         if s.goal.is_none() && s.partner.is_none() {
             return Err(Fault::invalid(field, "a switch changes `goal`, `partner` or both; this one changes nothing"));
@@ -154,7 +193,12 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
         }
     }
 
-    let impact = match raw.impact {
+    Ok((partner, goal_switches))
+}
+
+/// The impact task, when the scenario has one.
+fn impact(raw: Option<RawImpact>) -> Result<Option<ImpactTask>, Fault> {
+    Ok(match raw {
         None => None,
         Some(imp) => Some(ImpactTask {
             objective: match (imp.objective, imp.push_target) {
@@ -173,26 +217,6 @@ fn convert(raw: RawScenario, base_dir: &Path, variant: Option<String>) -> Result
             },
             alpha_bounds: imp.alpha_bounds.unwrap_or(DEFAULT_ALPHA_BOUNDS),
         }),
-    };
-
-    Ok(Task {
-        name: raw.name,
-        variant,
-        description: raw.description.unwrap_or_default(),
-        object,
-        agent,
-        partner,
-        gravity: if raw.gravity { Gravity::VerticalPlane } else { Gravity::TableTop },
-        start,
-        start_contacts,
-        goal,
-        goal_switches,
-        time,
-        knots_per_phase,
-        corridor,
-        carrying: carrying(raw.carrying)?,
-        structure,
-        impact,
     })
 }
 

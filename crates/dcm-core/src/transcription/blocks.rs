@@ -4,66 +4,110 @@
 
 use std::sync::Arc;
 
+use super::Layout;
 use crate::friction::FrictionCone;
 use crate::geometry::{PolarSpline, Vec2};
 use crate::model::PartnerParams;
-use crate::nlp::Residual;
+use crate::nlp::{Locals, Residual, pairs_between, pairs_within};
 use crate::scalar::Scalar;
+
+/// Where one knot's object state sits among a block's local variables.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct StateAt {
+    pub pose: [usize; 3],
+    pub velocity: [usize; 3],
+    pub acceleration: [usize; 3],
+}
+
+impl StateAt {
+    /// Declares knot `k`'s pose, velocity and acceleration, in that order.
+    pub fn declare(locals: &mut Locals, layout: &Layout, k: usize) -> Self {
+        let pose = locals.group(layout.pose[k]);
+        let velocity = locals.group(layout.velocity[k]);
+        let acceleration = locals.group(layout.acceleration[k]);
+        Self { pose, velocity, acceleration }
+    }
+}
 
 /// Integration of the object over one interval of a phase of duration `T` split into `knots`
 /// intervals, exact when the acceleration is linear in time over the interval (as it is under
 /// forces interpolated linearly between knots, which is how a plan is executed). Local
-/// variables: `[T, y_i(3), ẏ_i(3), ÿ_i(3), y_j(3), ẏ_j(3), ÿ_j(3)]`, `h = T / knots`. Rows:
+/// variables: the phase's duration `T`, the states at both ends; `h = T / knots`. Rows:
 /// `y_j − y_i − h ẏ_i − h²/6 (2 ÿ_i + ÿ_j)` and `ẏ_j − ẏ_i − h/2 (ÿ_i + ÿ_j)`. (The trapezoidal
 /// pose row `y_j − y_i − h/2 (ẏ_i + ẏ_j)` differs from it by `h²/12 (ÿ_j − ÿ_i)`, which on long
 /// intervals is what a physics playback of the plan drifts by.)
 pub(crate) struct ObjectIntegration {
     pub knots: f64,
+    pub duration: usize,
+    pub from: StateAt,
+    pub to: StateAt,
 }
 
 impl Residual for ObjectIntegration {
     fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
-        let h = x[0] * (1.0 / self.knots);
+        let h = x[self.duration] * (1.0 / self.knots);
         let half_h = h * 0.5;
         let h2_6 = h * h * (1.0 / 6.0);
+        let (from, to) = (&self.from, &self.to);
         for d in 0..3 {
-            let (yi, vi, ai) = (x[1 + d], x[4 + d], x[7 + d]);
-            let (yj, vj, aj) = (x[10 + d], x[13 + d], x[16 + d]);
+            let (yi, vi, ai) = (x[from.pose[d]], x[from.velocity[d]], x[from.acceleration[d]]);
+            let (yj, vj, aj) = (x[to.pose[d]], x[to.velocity[d]], x[to.acceleration[d]]);
             out[d] = yj - yi - h * vi - h2_6 * (ai + ai + aj);
             out[3 + d] = vj - vi - half_h * (ai + aj);
         }
     }
     fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
         // The step h = T/N multiplies velocities and accelerations, h² the accelerations.
-        let mut pairs = vec![(0, 0)];
-        pairs.extend((0..3).flat_map(|d| [4 + d, 7 + d, 16 + d]).map(|v| (0, v)));
+        let t = [self.duration];
+        let mut pairs = pairs_within(&t);
+        for group in [self.from.velocity, self.from.acceleration, self.to.acceleration] {
+            pairs.extend(pairs_between(&t, &group));
+        }
         Some(pairs)
     }
 }
 
-/// Trapezoidal integration of a free end-effector's polar coordinates over one interval.
-/// Local variables: `[T, β_i, ρ_i, β̇_i, ρ̇_i, β_j, ρ_j, β̇_j, ρ̇_j]`.
+/// Trapezoidal integration of a free end-effector's polar coordinates `[β, ρ, β̇, ρ̇]` over one
+/// interval: local variables the phase's duration `T` and the polar coordinates at both ends.
 pub(crate) struct FreeIntegration {
     pub knots: f64,
+    pub duration: usize,
+    pub from: [usize; 4],
+    pub to: [usize; 4],
 }
 
 impl Residual for FreeIntegration {
     fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
-        let half_h = x[0] * (0.5 / self.knots);
+        let half_h = x[self.duration] * (0.5 / self.knots);
         for d in 0..2 {
-            out[d] = x[5 + d] - x[1 + d] - half_h * (x[3 + d] + x[7 + d]);
+            out[d] = x[self.to[d]] - x[self.from[d]] - half_h * (x[self.from[2 + d]] + x[self.to[2 + d]]);
         }
     }
     fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
-        Some(vec![(0, 3), (0, 4), (0, 7), (0, 8)])
+        let rates = [self.from[2], self.from[3], self.to[2], self.to[3]];
+        Some(pairs_between(&[self.duration], &rates))
     }
+}
+
+/// Where a contact's angle and cone coefficients sit among a block's local variables.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ContactAt {
+    pub beta: usize,
+    pub coefficients: [usize; 2],
+}
+
+/// Where the partner's view of the object sits: position `[x, z]` and velocity.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PartnerAt {
+    pub position: [usize; 2],
+    pub velocity: [usize; 3],
 }
 
 /// Partner-aware object dynamics at one knot (SPEC §1), with the contact forces in the vertex
 /// form of the friction cone at the contact's polar angle.
 ///
-/// Local variables: `[φ, ÿ_x, ÿ_z, ÿ_φ]`, then, with a partner, `[x, z, ẏ_x, ẏ_z, ẏ_φ]`, then per
-/// contact `[β, a₁, a₂]`. Rows (N, N, N·m):
+/// Local variables: `φ` and the acceleration, with a partner the position and velocity it
+/// feels, and per contact its angle and cone coefficients. Rows (N, N, N·m):
 /// `M ÿ_x − Σf_x − λ_x`, `M (ÿ_z + g) − Σf_z − λ_z`, `J ÿ_φ − Σ (c − y) × f − λ_τ`.
 pub(crate) struct Dynamics {
     pub spline: Arc<PolarSpline>,
@@ -71,61 +115,60 @@ pub(crate) struct Dynamics {
     pub mass: f64,
     pub inertia: f64,
     pub gravity: f64,
-    pub partner: Option<PartnerParams>,
-    pub contacts: usize,
-}
-
-impl Dynamics {
-    /// Index of the first contact's `β` in the local variables.
-    pub fn contact_offset(&self) -> usize {
-        if self.partner.is_some() { 9 } else { 4 }
-    }
+    pub partner: Option<(PartnerParams, PartnerAt)>,
+    pub phi: usize,
+    pub acceleration: [usize; 3],
+    pub contacts: Vec<ContactAt>,
 }
 
 impl Residual for Dynamics {
     fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
-        let phi = x[0];
+        let phi = x[self.phi];
         let (s, c) = phi.sin_cos();
         let zero = T::from(0.0);
         let (mut fx, mut fz, mut torque) = (zero, zero, zero);
-        let base = self.contact_offset();
-        for k in 0..self.contacts {
-            let (beta, a1, a2) = (x[base + 3 * k], x[base + 3 * k + 1], x[base + 3 * k + 2]);
-            let b = self.spline.boundary(beta);
+        for contact in &self.contacts {
+            let [a1, a2] = contact.coefficients.map(|a| x[a]);
+            let b = self.spline.boundary(x[contact.beta]);
             let f = self.cone.force(b.normal, [a1, a2]);
             // The torque about the centre of mass is the same in the object and world frames.
             torque += b.point.cross(f);
             fx += f.x * c - f.z * s;
             fz += f.x * s + f.z * c;
         }
-        if let Some(p) = &self.partner {
-            let w = p.wrench([x[4], x[5], phi], [x[6], x[7], x[8]]);
+        if let Some((p, at)) = &self.partner {
+            let [px, pz] = at.position.map(|v| x[v]);
+            let w = p.wrench([px, pz, phi], at.velocity.map(|v| x[v]));
             fx += w[0];
             fz += w[1];
             torque += w[2];
         }
-        out[0] = x[1] * self.mass - fx;
-        out[1] = (x[2] + self.gravity) * self.mass - fz;
-        out[2] = x[3] * self.inertia - torque;
+        let [ax, az, aphi] = self.acceleration.map(|v| x[v]);
+        out[0] = ax * self.mass - fx;
+        out[1] = (az + self.gravity) * self.mass - fz;
+        out[2] = aphi * self.inertia - torque;
     }
     fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
         // Accelerations and the partner's terms are linear; each contact couples φ, its angle
         // and its coefficients (which enter linearly).
-        let mut pairs = vec![(0, 0)];
-        let base = self.contact_offset();
-        for k in 0..self.contacts {
-            let (beta, a1, a2) = (base + 3 * k, base + 3 * k + 1, base + 3 * k + 2);
-            pairs.extend([(0, beta), (0, a1), (0, a2), (beta, beta), (beta, a1), (beta, a2)]);
+        let mut pairs = pairs_within(&[self.phi]);
+        for contact in &self.contacts {
+            let [a1, a2] = contact.coefficients;
+            pairs.extend(pairs_between(&[self.phi], &[contact.beta, a1, a2]));
+            pairs.extend(pairs_between(&[contact.beta], &[contact.beta, a1, a2]));
         }
         Some(pairs)
     }
 }
 
-/// World position of an end-effector inside the workspace box. Local variables
-/// `[x, z, φ, β]` in contact (the point is on the surface) or `[x, z, φ, β, ρ]` in free motion.
+/// World position of an end-effector inside the workspace box. Local variables: the object's
+/// pose, the end-effector's angle and, in free motion, its radius (in contact the point is on
+/// the surface).
 pub(crate) struct WorkspacePosition {
     pub spline: Arc<PolarSpline>,
-    pub free: bool,
+    pub pose: [usize; 3],
+    pub beta: usize,
+    pub rho: Option<usize>,
 }
 
 /// The end-effector's position in the object frame.
@@ -138,48 +181,55 @@ pub(crate) fn local_point<T: Scalar>(spline: &PolarSpline, beta: T, rho: Option<
 
 impl Residual for WorkspacePosition {
     fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
-        let q = local_point(&self.spline, x[3], self.free.then(|| x[4]));
-        let w = q.rotated(x[2]);
-        out[0] = x[0] + w.x;
-        out[1] = x[1] + w.z;
+        let [px, pz, phi] = self.pose.map(|v| x[v]);
+        let q = local_point(&self.spline, x[self.beta], self.rho.map(|r| x[r]));
+        let w = q.rotated(phi);
+        out[0] = px + w.x;
+        out[1] = pz + w.z;
     }
     fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
-        let mut pairs = vec![(2, 2), (2, 3), (3, 3)];
-        if self.free {
-            pairs.extend([(2, 4), (3, 4)]);
-        }
+        // The point turns with φ: φ, β (and ρ) together; the translation is linear.
+        let mut nonlinear = vec![self.pose[2], self.beta];
+        nonlinear.extend(self.rho);
+        let mut pairs = pairs_within(&nonlinear);
+        // ρ enters linearly in ρ·u(β) rotated by φ.
+        pairs.retain(|&(a, b)| Some(a) != self.rho || Some(b) != self.rho);
         Some(pairs)
     }
 }
 
-/// Clearance of a free end-effector from the surface along its ray: `ρ − r(β)`. Local
-/// variables `[β, ρ]`.
+/// Clearance of a free end-effector from the surface along its ray: `ρ − r(β)`.
 pub(crate) struct Clearance {
     pub spline: Arc<PolarSpline>,
+    pub beta: usize,
+    pub rho: usize,
 }
 
 impl Residual for Clearance {
     fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
-        out[0] = x[1] - self.spline.radius(x[0]);
+        out[0] = x[self.rho] - self.spline.radius(x[self.beta]);
     }
     fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
-        Some(vec![(0, 0)])
+        Some(pairs_within(&[self.beta]))
     }
 }
 
-/// A free end-effector at a make or break knot is at its contact point: local variables
-/// `[β_free, ρ_free, β_contact]`, rows `β_free − β_contact` and `ρ_free − r(β_contact)`.
+/// A free end-effector at a make or break knot is at its contact point: rows
+/// `β_free − β_contact` and `ρ_free − r(β_contact)`.
 pub(crate) struct Junction {
     pub spline: Arc<PolarSpline>,
+    pub beta_free: usize,
+    pub rho_free: usize,
+    pub beta_contact: usize,
 }
 
 impl Residual for Junction {
     fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
-        out[0] = x[0] - x[2];
-        out[1] = x[1] - self.spline.radius(x[2]);
+        out[0] = x[self.beta_free] - x[self.beta_contact];
+        out[1] = x[self.rho_free] - self.spline.radius(x[self.beta_contact]);
     }
     fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
-        Some(vec![(2, 2)])
+        Some(pairs_within(&[self.beta_contact]))
     }
 }
 

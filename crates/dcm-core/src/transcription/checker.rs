@@ -89,16 +89,17 @@ pub fn check_plan(plan: &Plan, spec: &SegmentSpec) -> CheckReport {
         r.refused = Some("the plan's end-effectors differ from the task's".into());
         return r;
     }
-    let spline = spec.object.shape.spline();
-    let cone = spec.object.friction_cone();
-    let object = &spec.object;
+    r.dynamics = dynamics_residual(plan, spec);
+    check_end_effectors(plan, spec, &mut r);
+    r.time = time_violation(plan, spec);
+    r.start = start_error(plan, spec);
+    r
+}
 
-    // Object-frame position, polar angle and radius of each end-effector at each knot.
-    let local = |k: usize, e: usize| -> (Vec2, f64) {
-        let knot = &plan.knots[k];
-        let q = (knot.end_effectors[e].position - Vec2::new(knot.pose.x, knot.pose.z)).rotated(-knot.pose.phi);
-        (q, q.z.atan2(q.x))
-    };
+/// The largest residual of the object's integration between knots, with the accelerations
+/// the plan's forces and the partner give (exact for an acceleration linear in time).
+fn dynamics_residual(plan: &Plan, spec: &SegmentSpec) -> f64 {
+    let object = &spec.object;
     let acceleration = |k: usize| -> [f64; 3] {
         let knot = &plan.knots[k];
         let contacts: Vec<AppliedForce<f64>> = knot
@@ -119,6 +120,7 @@ pub fn check_plan(plan: &Plan, spec: &SegmentSpec) -> CheckReport {
     };
 
     let n = plan.knots.len();
+    let mut worst = 0.0f64;
     let accelerations: Vec<[f64; 3]> = (0..n).map(acceleration).collect();
     for i in 0..n.saturating_sub(1) {
         let (a, b) = (&plan.knots[i], &plan.knots[i + 1]);
@@ -129,10 +131,25 @@ pub fn check_plan(plan: &Plan, spec: &SegmentSpec) -> CheckReport {
             let pose_residual =
                 yb[d] - ya[d] - h * va[d] - h * h / 6.0 * (2.0 * accelerations[i][d] + accelerations[i + 1][d]);
             let velocity_residual = vb[d] - va[d] - 0.5 * h * (accelerations[i][d] + accelerations[i + 1][d]);
-            r.dynamics = r.dynamics.max(pose_residual.abs()).max(velocity_residual.abs());
+            worst = worst.max(pose_residual.abs()).max(velocity_residual.abs());
         }
     }
 
+    worst
+}
+
+/// Per end-effector and knot: inside the workspace; in contact on the surface, sticking, in
+/// the friction cone within the force bound; free clear of the surface and without force.
+fn check_end_effectors(plan: &Plan, spec: &SegmentSpec, r: &mut CheckReport) {
+    let spline = spec.object.shape.spline();
+    let cone = spec.object.friction_cone();
+    let n = plan.knots.len();
+    // Object-frame position and polar angle of each end-effector at each knot.
+    let local = |k: usize, e: usize| -> (Vec2, f64) {
+        let knot = &plan.knots[k];
+        let q = (knot.end_effectors[e].position - Vec2::new(knot.pose.x, knot.pose.z)).rotated(-knot.pose.phi);
+        (q, q.z.atan2(q.x))
+    };
     let ws = spec.workspace;
     for e in 0..spec.sides.len() {
         let mut run_angle: Option<f64> = None;
@@ -173,28 +190,42 @@ pub fn check_plan(plan: &Plan, spec: &SegmentSpec) -> CheckReport {
         }
     }
     r.clearance = r.clearance.max(0.0);
+}
 
+/// The largest violation of the phase bounds and the total time, and of the phases tiling the
+/// knots' span.
+fn time_violation(plan: &Plan, spec: &SegmentSpec) -> f64 {
+    let n = plan.knots.len();
+    let mut worst = 0.0f64;
     let mut total = 0.0;
     for p in &plan.phases {
         let max = if p.in_contact.iter().all(|c| *c) { spec.time.max_contact_phase } else { spec.time.max_free_phase };
-        r.time = r.time.max(spec.time.min_phase - p.duration).max(p.duration - max);
+        worst = worst.max(spec.time.min_phase - p.duration).max(p.duration - max);
         total += p.duration;
     }
-    r.time = r.time.max(total - spec.time.max_total).max(0.0);
+    worst = worst.max(total - spec.time.max_total).max(0.0);
 
     // The phases tile the knots' span.
     if let (Some(first_phase), Some(last_phase)) = (plan.phases.first(), plan.phases.last()) {
         let (t0, t1) = (plan.knots[0].t, plan.knots[n - 1].t);
-        r.time = r.time.max((first_phase.start - t0).abs()).max((last_phase.start + last_phase.duration - t1).abs());
+        worst = worst.max((first_phase.start - t0).abs()).max((last_phase.start + last_phase.duration - t1).abs());
         for w in plan.phases.windows(2) {
-            r.time = r.time.max((w[0].start + w[0].duration - w[1].start).abs());
+            worst = worst.max((w[0].start + w[0].duration - w[1].start).abs());
         }
     }
 
+    worst
+}
+
+/// How far the plan's first knot is from the segment's start: the object's state and where
+/// the end-effectors are.
+fn start_error(plan: &Plan, spec: &SegmentSpec) -> f64 {
+    let spline = spec.object.shape.spline();
+    let mut worst = 0.0f64;
     let first = &plan.knots[0];
     let (s, v) = (spec.start.state.pose.to_array(), spec.start.state.velocity.to_array());
     for d in 0..3 {
-        r.start = r.start.max((first.pose.to_array()[d] - s[d]).abs()).max((first.velocity.to_array()[d] - v[d]).abs());
+        worst = worst.max((first.pose.to_array()[d] - s[d]).abs()).max((first.velocity.to_array()[d] - v[d]).abs());
     }
     // The end-effectors start where the segment says they are.
     let start_pose = spec.start.state.pose;
@@ -204,7 +235,7 @@ pub fn check_plan(plan: &Plan, spec: &SegmentSpec) -> CheckReport {
             super::EndEffectorStart::Free { beta, rho } => Vec2::polar(beta).scale(rho),
         };
         let expected = Vec2::new(start_pose.x, start_pose.z) + local.rotated(start_pose.phi);
-        r.start = r.start.max((first.end_effectors[e].position - expected).norm());
+        worst = worst.max((first.end_effectors[e].position - expected).norm());
     }
-    r
+    worst
 }

@@ -10,6 +10,7 @@
 //! rates per knot, integrated trapezoidally, kept clear of the surface, and joined to the
 //! contact points where it breaks and makes contact.
 
+mod assemble;
 mod blocks;
 mod checker;
 mod primitive;
@@ -28,11 +29,10 @@ use crate::geometry::{PolarSpline, Vec2};
 use crate::model::{
     Carrying, Corridor, Goal, Object, PartnerParams, Pose, Side, State, Structure, Task, TimeBounds, Twist, Workspace,
 };
-use crate::nlp::{Problem, ProblemBuilder, ProblemError, Settings, SolveResult, solver_for};
+use crate::nlp::{Problem, ProblemError, Settings, SolveResult, solver_for};
 use crate::plan::{
     EndEffectorKnot, Knot, PLAN_FORMAT_VERSION, PhaseTiming, Plan, Segment as PlanSegment, SegmentOrigin, SolverStats,
 };
-use blocks::*;
 
 /// How an end-effector is at the start of a segment.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -49,6 +49,15 @@ pub enum EndEffectorStart {
         /// Distance from the centre of mass (m).
         rho: f64,
     },
+}
+
+impl EndEffectorStart {
+    /// The polar angle, in contact or free.
+    pub fn beta(&self) -> f64 {
+        match *self {
+            EndEffectorStart::Contact { beta } | EndEffectorStart::Free { beta, .. } => beta,
+        }
+    }
 }
 
 /// Where a segment starts: the object's state and each end-effector's.
@@ -199,16 +208,6 @@ impl TranscriptionOptions {
             max_knot_interval: Some(dt),
             ..Self::default()
         }
-    }
-}
-
-/// A cost on the change of an object quantity (pose, acceleration) between consecutive knots,
-/// `w (Δx² + Δz² + r̄² Δφ²)` per interval, named `name/i`.
-fn add_consecutive_cost(b: &mut ProblemBuilder, name: &str, per_knot: &[[usize; 3]], weight: f64, r_bar: f64) {
-    for (i, pair) in per_knot.windows(2).enumerate() {
-        let mut vars = pair[0].to_vec();
-        vars.extend(pair[1]);
-        b.add_cost(&format!("{name}/{i}"), &vars, PathCost { weights: vec![weight, weight, weight * r_bar * r_bar] });
     }
 }
 
@@ -446,468 +445,13 @@ pub struct SegmentSolution {
     pub end: Option<SegmentStart>,
 }
 
-fn runs_of(row: &[bool]) -> Vec<(bool, usize, usize)> {
-    let mut runs: Vec<(bool, usize, usize)> = Vec::new();
-    for (p, &c) in row.iter().enumerate() {
-        match runs.last_mut() {
-            Some(last) if last.0 == c => last.2 = p,
-            _ => runs.push((c, p, p)),
-        }
-    }
-    runs
-}
-
 impl Segment {
-    /// Builds the NLP of a segment.
+    /// Builds the NLP of a segment (`assemble.rs`: each variable set, constraint set and cost
+    /// term in turn).
     pub fn new(spec: SegmentSpec, options: TranscriptionOptions) -> Result<Self, TranscriptionError> {
-        let k = spec.sides.len();
-        let phases = spec.structure.phase_count();
-        if k == 0 || spec.structure.rows.len() != k {
-            return Err(TranscriptionError::Structure(format!(
-                "{} rows for {k} end-effectors",
-                spec.structure.rows.len()
-            )));
-        }
-        for (row, side) in spec.structure.rows.iter().zip(&spec.sides) {
-            if row.end_effector != *side {
-                return Err(TranscriptionError::Structure(format!(
-                    "rows must follow the end-effectors' order ({side} expected)"
-                )));
-            }
-            if row.in_contact.len() != phases {
-                return Err(TranscriptionError::Structure("rows of different lengths".into()));
-            }
-        }
-        if phases == 0 || phases > crate::model::MAX_PHASES {
-            return Err(TranscriptionError::Structure(format!(
-                "needs between 1 and {} phases, got {phases}",
-                crate::model::MAX_PHASES
-            )));
-        }
-        if spec.start.end_effectors.len() != k {
-            return Err(TranscriptionError::Start(format!(
-                "{} end-effector states for {k} end-effectors",
-                spec.start.end_effectors.len()
-            )));
-        }
-        if options.knots_per_phase < 2 || options.knots_per_phase > crate::model::MAX_KNOTS_PER_PHASE {
-            return Err(TranscriptionError::Structure(format!(
-                "knots per phase {} out of range",
-                options.knots_per_phase
-            )));
-        }
-        if !(0.0..1.0).contains(&options.friction_margin) {
-            return Err(TranscriptionError::Structure(format!(
-                "friction margin {} is not in [0, 1)",
-                options.friction_margin
-            )));
-        }
-        if let Some(c) = options.object_corridor
-            && !(c.half_width.is_finite() && c.half_width > 0.0 && c.angle_margin.is_finite() && c.angle_margin >= 0.0)
-        {
-            return Err(TranscriptionError::Structure(format!(
-                "object corridor: half-width {} must be positive and angle margin {} not negative",
-                c.half_width, c.angle_margin
-            )));
-        }
-        if let Some(c) = options.carrying {
-            let positive = |v: f64| v.is_finite() && v > 0.0;
-            let non_negative = |v: f64| v.is_finite() && v >= 0.0;
-            if !(positive(c.max_speed)
-                && positive(c.max_turn_rate)
-                && non_negative(c.min_free_phase)
-                && non_negative(c.duration_weight)
-                && non_negative(c.smoothness_weight))
-            {
-                return Err(TranscriptionError::Structure(format!(
-                    "carrying: speed and turning rate must be positive, the least flight and the weights not negative, got {c:?}"
-                )));
-            }
-        }
-        if let Some(dt) = options.max_knot_interval
-            && !(dt > 0.0 && dt.is_finite())
-        {
-            return Err(TranscriptionError::Structure(format!("max knot interval {dt} is not positive")));
-        }
-        if options.max_rate.is_nan() || options.max_rate <= 0.0 {
-            return Err(TranscriptionError::Structure(format!("max rate {} is not positive", options.max_rate)));
-        }
-        let t = spec.time;
-        if !(t.min_phase > 0.0
-            && t.min_phase <= t.max_contact_phase
-            && t.min_phase <= t.max_free_phase
-            && t.max_total > 0.0)
-        {
-            return Err(TranscriptionError::Structure(format!(
-                "time bounds are not intervals (min phase {}, max contact phase {}, max free phase {}, total {})",
-                t.min_phase, t.max_contact_phase, t.max_free_phase, t.max_total
-            )));
-        }
-        if !spec.contact_windows.is_empty() && spec.contact_windows.len() != k {
-            return Err(TranscriptionError::Structure(format!(
-                "{} contact windows for {k} end-effectors",
-                spec.contact_windows.len()
-            )));
-        }
-        for (e, window) in spec.contact_windows.iter().enumerate() {
-            if let Some([lo, hi]) = *window
-                && !(lo.is_finite() && hi.is_finite() && lo < hi)
-            {
-                return Err(TranscriptionError::Structure(format!(
-                    "contact window [{lo}, {hi}] for the {} end-effector is not an interval",
-                    spec.sides[e]
-                )));
-            }
-        }
-        let n = options.knots_per_phase;
-        let knots = phases * n + 1;
+        assemble::validate(&spec, &options)?;
         let spline = Arc::new(spec.object.shape.spline().clone());
-        let cone = planning_cone(&spec, &options);
-        let mut b = ProblemBuilder::new();
-        let inf = f64::INFINITY;
-
-        // Phase durations.
-        let (mut lo_t, mut hi_t) = (Vec::new(), Vec::new());
-        for p in 0..phases {
-            let all_contact = spec.structure.rows.iter().all(|r| r.in_contact[p]);
-            let max = if all_contact { spec.time.max_contact_phase } else { spec.time.max_free_phase };
-            let max = options.max_knot_interval.map_or(max, |dt| max.min(dt * n as f64));
-            let min_phase = spec.time.min_phase.min(max);
-            // A flight long enough for the hand to be lifted off and landed under impedance
-            // control.
-            let min = match options.carrying {
-                Some(c) if !all_contact => min_phase.max(c.min_free_phase).min(max),
-                _ => min_phase,
-            };
-            lo_t.push(min);
-            hi_t.push(max);
-        }
-        let t0: Vec<f64> = lo_t.iter().zip(&hi_t).map(|(l, h)| 1.0f64.clamp(*l, *h)).collect();
-        let durations = b.add_variables("durations", &lo_t, &hi_t, &t0).indices();
-
-        // Object: pose, velocity, acceleration per knot; the start fixed.
-        let start = spec.start.state;
-        let (sp, sv) = (start.pose.to_array(), start.velocity.to_array());
-        let mut object_set =
-            |name: &str, fixed: Option<[f64; 3]>, init: [f64; 3], bound: [f64; 3]| -> Vec<[usize; 3]> {
-                let mut lo: Vec<f64> = (0..3 * knots).map(|i| -bound[i % 3]).collect();
-                let mut hi: Vec<f64> = (0..3 * knots).map(|i| bound[i % 3]).collect();
-                if let Some(f) = fixed {
-                    lo[..3].copy_from_slice(&f);
-                    hi[..3].copy_from_slice(&f);
-                }
-                let initial: Vec<f64> = (0..3 * knots).map(|i| init[i % 3]).collect();
-                let r = b.add_variables(name, &lo, &hi, &initial);
-                (0..knots).map(|i| [r.at(3 * i), r.at(3 * i + 1), r.at(3 * i + 2)]).collect()
-            };
-        // A carried object's speed and turning rate within what a person accepts; the start is
-        // fixed wherever it is.
-        let rate = options.max_rate;
-        let speed = match options.carrying {
-            Some(c) => [c.max_speed.min(rate), c.max_speed.min(rate), c.max_turn_rate.min(rate)],
-            None => [rate; 3],
-        };
-        let pose = object_set("pose", Some(sp), sp, [inf; 3]);
-        let velocity = object_set("velocity", Some(sv), sv, speed);
-        let acceleration = object_set("acceleration", None, [0.0; 3], [inf; 3]);
-
-        // End-effector runs.
-        let r_bar = spline.max_radius();
-        let mut runs: Vec<Vec<Run>> = Vec::with_capacity(k);
-        for (e, row) in spec.structure.rows.iter().enumerate() {
-            let mut ee_runs = Vec::new();
-            let last_beta = match spec.start.end_effectors[e] {
-                EndEffectorStart::Contact { beta } | EndEffectorStart::Free { beta, .. } => beta,
-            };
-            let groups = runs_of(&row.in_contact);
-            for (g, &(contact, p0, p1)) in groups.iter().enumerate() {
-                let (k0, k1) = (p0 * n, (p1 + 1) * n);
-                let name = format!("{}/run{g}", spec.sides[e]);
-                if contact {
-                    let (lo, hi) = match (p0, spec.start.end_effectors[e]) {
-                        (0, EndEffectorStart::Contact { beta }) => (beta, beta),
-                        (0, EndEffectorStart::Free { .. }) => {
-                            return Err(TranscriptionError::Start(format!(
-                                "the {} end-effector starts free but the structure has it in contact in the first phase",
-                                spec.sides[e]
-                            )));
-                        }
-                        _ => match spec.contact_windows.get(e).copied().flatten() {
-                            Some([lo, hi]) if g + 1 == groups.len() => (lo, hi),
-                            _ => (-inf, inf),
-                        },
-                    };
-                    let beta = b.add_variables(&format!("{name}/beta"), &[lo], &[hi], &[last_beta.clamp(lo, hi)]).at(0);
-                    let count = k1 - k0 + 1;
-                    let mut f_hi = vec![spec.max_force; 2 * count];
-                    if options.zero_force_at_switch {
-                        if g > 0 {
-                            f_hi[0] = 0.0;
-                            f_hi[1] = 0.0;
-                        }
-                        if g + 1 < groups.len() {
-                            f_hi[2 * count - 2] = 0.0;
-                            f_hi[2 * count - 1] = 0.0;
-                        }
-                    }
-                    let r =
-                        b.add_variables(&format!("{name}/forces"), &vec![0.0; 2 * count], &f_hi, &vec![0.0; 2 * count]);
-                    let forces = (0..count).map(|i| [r.at(2 * i), r.at(2 * i + 1)]).collect();
-                    ee_runs.push(Run::Contact { phases: (p0, p1), knots: (k0, k1), beta, forces });
-                } else {
-                    let count = k1 - k0 + 1;
-                    // A free run that starts the segment starts where the end-effector is: at
-                    // its free position, or at its contact point (a release at t = 0).
-                    let (b0, rho0) = match spec.start.end_effectors[e] {
-                        EndEffectorStart::Free { beta, rho } if p0 == 0 => (beta, rho),
-                        EndEffectorStart::Contact { beta } if p0 == 0 => (beta, spline.radius(beta)),
-                        _ => (last_beta, spline.radius(last_beta) + 2.0 * spec.free_margin),
-                    };
-                    let mut lo = Vec::with_capacity(4 * count);
-                    let mut hi = Vec::with_capacity(4 * count);
-                    let mut init = Vec::with_capacity(4 * count);
-                    for i in 0..count {
-                        let fixed = i == 0 && p0 == 0;
-                        // A soft switch: a free run leaves and reaches the surface at rest
-                        // relative to it, so a hand is not thrown onto the object at the make.
-                        let at_switch = (i == 0 && g > 0) || (i + 1 == count && g + 1 < groups.len());
-                        let rate = if options.soft_switch && at_switch { 0.0 } else { options.max_rate };
-                        if fixed {
-                            lo.extend([b0, rho0, -rate, -rate]);
-                            hi.extend([b0, rho0, rate, rate]);
-                        } else {
-                            lo.extend([-inf, 0.0, -rate, -rate]);
-                            hi.extend([inf, 10.0 * r_bar + 1.0, rate, rate]);
-                        }
-                        init.extend([b0, rho0, 0.0, 0.0]);
-                    }
-                    let r = b.add_variables(&format!("{name}/polar"), &lo, &hi, &init);
-                    let polar =
-                        (0..count).map(|i| [r.at(4 * i), r.at(4 * i + 1), r.at(4 * i + 2), r.at(4 * i + 3)]).collect();
-                    ee_runs.push(Run::Free { phases: (p0, p1), knots: (k0, k1), polar });
-                }
-            }
-            runs.push(ee_runs);
-        }
-        let layout = Layout { phases, intervals: n, durations: durations.clone(), pose, velocity, acceleration, runs };
-
-        // Object integration per interval.
-        for i in 0..knots - 1 {
-            let p = layout.phase_of_interval(i);
-            let mut vars = vec![durations[p]];
-            for kk in [i, i + 1] {
-                vars.extend(layout.pose[kk]);
-                vars.extend(layout.velocity[kk]);
-                vars.extend(layout.acceleration[kk]);
-            }
-            b.add_equality(&format!("integration/{i}"), &vars, &[0.0; 6], ObjectIntegration { knots: n as f64 });
-        }
-        // Dynamics per knot.
-        for kk in 0..knots {
-            let mut vars = vec![layout.pose[kk][2]];
-            vars.extend(layout.acceleration[kk]);
-            if spec.partner.is_some() {
-                vars.extend([layout.pose[kk][0], layout.pose[kk][1]]);
-                vars.extend(layout.velocity[kk]);
-            }
-            let mut contacts = 0;
-            for e in 0..k {
-                if let Some((beta, [a1, a2])) = layout.contact_at(e, kk) {
-                    vars.extend([beta, a1, a2]);
-                    contacts += 1;
-                }
-            }
-            let block = Dynamics {
-                spline: spline.clone(),
-                cone,
-                mass: spec.object.mass,
-                inertia: spec.object.inertia,
-                gravity: spec.gravity,
-                partner: spec.partner,
-                contacts,
-            };
-            b.add_equality(&format!("dynamics/{kk}"), &vars, &[0.0; 3], block);
-        }
-        // End-effectors.
-        let ws = spec.workspace;
-        for e in 0..k {
-            let runs_e = layout.runs[e].clone();
-            for (g, run) in runs_e.iter().enumerate() {
-                let Run::Free { knots: (k0, k1), polar, .. } = run else { continue };
-                for i in *k0..*k1 {
-                    let p = layout.phase_of_interval(i);
-                    let (a, c) = (polar[i - k0], polar[i + 1 - k0]);
-                    let mut vars = vec![durations[p]];
-                    vars.extend(a);
-                    vars.extend(c);
-                    b.add_equality(
-                        &format!("{}/free_integration/{i}", spec.sides[e]),
-                        &vars,
-                        &[0.0; 2],
-                        FreeIntegration { knots: n as f64 },
-                    );
-                    b.add_cost(
-                        &format!("{}/free_path/{i}", spec.sides[e]),
-                        &[a[0], a[1], c[0], c[1]],
-                        PathCost {
-                            weights: vec![options.weights.free_path * r_bar * r_bar, options.weights.free_path],
-                        },
-                    );
-                    // Smooth flights: the trapezoidal rule admits rates that alternate from knot
-                    // to knot (a hand path the executor cannot follow).
-                    if let Some(ws) = options.carrying.map(|c| c.smoothness_weight).filter(|w| *w > 0.0) {
-                        b.add_cost(
-                            &format!("{}/free_smoothness/{i}", spec.sides[e]),
-                            &[a[2], a[3], c[2], c[3]],
-                            PathCost { weights: vec![ws * r_bar * r_bar, ws] },
-                        );
-                    }
-                }
-                let previous = g.checked_sub(1).and_then(|h| match &runs_e[h] {
-                    Run::Contact { beta, .. } => Some(*beta),
-                    Run::Free { .. } => None,
-                });
-                let next = match runs_e.get(g + 1) {
-                    Some(Run::Contact { beta, .. }) => Some(*beta),
-                    _ => None,
-                };
-                for (i, q) in polar.iter().enumerate() {
-                    let knot = k0 + i;
-                    let junction = if i == 0 {
-                        previous
-                    } else if knot == *k1 {
-                        next
-                    } else {
-                        None
-                    };
-                    let fixed_start = knot == 0;
-                    if let Some(beta_c) = junction {
-                        b.add_equality(
-                            &format!("{}/junction/{knot}", spec.sides[e]),
-                            &[q[0], q[1], beta_c],
-                            &[0.0; 2],
-                            Junction { spline: spline.clone() },
-                        );
-                    } else if !fixed_start {
-                        b.add_constraint(
-                            &format!("{}/clearance/{knot}", spec.sides[e]),
-                            &[q[0], q[1]],
-                            &[spec.free_margin],
-                            &[inf],
-                            Clearance { spline: spline.clone() },
-                        );
-                    }
-                }
-            }
-            for kk in 0..knots {
-                let [x, z, phi] = layout.pose[kk];
-                let (vars, free) = match (layout.contact_at(e, kk), layout.free_at(e, kk)) {
-                    (Some((beta, _)), _) => (vec![x, z, phi, beta], false),
-                    (None, Some(q)) => (vec![x, z, phi, q[0], q[1]], true),
-                    (None, None) => continue,
-                };
-                b.add_constraint(
-                    &format!("{}/workspace/{kk}", spec.sides[e]),
-                    &vars,
-                    &[ws.x[0], ws.z[0]],
-                    &[ws.x[1], ws.z[1]],
-                    WorkspacePosition { spline: spline.clone(), free },
-                );
-                if let Some((_, a)) = layout.contact_at(e, kk) {
-                    b.add_cost(
-                        &format!("{}/force/{kk}", spec.sides[e]),
-                        &a,
-                        ForceCost { weight: options.weights.force },
-                    );
-                }
-            }
-        }
-        // Time, path, goal.
-        b.add_constraint("total_time", &durations, &[-inf], &[spec.time.max_total], TotalTime);
-        let w = options.weights;
-        add_consecutive_cost(&mut b, "object_path", &layout.pose, w.object_path, r_bar);
-        if let Some(c) = options.carrying {
-            if c.duration_weight > 0.0 {
-                b.add_cost("duration", &durations, DurationCost { weight: c.duration_weight });
-            }
-            if c.smoothness_weight > 0.0 {
-                add_consecutive_cost(&mut b, "smoothness", &layout.acceleration, c.smoothness_weight, r_bar);
-            }
-        }
-        let last = knots - 1;
-        if w.object_tracking > 0.0 {
-            let (a, g) = (spec.start.state.pose.to_array(), spec.goal.pose.to_array());
-            for kk in 1..last {
-                let s = kk as f64 / last as f64;
-                b.add_cost(
-                    &format!("object_tracking/{kk}"),
-                    &layout.pose[kk],
-                    PoseTrackingCost {
-                        reference: std::array::from_fn(|d| a[d] + s * (g[d] - a[d])),
-                        weights: [w.object_tracking, w.object_tracking, w.object_tracking * r_bar * r_bar],
-                    },
-                );
-            }
-        }
-        if let Some(c) = options.object_corridor {
-            let (a, g) = (spec.start.state.pose, spec.goal.pose);
-            let [from, to] = options.corridor_way.unwrap_or([a.to_array(), g.to_array()]);
-            for kk in 1..knots {
-                let (corridor, mut lo, mut hi) =
-                    ObjectCorridor::new([from[0], from[1], a.phi], [to[0], to[1], g.phi], c.half_width, c.angle_margin);
-                // The orientation within the margin of what the segment and the whole way turn
-                // through: a partner turning the object towards the goal may carry it on while
-                // a hand is off.
-                lo[2] = lo[2].min(from[2].min(to[2]) - c.angle_margin);
-                hi[2] = hi[2].max(from[2].max(to[2]) + c.angle_margin);
-                b.add_constraint(&format!("object_corridor/{kk}"), &layout.pose[kk], &lo, &hi, corridor);
-            }
-        }
-        let mut final_vars = layout.pose[last].to_vec();
-        final_vars.extend(layout.velocity[last]);
-        let g = spec.goal;
-        let goal = [g.pose.x, g.pose.z, g.pose.phi, g.velocity.x, g.velocity.z, g.velocity.phi];
-        if g.as_constraint {
-            b.add_equality("goal", &final_vars, &[0.0; 6], GoalConstraint { goal });
-        } else {
-            b.add_cost(
-                "goal",
-                &final_vars,
-                GoalCost {
-                    goal,
-                    position_weight: w.goal_position,
-                    angle_weight: w.goal_angle,
-                    velocity_weight: w.goal_velocity,
-                },
-            );
-        }
-        if !spec.contact_targets.is_empty() && spec.contact_targets.len() != k {
-            return Err(TranscriptionError::Structure(format!(
-                "{} contact targets for {k} end-effectors",
-                spec.contact_targets.len()
-            )));
-        }
-        for (e, target) in spec.contact_targets.iter().enumerate() {
-            let Some(target) = *target else { continue };
-            let last = layout.runs[e].iter().rev().find_map(|r| match r {
-                Run::Contact { beta, .. } => Some(*beta),
-                Run::Free { .. } => None,
-            });
-            match last {
-                Some(beta) if target.is_finite() => b.add_cost(
-                    &format!("contact_target/{e}"),
-                    &[beta],
-                    ContactTargetCost { target, weight: w.contact_target },
-                ),
-                _ => {
-                    return Err(TranscriptionError::Structure(format!(
-                        "contact target {target} for the {} end-effector, which has no contact run or no finite target",
-                        spec.sides[e]
-                    )));
-                }
-            }
-        }
-        let problem = b.build()?;
+        let (problem, layout) = assemble::Assembly::new(&spec, &options, spline.clone()).build()?;
         Ok(Self { spec, options, spline, problem, layout })
     }
 
@@ -1146,14 +690,7 @@ impl Segment {
             })
             .collect();
         let end = times[times.len() - 1];
-        let stats = SolverStats {
-            status: result.status.name().to_string(),
-            iterations: result.iteration_count() as u32,
-            solve_ms: result.solve_ms,
-            objective: result.objective,
-            constraint_violation: result.kkt.primal,
-            variables: self.problem.num_variables() as u32,
-        };
+        let stats = SolverStats::of(result, self.problem.num_variables());
         Plan {
             format_version: PLAN_FORMAT_VERSION,
             task: self.spec.task.clone(),

@@ -319,6 +319,7 @@ fn a_hand_on_the_side_cannot_carry_the_object_alone_in_a_corridor() {
     assert!(drop > 0.05);
     let carried = solve(Some(Corridor { half_width: 0.05, angle_margin: 30f64.to_radians() }));
     assert!(carried.plan.is_none(), "{:?}", carried.result.status);
+    assert_eq!(carried.result.status, Status::Infeasible, "{}", carried.result.message);
 }
 
 /// With the carrying limits, a turn stays under the turning rate and the speed at every knot,

@@ -387,7 +387,20 @@ mod tests {
         assert!(refused.message.contains("version 9") && refused.request_id == 7, "{}", refused.message);
         let empty = pb::Request { kind: None, ..request };
         assert!(decode_request(&empty.encode_to_vec()).expect_err("empty").message.contains("request.kind"));
-        assert!(!DESCRIPTOR_SET.is_empty());
+    }
+
+    /// The descriptor set the MCAP channels carry as their schema decodes, and describes the
+    /// protocol's messages (Foxglove decodes the recordings with it).
+    #[test]
+    fn the_descriptor_set_describes_the_protocol() {
+        let set = <prost_types::FileDescriptorSet as prost::Message>::decode(DESCRIPTOR_SET).expect("a descriptor set");
+        let file = set.file.iter().find(|f| f.package() == "dcm.planner.v1").expect("the planner's file");
+        let messages: Vec<&str> = file.message_type.iter().map(|m| m.name()).collect();
+        for expected in ["Request", "Response", "PlanRequest", "PlanReply", "Plan", "Segment", "HealthReply"] {
+            assert!(messages.contains(&expected), "{expected} missing from {messages:?}");
+        }
+        let response = file.message_type.iter().find(|m| m.name() == "Response").expect("Response");
+        assert!(response.field.iter().any(|f| f.name() == "status"), "Response.status");
     }
 
     /// A small plan using every field: both hands, contact and free motion, set and unset
