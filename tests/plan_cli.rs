@@ -219,3 +219,17 @@ fn bench_execution_plans_executes_and_judges_every_task() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no_such_scenario"));
 }
+
+/// `dcm plan --deadline`: seconds in (0, 1e6] as in Python (0 is refused, no flag is none), and
+/// a plan not done by then stops DEADLINE_EXCEEDED (exit 1).
+#[test]
+fn a_deadline_is_seconds_and_stops_a_plan_that_takes_longer() {
+    let scenario = "examples/scenarios/dyadic_box_rotate_180.toml";
+    let out = dcm(&["plan", scenario, "--deadline", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("(0, 1e6]"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = dcm(&["plan", scenario, "--deadline", "0.000001", "--json"]);
+    assert_eq!(out.status.code(), Some(1));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(summary["status"], "DEADLINE_EXCEEDED", "{summary}");
+}

@@ -72,6 +72,7 @@ fn a_plan_file_is_executed_with_contacts_and_plotted() {
     }
     // The hands touch the object: contact forces were measured.
     assert!(summary["peak_contact_force"].as_f64().expect("present") > 1.0, "{summary}");
+    assert_eq!(summary["warnings"].as_array().map(Vec::len), Some(0), "the plan's own task: {summary}");
     assert!(std::fs::metadata(&png).expect("plot written").len() > 10_000);
 }
 
@@ -172,4 +173,19 @@ fn a_scenario_without_a_structure_is_refused_without_a_flag_sim_lacks() {
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("no [structure]") && !stderr.contains("--structure"), "{stderr}");
+}
+
+/// A plan simulated against another task of the same object (here a variant of its scenario)
+/// runs, and says so: on stderr and in the JSON's `warnings`.
+#[test]
+fn a_plan_simulated_against_another_task_says_so() {
+    let plan = box_plan();
+    let out = dcm(&["sim", plan.to_str().expect("path"), "--scenario", BOX, "--variant", "knots_8", "--json"]);
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    let summary = json(&out);
+    let warnings = summary["warnings"].as_array().expect("warnings");
+    assert_eq!(warnings.len(), 1, "{summary}");
+    let warning = warnings[0].as_str().expect("text");
+    assert!(warning.contains("box_translate_rotate") && warning.contains("knots_8"), "{warning}");
+    assert!(stderr.contains("warning:") && stderr.contains("knots_8"), "{stderr}");
 }

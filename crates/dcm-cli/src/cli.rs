@@ -28,8 +28,9 @@ enum Command {
         /// Structure of the motion, e.g. `left=CFC,right=CCC` (default: the scenario's).
         #[arg(long)]
         structure: Option<String>,
-        /// Intervals per phase (default: the scenario's).
-        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        /// Intervals per phase (default: the scenario's); `knots_per_phase` in Python and in
+        /// scenario files.
+        #[arg(long, visible_alias = "knots-per-phase", value_parser = clap::value_parser!(u32).range(1..=1000))]
         knots: Option<u32>,
         /// Solve this variant of the scenario instead of its base task.
         #[arg(long)]
@@ -37,9 +38,9 @@ enum Command {
         /// Iteration limit.
         #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..=100_000))]
         max_iterations: u32,
-        /// NLP method: `interior` (primal-dual interior point, the default) or `sqp` (SQP
-        /// over Clarabel).
-        #[arg(long, default_value = "interior", value_parser = ["interior", "sqp"])]
+        /// NLP method: `interior-point` (primal-dual interior point, the default; `interior`
+        /// says the same) or `sqp` (SQP over Clarabel); `method=` in Python.
+        #[arg(long, default_value = "interior-point", value_parser = ["interior-point", "interior", "sqp"])]
         method: String,
         /// SQP only: `exact` (exact Hessian made convex by augmentation and shift) or
         /// `block` (per-block convexified, slower to converge but steadier on whole paths).
@@ -87,6 +88,10 @@ enum Command {
         /// (2 cm and 2° from the goal, contact kept 95 %, peak ≤ 1.5 × planned + 10 N).
         #[arg(long)]
         verify: bool,
+        /// Seconds planning may take, in (0, 1e6]: a plan not done by then stops with
+        /// DEADLINE_EXCEEDED [default: no deadline].
+        #[arg(long, value_parser = deadline_seconds)]
+        deadline: Option<f64>,
     },
     /// The whole service in one run: a daemon (recording to MCAP), catalogue plans streamed
     /// from it, and a plan executed in dcm-sim against a partner whose goal switches mid-run,
@@ -129,9 +134,9 @@ enum Command {
         /// Plan this variant of the scenario.
         #[arg(long)]
         variant: Option<String>,
-        /// Seconds the daemon may take (0: no deadline).
-        #[arg(long, default_value_t = 0.0)]
-        deadline: f64,
+        /// Seconds the daemon may take, in (0, 1e6] [default: no deadline].
+        #[arg(long, value_parser = deadline_seconds)]
+        deadline: Option<f64>,
         /// Let both hands change their grip in one transition.
         #[arg(long)]
         simultaneous_regrasp: bool,
@@ -484,7 +489,7 @@ pub fn run() -> ExitCode {
                 let options = dcm_server::request::RequestOptions {
                     service,
                     variant,
-                    deadline_s: deadline,
+                    deadline_s: deadline.unwrap_or(0.0),
                     simultaneous_regrasp,
                     simulate,
                 };
@@ -511,9 +516,10 @@ pub fn run() -> ExitCode {
             }
             printed
         }
-        Command::Plan { scenario, variant, json, out, plot, simultaneous_regrasp, verify } => {
+        Command::Plan { scenario, variant, json, out, plot, simultaneous_regrasp, verify, deadline } => {
             let grid = dcm_search::GridSettings { simultaneous_regrasp, ..Default::default() };
-            plan(&scenario, variant.as_deref(), grid, verify, json, out.as_deref(), plot.as_deref())
+            let options = dcm_server::planning::PlanOptions { variant, grid, verify, deadline_s: deadline };
+            plan(&scenario, &options, json, out.as_deref(), plot.as_deref())
         }
         Command::Sim {
             input,
@@ -602,19 +608,18 @@ fn derivatives(scenario: &Path, options: &dcm_server::solve::SolveOptions, json:
 
 fn plan(
     scenario: &Path,
-    variant: Option<&str>,
-    grid: dcm_search::GridSettings,
-    verify: bool,
+    options: &dcm_server::planning::PlanOptions,
     json: bool,
     out: Option<&Path>,
     plot: Option<&Path>,
 ) -> ExitCode {
+    let variant = options.variant.as_deref();
     let mut progress = |line: &dcm_search::SegmentReport| {
         if !json {
             println!("{}", dcm_server::planning::progress_line(line));
         }
     };
-    let summary = match dcm_server::planning::plan(scenario, variant, grid, verify, &mut progress) {
+    let summary = match dcm_server::planning::plan(scenario, options, &mut progress) {
         Ok(s) => s,
         Err(e) => return failure(e),
     };
@@ -635,6 +640,9 @@ fn sim(input: &Path, options: &dcm_server::sim::SimOptions, json: bool, plot: Op
         Ok(summary) => summary,
         Err(e) => return failure(e),
     };
+    for warning in &summary.warnings {
+        eprintln!("warning: {warning}");
+    }
     let printed = print_result(&summary, json, dcm_server::sim::describe);
     if let Some(path) = plot
         && !written("plot", path, crate::plot::sim_overlay(&summary, path))
@@ -664,6 +672,14 @@ fn solve(
 }
 
 /// Prints the error that stopped a command.
+/// A deadline in seconds: in (0, 1e6] (no flag: none), as `deadline=` in Python.
+fn deadline_seconds(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 && s <= 1e6 => Ok(s),
+        _ => Err(format!("must be a number of seconds in (0, 1e6], got {text}")),
+    }
+}
+
 fn failure(e: impl std::fmt::Display) -> ExitCode {
     eprintln!("error: {e}");
     ExitCode::FAILURE

@@ -59,17 +59,34 @@ pub struct DemoSummary {
     pub plan: PathBuf,
 }
 
+/// The demo's scenarios, built into the binary so that `dcm demo` runs from any folder.
+const BUILT_IN: [(&str, &str); 2] = [
+    ("box_translate_rotate.toml", include_str!("../../../examples/scenarios/box_translate_rotate.toml")),
+    ("unsupported_rotation_90.toml", include_str!("../../../examples/scenarios/unsupported_rotation_90.toml")),
+];
+
+/// A scenario's text, its source name and the folder its relative paths start from: the file
+/// when it exists, else the built-in copy of a demo scenario of that file name.
+fn scenario_text(path: &Path) -> Result<(String, String, PathBuf), String> {
+    if path.exists() {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        let dir = path.parent().and_then(|p| std::fs::canonicalize(p).ok()).unwrap_or_default();
+        return Ok((text, path.display().to_string(), dir));
+    }
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    match BUILT_IN.iter().find(|(file, _)| *file == name) {
+        Some((_, text)) => Ok((text.to_string(), format!("{} (built in)", path.display()), PathBuf::new())),
+        None => Err(format!("{}: no such file", path.display())),
+    }
+}
+
 fn plan_request(path: &Path) -> Result<pb::PlanRequest, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let (text, source, dir) = scenario_text(path)?;
     Ok(pb::PlanRequest {
         scenario_toml: text,
         stream_segments: true,
-        source: path.display().to_string(),
-        base_dir: path
-            .parent()
-            .and_then(|p| std::fs::canonicalize(p).ok())
-            .map(|p| p.display().to_string())
-            .unwrap_or_default(),
+        source,
+        base_dir: dir.display().to_string(),
         ..Default::default()
     })
 }
@@ -136,7 +153,8 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
 
         // The partner changes their mind: planned for the scenario's goal, then at `switch_at`
         // the partner's goal (and the task's) switches.
-        let scenario = Scenario::load(&options.switching).map_err(|e| e.to_string())?;
+        let (text, source, dir) = scenario_text(&options.switching)?;
+        let scenario = Scenario::from_toml(&text, Path::new(&source), &dir).map_err(|e| e.to_string())?;
         let mut task = scenario.base().clone();
         let (at, new_goal) =
             (options.switch_at, dcm_core::Pose { phi: options.switch_to_deg.to_radians(), ..task.goal.pose });
@@ -214,4 +232,22 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
     let served = daemon.stop()?;
     let (simulation, plot, plan) = result?;
     Ok(DemoSummary { recording: served.recording, simulation, plot, plan })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Outside the repository the demo's scenarios come from the binary, and they parse.
+    #[test]
+    fn the_demo_scenarios_are_built_in() {
+        let options = DemoOptions::default();
+        let elsewhere = |p: &Path| PathBuf::from("/nonexistent").join(p);
+        for path in options.catalogue.iter().chain([&options.switching]) {
+            let (text, source, dir) = scenario_text(&elsewhere(path)).expect("built in");
+            assert!(source.ends_with("(built in)"), "{source}");
+            Scenario::from_toml(&text, Path::new(&source), &dir).expect("a valid scenario");
+        }
+        assert!(scenario_text(Path::new("/nonexistent/other.toml")).is_err());
+    }
 }

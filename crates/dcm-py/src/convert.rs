@@ -47,6 +47,10 @@ pub fn to_toml(value: &Bound<'_, PyAny>, field: &str) -> PyResult<toml::Value> {
     if value.hasattr("to_scenario")? {
         return to_toml(&value.call_method0("to_scenario")?, field);
     }
+    // numpy arrays: as the lists of numbers they hold.
+    if value.hasattr("tolist")? && value.hasattr("shape")? {
+        return to_toml(&value.call_method0("tolist")?, field);
+    }
     // numpy scalars and other numbers.
     if let Ok(v) = value.extract::<f64>() {
         return Ok(toml::Value::Float(v));

@@ -274,7 +274,10 @@ impl PyPlan {
         d.set_item("t", s.t)?;
         d.set_item("pose", s.pose.to_array())?;
         d.set_item("velocity", s.velocity.to_array())?;
-        d.set_item("positions", s.positions.iter().map(|p| [p.x, p.z]).collect::<Vec<_>>())?;
+        let positions: Vec<[f64; 2]> = s.positions.iter().map(|p| [p.x, p.z]).collect();
+        // `end_effector_positions`, as the plan's own array is named; `positions` as before.
+        d.set_item("end_effector_positions", positions.clone())?;
+        d.set_item("positions", positions)?;
         d.set_item("forces", s.forces.iter().map(|f| [f.x, f.z]).collect::<Vec<_>>())?;
         d.set_item("in_contact", s.in_contact.clone())?;
         Ok(d)

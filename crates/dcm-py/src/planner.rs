@@ -19,6 +19,8 @@ fn segment_dict<'py>(py: Python<'py>, r: &SegmentReport) -> PyResult<Bound<'py, 
     d.set_item("index", r.index)?;
     d.set_item("primitive", &r.primitive)?;
     d.set_item("transition", &r.transition)?;
+    // `status`, as the plan's report names it; `solver_status`, as the daemon's `Segment` does.
+    d.set_item("status", &r.status)?;
     d.set_item("solver_status", &r.status)?;
     d.set_item("iterations", r.iterations)?;
     d.set_item("solve_ms", r.solve_ms)?;
@@ -154,7 +156,11 @@ fn structure_text(py: Python<'_>, structure: &Bound<'_, PyAny>) -> PyResult<Stri
 /// independent checker's worst residual); raises `dcm.Infeasible` when the solver does not
 /// converge (`.plan` holds its last iterate when there is one) and `dcm.InvalidArgument`.
 #[pyfunction]
-#[pyo3(signature = (task, structure = None, *, variant = None, knots_per_phase = None, max_iterations = 300, sqp = false))]
+/// `method` is the NLP method, as `dcm solve --method`: `"interior-point"` (the default) or
+/// `"sqp"` (`sqp=True` says the same); `hessian` the SQP's Hessian, as `--hessian`: `"exact"`
+/// or `"block"` (per-block convexified).
+#[pyo3(signature = (task, structure = None, *, variant = None, knots_per_phase = None, max_iterations = 300, method = None, hessian = "exact", sqp = false))]
+#[allow(clippy::too_many_arguments)]
 pub fn solve(
     py: Python<'_>,
     task: &Bound<'_, PyAny>,
@@ -162,8 +168,26 @@ pub fn solve(
     variant: Option<&str>,
     knots_per_phase: Option<usize>,
     max_iterations: usize,
+    method: Option<&str>,
+    hessian: &str,
     sqp: bool,
 ) -> PyResult<PyPlan> {
+    let sqp = match (method, sqp) {
+        (None, sqp) => sqp,
+        (Some("sqp"), _) => true,
+        (Some("interior-point" | "interior"), false) => false,
+        (Some("interior-point" | "interior"), true) => {
+            return Err(invalid(py, "method: \"interior-point\" contradicts sqp=True"));
+        }
+        (Some(other), _) => {
+            return Err(invalid(py, format!("method: \"interior-point\" or \"sqp\", got {other:?}")));
+        }
+    };
+    let block_hessian = match hessian {
+        "exact" => false,
+        "block" => true,
+        other => return Err(invalid(py, format!("hessian: \"exact\" or \"block\", got {other:?}"))),
+    };
     let task = resolve(task, variant)?.task;
     if max_iterations == 0 {
         return Err(invalid(py, "max_iterations: must be at least 1"));
@@ -175,7 +199,7 @@ pub fn solve(
         structure: structure.map(|s| structure_text(py, s)).transpose()?,
         knots: knots_per_phase,
         max_iterations,
-        block_hessian: false,
+        block_hessian,
         sqp,
         variant: None,
     };

@@ -118,6 +118,22 @@ pub struct PyTask {
     pub(crate) variant: Option<String>,
 }
 
+/// `start` or `goal` as a table: a pose given as three numbers `(x, z, φ)` (m, m, rad; a
+/// tuple, a list or a numpy array) becomes `{x, z, phi}`, anything else goes as it is.
+fn pose_like(value: &Bound<'_, PyAny>, field: &str) -> PyResult<toml::Value> {
+    let is_sequence = value.is_instance_of::<pyo3::types::PyTuple>()
+        || value.is_instance_of::<pyo3::types::PyList>()
+        || value.hasattr("tolist")?;
+    if is_sequence && let Ok([x, z, phi]) = value.extract::<[f64; 3]>() {
+        let mut t = toml::Table::new();
+        t.insert("x".into(), toml::Value::Float(x));
+        t.insert("z".into(), toml::Value::Float(z));
+        t.insert("phi".into(), toml::Value::Float(phi));
+        return Ok(toml::Value::Table(t));
+    }
+    to_toml(value, field)
+}
+
 /// A pose-like table (`x`, `z`, `phi`…) given where a table holding a `pose` is wanted.
 fn wrap_pose(value: toml::Value) -> toml::Value {
     match value {
@@ -154,7 +170,8 @@ fn structure_row(value: toml::Value, field: &str) -> Result<toml::Value, String>
 impl PyTask {
     /// A task built in code. Each part is a dict in the scenario file's form
     /// (docs/scenarios.md) or one of dcm's builders (`dcm.Object.rectangle(...)`,
-    /// `dcm.Agent(...)`, `dcm.Pose(...)`, …); `goal` and `start` may be a pose. The task is
+    /// `dcm.Agent(...)`, `dcm.Pose(...)`, …); `goal` and `start` may be a pose, or three numbers
+    /// `(x, z, φ)` (m, m, rad: a tuple, a list or a numpy array). The task is
     /// checked as a scenario file is, and an error names the field.
     #[new]
     #[pyo3(signature = (
@@ -198,8 +215,8 @@ impl PyTask {
             a.insert("workspace".into(), to_toml(w, "workspace")?);
         }
         table.insert("agent".into(), agent);
-        table.insert("start".into(), wrap_pose(to_toml(start, "start")?));
-        table.insert("goal".into(), wrap_pose(to_toml(goal, "goal")?));
+        table.insert("start".into(), wrap_pose(pose_like(start, "start")?));
+        table.insert("goal".into(), wrap_pose(pose_like(goal, "goal")?));
         for (key, part) in [("partner", partner), ("time", time), ("corridor", corridor), ("switches", switches)] {
             if let Some(p) = part {
                 table.insert(key.into(), to_toml(p, key)?);
@@ -219,8 +236,13 @@ impl PyTask {
         let text =
             toml::to_string(&table).map_err(|e| invalid(py, format!("the task cannot be written as TOML: {e}")))?;
         let source = format!("<dcm.Task {name}>");
-        let scenario = read(py, text, Path::new(&source), PathBuf::from("."))?;
-        scenario.pick(py, None)
+        // The TOML is generated here: a line and column in it would point nowhere the caller
+        // can see, so the error names the task and the field alone.
+        let scenario = Scenario::from_toml(&text, Path::new(&source), Path::new(".")).map_err(|mut e| {
+            (e.line, e.column) = (None, None);
+            invalid(py, e.to_string())
+        })?;
+        PyScenario { scenario, text, base_dir: PathBuf::from(".") }.pick(py, None)
     }
 
     /// The task's name (`scenario` or `scenario/variant`).

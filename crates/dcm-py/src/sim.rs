@@ -89,6 +89,16 @@ impl PySimTrace {
         self.motion.final_error
     }
 
+    /// The same as a dict beside `rmse`, named as `dcm sim --json` names it:
+    /// `{"position": m, "angle_deg": °}`.
+    #[getter]
+    fn final_pose_error<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("position", self.motion.final_error.0)?;
+        d.set_item("angle_deg", self.motion.final_error.1)?;
+        Ok(d)
+    }
+
     /// Largest contact force (N): measured in execution, the plan's applied force in playback.
     #[getter]
     fn peak_contact_force(&self) -> f64 {
@@ -206,14 +216,15 @@ pub fn sim_playback(
 
 /// Executes a plan in dcm-sim: impedance-controlled hands (stiffness `stiffness` N/m unless
 /// the plan sets one, critically damped for the hand) making real contacts, against the task's
-/// partner, optionally noisy (`partner_noise=(force_std N, torque_std N·m)`, seeded); with
+/// partner, optionally noisy (`partner_noise=(force_std N, torque_std N·m)`, or the force's
+/// alone as one number, as `dcm sim --partner-noise`; seeded, `seed` 1 as in the CLI); with
 /// `object_impedance=False` the hands track the planned pose alone (no correction of the
 /// object's measured error through the grasp). `step`
 /// and `stiffness` left out: 1 ms and 2000 N/m, or for an impact task the settings of the
 /// impact comparison (0.25 ms, its stiff gains where the plan sets none, 1.5 s simulated after
 /// the plan).
 #[pyfunction]
-#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 0, object_impedance = true))]
+#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 1, object_impedance = true))]
 #[allow(clippy::too_many_arguments)]
 pub fn sim_execute(
     py: Python<'_>,
@@ -222,11 +233,18 @@ pub fn sim_execute(
     backend: &str,
     step: Option<f64>,
     stiffness: Option<f64>,
-    partner_noise: Option<(f64, f64)>,
+    partner_noise: Option<&Bound<'_, PyAny>>,
     seed: u64,
     object_impedance: bool,
 ) -> PyResult<PySimTrace> {
     let (plan, task) = plan_and_task(py, plan, task)?;
+    let partner_noise = partner_noise
+        .map(|n| {
+            n.extract::<(f64, f64)>()
+                .or_else(|_| n.extract::<f64>().map(|f| (f, 0.0)))
+                .map_err(|_| invalid(py, "partner_noise: the force's standard deviation (N), or (force N, torque N·m)"))
+        })
+        .transpose()?;
     if let Some(stiffness) = stiffness
         && !(stiffness.is_finite() && stiffness > 0.0)
     {

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import dcm
-from conftest import scenario_path
+from conftest import ROOT, scenario_path
 
 
 def test_a_plans_arrays_have_their_shapes_and_dtypes(box_plan: dcm.Plan) -> None:
@@ -68,9 +68,12 @@ def test_a_plan_says_how_it_was_made(box_plan: dcm.Plan) -> None:
 def test_a_plan_is_interpolated_between_knots(box_plan: dcm.Plan) -> None:
     start, end = box_plan.span
     sample = box_plan.at(start)
+    # Named as the plan's own array is (and `positions`, as before).
+    np.testing.assert_allclose(sample["end_effector_positions"], box_plan.end_effector_positions[0])
+    assert sample["positions"] == sample["end_effector_positions"]
     assert sample["pose"] == pytest.approx(box_plan.pose[0].tolist())
     middle = box_plan.at(0.5 * (start + end))
-    assert set(middle) == {"t", "pose", "velocity", "positions", "forces", "in_contact"}
+    assert set(middle) == {"t", "pose", "velocity", "end_effector_positions", "positions", "forces", "in_contact"}
     assert len(middle["positions"]) == 2 and len(middle["in_contact"]) == 2
     with pytest.raises(dcm.InvalidArgument, match="^t: "):
         box_plan.at(end + 10.0)
@@ -105,6 +108,10 @@ def test_segments_are_reported_as_they_are_solved(box: dcm.Scenario) -> None:
     plan = dcm.plan(box, on_segment=seen.append)
     assert [s["index"] for s in seen] == list(range(len(plan.segments)))
     assert {"primitive", "transition", "solver_status", "iterations", "solve_ms", "ready_ms", "duration", "fallback"} <= set(seen[0])
+    # The callback's segment and the report's say the same under the same names.
+    for called, reported in zip(seen, plan.report["segments"]):
+        for key in ("index", "primitive", "transition", "status", "iterations", "fallback"):
+            assert called[key] == reported[key], (key, called, reported)
 
 
 def test_an_exception_in_the_callback_stops_planning_and_is_raised(box: dcm.Scenario) -> None:
@@ -206,3 +213,14 @@ def test_a_verified_plan_reports_its_execution_and_the_verdict() -> None:
         assert (v["reason"] is None) is within, v
         assert set(v["rmse"]) == {"x", "z", "phi_deg"}
     assert "verification" not in dcm.plan(scenario_path("partner_goal_swing")).report
+
+
+def test_the_method_and_hessian_are_named_as_on_the_command_line() -> None:
+    hold = ROOT / "tests" / "scenarios" / "solvable" / "bimanual_hold.toml"
+    plan = dcm.solve(hold, method="sqp", hessian="block")
+    assert plan.report["method"] == "sqp" and plan.report["status"] == "Converged", plan.report
+    assert dcm.solve(hold, method="interior-point").report["method"] == "interior-point"
+    assert dcm.solve(hold, sqp=True, hessian="block").report["method"] == "sqp"
+    for bad, field in [({"method": "newton"}, "method"), ({"hessian": "diagonal"}, "hessian"), ({"method": "interior-point", "sqp": True}, "method")]:
+        with pytest.raises(dcm.InvalidArgument, match=field):
+            dcm.solve(hold, **bad)

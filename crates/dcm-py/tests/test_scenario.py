@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import re
 
+import numpy as np
 import pytest
 
 import dcm
@@ -138,3 +140,38 @@ def test_a_bad_task_built_in_code_names_the_field(changes, field: str) -> None:
     with pytest.raises(dcm.InvalidArgument) as raised:
         build_box(**changes)
     assert field in str(raised.value), str(raised.value)
+
+
+def test_a_bad_task_built_in_code_names_the_field_without_a_place_in_generated_text() -> None:
+    with pytest.raises(dcm.InvalidArgument) as raised:
+        build_box(agent=dcm.Agent(max_force=-1.0))
+    message = str(raised.value)
+    assert "agent.max_force" in message and "<dcm.Task built_box>" in message, message
+    assert not re.search(r">:\d+", message), f"a line of the generated TOML: {message}"
+
+
+def test_a_goal_may_be_three_numbers_a_tuple_a_list_or_a_numpy_array() -> None:
+    reference = build_box().goal
+    for goal in [(0.353553, 0.353553, math.pi / 2), [0.353553, 0.353553, math.pi / 2], np.array([0.353553, 0.353553, math.pi / 2])]:
+        assert build_box(goal=goal).goal == pytest.approx(reference), repr(goal)
+    built = build_box(workspace=dcm.Workspace(x=np.array([-1.0, 1.5]), z=np.array([-1.0, 1.5])))
+    assert built.goal == pytest.approx(reference)
+
+
+@pytest.mark.parametrize(
+    "make, field, problem",
+    [
+        (lambda: dcm.Workspace(x=1.5), "Workspace.x", "a pair (min, max)"),
+        (lambda: dcm.Workspace(x=(-1.0, 1.0)), "Workspace.z", "missing"),
+        (lambda: dcm.Pose("0.4", 0.1), "Pose.x", "must be a number"),
+        (lambda: dcm.Pose(0.4, True), "Pose.z", "must be a number"),
+        (lambda: dcm.Pose.deg(0.0, 0.0, "90"), "Pose.phi_deg", "must be a number"),
+        (lambda: dcm.Partner(stiffness=(1.0, 2.0), damping=(1.0, 1.0, 1.0)), "Partner.stiffness", "3 numbers"),
+        (lambda: dcm.Start(), "Start.pose", "missing"),
+        (lambda: dcm.Agent(end_effectors="left"), "Agent.end_effectors", "a list of names"),
+    ],
+)
+def test_a_builder_given_the_wrong_thing_says_which_field(make, field: str, problem: str) -> None:
+    with pytest.raises(dcm.InvalidArgument) as raised:
+        make()
+    assert field in str(raised.value) and problem in str(raised.value), str(raised.value)

@@ -39,10 +39,16 @@ def test_execution_with_impedance_hands_tracks_the_plan(turn: dcm.Plan) -> None:
         assert array.shape == (c, 2, 2) and array.dtype == np.float64
     position, angle = trace.final_error
     assert position < 0.02 and angle < 3.0
+    assert trace.final_pose_error == {"position": position, "angle_deg": angle}
     # A noisy partner, seeded: the same seed gives the same run.
     a = dcm.sim.execute(turn, partner_noise=(2.0, 0.2), seed=7)
     b = dcm.sim.execute(turn, partner_noise=(2.0, 0.2), seed=7)
     np.testing.assert_array_equal(a.pose, b.pose)
+    # As on the command line: one number is the force's deviation alone, and the seed is 1.
+    force_only = dcm.sim.execute(turn, partner_noise=2.0)
+    np.testing.assert_array_equal(force_only.pose, dcm.sim.execute(turn, partner_noise=(2.0, 0.0), seed=1).pose)
+    with pytest.raises(dcm.InvalidArgument, match="^partner_noise: "):
+        dcm.sim.execute(turn, partner_noise="loud")
 
 
 def test_the_objects_own_impedance_can_be_switched_off() -> None:

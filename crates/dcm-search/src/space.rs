@@ -414,6 +414,18 @@ impl StateSpace {
         phi.rem_euclid(self.steps_per_turn) as usize
     }
 
+    /// `state` in words: the object's orientation and where each hand holds it, e.g.
+    /// `φ = 0°, the left hand at 180°, the right at 0°`.
+    pub fn describe(&self, state: &DiscreteState) -> String {
+        let mut out = format!("φ = {:.0}°", (state.phi as f64 * self.step).to_degrees());
+        for (i, side) in self.sides.iter().enumerate() {
+            let angle = self.slot_angle(state.slot(*side)).to_degrees();
+            let hand = if i == 0 { format!("the {side} hand") } else { format!("the {side}") };
+            out.push_str(&format!(", {hand} at {angle:.0}°"));
+        }
+        out
+    }
+
     /// Rules (1)–(4) at `state` (for one hand: that it holds the object alone, rule 5).
     pub fn is_feasible(&self, state: &DiscreteState) -> bool {
         let n = self.settings.slots;

@@ -481,3 +481,19 @@ fn a_turn_the_partner_drives_lands_where_the_hands_carry_it() {
         }
     }
 }
+
+/// A box too heavy for the hands' force bound cannot be planned, and the reason says so in the
+/// task's own terms (the force bound and the weight, where the hands are), not in the
+/// planner's internals.
+#[test]
+fn a_box_too_heavy_for_the_force_bound_is_refused_with_the_cause() {
+    let mut heavy = task("dyadic_box_rotate_180.toml");
+    heavy.object.mass *= 50.0;
+    let outcome = match Planner::new(&heavy, PlannerSettings::for_task(&heavy)) {
+        Ok(planner) => planner.plan(&mut |_, _| {}),
+        Err(e) => panic!("the planner refused the task itself: {e}"),
+    };
+    let PlanStatus::Infeasible(why) = &outcome.status else { panic!("{:?}", outcome.status) };
+    assert!(why.contains("agent.max_force") && why.contains("weight"), "{why}");
+    assert!(!why.contains("DiscreteState") && !why.contains('{'), "{why}");
+}

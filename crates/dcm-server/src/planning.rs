@@ -72,18 +72,33 @@ pub struct PlanSummary {
     pub plan: Option<dcm_core::Plan>,
 }
 
-/// Plans the scenario's task (or `variant`), printing a line per segment with `progress`; with
-/// `verify`, executes the plan in dcm-sim and holds it to the default tolerances.
+/// What `dcm plan` was asked.
+#[derive(Clone, Debug, Default)]
+pub struct PlanOptions {
+    /// A variant of the scenario instead of its base task.
+    pub variant: Option<String>,
+    /// The state space's settings (simultaneous regrasps).
+    pub grid: GridSettings,
+    /// Execute the plan in dcm-sim and hold it to the default tolerances.
+    pub verify: bool,
+    /// Seconds planning may take (`None`: no deadline).
+    pub deadline_s: Option<f64>,
+}
+
+/// Plans the scenario's task (or `options.variant`), printing a line per segment with
+/// `progress`; with `options.verify`, executes the plan in dcm-sim and holds it to the default
+/// tolerances.
 pub fn plan(
     path: &Path,
-    variant: Option<&str>,
-    grid: GridSettings,
-    verify: bool,
+    options: &PlanOptions,
     progress: &mut dyn FnMut(&SegmentReport),
 ) -> Result<PlanSummary, String> {
     let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
-    let task = pick_task(&scenario, variant)?;
-    let settings = PlannerSettings { grid, ..PlannerSettings::for_task(task) };
+    let task = pick_task(&scenario, options.variant.as_deref())?;
+    let (grid, verify) = (options.grid, options.verify);
+    let deadline = options.deadline_s.map(|s| std::time::Instant::now() + std::time::Duration::from_secs_f64(s));
+    let mut settings = PlannerSettings { grid, ..PlannerSettings::for_task(task) };
+    settings.stop.deadline = deadline;
     let mut on_segment = |report: &SegmentReport, _: &dcm_core::Plan| progress(report);
     let (session, first) = plan_task(task, settings, &mut on_segment)?;
     let mut summary = summarise(task, &session, &first);

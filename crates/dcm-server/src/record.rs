@@ -14,6 +14,9 @@
 //!   in dcm-sim, the simulated object (frame `simulated_object`) with the hands and the contact
 //!   forces measured, every 10 ms of the simulation.
 //!
+//! A channel is declared when its first message is written: a file lists only the channels it
+//! has messages on.
+//!
 //! The chunk in progress is finished after every final reply, so a recording of a daemon that
 //! was killed is readable up to its last reply.
 
@@ -47,21 +50,61 @@ pub fn now_ns() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
 }
 
-struct Channels {
-    requests: u16,
-    responses: u16,
-    solver: u16,
-    object: u16,
-    scene: u16,
-    sim_object: u16,
-    sim_scene: u16,
+/// The channels a recording may have. Each is declared (with its schema) when its first
+/// message is written, so a file lists only the channels it has messages on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Topic {
+    Requests,
+    Responses,
+    Solver,
+    Object,
+    Scene,
+    SimObject,
+    SimScene,
+}
+
+impl Topic {
+    fn name(self) -> &'static str {
+        match self {
+            Topic::Requests => "/dcm/requests",
+            Topic::Responses => "/dcm/responses",
+            Topic::Solver => "/dcm/solver",
+            Topic::Object => "/dcm/object",
+            Topic::Scene => "/dcm/scene",
+            Topic::SimObject => "/dcm/sim/object",
+            Topic::SimScene => "/dcm/sim/scene",
+        }
+    }
+
+    /// The schema's name and encoding and the message encoding.
+    fn schema(self) -> (&'static str, &'static str, &'static str) {
+        match self {
+            Topic::Requests => ("dcm.planner.v1.Request", "protobuf", "protobuf"),
+            Topic::Responses => ("dcm.planner.v1.Response", "protobuf", "protobuf"),
+            Topic::Solver => ("dcm.planner.v1.SolverStatistics", "protobuf", "protobuf"),
+            Topic::Object | Topic::SimObject => ("foxglove.FrameTransform", "jsonschema", "json"),
+            Topic::Scene | Topic::SimScene => ("foxglove.SceneUpdate", "jsonschema", "json"),
+        }
+    }
+
+    fn schema_data(self) -> Vec<u8> {
+        match self {
+            Topic::Requests | Topic::Responses | Topic::Solver => DESCRIPTOR_SET.to_vec(),
+            Topic::Object | Topic::SimObject => {
+                json_schema(&["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"])
+            }
+            Topic::Scene | Topic::SimScene => json_schema(&["deletions", "entities"]),
+        }
+    }
 }
 
 /// An open recording.
 pub struct Recorder {
     path: PathBuf,
     writer: mcap::Writer<BufWriter<File>>,
-    channels: Channels,
+    /// Schemas and channels declared so far, by name and topic.
+    schemas: BTreeMap<&'static str, u16>,
+    channels: BTreeMap<Topic, u16>,
     sequence: u32,
 }
 
@@ -86,37 +129,14 @@ impl Recorder {
         let name = path.display().to_string();
         let file = File::create(&path).map_err(|e| RecordError::Io(name.clone(), e))?;
         let mcap = |e| RecordError::Mcap(name.clone(), e);
-        let mut writer = mcap::WriteOptions::new()
+        let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(256 * 1024))
             .profile("dcm")
             .library(concat!("dcm ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(mcap)?;
-        let none = BTreeMap::new();
-        let request = writer.add_schema("dcm.planner.v1.Request", "protobuf", DESCRIPTOR_SET).map_err(mcap)?;
-        let response = writer.add_schema("dcm.planner.v1.Response", "protobuf", DESCRIPTOR_SET).map_err(mcap)?;
-        let solver = writer.add_schema("dcm.planner.v1.SolverStatistics", "protobuf", DESCRIPTOR_SET).map_err(mcap)?;
-        let transform = writer
-            .add_schema(
-                "foxglove.FrameTransform",
-                "jsonschema",
-                &json_schema(&["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"]),
-            )
-            .map_err(mcap)?;
-        let scene = writer
-            .add_schema("foxglove.SceneUpdate", "jsonschema", &json_schema(&["deletions", "entities"]))
-            .map_err(mcap)?;
-        let channels = Channels {
-            requests: writer.add_channel(request, "/dcm/requests", "protobuf", &none).map_err(mcap)?,
-            responses: writer.add_channel(response, "/dcm/responses", "protobuf", &none).map_err(mcap)?,
-            solver: writer.add_channel(solver, "/dcm/solver", "protobuf", &none).map_err(mcap)?,
-            object: writer.add_channel(transform, "/dcm/object", "json", &none).map_err(mcap)?,
-            scene: writer.add_channel(scene, "/dcm/scene", "json", &none).map_err(mcap)?,
-            sim_object: writer.add_channel(transform, "/dcm/sim/object", "json", &none).map_err(mcap)?,
-            sim_scene: writer.add_channel(scene, "/dcm/sim/scene", "json", &none).map_err(mcap)?,
-        };
-        Ok(Self { path, writer, channels, sequence: 0 })
+        Ok(Self { path, writer, schemas: BTreeMap::new(), channels: BTreeMap::new(), sequence: 0 })
     }
 
     /// The file.
@@ -124,7 +144,29 @@ impl Recorder {
         &self.path
     }
 
-    fn write(&mut self, channel: u16, time: u64, data: &[u8]) -> Result<(), RecordError> {
+    /// The channel of `topic`, declared with its schema on first use.
+    fn channel(&mut self, topic: Topic) -> Result<u16, RecordError> {
+        if let Some(&id) = self.channels.get(&topic) {
+            return Ok(id);
+        }
+        let name = self.path.display().to_string();
+        let mcap = |e| RecordError::Mcap(name.clone(), e);
+        let (schema_name, schema_encoding, message_encoding) = topic.schema();
+        let schema = match self.schemas.get(schema_name) {
+            Some(&id) => id,
+            None => {
+                let id = self.writer.add_schema(schema_name, schema_encoding, &topic.schema_data()).map_err(mcap)?;
+                self.schemas.insert(schema_name, id);
+                id
+            }
+        };
+        let id = self.writer.add_channel(schema, topic.name(), message_encoding, &BTreeMap::new()).map_err(mcap)?;
+        self.channels.insert(topic, id);
+        Ok(id)
+    }
+
+    fn write(&mut self, topic: Topic, time: u64, data: &[u8]) -> Result<(), RecordError> {
+        let channel = self.channel(topic)?;
         self.sequence = self.sequence.wrapping_add(1);
         let header = mcap::records::MessageHeader {
             channel_id: channel,
@@ -139,12 +181,12 @@ impl Recorder {
 
     /// A request as received.
     pub fn request(&mut self, bytes: &[u8]) -> Result<(), RecordError> {
-        self.write(self.channels.requests, now_ns(), bytes)
+        self.write(Topic::Requests, now_ns(), bytes)
     }
 
     /// A response as sent; `last` finishes the chunk (so a killed daemon's file keeps it).
     pub fn response(&mut self, bytes: &[u8], last: bool) -> Result<(), RecordError> {
-        self.write(self.channels.responses, now_ns(), bytes)?;
+        self.write(Topic::Responses, now_ns(), bytes)?;
         if last {
             self.writer.flush().map_err(|e| RecordError::Mcap(self.path.display().to_string(), e))?;
         }
@@ -165,8 +207,8 @@ impl Recorder {
             let time = start_ns + ((t - t0).max(0.0) * 1e9) as u64;
             let transform = frame_transform(time, pose, "object").to_string();
             let scene = json!({ "deletions": [], "entities": [outline_entity(time, &points, "object", rgba(0.3, 0.5, 0.9, 1.0))] }).to_string();
-            self.write(self.channels.object, time, transform.as_bytes())?;
-            self.write(self.channels.scene, time, scene.as_bytes())?;
+            self.write(Topic::Object, time, transform.as_bytes())?;
+            self.write(Topic::Scene, time, scene.as_bytes())?;
         }
         Ok(())
     }
@@ -182,8 +224,8 @@ impl Recorder {
             let hands = hands_entity(time, "hands", hands);
             let scene = json!({ "deletions": [], "entities": [outline_entity(time, &points, "object", rgba(0.3, 0.5, 0.9, 1.0)), hands] }).to_string();
             let transform = frame_transform(time, &k.pose, "object").to_string();
-            self.write(self.channels.object, time, transform.as_bytes())?;
-            self.write(self.channels.scene, time, scene.as_bytes())?;
+            self.write(Topic::Object, time, transform.as_bytes())?;
+            self.write(Topic::Scene, time, scene.as_bytes())?;
         }
         Ok(())
     }
@@ -211,8 +253,8 @@ impl Recorder {
             }
             let scene = json!({ "deletions": [], "entities": entities }).to_string();
             let transform = frame_transform(time, pose, "simulated_object").to_string();
-            self.write(self.channels.sim_object, time, transform.as_bytes())?;
-            self.write(self.channels.sim_scene, time, scene.as_bytes())?;
+            self.write(Topic::SimObject, time, transform.as_bytes())?;
+            self.write(Topic::SimScene, time, scene.as_bytes())?;
         }
         Ok(())
     }
@@ -234,7 +276,7 @@ impl Recorder {
                 fallback,
                 ..pb::SolverStatistics::from(stats)
             };
-            self.write(self.channels.solver, time, &prost::Message::encode_to_vec(&message))?;
+            self.write(Topic::Solver, time, &prost::Message::encode_to_vec(&message))?;
         }
         Ok(())
     }
@@ -475,4 +517,35 @@ pub fn describe(i: &Inspection) -> String {
         out += &format!("  reading stopped: {why}\n");
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A recording declares the channels it writes to and no others: a daemon's without a
+    /// simulation has no `/dcm/sim/*`, a motion's has no requests or responses.
+    #[test]
+    fn a_recording_declares_only_the_channels_it_writes() {
+        let dir = std::env::temp_dir().join(format!("dcm-record-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let daemon = dir.join("daemon.mcap");
+        let mut r = Recorder::create_at(&daemon).expect("recorder");
+        r.request(b"\x08\x01").expect("request");
+        r.response(b"\x08\x01", true).expect("response");
+        r.finish().expect("finish");
+        let topics = |path: &Path| -> Vec<String> {
+            let mut t: Vec<String> = inspect(path).expect("inspect").channels.into_iter().map(|c| c.topic).collect();
+            t.sort();
+            t
+        };
+        assert_eq!(topics(&daemon), ["/dcm/requests", "/dcm/responses"]);
+        let motion = dir.join("motion.mcap");
+        let mut r = Recorder::create_at(&motion).expect("recorder");
+        let poses = [(0.0, dcm_core::Pose::default()), (0.1, dcm_core::Pose::new(0.01, 0.0, 0.1))];
+        r.trajectory(&poses, 0, &[dcm_core::Vec2::new(0.1, 0.0), dcm_core::Vec2::new(0.0, 0.1)]).expect("trajectory");
+        r.finish().expect("finish");
+        assert_eq!(topics(&motion), ["/dcm/object", "/dcm/scene"]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

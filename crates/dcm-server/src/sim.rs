@@ -156,6 +156,9 @@ pub struct SimSummary {
     pub trace: Vec<TraceSample>,
     /// Execution only: measured and planned contact forces and hand positions every 10 ms.
     pub contacts: Vec<dcm_sim::ContactSample>,
+    /// What the simulation ran with that the plan was not made for (a plan of another task
+    /// simulated against this scenario's partner, goal and gravity); empty when none.
+    pub warnings: Vec<String>,
 }
 
 /// The plan's largest contact force (N).
@@ -176,7 +179,18 @@ pub fn sim(input: &Path, options: &SimOptions) -> Result<SimSummary, String> {
         })?;
         let scenario = Scenario::load(&path).map_err(|e| e.to_string())?;
         let task = pick_task(&scenario, options.variant.as_deref())?;
-        return simulate(plan, task, options, input.display().to_string(), None);
+        // The object must be the plan's (the simulator refuses another); the task may differ
+        // on purpose (the same plan against another partner), but not without a word.
+        let warning = (plan.task != task.full_name()).then(|| {
+            format!(
+                "the plan was made for `{}`, and is simulated against `{}`'s partner, goal and gravity",
+                plan.task,
+                task.full_name()
+            )
+        });
+        let mut summary = simulate(plan, task, options, input.display().to_string(), None)?;
+        summary.warnings.extend(warning);
+        return Ok(summary);
     }
     let scenario = Scenario::load(input).map_err(|e| e.to_string())?;
     sim_task(pick_task(&scenario, options.variant.as_deref())?, options)
@@ -288,6 +302,7 @@ fn summarise(
         duration: end - start,
         rmse: motion.rmse,
         peak_contact_force: peak,
+        warnings: Vec::new(),
         planned_peak_contact_force: plan_peak(plan),
         final_pose_error: PoseError { position: motion.final_error.0, angle_deg: motion.final_error.1 },
         contact_kept,

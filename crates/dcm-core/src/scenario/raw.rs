@@ -63,14 +63,41 @@ pub(crate) struct RawWorkspace {
     pub z: [f64; 2],
 }
 
-/// A pose or a velocity: `x`, `z` and exactly one of `phi` (rad, rad/s) or `phi_deg`.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// A pose or a velocity: `x`, `z` and exactly one of `phi` (rad, rad/s) or `phi_deg`. Only a
+/// table: an array `[x, z, φ]` would leave the angle's unit to a guess, and is refused saying
+/// what a pose is.
+#[derive(Clone, Debug)]
 pub(crate) struct RawPlanar {
     pub x: f64,
     pub z: f64,
     pub phi: Option<f64>,
     pub phi_deg: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlanarFields {
+    x: f64,
+    z: f64,
+    phi: Option<f64>,
+    phi_deg: Option<f64>,
+}
+
+impl<'de> Deserialize<'de> for RawPlanar {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct Table;
+        impl<'de> serde::de::Visitor<'de> for Table {
+            type Value = RawPlanar;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a table { x = …, z = …, phi_deg = … } (or phi in radians)")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<RawPlanar, A::Error> {
+                let p = PlanarFields::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
+                Ok(RawPlanar { x: p.x, z: p.z, phi: p.phi, phi_deg: p.phi_deg })
+            }
+        }
+        deserializer.deserialize_map(Table)
+    }
 }
 
 #[derive(Debug, Deserialize)]

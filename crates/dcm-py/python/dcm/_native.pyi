@@ -164,6 +164,8 @@ def solve(
     variant: Optional[str] = None,
     knots_per_phase: Optional[int] = None,
     max_iterations: int = 300,
+    method: Optional[str] = None,
+    hessian: str = "exact",
     sqp: bool = False,
 ) -> Plan:
     """Solves a task for a fixed structure with the hybrid trajectory optimisation."""
@@ -253,6 +255,8 @@ class SimTrace:
     @property
     def final_error(self) -> Tuple[float, float]: ...
     @property
+    def final_pose_error(self) -> Dict[str, float]: ...
+    @property
     def peak_contact_force(self) -> float: ...
     @property
     def contact_kept(self) -> Optional[float]: ...
@@ -275,7 +279,7 @@ def sim_execute(
     backend: str = "2d",
     step: Optional[float] = None,
     stiffness: Optional[float] = None,
-    partner_noise: Optional[Tuple[float, float]] = None,
-    seed: int = 0,
+    partner_noise: Optional[Union[float, Tuple[float, float]]] = None,
+    seed: int = 1,
     object_impedance: bool = True,
 ) -> SimTrace: ...

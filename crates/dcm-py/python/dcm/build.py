@@ -6,10 +6,61 @@ work too."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import numbers
+from dataclasses import dataclass, fields
 from typing import Any, Dict, Optional, Sequence, Tuple
 
+from ._errors import InvalidArgument
+
 __all__ = ["Pose", "Object", "Workspace", "Agent", "Start", "Goal", "Partner", "Time", "Corridor"]
+
+
+def _number(owner: str, field: str, value: Any, optional: bool = False) -> None:
+    """A real number (a numpy one too), not a string or a bool; `None` where optional."""
+    if value is None and optional:
+        return
+    if value is None:
+        raise InvalidArgument(f"{owner}.{field}: missing (a number)")
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InvalidArgument(f"{owner}.{field}: must be a number, got {type(value).__name__} {value!r}")
+
+
+def _numbers(owner: str, field: str, value: Any, count: int, optional: bool = False) -> None:
+    """`count` real numbers (a tuple, a list or a numpy array)."""
+    if value is None and optional:
+        return
+    what = "a pair (min, max)" if count == 2 else f"{count} numbers"
+    if value is None:
+        raise InvalidArgument(f"{owner}.{field}: missing ({what})")
+    try:
+        items = list(value)
+    except TypeError:
+        raise InvalidArgument(f"{owner}.{field}: must be {what}, got {type(value).__name__} {value!r}") from None
+    if len(items) != count:
+        raise InvalidArgument(f"{owner}.{field}: must be {what}, got {len(items)} values")
+    for i, item in enumerate(items):
+        _number(owner, f"{field}[{i}]", item)
+
+
+def _check(builder: Any, numbers_of: Optional[Dict[str, int]] = None) -> None:
+    """Every field of a builder: those in `numbers_of` are that many numbers (1: a number);
+    a field without a default must be given."""
+    owner = type(builder).__name__
+    for f in fields(builder):
+        value = getattr(builder, f.name)
+        optional = f.default is not _REQUIRED
+        if value is _REQUIRED:
+            raise InvalidArgument(f"{owner}.{f.name}: missing")
+        count = (numbers_of or {}).get(f.name)
+        if count == 1:
+            _number(owner, f.name, value, optional)
+        elif count:
+            _numbers(owner, f.name, value, count, optional)
+
+
+#: The default of a builder field the caller must give: checked in `__post_init__`, so a
+#: missing field is an `InvalidArgument` naming it rather than a bare `TypeError`.
+_REQUIRED: Any = object()
 
 
 def _table(**items: Any) -> Dict[str, Any]:
@@ -26,13 +77,17 @@ def _table(**items: Any) -> Dict[str, Any]:
 class Pose:
     """A planar pose (or velocity): ``x`` horizontal and ``z`` up (m), ``phi`` (rad)."""
 
-    x: float
-    z: float
+    x: float = _REQUIRED
+    z: float = _REQUIRED
     phi: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check(self, {"x": 1, "z": 1, "phi": 1})
 
     @classmethod
     def deg(cls, x: float, z: float, phi_deg: float) -> "Pose":
         """A pose with its angle in degrees."""
+        _number("Pose", "phi_deg", phi_deg)
         return cls(x, z, math.radians(phi_deg))
 
     def to_scenario(self) -> Dict[str, float]:
@@ -45,10 +100,15 @@ class Object:
     """The object carried: its ``shape`` table, ``mass`` (kg), ``friction`` coefficient and
     optionally its ``inertia`` (kg·m², computed from the shape when left out)."""
 
-    shape: Dict[str, Any]
+    shape: Dict[str, Any] = _REQUIRED
     friction: float = 0.5
     mass: Optional[float] = None
     inertia: Optional[float] = None
+
+    def __post_init__(self) -> None:
+        _check(self, {"friction": 1, "mass": 1, "inertia": 1})
+        if not isinstance(self.shape, dict):
+            raise InvalidArgument(f"Object.shape: must be a table (dict), got {type(self.shape).__name__}")
 
     @classmethod
     def rectangle(
@@ -89,8 +149,11 @@ class Object:
 class Workspace:
     """Where the hands may go: ``x`` and ``z`` ranges (m)."""
 
-    x: Tuple[float, float]
-    z: Tuple[float, float]
+    x: Tuple[float, float] = _REQUIRED
+    z: Tuple[float, float] = _REQUIRED
+
+    def __post_init__(self) -> None:
+        _check(self, {"x": 2, "z": 2})
 
     def to_scenario(self) -> Dict[str, Any]:
         """The scenario file\'s table for it."""
@@ -109,6 +172,11 @@ class Agent:
     max_acceleration: Optional[float] = None
     free_margin: Optional[float] = None
 
+    def __post_init__(self) -> None:
+        _check(self, {"max_force": 1, "max_acceleration": 1, "free_margin": 1})
+        if isinstance(self.end_effectors, str) or not all(isinstance(e, str) for e in self.end_effectors):
+            raise InvalidArgument(f"Agent.end_effectors: a list of names (\"left\", \"right\"), got {self.end_effectors!r}")
+
     def to_scenario(self) -> Dict[str, Any]:
         """The scenario file\'s table for it."""
         return _table(
@@ -123,10 +191,13 @@ class Start:
     contact angles in the object's frame, in radians (``contacts``) or degrees
     (``contacts_deg``)."""
 
-    pose: Pose
+    pose: Pose = _REQUIRED
     contacts: Optional[Dict[str, float]] = None
     contacts_deg: Optional[Dict[str, float]] = None
     velocity: Optional[Pose] = None
+
+    def __post_init__(self) -> None:
+        _check(self)
 
     def to_scenario(self) -> Dict[str, Any]:
         """The scenario file\'s table for it."""
@@ -137,9 +208,12 @@ class Start:
 class Goal:
     """The goal pose (and velocity); ``constraint`` makes the pose a constraint, not a cost."""
 
-    pose: Pose
+    pose: Pose = _REQUIRED
     velocity: Optional[Pose] = None
     constraint: Optional[bool] = None
+
+    def __post_init__(self) -> None:
+        _check(self)
 
     def to_scenario(self) -> Dict[str, Any]:
         """The scenario file\'s table for it."""
@@ -151,10 +225,13 @@ class Partner:
     """The human partner, a spring-damper pulling the object towards their own goal:
     ``stiffness`` and ``damping`` per ``(x, z, φ)``."""
 
-    stiffness: Tuple[float, float, float]
-    damping: Tuple[float, float, float]
+    stiffness: Tuple[float, float, float] = _REQUIRED
+    damping: Tuple[float, float, float] = _REQUIRED
     goal: Optional[Pose] = None
     goal_velocity: Optional[Pose] = None
+
+    def __post_init__(self) -> None:
+        _check(self, {"stiffness": 3, "damping": 3})
 
     def to_scenario(self) -> Dict[str, Any]:
         """The scenario file\'s table for it."""
@@ -173,6 +250,9 @@ class Time:
     max_free_phase: Optional[float] = None
     min_phase: Optional[float] = None
 
+    def __post_init__(self) -> None:
+        _check(self, {"max_total": 1, "max_contact_phase": 1, "max_free_phase": 1, "min_phase": 1})
+
     def to_scenario(self) -> Dict[str, Any]:
         """The scenario file\'s table for it."""
         return _table(
@@ -186,8 +266,11 @@ class Corridor:
     """Keeps the object within ``half_width`` (m) of the line from a leg's start to its goal, and
     its angle within ``angle_margin_deg`` beyond the range it turns through."""
 
-    half_width: float
-    angle_margin_deg: float
+    half_width: float = _REQUIRED
+    angle_margin_deg: float = _REQUIRED
+
+    def __post_init__(self) -> None:
+        _check(self, {"half_width": 1, "angle_margin_deg": 1})
 
     def to_scenario(self) -> Dict[str, Any]:
         """The scenario file\'s table for it."""

@@ -205,12 +205,20 @@ impl<'p, 'c> Leg<'p, 'c> {
                 return Err(Flow::Search);
             }
             SearchOutcome::Unreachable => {
-                self.outcome.status = PlanStatus::Infeasible(format!(
-                    "no structure of the motion reaches φ = {:.0}° from {:?}: all {} reachable discrete states explored",
-                    self.goal.phi.to_degrees(),
-                    self.node,
-                    result.generated
-                ));
+                let from = self.space.describe(&self.node);
+                let why = if result.generated <= 1 {
+                    // Nothing follows the start: no grasp change, no turn is feasible from it.
+                    let force = self.planner.task.agent.max_force();
+                    let weight = self.planner.task.object.mass * self.planner.task.gravity.acceleration();
+                    format!(
+                        "no move is feasible from the start ({from}): the hands cannot hold the object there and                          change grip or turn it within their force bound (agent.max_force {force:.0} N per hand,                          the object's weight {weight:.0} N)"
+                    )
+                } else {
+                    format!("from {from}: all {} reachable discrete states explored", result.generated)
+                };
+                let goal = self.goal.phi.to_degrees();
+                self.outcome.status =
+                    PlanStatus::Infeasible(format!("no structure of the motion reaches φ = {goal:.0}°: {why}"));
                 return Err(Flow::Stop);
             }
             SearchOutcome::LimitReached => {
