@@ -366,14 +366,10 @@ impl Solver for InteriorPoint<'_> {
     /// multipliers instead of least-squares ones, bound multipliers from them floored at
     /// `warm_start_mult_bound_push`, the primals pushed `warm_start_bound_push` inside their
     /// bounds.
-    fn solve_from(&mut self, x0: &[f64], multipliers: Option<Multipliers<'_>>) -> SolveResult {
-        let start = Instant::now();
+    fn solve_checked(&mut self, x0: &[f64], multipliers: Option<Multipliers<'_>>, start: Instant) -> SolveResult {
         let p = self.problem;
         let n = p.num_variables();
         let early = |message: String| SolveResult::failed(p, Status::NumericalError, message, vec![0.0; n], start);
-        if let Some(refused) = SolveResult::refused_start(p, x0, multipliers, start) {
-            return refused;
-        }
         let mut kkt = match self.kkt.take() {
             Some(k) => k,
             None => match KktSystem::new(p, &self.unknowns, false) {

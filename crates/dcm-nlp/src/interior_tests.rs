@@ -133,21 +133,11 @@ fn a_warm_start_from_the_solution_converges_in_a_few_iterations() {
     assert!(r.message.contains("multipliers"), "{}", r.message);
 }
 
-residual!(QuadraticIp, |x| [x[0].powi(2) + x[1].powi(2)]);
-residual!(DiskIp, |x| [x[0].powi(2) + x[1].powi(2)]);
-residual!(linear SumIp, |x| [x[0] + x[1]]);
-
 /// x² + y² ≤ 1 and x + y ≥ 3 cannot both hold: the interior point says so (its restoration
 /// stuck where the violation is stationary), near the least-violation point on the diagonal.
 #[test]
 fn an_infeasible_problem_ends_infeasible() {
-    let mut b = ProblemBuilder::new();
-    let v = b.add_free_variables("xy", 2, 0.0).indices();
-    b.add_cost("quadratic", &v, QuadraticIp);
-    b.add_constraint("disk", &v, &[f64::NEG_INFINITY], &[1.0], DiskIp);
-    b.add_constraint("line", &v, &[3.0], &[f64::INFINITY], SumIp);
-    let p = b.build().expect("problem");
-    let r = solve(&p);
+    let r = solve(&crate::tests::disk_and_line());
     assert_eq!(r.status, Status::Infeasible, "{}", r.message);
     assert!(r.message.contains("locally infeasible"), "{}", r.message);
     assert!((r.x[0] - r.x[1]).abs() < 1e-2, "{:?}", r.x);

@@ -1,6 +1,8 @@
 //! The one interface both methods implement: solve a [`Problem`] from its own initial point,
 //! or warm-started from a primal point and, optionally, multipliers.
 
+use std::time::Instant;
+
 use crate::interior::InteriorPoint;
 use crate::problem::Problem;
 use crate::settings::{Method, Settings};
@@ -18,9 +20,21 @@ pub trait Solver {
 
     /// Solves from `x0` (moved inside the bounds first), warm-started with `multipliers` when
     /// given (in the convention of [`SolveResult`], e.g. a previous result's
-    /// [`SolveResult::multipliers`]). A start of the wrong length or with a non-finite entry
-    /// ends at once with [`crate::Status::NumericalError`] and says why.
-    fn solve_from(&mut self, x0: &[f64], multipliers: Option<Multipliers<'_>>) -> SolveResult;
+    /// [`SolveResult::multipliers`]). A start of the wrong length or with a non-finite entry,
+    /// or multipliers that do not fit, end it at once with [`crate::Status::NumericalError`]
+    /// and say why.
+    fn solve_from(&mut self, x0: &[f64], multipliers: Option<Multipliers<'_>>) -> SolveResult {
+        let start = Instant::now();
+        match SolveResult::refused_start(self.problem(), x0, multipliers, start) {
+            Some(refused) => refused,
+            None => self.solve_checked(x0, multipliers, start),
+        }
+    }
+
+    /// The method's own solve from a start [`Solver::solve_from`] has checked (`start`: when
+    /// the solve began). Call `solve_from`: this one trusts its input.
+    #[doc(hidden)]
+    fn solve_checked(&mut self, x0: &[f64], multipliers: Option<Multipliers<'_>>, start: Instant) -> SolveResult;
 
     /// Solves from the problem's initial point, without multipliers.
     fn solve(&mut self) -> SolveResult {

@@ -113,14 +113,10 @@ impl Solver for Sqp<'_> {
         &self.settings
     }
 
-    fn solve_from(&mut self, x0: &[f64], multipliers: Option<Multipliers<'_>>) -> SolveResult {
-        let start = Instant::now();
+    fn solve_checked(&mut self, x0: &[f64], multipliers: Option<Multipliers<'_>>, start: Instant) -> SolveResult {
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
         let fail = |status: Status, message: String, x: Vec<f64>| SolveResult::failed(p, status, message, x, start);
-        if let Some(refused) = SolveResult::refused_start(p, x0, multipliers, start) {
-            return refused;
-        }
         let (lambda, zeta) = match multipliers {
             Some(given) => (given.constraints.to_vec(), given.bounds.to_vec()),
             None => (vec![0.0; m], vec![0.0; n]),

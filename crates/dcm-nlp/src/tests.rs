@@ -77,15 +77,19 @@ residual!(linear SumXY, |x| [x[0] + x[1]]);
 residual!(linear MinusX, |x| [-x[0]]);
 residual!(linear Difference, |x| [x[0] - x[1]]);
 
-#[test]
-fn an_infeasible_problem_ends_infeasible() {
-    // x² + y² ≤ 1 and x + y ≥ 3 cannot both hold.
+/// x² + y² ≤ 1 and x + y ≥ 3, which cannot both hold (both solvers' infeasibility test).
+pub(crate) fn disk_and_line() -> Problem {
     let mut b = ProblemBuilder::new();
     let v = b.add_free_variables("xy", 2, 0.0).indices();
     b.add_cost("quadratic", &v, Quadratic);
     b.add_constraint("disk", &v, &[f64::NEG_INFINITY], &[1.0], Disk);
     b.add_constraint("line", &v, &[3.0], &[f64::INFINITY], SumXY);
-    let p = b.build().expect("problem");
+    b.build().expect("problem")
+}
+
+#[test]
+fn an_infeasible_problem_ends_infeasible() {
+    let p = disk_and_line();
     let r = solve(&p);
     assert_eq!(r.status, Status::Infeasible, "{}", r.message);
     assert!(r.iteration_count() < Settings::default().max_iterations);
