@@ -119,7 +119,7 @@ fn reply_plan(py: Python<'_>, reply: &pb::Response, task: Option<dcm_core::Task>
                 status: status.to_string(),
                 report: Some(report.to_string()),
                 session_id: Some(p.session_id),
-                execution: p.execution.as_ref().and_then(|e| serde_json::to_string(e).ok()),
+                execution: p.execution.as_ref().map(execution_json),
             })
         }
         _ => None,
@@ -437,4 +437,18 @@ impl PySegmentStream {
     fn reply(&self, py: Python<'_>) -> Option<Py<PyPlan>> {
         self.reply.lock().ok().and_then(|r| r.as_ref().map(|p| p.clone_ref(py)))
     }
+}
+
+/// The daemon's execution as JSON: the protocol's flat fields, and beside them `rmse` and
+/// `final_pose_error` in the shape `dcm sim --json` and `dcm.sim.execute` give them.
+fn execution_json(e: &pb::Execution) -> String {
+    let mut value = serde_json::to_value(e).unwrap_or_default();
+    if let Some(map) = value.as_object_mut() {
+        map.insert("rmse".into(), serde_json::json!({ "x": e.rmse_x, "z": e.rmse_z, "phi_deg": e.rmse_phi_deg }));
+        map.insert(
+            "final_pose_error".into(),
+            serde_json::json!({ "position": e.final_position_error, "angle_deg": e.final_angle_error_deg }),
+        );
+    }
+    value.to_string()
 }

@@ -75,6 +75,12 @@ def test_the_daemon_executes_a_plan_when_asked(daemon: str) -> None:
     execution = plan.execution
     assert execution["error"] == ""
     assert execution["rmse_x"] < 0.005 and execution["contact_kept"] > 0.8 and execution["samples"] > 100
+    # Grouped as dcm.sim.execute and `dcm sim --json` give them.
+    assert execution["rmse"] == {"x": execution["rmse_x"], "z": execution["rmse_z"], "phi_deg": execution["rmse_phi_deg"]}
+    assert execution["final_pose_error"] == {
+        "position": execution["final_position_error"],
+        "angle_deg": execution["final_angle_error_deg"],
+    }
 
 
 def test_the_daemon_plans_an_impact_task_with_its_stiffness_and_executes_it(daemon: str) -> None:
