@@ -40,22 +40,6 @@ impl Status {
         }
     }
 
-    /// Every status, in declaration order.
-    pub const ALL: [Status; 7] = [
-        Status::Converged,
-        Status::Acceptable,
-        Status::MaxIterations,
-        Status::TimeLimit,
-        Status::Infeasible,
-        Status::Unbounded,
-        Status::NumericalError,
-    ];
-
-    /// The status named `name` (as [`Status::name`] writes it).
-    pub fn parse(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|s| s.name() == name)
-    }
-
     /// Converged or acceptable.
     pub fn is_success(self) -> bool {
         matches!(self, Status::Converged | Status::Acceptable)

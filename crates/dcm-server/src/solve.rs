@@ -168,7 +168,7 @@ pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, S
             .map(|row| format!("{}={}", row.end_effector, Structure::row_string(row)))
             .collect(),
         problem: segment.name(),
-        method: if options.sqp { "sqp" } else { "interior-point" }.to_string(),
+        method: method.name().to_string(),
         status: r.status.name().to_string(),
         message: r.message.clone(),
         iterations: r.iteration_count(),
