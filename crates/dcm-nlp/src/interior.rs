@@ -344,6 +344,18 @@ const LINEAR_PROGRESS: f64 = 0.9;
 /// A reason the solve ends, for `finish`.
 type End = (Status, String);
 
+/// What one solve carries from iteration to iteration: the KKT systems, the current point and
+/// its scaling, the barrier and filter, the Hessian's values, the statistics so far.
+struct Progress<'s> {
+    systems: Systems<'s>,
+    point: Evaluated,
+    sc: Scaling,
+    barrier: Barrier,
+    hessian: Vec<f64>,
+    stats: Vec<IterationStats>,
+    start: Instant,
+}
+
 /// The interior-point solver for one problem; keep it to solve again from other starts (the
 /// KKT pattern and its ordering are reused).
 pub struct InteriorPoint<'p> {
@@ -441,14 +453,14 @@ impl<'p> InteriorPoint<'p> {
     }
 
     /// One solve: the fast mode, or the careful one when the augmented system is given.
-    fn run(&self, mut systems: Systems, x0: &[f64], warm: Option<Multipliers>, start: Instant) -> SolveResult {
+    fn run(&self, systems: Systems, x0: &[f64], warm: Option<Multipliers>, start: Instant) -> SolveResult {
         let p = self.problem;
-        let (mut point, scaling) = match self.start_point(systems.plain, x0, warm) {
+        let (point, scaling) = match self.start_point(systems.plain, x0, warm) {
             Ok(started) => started,
             Err((message, x)) => return SolveResult::failed(p, Status::NumericalError, message, x, start),
         };
         let theta0 = self.theta(&self.scaled_residual(&point.c, &scaling.rows, &point.it.s));
-        let mut barrier = Barrier {
+        let barrier = Barrier {
             mu: self.settings.interior_point.mu_init,
             filter: Vec::new(),
             delta_w_last: 0.0,
@@ -457,17 +469,15 @@ impl<'p> InteriorPoint<'p> {
             theta_max: 1e4 * theta0.max(1.0),
             theta_min: 1e-4 * theta0.max(1.0),
         };
-        let mut hessian = vec![0.0; p.hessian_nonzeros()];
-        let mut stats: Vec<IterationStats> = Vec::new();
+        let hessian = vec![0.0; p.hessian_nonzeros()];
+        let mut run = Progress { systems, point, sc: scaling, barrier, hessian, stats: Vec::new(), start };
         for k in 0..self.settings.max_iterations {
-            let step =
-                self.iteration(k, &mut systems, &mut point, &scaling, &mut barrier, &mut hessian, &mut stats, start);
-            if let Err((status, message)) = step {
-                return self.finish(status, message, point.it, &scaling, stats, start);
+            if let Err((status, message)) = self.iteration(k, &mut run) {
+                return self.finish(status, message, run.point.it, &run.sc, run.stats, start);
             }
         }
         let message = format!("iteration limit ({}) reached", self.settings.max_iterations);
-        self.finish(Status::MaxIterations, message, point.it, &scaling, stats, start)
+        self.finish(Status::MaxIterations, message, run.point.it, &run.sc, run.stats, start)
     }
 
     /// The start: inside the bounds (IPOPT's bound push), the objective and rows scaled by
@@ -598,19 +608,10 @@ impl<'p> InteriorPoint<'p> {
     /// right inertia, a filter line search with second-order corrections, or feasibility
     /// restoration when it finds nothing. `Err`: the solve ends (the iteration recorded or
     /// not, as the reason requires).
-    #[allow(clippy::too_many_arguments)]
-    fn iteration(
-        &self,
-        k: usize,
-        systems: &mut Systems,
-        point: &mut Evaluated,
-        sc: &Scaling,
-        barrier: &mut Barrier,
-        hessian: &mut [f64],
-        stats: &mut Vec<IterationStats>,
-        start: Instant,
-    ) -> Result<(), End> {
+    fn iteration(&self, k: usize, run: &mut Progress) -> Result<(), End> {
         let p = self.problem;
+        let Progress { systems, point, sc, barrier, hessian, stats, start } = run;
+        let (sc, start) = (&*sc, *start);
         let t_deriv = Instant::now();
         // g, c, jac are at point.it.x.
         let grad = self.scaled_gradient(&point.g, sc.objective);
@@ -680,9 +681,9 @@ impl<'p> InteriorPoint<'p> {
         let accepted = self.filter_line_search(system, &search, &mut stat);
         stat.line_search_ms += elapsed_ms(t_ls);
         let Some(accepted) = accepted else {
-            return self.recover(k, systems, point, sc, barrier, (kkt_now, theta, phi, tau), stat, stats);
+            return self.recover(k, run, (kkt_now, theta, phi, tau), stat);
         };
-        self.accept(k, point, accepted, &dir, sc, barrier, (theta, phi), stat, stats)
+        self.accept(k, run, accepted, &dir, (theta, phi), stat)
     }
 
     /// Whether the solve ends before iteration `k`: converged, acceptable for
@@ -968,18 +969,15 @@ impl<'p> InteriorPoint<'p> {
     /// No acceptable step: acceptable residuals end the solve; otherwise feasibility
     /// restoration from here, the current point joining the filter so that the solve does not
     /// come back to it.
-    #[allow(clippy::too_many_arguments)]
     fn recover(
         &self,
         k: usize,
-        systems: &mut Systems,
-        point: &mut Evaluated,
-        sc: &Scaling,
-        barrier: &mut Barrier,
+        run: &mut Progress,
         (kkt_now, theta, phi, tau): (KktResiduals, f64, f64, f64),
         mut stat: IterationStats,
-        stats: &mut Vec<IterationStats>,
     ) -> Result<(), End> {
+        let Progress { systems, point, sc, barrier, stats, .. } = run;
+        let sc = &*sc;
         if kkt_now.max() <= self.settings.acceptable_tolerance {
             stats.push(stat);
             return Err((Status::Acceptable, format!("no further progress at iteration {k}; residuals acceptable")));
@@ -1030,19 +1028,16 @@ impl<'p> InteriorPoint<'p> {
     /// Takes the accepted step: the filter augmented unless it was an f-type step, λ moved with
     /// the primal step and the bound multipliers with their own (then safeguarded), the
     /// derivatives evaluated at the new point.
-    #[allow(clippy::too_many_arguments)]
     fn accept(
         &self,
         k: usize,
-        point: &mut Evaluated,
+        run: &mut Progress,
         accepted: Accepted,
         dir: &Direction,
-        sc: &Scaling,
-        barrier: &mut Barrier,
         (theta, phi): (f64, f64),
         mut stat: IterationStats,
-        stats: &mut Vec<IterationStats>,
     ) -> Result<(), End> {
+        let Progress { point, sc, barrier, stats, .. } = run;
         let s = &self.settings.interior_point;
         let p = self.problem;
         let Accepted { mut trial, f, f_type, alpha } = accepted;
