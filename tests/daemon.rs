@@ -279,7 +279,7 @@ fn dcm_request_prints_the_plan_and_fails_on_a_bad_status() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let reply: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     let execution = &reply["execution"];
-    assert_eq!(execution["error"], "", "{execution}");
+    assert!(execution["error"].is_null(), "{execution}");
     let number = |name: &str| execution[name].as_f64().unwrap_or(f64::NAN);
     assert!(number("rmse_x") < 0.005 && number("rmse_z") < 0.005 && number("rmse_phi_deg") < 2.0, "{execution}");
     assert!(number("contact_kept") > 0.8 && number("peak_contact_force") > 1.0, "{execution}");
@@ -677,7 +677,7 @@ fn impact_aware_plans_are_served_and_simulated() {
     let Some(pb::response::Kind::Plan(plan)) = reply.kind else { panic!("not a plan reply") };
     let wire = plan.plan.expect("plan");
     let plan_core = wire.to_plan("plan").expect("a valid plan");
-    assert_eq!(plan_core.segments[0].primitive, "impact_aware");
+    assert_eq!(plan_core.segments[0].primitive.name(), "impact_aware");
     // The stiffness profile travels with it: soft while absorbing, stiff while holding.
     let stiffness: Vec<f64> = plan_core.knots.iter().filter_map(|k| k.end_effectors[0].stiffness).collect();
     assert!(stiffness.first().expect("contact knots") < &1000.0 && stiffness.last().expect("contact knots") > &7000.0);

@@ -15,6 +15,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // `dcm request --health --json` (and `--simulate --json`) print these as they are.
         .type_attribute(".dcm.planner.v1.HealthReply", "#[derive(serde::Serialize)]")
         .type_attribute(".dcm.planner.v1.Execution", "#[derive(serde::Serialize)]")
+        // The wire's empty string is "no error": JSON says `null`, as Python does.
+        .field_attribute(
+            ".dcm.planner.v1.Execution.error",
+            "#[serde(serialize_with = \"crate::daemon::protocol::empty_as_none\")]",
+        )
         .compile_fds(descriptors)?;
     Ok(())
 }

@@ -106,7 +106,7 @@ fn scenario_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
 /// Plans `task` and executes the plan.
 pub fn run_task(task: &Task, tolerances: &Tolerances) -> ExecutionRow {
     let started = Instant::now();
-    let planned = dcm_server::planning::plan_task(task, PlannerSettings::for_task(task), &mut |_, _| {});
+    let planned = dcm_server::planning::plan_with(task, PlannerSettings::for_task(task), &mut |_, _| {});
     let plan_ms = started.elapsed().as_secs_f64() * 1e3;
     let mut row = ExecutionRow {
         scenario: task.name.clone(),
@@ -131,16 +131,15 @@ pub fn run_task(task: &Task, tolerances: &Tolerances) -> ExecutionRow {
         sim_ms: None,
         ok: false,
     };
-    let (session, first) = match planned {
-        Ok(planned) => planned,
+    let summary = match planned {
+        Ok(planned) => planned.report,
         Err(e) => {
             row.status = "INVALID_ARGUMENT".into();
-            row.reason = Some(e);
+            row.reason = Some(e.to_string());
             return row;
         }
     };
-    let summary = dcm_server::planning::summarise(task, &session, &first);
-    (row.status, row.reason) = (summary.status.clone(), summary.reason.clone());
+    (row.status, row.reason) = (summary.status.name().to_string(), summary.reason.clone());
     (row.segments, row.contact_changes, row.fallbacks) =
         (summary.segments.len(), summary.contact_changes, summary.fallbacks);
     let Some(plan) = summary.plan.as_ref() else { return row };

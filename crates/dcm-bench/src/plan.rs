@@ -42,12 +42,11 @@ pub fn run(scenarios: &[PathBuf], repeat: usize) -> Result<Vec<PlanTiming>, Stri
             for i in 0..=repeat {
                 let started = Instant::now();
                 let settings = PlannerSettings::for_task(task);
-                let (session, first) = dcm_server::planning::plan_task(task, settings, &mut |_, _| {})?;
-                let summary = dcm_server::planning::summarise(task, &session, &first);
+                let summary = dcm_server::planning::plan_with(task, settings, &mut |_, _| {})?.report;
                 if i > 0 {
                     ms.push(started.elapsed().as_secs_f64() * 1e3);
                 }
-                status = summary.status;
+                status = summary.status.name().to_string();
             }
             Ok(PlanTiming {
                 task: task.full_name(),

@@ -629,7 +629,7 @@ fn plan(
     {
         return ExitCode::FAILURE;
     }
-    if summary.status != "OK" || summary.verification.as_ref().is_some_and(|v| !v.verified) {
+    if summary.status != dcm_server::Outcome::Ok || summary.verification.as_ref().is_some_and(|v| !v.verified) {
         return ExitCode::FAILURE;
     }
     printed
@@ -674,10 +674,8 @@ fn solve(
 /// Prints the error that stopped a command.
 /// A deadline in seconds: in (0, 1e6] (no flag: none), as `deadline=` in Python.
 fn deadline_seconds(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(s) if s.is_finite() && s > 0.0 && s <= 1e6 => Ok(s),
-        _ => Err(format!("must be a number of seconds in (0, 1e6], got {text}")),
-    }
+    let seconds = text.parse::<f64>().map_err(|_| format!("must be a number of seconds in (0, 1e6], got {text}"))?;
+    dcm_server::planning::PlanOptions::check_deadline(seconds).map_err(|e| e.problem().to_string())
 }
 
 fn failure(e: impl std::fmt::Display) -> ExitCode {
@@ -711,7 +709,7 @@ fn draw_plan(plan: &dcm_core::Plan, scenario: &Path, variant: Option<&str>, path
     path.is_none_or(|path| {
         let drawn = dcm_core::Scenario::load(scenario)
             .map_err(|e| e.to_string())
-            .and_then(|s| dcm_server::solve::pick_task(&s, variant).map(|t| t.object.clone()))
+            .and_then(|s| Ok(dcm_server::solve::pick_task(&s, variant)?.object.clone()))
             .and_then(|object| crate::plot::hybrid_plan(plan, &object, path));
         written("plot", path, drawn)
     })

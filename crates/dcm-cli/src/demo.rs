@@ -97,14 +97,17 @@ fn ask(client: &Client, kind: pb::request::Kind, say: &mut dyn FnMut(String)) ->
     let reply = client
         .call(kind, &mut |r| {
             if let Some(pb::response::Kind::Segment(s)) = &r.kind {
-                say(format!(
-                    "  segment {:>2} {:<14} {:<36} {:<10} received at {:>7.1} ms",
-                    s.index,
-                    s.primitive,
-                    s.transition,
-                    s.solver_status,
-                    started.elapsed().as_secs_f64() * 1e3
-                ));
+                say(match s.to_report("segment") {
+                    Ok(s) => format!(
+                        "  segment {:>2} {:<14} {:<36} {:<10} received at {:>7.1} ms",
+                        s.index,
+                        s.primitive.name(),
+                        s.transition,
+                        s.status.name(),
+                        started.elapsed().as_secs_f64() * 1e3
+                    ),
+                    Err(e) => format!("  segment {:>2} does not read: {e}", s.index),
+                });
             }
         })
         .map_err(|e| e.to_string())?;

@@ -38,12 +38,12 @@ const ARM_COLOURS: [RGBColor; 2] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40
 /// order (the first six, then how many more).
 fn title(plan: &Plan) -> String {
     const SHOWN: usize = 6;
-    let names: Vec<&str> = plan.segments.iter().map(|s| s.primitive.as_str()).collect();
+    let names: Vec<String> = plan.segments.iter().map(|s| s.primitive.name()).collect();
     match names.as_slice() {
         [] => plan.task.clone(),
         [one] => format!("{} — {one}", plan.task),
         many => {
-            let mut shown = many.iter().take(SHOWN).copied().collect::<Vec<_>>().join(" → ");
+            let mut shown = many.iter().take(SHOWN).cloned().collect::<Vec<_>>().join(" → ");
             if many.len() > SHOWN {
                 shown.push_str(&format!(" → … ({} more)", many.len() - SHOWN));
             }
@@ -205,7 +205,7 @@ mod tests {
         };
         assert_eq!(title(&plan), "scenario/variant");
         let segment = |name: &str| dcm_core::plan::Segment {
-            primitive: name.to_string(),
+            primitive: dcm_core::plan::SegmentKind::parse(name).expect("a segment kind"),
             start: 0.0,
             end: 1.0,
             origin: dcm_core::plan::SegmentOrigin::Hold,

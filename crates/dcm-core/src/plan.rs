@@ -9,7 +9,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Vec2;
+use crate::impact::ImpactMethod;
 use crate::model::{Pose, Side, Structure, StructureRow, Twist};
+use crate::transcription::Primitive;
 
 /// Version of the plan's JSON form; bumped on incompatible changes.
 pub const PLAN_FORMAT_VERSION: u32 = 1;
@@ -86,12 +88,104 @@ pub struct PhaseTiming {
     pub in_contact: Vec<bool>,
 }
 
+/// What a segment was solved as: one vocabulary from the planner through the protocol to
+/// Python. Written as its name (`Cnt&Sw2Cnt`, `whole-path`, `impact_aware`, `hold`) in JSON
+/// and words; an enum on the wire.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SegmentKind {
+    /// A HOLM primitive (SPEC §3).
+    Holm(Primitive),
+    /// The whole path for a structure that is no primitive (`dcm solve` of a longer structure).
+    WholePath,
+    /// A lone pusher's brake: one hand pushes, lets go and lands again to stop the object,
+    /// `landings` times (`Cnt2Sw2Cnt`, `Cnt2Sw2Cnt2Sw2Cnt`, …), solved as one whole path.
+    Brake {
+        /// Landings (at least 1).
+        landings: usize,
+    },
+    /// The impact transcription (SPEC §5), aware or agnostic.
+    Impact(ImpactMethod),
+    /// A hold with nothing before it to name it (a hold after a segment keeps that segment's
+    /// kind).
+    Hold,
+}
+
+impl SegmentKind {
+    /// The name: [`Primitive::name`], `whole-path`, `Cnt2Sw2Cnt…`, [`ImpactMethod::name`] or
+    /// `hold`.
+    pub fn name(&self) -> String {
+        match self {
+            SegmentKind::Holm(p) => p.name(),
+            SegmentKind::WholePath => "whole-path".into(),
+            SegmentKind::Brake { landings } => vec!["Cnt"; landings + 1].join("2Sw2"),
+            SegmentKind::Impact(m) => m.name().into(),
+            SegmentKind::Hold => "hold".into(),
+        }
+    }
+
+    /// Parses [`SegmentKind::name`].
+    pub fn parse(name: &str) -> Option<Self> {
+        match name {
+            "whole-path" => Some(SegmentKind::WholePath),
+            "hold" => Some(SegmentKind::Hold),
+            "impact_aware" => Some(SegmentKind::Impact(ImpactMethod::Aware)),
+            "impact_agnostic" => Some(SegmentKind::Impact(ImpactMethod::Agnostic)),
+            _ => Primitive::parse(name).map(SegmentKind::Holm).or_else(|| {
+                let landings = name.matches("2Sw2").count();
+                (landings > 0 && name == vec!["Cnt"; landings + 1].join("2Sw2"))
+                    .then_some(SegmentKind::Brake { landings })
+            }),
+        }
+    }
+
+    /// The kind of a segment solved for `structure`: its primitive, or the whole path.
+    pub fn of_structure(structure: &Structure) -> Self {
+        Primitive::from_structure(structure).map_or(SegmentKind::WholePath, SegmentKind::Holm)
+    }
+
+    /// The contacts the segment makes: a landing in each `Sw2Cnt` of its primitive; the impact
+    /// transcription makes its one.
+    pub fn landings(&self) -> usize {
+        match self {
+            SegmentKind::Holm(p) => {
+                std::iter::once(p.left).chain(p.right).filter(|a| *a == crate::transcription::ArmPhases::Sw2Cnt).count()
+            }
+            SegmentKind::Brake { landings } => *landings,
+            SegmentKind::Impact(_) => 1,
+            SegmentKind::WholePath | SegmentKind::Hold => 0,
+        }
+    }
+}
+
+impl std::fmt::Display for SegmentKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.name())
+    }
+}
+
+impl Serialize for SegmentKind {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(&self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for SegmentKind {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(deserializer)?;
+        SegmentKind::parse(&name).ok_or_else(|| {
+            serde::de::Error::custom(format!(
+                "unknown segment kind {name:?} (a HOLM primitive such as `Cnt&Sw2Cnt`, `whole-path`, `impact_aware`, `impact_agnostic`, `Cnt2Sw2Cnt` or `hold`)"
+            ))
+        })
+    }
+}
+
 /// A piece of the plan solved as one problem (a HOLM primitive, or the whole path).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Segment {
-    /// What was solved, e.g. `Cnt&Sw2Cnt` or `whole-path`.
-    pub primitive: String,
+    /// What was solved.
+    pub primitive: SegmentKind,
     /// Start time (s).
     pub start: f64,
     /// End time (s).
@@ -126,8 +220,8 @@ pub enum SegmentOrigin {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolverStats {
-    /// Final status, e.g. `Converged`.
-    pub status: String,
+    /// Final status (`Converged` in JSON).
+    pub status: crate::nlp::Status,
     /// SQP iterations.
     pub iterations: u32,
     /// Wall-clock solve time (ms).
@@ -144,7 +238,7 @@ impl SolverStats {
     /// The statistics of a solve of a problem of `variables` variables.
     pub fn of(result: &crate::nlp::SolveResult, variables: usize) -> Self {
         Self {
-            status: result.status.name().to_string(),
+            status: result.status,
             iterations: result.iteration_count() as u32,
             solve_ms: result.solve_ms,
             objective: result.objective,
@@ -296,7 +390,7 @@ impl Plan {
             k
         };
         let blend = HOLD_BLEND.min(0.5 * (t - end));
-        let primitive = self.segments.last().map_or_else(|| "hold".to_string(), |s| s.primitive.clone());
+        let primitive = self.segments.last().map_or(SegmentKind::Hold, |s| s.primitive);
         Ok(Plan {
             format_version: self.format_version,
             task: self.task.clone(),
@@ -551,6 +645,29 @@ mod tests {
     use crate::model::StructureRow;
     use proptest::prelude::*;
 
+    #[test]
+    fn every_segment_kind_reads_back_from_its_name_and_counts_its_landings() {
+        let kinds = Primitive::all()
+            .into_iter()
+            .map(SegmentKind::Holm)
+            .chain([SegmentKind::WholePath, SegmentKind::Hold, SegmentKind::Brake { landings: 1 }])
+            .chain([SegmentKind::Brake { landings: 3 }])
+            .chain(ImpactMethod::ALL.map(SegmentKind::Impact));
+        for kind in kinds {
+            assert_eq!(SegmentKind::parse(&kind.name()), Some(kind), "{kind}");
+            let json = serde_json::to_string(&kind).expect("json");
+            assert_eq!(json, format!("\"{kind}\""));
+            assert_eq!(serde_json::from_str::<SegmentKind>(&json).expect("reads back"), kind);
+        }
+        let landings = |name: &str| SegmentKind::parse(name).expect("a segment kind").landings();
+        assert_eq!((landings("Cnt2Sw&Sw2Cnt"), landings("Cnt&Cnt"), landings("Cnt2Sw2Cnt2Sw2Cnt")), (1, 0, 2));
+        for wrong in ["", "Cnt2", "Cnt2Sw2", "Sw2Cnt2Sw2Cnt", "fallback"] {
+            assert_eq!(SegmentKind::parse(wrong), None, "{wrong}");
+        }
+        let refused = serde_json::from_str::<SegmentKind>("\"Cnt&Cnt&Cnt\"").expect_err("refused").to_string();
+        assert!(refused.contains("unknown segment kind \"Cnt&Cnt&Cnt\""), "{refused}");
+    }
+
     /// A plan of two phases (both hands in contact, then the left one free) with irregular
     /// numbers, the kind a solver writes.
     fn sample_plan(seed: f64) -> Plan {
@@ -604,12 +721,12 @@ mod tests {
             },
             segments: vec![
                 Segment {
-                    primitive: "Cnt&Cnt2Sw".into(),
+                    primitive: SegmentKind::parse("Cnt&Cnt2Sw").expect("a segment kind"),
                     start: 0.0,
                     end: 8.0 * 0.37,
                     origin: SegmentOrigin::Solved {
                         stats: SolverStats {
-                            status: "Converged".into(),
+                            status: crate::nlp::Status::Converged,
                             iterations: 17,
                             solve_ms: 2.718_281_9 * seed,
                             objective: 1e-17 * seed,
@@ -619,7 +736,7 @@ mod tests {
                     },
                 },
                 Segment {
-                    primitive: "Cnt&Sw2Cnt".into(),
+                    primitive: SegmentKind::parse("Cnt&Sw2Cnt").expect("a segment kind"),
                     start: 8.0 * 0.37,
                     end: 8.0 * 0.37,
                     origin: SegmentOrigin::Fallback {

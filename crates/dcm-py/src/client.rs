@@ -5,11 +5,11 @@ use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use dcm_server::daemon::protocol::{pb, status_name};
+use dcm_server::daemon::protocol::pb;
 use dcm_server::daemon::{Client, ClientError};
 use pyo3::prelude::*;
 
-use crate::errors::{error, invalid};
+use crate::errors::{error, error_of, internal, invalid};
 use crate::plan::PyPlan;
 use crate::scenario::{PyTask, resolve};
 
@@ -25,10 +25,10 @@ pub struct PyClient {
 /// INTERNAL.
 fn unavailable(py: Python<'_>, e: &ClientError) -> PyErr {
     let status = match e {
-        ClientError::Timeout(..) => "DEADLINE_EXCEEDED",
-        ClientError::Decode(_) | ClientError::Mismatch(..) => "INTERNAL",
+        ClientError::Timeout(..) => pb::Status::DeadlineExceeded,
+        ClientError::Decode(_) | ClientError::Mismatch(..) => pb::Status::Internal,
         ClientError::NoDaemon(_) | ClientError::Disconnected(_) | ClientError::Interrupted | ClientError::Ipc(_) => {
-            "UNAVAILABLE"
+            pb::Status::Unavailable
         }
     };
     error(py, status, e.to_string(), None)
@@ -54,7 +54,7 @@ fn call(py: Python<'_>, client: &Arc<Client>, request: pb::request::Kind) -> PyR
             Ok(reply) => return reply.map_err(|e| unavailable(py, &e)),
             Err(mpsc::RecvTimeoutError::Timeout) => py.check_signals()?,
             Err(mpsc::RecvTimeoutError::Disconnected) => {
-                return Err(error(py, "INTERNAL", "the request's thread ended without an answer", None));
+                return Err(internal(py, "the request's thread ended without an answer"));
             }
         }
     }
@@ -67,7 +67,7 @@ fn deadline_s(py: Python<'_>, deadline: Option<f64>) -> PyResult<f64> {
 
 /// A plan the daemon sent that does not read is the daemon's fault (or a version mismatch).
 fn received_plan(py: Python<'_>, message: &pb::Plan, field: &str) -> PyResult<dcm_core::Plan> {
-    message.to_plan(field).map_err(|e| error(py, "INTERNAL", format!("the daemon's plan does not read: {e}"), None))
+    message.to_plan(field).map_err(|e| internal(py, format!("the daemon's plan does not read: {e}")))
 }
 
 /// A plan request for `task` (its scenario's text, its variant).
@@ -90,42 +90,28 @@ fn plan_request(
     }
 }
 
-/// The plan of a final reply, or the exception for its status.
+/// The plan of a final reply (its `report` the daemon's [`dcm_server::PlanReport`], the same
+/// schema as a plan made in process), or the exception for its status.
 fn reply_plan(py: Python<'_>, reply: &pb::Response, task: Option<dcm_core::Task>) -> PyResult<PyPlan> {
-    let status = status_name(reply.status);
+    let status = pb::Status::try_from(reply.status).unwrap_or(pb::Status::Internal);
     let plan = match &reply.kind {
         Some(pb::response::Kind::Plan(p)) => {
-            let plan = p.plan.as_ref().map(|m| received_plan(py, m, "plan_reply.plan")).transpose()?;
-            let report = serde_json::json!({
-                "task": p.task,
-                "segments": p.segments,
-                "contact_changes": p.contact_changes,
-                "fallbacks": p.fallbacks,
-                "rescues": p.rescues,
-                "searches": p.searches,
-                "graph_size": p.graph_size,
-                "horizon_s": p.horizon_s,
-                "first_segment_ms": p.first_segment_ms,
-                "planning_ms": p.planning_ms,
-                "worker_ms": p.worker_ms,
-                "reached_goal": p.reached_goal,
-                "final_pose": p.final_pose.as_ref().map(|q| [q.x, q.z, q.phi]),
-                "goal": p.goal.as_ref().map(|q| [q.x, q.z, q.phi]),
-                "message": reply.message,
-            });
-            plan.map(|plan| PyPlan {
+            let mut report = p
+                .to_report("plan_reply")
+                .map_err(|e| internal(py, format!("the daemon's reply does not read: {e}")))?;
+            report.plan.take().map(|plan| PyPlan {
                 plan,
                 task,
-                status: status.to_string(),
-                report: Some(report.to_string()),
+                status: report.status,
+                report: serde_json::to_string(&report).ok(),
                 session_id: Some(p.session_id),
                 execution: p.execution.as_ref().map(execution_json),
             })
         }
         _ => None,
     };
-    if status == "OK" {
-        return plan.ok_or_else(|| error(py, "INTERNAL", format!("the reply has no plan: {}", reply.message), None));
+    if status == pb::Status::Ok {
+        return plan.ok_or_else(|| internal(py, format!("the reply has no plan: {}", reply.message)));
     }
     Err(error(py, status, reply.message.clone(), plan))
 }
@@ -194,10 +180,10 @@ impl PyClient {
         let reply = call(py, &self.client, pb::request::Kind::Health(pb::HealthRequest {}))?;
         match &reply.kind {
             Some(pb::response::Kind::Health(h)) => {
-                let text = serde_json::to_string(h).map_err(|e| error(py, "INTERNAL", e.to_string(), None))?;
+                let text = serde_json::to_string(h).map_err(|e| internal(py, e.to_string()))?;
                 py.import("json")?.call_method1("loads", (text,))
             }
-            _ => Err(error(py, status_name(reply.status), reply.message.clone(), None)),
+            _ => Err(error_of(py, reply.status, reply.message.clone())),
         }
     }
 
@@ -310,7 +296,7 @@ impl PyClient {
         let reply = call(py, &self.client, pb::request::Kind::Cancel(pb::CancelRequest { session_id }))?;
         match &reply.kind {
             Some(pb::response::Kind::Cancel(c)) if reply.status == pb::Status::Ok as i32 => Ok(c.cancelled_work),
-            _ => Err(error(py, status_name(reply.status), reply.message.clone(), None)),
+            _ => Err(error_of(py, reply.status, reply.message.clone())),
         }
     }
 
@@ -319,19 +305,20 @@ impl PyClient {
     }
 }
 
-/// One segment of a plan, as the daemon streamed it.
+/// One segment of a plan, as the daemon streamed it: the fields of an entry of
+/// `plan.report["segments"]` (and of the dict `dcm.plan`'s `on_segment` gets), and its plan.
 #[pyclass(module = "dcm", name = "Segment", frozen, get_all)]
 pub struct PySegment {
     /// Index in the plan.
-    pub index: u32,
-    /// The HOLM primitive solved, e.g. `Cnt&Sw2Cnt`.
+    pub index: usize,
+    /// What was solved, e.g. the HOLM primitive `Cnt&Sw2Cnt`.
     pub primitive: String,
     /// The outer level's transition it serves, in words.
     pub transition: String,
-    /// The solver's status (or `fallback`).
-    pub solver_status: String,
+    /// The solver's status (`Converged`, …), `fallback` or `hold`.
+    pub status: String,
     /// Solver iterations.
-    pub iterations: u32,
+    pub iterations: usize,
     /// Solve time (ms).
     pub solve_ms: f64,
     /// When it was ready, from the start of planning (ms).
@@ -340,18 +327,26 @@ pub struct PySegment {
     pub duration: f64,
     /// Whether the interpolated outer trajectory stands in for it.
     pub fallback: bool,
+    /// Whether it ends exactly on its goal pose.
+    pub exact_goal: bool,
     /// The segment's own plan.
     pub plan: Option<Py<PyPlan>>,
 }
 
 #[pymethods]
 impl PySegment {
+    /// `status`, by the name protocol version 2 gave it.
+    #[getter]
+    fn solver_status(&self) -> String {
+        self.status.clone()
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Segment({}, {:?}, {}, {:.1} ms{})",
             self.index,
             self.primitive,
-            self.solver_status,
+            self.status,
             self.solve_ms,
             if self.fallback { ", fallback" } else { "" }
         )
@@ -412,16 +407,19 @@ impl PySegmentStream {
                 .transpose()?
                 .map(|p| Py::new(py, PyPlan::bare(p, self.task.clone())))
                 .transpose()?;
+            let r =
+                s.to_report("segment").map_err(|e| internal(py, format!("the daemon's segment does not read: {e}")))?;
             return Ok(Some(PySegment {
-                index: s.index,
-                primitive: s.primitive.clone(),
-                transition: s.transition.clone(),
-                solver_status: s.solver_status.clone(),
-                iterations: s.iterations,
-                solve_ms: s.solve_ms,
-                ready_ms: s.ready_ms,
-                duration: s.duration_s,
-                fallback: s.fallback,
+                index: r.index,
+                primitive: r.primitive.name(),
+                transition: r.transition,
+                status: r.status.name().to_string(),
+                iterations: r.iterations,
+                solve_ms: r.solve_ms,
+                ready_ms: r.ready_ms,
+                duration: r.duration,
+                fallback: r.fallback,
+                exact_goal: r.exact_goal,
                 plan,
             }));
         }
@@ -440,7 +438,8 @@ impl PySegmentStream {
 }
 
 /// The daemon's execution as JSON: the protocol's flat fields, and beside them `rmse` and
-/// `final_pose_error` in the shape `dcm sim --json` and `dcm.sim.execute` give them.
+/// `final_pose_error` in the shape `dcm sim --json` and `dcm.sim.execute` give them; `error`
+/// is `None` unless the simulation could not run (as in `dcm request --json`).
 fn execution_json(e: &pb::Execution) -> String {
     let mut value = serde_json::to_value(e).unwrap_or_default();
     if let Some(map) = value.as_object_mut() {

@@ -20,8 +20,8 @@ pub struct PyPlan {
     pub(crate) plan: Plan,
     /// The task it was made for, when it was made here (for simulation, outlines).
     pub(crate) task: Option<Task>,
-    /// `OK`, or the status it came with.
-    pub(crate) status: String,
+    /// `OK`, or how the planning that made it ended.
+    pub(crate) status: dcm_server::Outcome,
     /// What the planner or the daemon reported, as JSON.
     pub(crate) report: Option<String>,
     pub(crate) session_id: Option<u64>,
@@ -32,7 +32,7 @@ pub struct PyPlan {
 impl PyPlan {
     /// A plan with nothing said about it.
     pub(crate) fn bare(plan: Plan, task: Option<Task>) -> Self {
-        Self { plan, task, status: "OK".into(), report: None, session_id: None, execution: None }
+        Self { plan, task, status: dcm_server::Outcome::Ok, report: None, session_id: None, execution: None }
     }
 
     fn per_knot<'py>(&self, py: Python<'py>, f: impl Fn(&Knot) -> [f64; 3]) -> Bound<'py, PyArray2<f64>> {
@@ -211,7 +211,7 @@ impl PyPlan {
         let list = PyList::empty(py);
         for s in &self.plan.segments {
             let d = PyDict::new(py);
-            d.set_item("primitive", &s.primitive)?;
+            d.set_item("primitive", s.primitive.name())?;
             d.set_item("start", s.start)?;
             d.set_item("end", s.end)?;
             let (fallback, reason, stats) = match &s.origin {
@@ -225,7 +225,7 @@ impl PyPlan {
             let solver = match stats {
                 Some(st) => {
                     let sd = PyDict::new(py);
-                    sd.set_item("status", &st.status)?;
+                    sd.set_item("status", st.status.name())?;
                     sd.set_item("iterations", st.iterations)?;
                     sd.set_item("solve_ms", st.solve_ms)?;
                     sd.set_item("objective", st.objective)?;
@@ -243,8 +243,8 @@ impl PyPlan {
 
     /// `OK`, or the status the plan came with (a partial plan on an exception).
     #[getter]
-    fn status(&self) -> String {
-        self.status.clone()
+    fn status(&self) -> &'static str {
+        self.status.name()
     }
 
     /// What the planner (or the daemon) reported: segments, fallbacks, timings, whether the

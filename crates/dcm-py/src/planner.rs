@@ -4,39 +4,38 @@
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
 
-use dcm_search::{GridSettings, PlannerSettings, SegmentReport, Stop};
+use dcm_search::{GridSettings, SegmentReport};
+use dcm_server::planning::PlanOptions;
+use dcm_server::{Outcome, PlanReport};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::errors::{error, invalid};
+use crate::errors::{app_error, error, internal, invalid};
 use crate::plan::PyPlan;
 use crate::scenario::resolve;
 
-fn segment_dict<'py>(py: Python<'py>, r: &SegmentReport) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("index", r.index)?;
-    d.set_item("primitive", &r.primitive)?;
-    d.set_item("transition", &r.transition)?;
-    // `status`, as the plan's report names it; `solver_status`, as the daemon's `Segment` does.
-    d.set_item("status", &r.status)?;
-    d.set_item("solver_status", &r.status)?;
-    d.set_item("iterations", r.iterations)?;
-    d.set_item("solve_ms", r.solve_ms)?;
-    d.set_item("ready_ms", r.ready_ms)?;
-    d.set_item("duration", r.duration)?;
-    d.set_item("fallback", r.fallback)?;
-    Ok(d)
+/// A value as Python sees its JSON: what `json.loads` makes of it.
+fn json_value<'py>(py: Python<'py>, value: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
+    let text = serde_json::to_string(value).map_err(|e| internal(py, e.to_string()))?;
+    py.import("json")?.call_method1("loads", (text,))
 }
 
-/// A deadline in seconds (`None`: none), checked: the seconds.
+/// A deadline in seconds (`None`: none), checked as the application layer checks it: the
+/// seconds.
 pub(crate) fn deadline_seconds(py: Python<'_>, seconds: Option<f64>) -> PyResult<Option<f64>> {
-    match seconds {
-        Some(s) if !(s.is_finite() && s > 0.0 && s <= 1e6) => {
-            Err(invalid(py, format!("deadline: must be a number of seconds in (0, 1e6] (or None), got {s}")))
-        }
-        checked => Ok(checked),
+    seconds.map(PlanOptions::check_deadline).transpose().map_err(|e| app_error(py, &e))
+}
+
+/// The plan of a report, or the exception for how it ended (`.plan` holding what was made).
+fn plan_or_raise(py: Python<'_>, mut report: PlanReport, task: &dcm_core::Task) -> PyResult<PyPlan> {
+    let plan = report.plan.take();
+    let message = report.headline();
+    let json = serde_json::to_string(&report).ok();
+    let made = plan.map(|p| PyPlan { status: report.status, report: json, ..PyPlan::bare(p, Some(task.clone())) });
+    match report.status {
+        Outcome::Ok => made.ok_or_else(|| internal(py, format!("{message}, but no plan"))),
+        other => Err(error(py, other.response_status(), message, made)),
     }
 }
 
@@ -62,12 +61,11 @@ pub fn plan(
 ) -> PyResult<PyPlan> {
     let task = resolve(task, variant)?.task;
     let cancelled = Arc::new(AtomicBool::new(false));
-    let deadline = deadline_seconds(py, deadline)?.map(|s| Instant::now() + Duration::from_secs_f64(s));
-    let stop = Stop { cancelled: Some(cancelled.clone()), deadline };
-    let settings = PlannerSettings {
+    let options = PlanOptions {
+        variant: None,
         grid: GridSettings { simultaneous_regrasp, ..Default::default() },
-        stop,
-        ..PlannerSettings::for_task(&task)
+        verify,
+        deadline_s: deadline_seconds(py, deadline)?,
     };
     let planned = py.detach(|| {
         let mut raised: Option<PyErr> = None;
@@ -78,7 +76,7 @@ pub fn plan(
             }
             Python::attach(|py| {
                 let called = py.check_signals().and_then(|()| match &on_segment {
-                    Some(cb) => segment_dict(py, r).and_then(|d| cb.call1(py, (d,))).map(|_| ()),
+                    Some(cb) => json_value(py, r).and_then(|d| cb.call1(py, (d,))).map(|_| ()),
                     None => Ok(()),
                 });
                 if let Err(e) = called {
@@ -87,37 +85,15 @@ pub fn plan(
                 }
             });
         };
-        let planned = dcm_server::planning::plan_task(&task, settings, &mut callback)
-            .map(|(session, first)| dcm_server::planning::summarise(&task, &session, &first))
-            .and_then(|mut summary| {
-                if verify
-                    && raised.is_none()
-                    && let Some(plan) = &summary.plan
-                {
-                    let tolerances = dcm_server::verify::Tolerances::default();
-                    summary.verification = Some(dcm_server::verify::verify(&task, plan, &tolerances)?);
-                }
-                Ok(summary)
-            });
+        let planned = dcm_server::planning::plan_task(&task, &options, Some(cancelled.clone()), &mut callback);
         (planned, raised)
     });
-    let (summary, raised) = planned;
+    let (planned, raised) = planned;
     if let Some(e) = raised {
         return Err(e);
     }
-    let mut summary = summary.map_err(|e| invalid(py, e))?;
-    let plan = summary.plan.take();
-    let report = serde_json::to_string(&summary).ok();
-    let made = plan.map(|p| PyPlan { status: summary.status.clone(), report, ..PyPlan::bare(p, Some(task.clone())) });
-    let message = match &summary.reason {
-        Some(why) => format!("{}: {}: {why}", summary.task, summary.status),
-        None => format!("{}: {}", summary.task, summary.status),
-    };
-    match summary.status.as_str() {
-        "OK" => made.ok_or_else(|| error(py, "INTERNAL", format!("{message}, but no plan"), None)),
-        "INFEASIBLE" | "INCOMPLETE" => Err(error(py, "INFEASIBLE", message, made)),
-        other => Err(error(py, other, message, made)),
-    }
+    let report = planned.map_err(|e| app_error(py, &e))?.report;
+    plan_or_raise(py, report, &task)
 }
 
 /// A structure given as `"left=CFC,right=CCC"` or `{"left": "CFC", "right": [1, 1, 1]}`.
@@ -189,12 +165,6 @@ pub fn solve(
         other => return Err(invalid(py, format!("hessian: \"exact\" or \"block\", got {other:?}"))),
     };
     let task = resolve(task, variant)?.task;
-    if max_iterations == 0 {
-        return Err(invalid(py, "max_iterations: must be at least 1"));
-    }
-    if knots_per_phase == Some(0) {
-        return Err(invalid(py, "knots_per_phase: must be at least 1"));
-    }
     let options = dcm_server::solve::SolveOptions {
         structure: structure.map(|s| structure_text(py, s)).transpose()?,
         knots: knots_per_phase,
@@ -204,20 +174,6 @@ pub fn solve(
         variant: None,
     };
     let solved = py.detach(|| dcm_server::solve::solve_task(&task, &options));
-    let mut summary = solved.map_err(|e| {
-        invalid(py, e.replace("--structure", "structure").replace("--max-iterations", "max_iterations"))
-    })?;
-    let plan = summary.plan.take();
-    let converged = matches!(summary.status.as_str(), "Converged" | "Acceptable");
-    let report = serde_json::to_string(&summary).ok();
-    let status = if converged { "OK" } else { "INFEASIBLE" };
-    let made = plan.map(|p| PyPlan { status: status.into(), report, ..PyPlan::bare(p, Some(task.clone())) });
-    if converged {
-        return made.ok_or_else(|| error(py, "INTERNAL", format!("{}: converged, but no plan", summary.task), None));
-    }
-    let message = format!(
-        "{}: the solver did not converge: {} after {} iterations ({})",
-        summary.task, summary.status, summary.iterations, summary.message
-    );
-    Err(error(py, "INFEASIBLE", message, made))
+    let summary = solved.map_err(|e| app_error(py, &e))?;
+    plan_or_raise(py, PlanReport::of_solve(&task, summary), &task)
 }

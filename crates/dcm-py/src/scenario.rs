@@ -30,8 +30,8 @@ pub(crate) fn read(py: Python<'_>, text: String, source: &Path, base_dir: PathBu
 impl PyScenario {
     /// The base task (`None`) or a variant, as a `Task`.
     pub(crate) fn pick(&self, py: Python<'_>, variant: Option<&str>) -> PyResult<PyTask> {
-        let task = dcm_server::solve::pick_task(&self.scenario, variant)
-            .map_err(|e| invalid(py, e.replacen("--variant", "variant", 1)))?;
+        let task =
+            dcm_server::solve::pick_task(&self.scenario, variant).map_err(|e| crate::errors::app_error(py, &e))?;
         Ok(PyTask {
             task: task.clone(),
             text: self.text.clone(),

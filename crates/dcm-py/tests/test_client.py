@@ -24,12 +24,34 @@ def test_a_plan_from_the_daemon_equals_the_one_made_here(daemon: str, box: dcm.S
     client = dcm.Client(daemon)
     plan = client.plan(box)
     assert plan.status == "OK" and plan.session_id is not None
-    assert plan.report["reached_goal"] is True and plan.report["planning_ms"] > 0
-    # The same planner on the same task: the same plan, decoded from the wire.
+    assert plan.report["reached_goal"] is True and plan.report["total_ms"] > 0
+    assert plan.report["made_by"] == "daemon" and plan.report["worker_ms"] >= plan.report["total_ms"]
+    # The same planner on the same task: the same plan, decoded from the wire, and the same
+    # report: one schema, the same outcome, segments and figures (all but the timings).
     np.testing.assert_allclose(plan.pose, box_plan.pose, atol=1e-9)
+    here, there = box_plan.report, plan.report
+    assert set(here) == set(there), set(here) ^ set(there)
+    timings = {"solve_ms", "ready_ms", "first_segment_ms", "total_ms", "worker_ms", "made_by"}
+    for key in set(here) - timings - {"segments"}:
+        assert here[key] == there[key], (key, here[key], there[key])
+    assert [set(s) for s in here["segments"]] == [set(s) for s in there["segments"]]
+    for a, b in zip(here["segments"], there["segments"], strict=True):
+        assert {k: v for k, v in a.items() if k not in timings} == {k: v for k, v in b.items() if k not in timings}
     np.testing.assert_array_equal(plan.in_contact, box_plan.in_contact)
     # Its task is known, so it simulates here too.
     assert dcm.sim.playback(plan).rmse["x"] >= 0.0
+
+
+def test_the_report_has_one_schema_in_process_through_the_daemon_and_from_solve(daemon: str, box: dcm.Scenario, box_plan: dcm.Plan) -> None:
+    reports = {"planner": box_plan.report, "daemon": dcm.Client(daemon).plan(box).report, "solve": dcm.solve(box).report}
+    keys = {made_by: set(r) for made_by, r in reports.items()}
+    assert keys["planner"] == keys["daemon"] == keys["solve"], keys
+    segment_keys = {made_by: {frozenset(s) for s in r["segments"]} for made_by, r in reports.items()}
+    assert segment_keys["planner"] == segment_keys["daemon"] == segment_keys["solve"], segment_keys
+    for made_by, r in reports.items():
+        assert r["made_by"] == made_by and r["status"] == "OK" and r["reason"] is None
+        assert r["task"] == "box_translate_rotate" and len(r["goal"]) == 3 and len(r["final_pose"]) == 3
+    assert (reports["solve"]["solve"] is not None, reports["planner"]["solve"], reports["daemon"]["solve"]) == (True, None, None)
 
 
 def test_segments_stream_in_as_an_iterator(daemon: str, box: dcm.Scenario) -> None:
@@ -38,12 +60,17 @@ def test_segments_stream_in_as_an_iterator(daemon: str, box: dcm.Scenario) -> No
     segments = list(stream)
     assert [s.index for s in segments] == list(range(len(segments))) and len(segments) >= 3
     first = segments[0]
-    assert first.primitive and first.solver_status and first.iterations > 0 and first.solve_ms > 0
+    assert first.primitive and first.status in ("Converged", "Acceptable") and first.iterations > 0 and first.solve_ms > 0
+    assert first.solver_status == first.status and isinstance(first.exact_goal, bool)
     assert first.ready_ms > 0 and first.duration > 0 and first.fallback is False
     assert first.transition and "Segment(" in repr(first)
     assert isinstance(first.plan, dcm.Plan) and len(first.plan) > 1
     reply = stream.reply
     assert isinstance(reply, dcm.Plan) and len(reply.segments) == len(segments)
+    # A streamed segment says what the reply's report says of it, under the same names.
+    for streamed, reported in zip(segments, reply.report["segments"], strict=True):
+        for key, value in reported.items():
+            assert getattr(streamed, key) == value, (key, getattr(streamed, key), value)
     assert next(iter(stream), None) is None
 
 
@@ -73,7 +100,7 @@ def test_replan_and_cancel(daemon: str, box: dcm.Scenario) -> None:
 def test_the_daemon_executes_a_plan_when_asked(daemon: str) -> None:
     plan = dcm.Client(daemon).plan(scenario_path("unsupported_rotation_90"), simulate=True)
     execution = plan.execution
-    assert execution["error"] == ""
+    assert execution["error"] is None
     assert execution["rmse_x"] < 0.005 and execution["contact_kept"] > 0.8 and execution["samples"] > 100
     # Grouped as dcm.sim.execute and `dcm sim --json` give them.
     assert execution["rmse"] == {"x": execution["rmse_x"], "z": execution["rmse_z"], "phi_deg": execution["rmse_phi_deg"]}
@@ -91,7 +118,7 @@ def test_the_daemon_plans_an_impact_task_with_its_stiffness_and_executes_it(daem
     np.testing.assert_allclose(plan.stiffness, here.stiffness, rtol=1e-9, atol=1e-9)
     # Executed with the impact settings: the box meets the hand at the hand's speed.
     execution = plan.execution
-    assert execution["error"] == "" and execution["peak_contact_force"] < 2.0 * execution["planned_peak_contact_force"]
+    assert execution["error"] is None and execution["peak_contact_force"] < 2.0 * execution["planned_peak_contact_force"]
     with pytest.raises(dcm.InvalidArgument, match="cannot be replanned"):
         client.replan(plan.session_id, 0.5, (0.3, 0.0, 0.0))
 

@@ -107,11 +107,9 @@ def test_segments_are_reported_as_they_are_solved(box: dcm.Scenario) -> None:
     seen = []
     plan = dcm.plan(box, on_segment=seen.append)
     assert [s["index"] for s in seen] == list(range(len(plan.segments)))
-    assert {"primitive", "transition", "solver_status", "iterations", "solve_ms", "ready_ms", "duration", "fallback"} <= set(seen[0])
-    # The callback's segment and the report's say the same under the same names.
-    for called, reported in zip(seen, plan.report["segments"]):
-        for key in ("index", "primitive", "transition", "status", "iterations", "fallback"):
-            assert called[key] == reported[key], (key, called, reported)
+    assert {"index", "primitive", "transition", "status", "iterations", "solve_ms", "ready_ms", "duration", "fallback", "exact_goal"} == set(seen[0])
+    # The callback's segment is the report's: the same names, the same values.
+    assert seen == plan.report["segments"]
 
 
 def test_an_exception_in_the_callback_stops_planning_and_is_raised(box: dcm.Scenario) -> None:
@@ -174,8 +172,13 @@ def test_the_gil_is_released_while_planning() -> None:
 
 def test_a_fixed_structure_is_solved(box: dcm.Scenario) -> None:
     plan = dcm.solve(box)
-    assert plan.status == "OK" and plan.report["status"] in ("Converged", "Acceptable")
-    assert plan.report["iterations"] > 0 and plan.structure["left"] == [True, False, True, True, True]
+    report = plan.report
+    assert plan.status == "OK" and report["status"] == "OK" and report["made_by"] == "solve"
+    assert report["solve"]["status"] in ("Converged", "Acceptable") and report["solve"]["iterations"] > 0
+    assert report["segments"][0]["status"] == report["solve"]["status"] and report["segments"][0]["primitive"] == "whole-path"
+    # left = [1, 0, 1, 1, 1], right = [1, 1, 1, 0, 1]: each hand lands once.
+    assert report["contact_changes"] == 2 and report["reached_goal"] is True
+    assert plan.structure["left"] == [True, False, True, True, True]
     # The same structure given as a string and as a dict of rows.
     as_text = dcm.solve(box, "left=CFC,right=CCC", knots_per_phase=2)
     as_dict = dcm.solve(box, {"left": "CFC", "right": [1, 1, 1]}, knots_per_phase=2)
@@ -212,15 +215,15 @@ def test_a_verified_plan_reports_its_execution_and_the_verdict() -> None:
         assert v["verified"] is within, v
         assert (v["reason"] is None) is within, v
         assert set(v["rmse"]) == {"x", "z", "phi_deg"}
-    assert "verification" not in dcm.plan(scenario_path("partner_goal_swing")).report
+    assert dcm.plan(scenario_path("partner_goal_swing")).report["verification"] is None
 
 
 def test_the_method_and_hessian_are_named_as_on_the_command_line() -> None:
     hold = ROOT / "tests" / "scenarios" / "solvable" / "bimanual_hold.toml"
     plan = dcm.solve(hold, method="sqp", hessian="block")
-    assert plan.report["method"] == "sqp" and plan.report["status"] == "Converged", plan.report
-    assert dcm.solve(hold, method="interior-point").report["method"] == "interior-point"
-    assert dcm.solve(hold, sqp=True, hessian="block").report["method"] == "sqp"
+    assert plan.report["solve"]["method"] == "sqp" and plan.report["solve"]["status"] == "Converged", plan.report
+    assert dcm.solve(hold, method="interior-point").report["solve"]["method"] == "interior-point"
+    assert dcm.solve(hold, sqp=True, hessian="block").report["solve"]["method"] == "sqp"
     for bad, field in [({"method": "newton"}, "method"), ({"hessian": "diagonal"}, "hessian"), ({"method": "interior-point", "sqp": True}, "method")]:
         with pytest.raises(dcm.InvalidArgument, match=field):
             dcm.solve(hold, **bad)

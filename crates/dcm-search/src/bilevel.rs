@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use dcm_core::model::{Structure, StructureRow};
 use dcm_core::nlp::{Settings, SolveResult};
-use dcm_core::plan::{EndEffectorKnot, Knot, PhaseTiming, Segment as PlanSegment, SegmentOrigin};
+use dcm_core::plan::{EndEffectorKnot, Knot, PhaseTiming, Segment as PlanSegment, SegmentKind, SegmentOrigin};
 use dcm_core::transcription::{
     EndEffectorStart, Seed, Segment, SegmentSolution, SegmentSpec, SegmentStart, TranscriptionOptions,
 };
@@ -116,17 +116,53 @@ pub enum PlanStatus {
     DeadlineExceeded,
 }
 
+/// How a segment was obtained, as its report says: the solver's status, or no solve that
+/// counts. Written `Converged` (the solver's name), `fallback` or `hold` in JSON and words.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SegmentStatus {
+    /// Solved; the solver's status (an impact plan that did not converge keeps it, and its
+    /// report says `fallback`).
+    Solved(dcm_core::nlp::Status),
+    /// The solver failed; the outer level's interpolated trajectory stands in.
+    Fallback,
+    /// No solve: the object held at rest until a replanning took over.
+    Hold,
+}
+
+impl SegmentStatus {
+    /// `Converged` (…), `fallback` or `hold`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SegmentStatus::Solved(s) => s.name(),
+            SegmentStatus::Fallback => "fallback",
+            SegmentStatus::Hold => "hold",
+        }
+    }
+}
+
+impl std::fmt::Display for SegmentStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl serde::Serialize for SegmentStatus {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
 /// One segment as the planner reports it.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct SegmentReport {
     /// Index in the plan.
     pub index: usize,
-    /// HOLM primitive.
-    pub primitive: String,
+    /// What the segment was solved as (a HOLM primitive, …).
+    pub primitive: SegmentKind,
     /// The outer level's transition it serves, in words.
     pub transition: String,
-    /// Solver status (or `fallback`).
-    pub status: String,
+    /// How it was obtained.
+    pub status: SegmentStatus,
     /// Solver iterations.
     pub iterations: usize,
     /// Solve time (ms).
@@ -147,7 +183,7 @@ impl SegmentReport {
     /// `ready_ms` since planning started.
     fn solved(
         index: usize,
-        primitive: String,
+        primitive: SegmentKind,
         transition: String,
         r: &SolveResult,
         plan: &Plan,
@@ -158,7 +194,7 @@ impl SegmentReport {
             index,
             primitive,
             transition,
-            status: r.status.name().to_string(),
+            status: SegmentStatus::Solved(r.status),
             iterations: r.iteration_count(),
             solve_ms: r.solve_ms,
             fallback: false,
@@ -168,20 +204,19 @@ impl SegmentReport {
         }
     }
 
-    /// The contact changes the segment makes: a landing in each `Sw2Cnt` of its primitive (a
-    /// lone pusher's brake may land twice).
+    /// The contact changes the segment makes ([`SegmentKind::landings`]).
     pub fn landings(&self) -> usize {
-        self.primitive.matches("Sw2Cnt").count()
+        self.primitive.landings()
     }
 
     /// The report of a hold ([`dcm_core::plan::SegmentOrigin::Hold`]) of `duration` at
     /// `index`: no solve, status `hold`.
-    pub fn hold(index: usize, primitive: &str, duration: f64) -> Self {
+    pub fn hold(index: usize, primitive: SegmentKind, duration: f64) -> Self {
         Self {
             index,
-            primitive: primitive.to_string(),
+            primitive,
             transition: format!("hold for {duration:.2} s"),
-            status: "hold".into(),
+            status: SegmentStatus::Hold,
             iterations: 0,
             solve_ms: 0.0,
             fallback: false,
@@ -452,7 +487,7 @@ struct Aim {
 
 /// A segment solved ahead of its taking into the plan (a lone pusher's brake).
 struct Solo {
-    name: String,
+    name: SegmentKind,
     label: String,
     result: SolveResult,
     plan: Plan,
@@ -461,7 +496,7 @@ struct Solo {
 }
 
 /// An inner-level solve: the segment's name and solution, or why there is none.
-type Solved = Result<(String, SegmentSolution), String>;
+type Solved = Result<(SegmentKind, SegmentSolution), String>;
 
 /// The bilevel planner for one task.
 pub struct Planner<'a> {
@@ -685,9 +720,9 @@ impl<'a> Planner<'a> {
                 && self.turns_within(&plan, pose.phi, goal.phi)
             {
                 // Named by its phases (a whole-path segment to the transcription).
-                let name = std::iter::repeat_n("Cnt", landings + 1).collect::<Vec<_>>().join("2Sw2");
+                let name = SegmentKind::Brake { landings };
                 for segment in &mut plan.segments {
-                    segment.primitive.clone_from(&name);
+                    segment.primitive = name;
                 }
                 let label = format!(
                     "{side} hand pushes, lets go and lands on slot {slot} ({:.1}°) to stop the object{}",
@@ -809,7 +844,7 @@ impl<'a> Planner<'a> {
         adjust(&mut options);
         Segment::new(spec.clone(), options).map_err(|e| e.to_string()).and_then(|segment| {
             let solution = segment.solve(seed, &self.settings.solver).map_err(|e| e.to_string())?;
-            Ok((segment.name(), solution))
+            Ok((segment.kind(), solution))
         })
     }
 
@@ -980,8 +1015,7 @@ impl<'a> Planner<'a> {
                     .collect(),
             },
             segments: vec![PlanSegment {
-                primitive: dcm_core::transcription::Primitive::from_structure(&spec.structure)
-                    .map_or_else(|| "fallback".into(), |p| p.name()),
+                primitive: SegmentKind::of_structure(&spec.structure),
                 start: 0.0,
                 end: duration,
                 origin: SegmentOrigin::Fallback { reason: reason.to_string(), stats: None },

@@ -29,6 +29,8 @@ pub mod space;
 mod tests;
 
 pub use astar::{SearchLimits, SearchOutcome, SearchProblem, SearchResult, astar};
-pub use bilevel::{PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport, Stop};
-pub use session::{Replan, Session, plan_with_switches};
+pub use bilevel::{
+    PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport, SegmentStatus, Stop,
+};
+pub use session::{Replan, Session, plan_reaches, plan_with_switches};
 pub use space::{DiscreteState, GridSettings, SpaceError, StateSpace, Transition};

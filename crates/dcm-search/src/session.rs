@@ -3,10 +3,11 @@
 //! at t (with both hands in contact); a scenario's switches are replayed this way.
 
 use dcm_core::model::PartnerParams;
+use dcm_core::plan::SegmentKind;
 use dcm_core::transcription::{EndEffectorStart, SegmentStart};
 use dcm_core::{Plan, Pose, State, Task};
 
-use crate::bilevel::{PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport};
+use crate::bilevel::{PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport, SegmentStatus};
 use crate::quasistatic::{Contact, holding_forces};
 
 /// One replanning.
@@ -154,7 +155,7 @@ impl Session {
                     let _ = prefix.append(hold);
                     let index = prefix.segments.len() - 1;
                     self.reports.truncate(index);
-                    self.reports.push(SegmentReport::hold(index, &prefix.segments[index].primitive, at - from));
+                    self.reports.push(SegmentReport::hold(index, prefix.segments[index].primitive, at - from));
                     from = at;
                 }
                 (Some(prefix), start, from)
@@ -201,11 +202,15 @@ impl Session {
         if self.task.impact.is_some() {
             return self.status == PlanStatus::Ok;
         }
-        self.plan.as_ref().and_then(|p| p.knots.last()).is_some_and(|k| {
-            (k.pose.x - self.goal.x).hypot(k.pose.z - self.goal.z) < 0.05
-                && (k.pose.phi - self.goal.phi).abs() < 5f64.to_radians()
-        })
+        self.plan.as_ref().is_some_and(|p| plan_reaches(p, self.goal))
     }
+}
+
+/// Whether `plan` ends within 5 cm and 5° of `goal`.
+pub fn plan_reaches(plan: &Plan, goal: Pose) -> bool {
+    plan.knots.last().is_some_and(|k| {
+        (k.pose.x - goal.x).hypot(k.pose.z - goal.z) < 0.05 && (k.pose.phi - goal.phi).abs() < 5f64.to_radians()
+    })
 }
 
 /// The least sum of cone coefficients (N) of every hand in a hold: a squeeze that keeps a hand
@@ -276,9 +281,9 @@ fn impact_outcome(
     let result = &planned.result;
     let report = SegmentReport {
         index: 0,
-        primitive: ImpactMethod::Aware.name().to_string(),
+        primitive: SegmentKind::Impact(ImpactMethod::Aware),
         transition: "approach → absorb (l = −1) → push (l = +1)".to_string(),
-        status: result.status.name().to_string(),
+        status: SegmentStatus::Solved(result.status),
         iterations: result.iteration_count(),
         solve_ms: result.solve_ms,
         fallback: !converged,

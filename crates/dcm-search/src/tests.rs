@@ -1,6 +1,7 @@
 //! The state space on catalogue tasks: the rules, the heuristic's admissibility and
 //! consistency, and A* paths.
 
+use dcm_core::plan::SegmentKind;
 use dcm_core::{Plan, Scenario, Task};
 use proptest::prelude::*;
 
@@ -125,12 +126,13 @@ fn a_one_arm_push_is_planned_to_its_goal_and_brakes_there() {
         let task = task(name);
         let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
         let outcome = planner.plan(&mut |_, _| {});
-        let names: Vec<&str> = outcome.segments.iter().map(|s| s.primitive.as_str()).collect();
+        let names: Vec<String> = outcome.segments.iter().map(|s| s.primitive.name()).collect();
         println!("{name}: {:?} {names:?}", outcome.status);
         assert_eq!(outcome.status, PlanStatus::Ok, "{name}");
         let phases = ["Cnt2Cnt", "Cnt2Sw", "Sw2Cnt", "Cnt2Sw2Cnt", "Cnt2Sw2Cnt2Sw2Cnt"];
-        assert!(names.iter().all(|n| phases.contains(n)), "{name}: {names:?}");
-        assert!(names.last().is_some_and(|n| n.starts_with("Cnt2Sw2Cnt")), "{name}: ends with a brake: {names:?}");
+        assert!(names.iter().all(|n| phases.contains(&n.as_str())), "{name}: {names:?}");
+        let brake = outcome.segments.last().map(|s| s.primitive);
+        assert!(matches!(brake, Some(SegmentKind::Brake { .. })), "{name}: ends with a brake: {names:?}");
         assert!(outcome.segments.last().is_some_and(|s| s.exact_goal && !s.fallback), "{name}");
         assert!(outcome.contact_changes >= 1, "{name}");
         let plan = outcome.plan.expect("plan");
@@ -283,7 +285,7 @@ fn a_simultaneous_regrasp_is_planned_as_a_handover() {
     settings.grid.simultaneous_regrasp = true;
     let planner = Planner::new(&task, settings).expect("planner");
     let outcome = planner.plan(&mut |_, _| {});
-    let names: Vec<&str> = outcome.segments.iter().map(|s| s.primitive.as_str()).collect();
+    let names: Vec<String> = outcome.segments.iter().map(|s| s.primitive.name()).collect();
     println!("{names:?}");
     assert_eq!(outcome.status, PlanStatus::Ok);
     assert_eq!(outcome.fallbacks, 0);

@@ -272,7 +272,7 @@ impl Recorder {
             let message = pb::SolverStatistics {
                 session_id: session,
                 index: index as u32,
-                primitive: segment.primitive.clone(),
+                primitive: Some(segment.primitive.into()),
                 fallback,
                 ..pb::SolverStatistics::from(stats)
             };

@@ -24,23 +24,12 @@ pub struct RequestOptions {
     pub simulate: bool,
 }
 
-/// One streamed segment.
+/// One streamed segment: its report, as the planner made it, and when it came.
 #[derive(Clone, Debug, Serialize)]
 pub struct SegmentLine {
-    /// Index in the plan.
-    pub index: u32,
-    /// HOLM primitive.
-    pub primitive: String,
-    /// The outer level's transition.
-    pub transition: String,
-    /// Solver status or `fallback`.
-    pub status: String,
-    /// Solver iterations.
-    pub iterations: u32,
-    /// Solve time (ms).
-    pub solve_ms: f64,
-    /// Ready after (ms, in the daemon).
-    pub ready_ms: f64,
+    /// The segment's report (the same fields as in `dcm plan`'s report).
+    #[serde(flatten)]
+    pub report: dcm_search::SegmentReport,
     /// Received after (ms, at the client, from sending the request).
     pub received_ms: f64,
 }
@@ -72,6 +61,8 @@ pub struct RequestSummary {
     pub reached_goal: bool,
     /// The daemon's health, for a Health request.
     pub health: Option<pb::HealthReply>,
+    /// The daemon's report of the plan (the schema of `dcm plan --json`), when planned.
+    pub report: Option<crate::PlanReport>,
     /// The plan executed in dcm-sim by the daemon, when asked.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub execution: Option<pb::Execution>,
@@ -94,6 +85,7 @@ fn summary_of(reply: &pb::Response, segments: Vec<SegmentLine>, round_trip_ms: f
         round_trip_ms,
         reached_goal: false,
         health: None,
+        report: None,
         execution: None,
         plan: None,
     };
@@ -106,9 +98,9 @@ fn summary_of(reply: &pb::Response, segments: Vec<SegmentLine>, round_trip_ms: f
             s.planning_ms = p.planning_ms;
             s.reached_goal = p.reached_goal;
             s.execution = p.execution.clone();
-            if let Some(plan) = &p.plan {
-                s.plan = Some(plan.to_plan("plan_reply.plan")?);
-            }
+            let mut report = p.to_report("plan_reply")?;
+            s.plan = report.plan.take();
+            s.report = Some(report);
         }
         Some(pb::response::Kind::Health(h)) => s.health = Some(h.clone()),
         _ => {}
@@ -143,24 +135,25 @@ pub fn plan(
     };
     let started = Instant::now();
     let mut segments = Vec::new();
+    let mut refused = None;
     let reply = client
         .call(pb::request::Kind::Plan(request), &mut |r| {
             if let Some(pb::response::Kind::Segment(s)) = &r.kind {
-                let line = SegmentLine {
-                    index: s.index,
-                    primitive: s.primitive.clone(),
-                    transition: s.transition.clone(),
-                    status: s.solver_status.clone(),
-                    iterations: s.iterations,
-                    solve_ms: s.solve_ms,
-                    ready_ms: s.ready_ms,
-                    received_ms: started.elapsed().as_secs_f64() * 1e3,
-                };
-                on_segment(&line);
-                segments.push(line);
+                let received_ms = started.elapsed().as_secs_f64() * 1e3;
+                match s.to_report("segment") {
+                    Ok(report) => {
+                        let line = SegmentLine { report, received_ms };
+                        on_segment(&line);
+                        segments.push(line);
+                    }
+                    Err(e) => refused = refused.take().or(Some(e)),
+                }
             }
         })
         .map_err(|e: ClientError| e.to_string())?;
+    if let Some(e) = refused {
+        return Err(format!("the daemon's segment does not read: {e}"));
+    }
     summary_of(&reply, segments, started.elapsed().as_secs_f64() * 1e3)
 }
 
@@ -176,7 +169,13 @@ pub fn health(service: &str) -> Result<RequestSummary, String> {
 pub fn segment_line(s: &SegmentLine) -> String {
     format!(
         "segment {:>2} {:<14} {:<34} {:<12} {:>4} it {:>8.1} ms  received at {:>8.1} ms",
-        s.index, s.primitive, s.transition, s.status, s.iterations, s.solve_ms, s.received_ms
+        s.report.index,
+        s.report.primitive.name(),
+        s.report.transition,
+        s.report.status.name(),
+        s.report.iterations,
+        s.report.solve_ms,
+        s.received_ms
     )
 }
 

@@ -10,6 +10,7 @@ use dcm_core::{Plan, Scenario, Task};
 use dcm_sim::{Backend, ExecuteSettings, PartnerNoise, PlaybackSettings, PlaybackTrace, Profile, Rmse, SimPartner};
 use serde::Serialize;
 
+use crate::error::{AppError, Field};
 use crate::solve::{SolveOptions, pick_task};
 
 /// The execution settings the daemon and `dcm sim` simulate a plan of `task` with: the defaults with
@@ -170,14 +171,15 @@ pub fn plan_peak(plan: &Plan) -> f64 {
 }
 
 /// Runs `dcm sim` on `input` (a `.json` plan or a `.toml` scenario).
-pub fn sim(input: &Path, options: &SimOptions) -> Result<SimSummary, String> {
+pub fn sim(input: &Path, options: &SimOptions) -> Result<SimSummary, AppError> {
     if input.extension().is_some_and(|e| e == "json") {
-        let text = std::fs::read_to_string(input).map_err(|e| format!("{}: {e}", input.display()))?;
-        let plan = Plan::from_json(&text).map_err(|e| format!("{}: {e}", input.display()))?;
+        let refuse = |why: String| AppError::Task(format!("{}: {why}", input.display()));
+        let text = std::fs::read_to_string(input).map_err(|e| refuse(e.to_string()))?;
+        let plan = Plan::from_json(&text).map_err(|e| refuse(e.to_string()))?;
         let path = options.scenario.clone().ok_or_else(|| {
-            format!("{}: a plan file needs --scenario FILE.toml for the object, gravity and partner", input.display())
+            refuse("a plan file needs --scenario FILE.toml for the object, gravity and partner".into())
         })?;
-        let scenario = Scenario::load(&path).map_err(|e| e.to_string())?;
+        let scenario = Scenario::load(&path)?;
         let task = pick_task(&scenario, options.variant.as_deref())?;
         // The object must be the plan's (the simulator refuses another); the task may differ
         // on purpose (the same plan against another partner), but not without a word.
@@ -192,18 +194,18 @@ pub fn sim(input: &Path, options: &SimOptions) -> Result<SimSummary, String> {
         summary.warnings.extend(warning);
         return Ok(summary);
     }
-    let scenario = Scenario::load(input).map_err(|e| e.to_string())?;
+    let scenario = Scenario::load(input)?;
     sim_task(pick_task(&scenario, options.variant.as_deref())?, options)
 }
 
 /// Plans `task` (impact-aware for an impact task, else solved for its fixed structure) and
 /// simulates the plan.
-pub fn sim_task(task: &Task, options: &SimOptions) -> Result<SimSummary, String> {
+pub fn sim_task(task: &Task, options: &SimOptions) -> Result<SimSummary, AppError> {
     if task.impact.is_some() {
         // An impact task is planned by the impact-aware transcription, not solved for a
         // structure.
         let settings = ImpactSettings::for_task(task, ImpactMethod::Aware);
-        let planned = plan_impact(task, &settings).map_err(|e| format!("{}: {e}", task.full_name()))?;
+        let planned = plan_impact(task, &settings).map_err(|e| AppError::Task(format!("{}: {e}", task.full_name())))?;
         let r = &planned.result;
         let status = format!("planned (impact-aware): {} after {} iterations", r.status.name(), r.iteration_count());
         let solve = Some((r.iteration_count(), r.solve_ms));
@@ -212,8 +214,14 @@ pub fn sim_task(task: &Task, options: &SimOptions) -> Result<SimSummary, String>
     let summary = crate::solve::solve_task(task, &options.solve)?;
     let status = format!("solved: {} after {} iterations", summary.status, summary.iterations);
     let solve = Some((summary.iterations, summary.solve_ms));
-    let plan = summary.plan.ok_or_else(|| format!("{}: no plan to simulate ({})", summary.task, summary.message))?;
+    let plan = summary
+        .plan
+        .ok_or_else(|| AppError::Task(format!("{}: no plan to simulate ({})", summary.task, summary.message)))?;
     simulate(plan, task, options, status, solve)
+}
+
+fn simulation(e: impl std::fmt::Display) -> AppError {
+    AppError::Simulation(e.to_string())
 }
 
 /// Simulates `plan` against `task`'s object, gravity and partner.
@@ -223,11 +231,13 @@ fn simulate(
     options: &SimOptions,
     plan_source: String,
     solve: Option<(usize, f64)>,
-) -> Result<SimSummary, String> {
+) -> Result<SimSummary, AppError> {
     let gravity = task.gravity.acceleration();
     let mut partner = task.partner.clone().map(SimPartner::new);
     if let Some((force_std, torque_std)) = options.partner_noise {
-        let p = partner.take().ok_or_else(|| format!("--partner-noise: {} has no partner", task.full_name()))?;
+        let p = partner
+            .take()
+            .ok_or_else(|| AppError::option(Field::PartnerNoise, format!("{} has no partner", task.full_name())))?;
         partner = Some(p.with_noise(PartnerNoise { force_std, torque_std, hold: 0.05, seed: options.seed }));
     }
     let started = Instant::now();
@@ -239,8 +249,7 @@ fn simulate(
                 backend: options.backend,
                 ..Default::default()
             };
-            let trace =
-                dcm_sim::playback(&plan, &task.object, gravity, partner, &settings).map_err(|e| e.to_string())?;
+            let trace = dcm_sim::playback(&plan, &task.object, gravity, partner, &settings).map_err(simulation)?;
             (trace, plan_peak(&plan), None, None)
         }
         Mode::Execute => {
@@ -254,14 +263,14 @@ fn simulate(
             if !options.object_impedance {
                 settings.object_impedance = None;
             }
-            let trace =
-                dcm_sim::execute(&plan, &task.object, gravity, partner, &settings).map_err(|e| e.to_string())?;
+            let trace = dcm_sim::execute(&plan, &task.object, gravity, partner, &settings).map_err(simulation)?;
             contacts = trace.contacts;
             (trace.motion, trace.peak_contact_force, Some(trace.contact_kept), Some(trace.force_rmse))
         }
     };
     let sim_ms = started.elapsed().as_secs_f64() * 1e3;
-    let mut summary = summarise(&plan, task, options, plan_source, &motion, peak, kept, force_rmse, sim_ms)?;
+    let mut summary = summarise(&plan, task, options, plan_source, &motion, peak, kept, force_rmse, sim_ms)
+        .map_err(AppError::Simulation)?;
     summary.solve = solve;
     summary.contacts = contacts;
     Ok(summary)

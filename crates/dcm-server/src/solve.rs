@@ -10,19 +10,21 @@ use dcm_core::transcription::{Seed, Segment, SegmentSpec, TranscriptionOptions, 
 use dcm_core::{Scenario, Side, Task};
 use serde::Serialize;
 
+use crate::error::{AppError, Field};
+
 /// The summary `dcm solve` prints.
-#[derive(Debug, Serialize)]
+#[derive(Clone, Debug, Serialize)]
 pub struct SolveSummary {
     /// Task (scenario/variant).
     pub task: String,
     /// Structure, one row per end-effector (`C` contact, `F` free).
     pub structure: Vec<String>,
-    /// HOLM name or `whole-path`.
-    pub problem: String,
+    /// What was solved: a HOLM primitive (`Cnt&Sw2Cnt`) or `whole-path`.
+    pub problem: dcm_core::plan::SegmentKind,
     /// NLP method: `interior-point` or `sqp`.
     pub method: String,
     /// Solver status.
-    pub status: String,
+    pub status: dcm_core::nlp::Status,
     /// The solver's message.
     pub message: String,
     /// SQP iterations.
@@ -33,6 +35,8 @@ pub struct SolveSummary {
     pub variables: usize,
     /// Constraint rows.
     pub constraints: usize,
+    /// Contact changes the structure makes (a free phase followed by contact, per row).
+    pub contact_changes: usize,
     /// Phase durations (s), when solved.
     pub phase_durations: Vec<f64>,
     /// Per end-effector, the contact angle of each contact run (degrees), when solved.
@@ -45,16 +49,17 @@ pub struct SolveSummary {
 }
 
 /// Parses `left=CFC,right=CCC` (or `CFC,CCC` in the end-effectors' order).
-pub fn parse_structure(text: &str, sides: &[Side]) -> Result<Structure, String> {
+pub fn parse_structure(text: &str, sides: &[Side]) -> Result<Structure, AppError> {
+    let refuse = |problem: String| AppError::option(Field::Structure, problem);
     let parts: Vec<&str> = text.split(',').map(str::trim).filter(|p| !p.is_empty()).collect();
     if parts.len() != sides.len() {
-        return Err(format!("--structure: {} rows for {} end-effectors", parts.len(), sides.len()));
+        return Err(refuse(format!("{} rows for {} end-effectors", parts.len(), sides.len())));
     }
     let mut rows = Vec::new();
     for (i, part) in parts.iter().enumerate() {
         let (side, phases) = match part.split_once('=') {
             Some((name, phases)) => {
-                (Side::parse(name.trim()).ok_or_else(|| format!("--structure: unknown end-effector `{name}`"))?, phases)
+                (Side::parse(name.trim()).ok_or_else(|| refuse(format!("unknown end-effector `{name}`")))?, phases)
             }
             None => (sides[i], *part),
         };
@@ -63,17 +68,17 @@ pub fn parse_structure(text: &str, sides: &[Side]) -> Result<Structure, String> 
             .map(|c| match c {
                 'C' | 'c' | '1' => Ok(true),
                 'F' | 'f' | '0' => Ok(false),
-                other => Err(format!("--structure: `{other}` is neither C (contact) nor F (free)")),
+                other => Err(refuse(format!("`{other}` is neither C (contact) nor F (free)"))),
             })
             .collect::<Result<Vec<_>, _>>()?;
         rows.push(StructureRow { end_effector: side, in_contact });
     }
     rows.sort_by_key(|r| r.end_effector);
     if rows.iter().map(|r| r.end_effector).collect::<Vec<_>>() != sides {
-        return Err("--structure: rows must name the task's end-effectors".into());
+        return Err(refuse("rows must name the task's end-effectors".into()));
     }
     if rows.iter().any(|r| r.in_contact.len() != rows[0].in_contact.len() || r.in_contact.is_empty()) {
-        return Err("--structure: every row needs the same, non-zero number of phases".into());
+        return Err(refuse("every row needs the same, non-zero number of phases".into()));
     }
     Ok(Structure { rows })
 }
@@ -96,43 +101,39 @@ pub struct SolveOptions {
 }
 
 /// The scenario's base task, or its variant `variant`.
-pub fn pick_task<'a>(scenario: &'a Scenario, variant: Option<&str>) -> Result<&'a Task, String> {
+pub fn pick_task<'a>(scenario: &'a Scenario, variant: Option<&str>) -> Result<&'a Task, AppError> {
     match variant {
         None => Ok(scenario.base()),
         Some(name) => scenario.variant(name).ok_or_else(|| {
             let names: Vec<String> = scenario.tasks().iter().filter_map(|t| t.variant.clone()).collect();
-            format!("--variant: {} has no variant `{name}` (it has: {})", scenario.name, names.join(", "))
+            let problem = format!("{} has no variant `{name}` (it has: {})", scenario.name, names.join(", "));
+            AppError::option(Field::Variant, problem)
         }),
     }
 }
 
 /// Loads the scenario, solves its base task (or `options.variant`) and returns the summary.
-pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, String> {
-    let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
+pub fn solve(path: &Path, options: &SolveOptions) -> Result<SolveSummary, AppError> {
+    let scenario = Scenario::load(path)?;
     let task = pick_task(&scenario, options.variant.as_deref())?;
     solve_task(task, options)
 }
 
 /// The segment `dcm solve` solves for `task`: its structure (or `options.structure`), the
 /// scenario's phase bounds, the knots asked for.
-fn segment_of(task: &Task, options: &SolveOptions) -> Result<(Segment, Structure, SegmentSpec), String> {
+fn segment_of(task: &Task, options: &SolveOptions) -> Result<(Segment, Structure, SegmentSpec), AppError> {
+    let refuse = |why: String| AppError::Task(format!("{}: {why}", task.full_name()));
     if task.impact.is_some() {
-        return Err(format!(
-            "{}: impact-aware tasks are not a fixed-structure solve: plan them with `dcm plan`",
-            task.full_name()
-        ));
+        return Err(refuse("impact-aware tasks are not a fixed-structure solve: plan them with `dcm plan`".into()));
     }
     let sides = task.agent.sides();
     let structure = match options.structure.as_deref() {
         Some(text) => parse_structure(text, &sides)?,
         None => task.structure.clone().ok_or_else(|| {
-            format!(
-                "{}: the scenario has no [structure] to solve for: give a structure (e.g. left=CFC,right=CCC), or plan the task (the bilevel planner finds one)",
-                task.full_name()
-            )
+            refuse("the scenario has no [structure] to solve for: give a structure (e.g. left=CFC,right=CCC), or plan the task (the bilevel planner finds one)".into())
         })?,
     };
-    let spec = SegmentSpec::from_task(task, &structure).map_err(|e| format!("{}: {e}", task.full_name()))?;
+    let spec = SegmentSpec::from_task(task, &structure).map_err(|e| refuse(e.to_string()))?;
     // A fixed structure has a fixed number of phases: bounding the time between knots would
     // bound the whole motion, so a whole-path solve keeps the scenario's phase bounds (the
     // reference formulation; SPEC §2's tables are posed this way).
@@ -141,12 +142,18 @@ fn segment_of(task: &Task, options: &SolveOptions) -> Result<(Segment, Structure
         max_knot_interval: None,
         ..TranscriptionOptions::for_task(task)
     };
-    let segment = Segment::new(spec.clone(), transcription).map_err(|e| format!("{}: {e}", task.full_name()))?;
+    let segment = Segment::new(spec.clone(), transcription).map_err(|e| refuse(e.to_string()))?;
     Ok((segment, structure, spec))
 }
 
 /// Solves `task` for its structure (or `options.structure`) and returns the summary.
-pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, String> {
+pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, AppError> {
+    if options.max_iterations == 0 {
+        return Err(AppError::option(Field::MaxIterations, "must be at least 1, got 0"));
+    }
+    if options.knots == Some(0) {
+        return Err(AppError::option(Field::KnotsPerPhase, "must be at least 1, got 0"));
+    }
     let (segment, structure, spec) = segment_of(task, options)?;
     let sides = task.agent.sides();
     let convexification =
@@ -157,8 +164,8 @@ pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, S
         .max_iterations(options.max_iterations)
         .sqp(SqpSettings { convexification, ..SqpSettings::default() })
         .build()
-        .map_err(|e| format!("--max-iterations: {e}"))?;
-    let solution = segment.solve(&Seed::Interpolated, &settings).map_err(|e| e.to_string())?;
+        .map_err(|e| AppError::option(Field::MaxIterations, e.to_string()))?;
+    let solution = segment.solve(&Seed::Interpolated, &settings).map_err(|e| AppError::Task(e.to_string()))?;
     let r = &solution.result;
     let mut summary = SolveSummary {
         task: task.full_name(),
@@ -167,14 +174,15 @@ pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, S
             .iter()
             .map(|row| format!("{}={}", row.end_effector, Structure::row_string(row)))
             .collect(),
-        problem: segment.name(),
+        problem: segment.kind(),
         method: method.name().to_string(),
-        status: r.status.name().to_string(),
+        status: r.status,
         message: r.message.clone(),
         iterations: r.iteration_count(),
         solve_ms: r.solve_ms,
         variables: segment.variables(),
         constraints: segment.problem().num_constraints(),
+        contact_changes: structure.rows.iter().map(|r| r.in_contact.windows(2).filter(|w| !w[0] && w[1]).count()).sum(),
         phase_durations: Vec::new(),
         contact_angles_deg: Vec::new(),
         checker_worst: None,
@@ -277,8 +285,8 @@ const PERTURBATION: f64 = 1e-2;
 
 /// Loads the scenario and checks the derivatives of its base task's (or `options.variant`'s)
 /// problem: every block's Jacobian and Hessian against central differences.
-pub fn check_derivatives(path: &Path, options: &SolveOptions) -> Result<DerivativeReport, String> {
-    let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
+pub fn check_derivatives(path: &Path, options: &SolveOptions) -> Result<DerivativeReport, AppError> {
+    let scenario = Scenario::load(path)?;
     let task = pick_task(&scenario, options.variant.as_deref())?;
     check_task_derivatives(task, options)
 }
@@ -286,12 +294,13 @@ pub fn check_derivatives(path: &Path, options: &SolveOptions) -> Result<Derivati
 /// Checks every block of the problem `dcm solve` would solve for `task` (for an impact task:
 /// of both impact transcriptions, aware and agnostic), at the seed moved by up to 1e-2 in each
 /// free variable, with constraint weights in [−1, 1] (both from a fixed seed).
-pub fn check_task_derivatives(task: &Task, options: &SolveOptions) -> Result<DerivativeReport, String> {
+pub fn check_task_derivatives(task: &Task, options: &SolveOptions) -> Result<DerivativeReport, AppError> {
     let label = task.full_name();
     let mut rng = SplitMix64::new(1);
     let mut blocks = Vec::new();
     let mut variables = 0;
-    let mut check = |prefix: &str, problem: &dcm_core::nlp::Problem, seed: &[f64]| -> Result<(), String> {
+    let refuse = |e: String| AppError::Task(format!("{label}: {e}"));
+    let mut check = |prefix: &str, problem: &dcm_core::nlp::Problem, seed: &[f64]| -> Result<(), AppError> {
         variables += problem.num_variables();
         let (lo, hi) = problem.variable_bounds();
         let x: Vec<f64> = seed
@@ -300,7 +309,7 @@ pub fn check_task_derivatives(task: &Task, options: &SolveOptions) -> Result<Der
             .map(|(j, v)| (v + PERTURBATION * (2.0 * rng.unit() - 1.0)).clamp(lo[j], hi[j]))
             .collect();
         let weights: Vec<f64> = (0..problem.num_constraints()).map(|_| 2.0 * rng.unit() - 1.0).collect();
-        let checks = check_blocks(problem, &x, &weights, DERIVATIVE_STEP).map_err(|e| format!("{label}: {e}"))?;
+        let checks = check_blocks(problem, &x, &weights, DERIVATIVE_STEP).map_err(|e| refuse(e.to_string()))?;
         blocks.extend(checks.into_iter().map(|c| BlockDerivatives {
             name: format!("{prefix}{}{}", if c.cost { "cost:" } else { "" }, c.name),
             jacobian_error: c.jacobian_error,
@@ -311,13 +320,13 @@ pub fn check_task_derivatives(task: &Task, options: &SolveOptions) -> Result<Der
     let problem_name = if task.impact.is_some() {
         for method in ImpactMethod::ALL {
             let settings = ImpactSettings::for_task(task, method);
-            let (problem, seed) = problem_of(task, &settings).map_err(|e| format!("{label}: {e}"))?;
+            let (problem, seed) = problem_of(task, &settings).map_err(|e| refuse(e.to_string()))?;
             check(&format!("{}/", method.name()), &problem, &seed)?;
         }
         "impact-aware and impact-agnostic".to_string()
     } else {
         let (segment, _, _) = segment_of(task, options)?;
-        let seed = segment.seed(&Seed::Interpolated).map_err(|e| format!("{label}: {e}"))?;
+        let seed = segment.seed(&Seed::Interpolated).map_err(|e| refuse(e.to_string()))?;
         check("", segment.problem(), &seed)?;
         segment.name()
     };

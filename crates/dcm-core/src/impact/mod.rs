@@ -48,7 +48,9 @@ use blocks::{
 use crate::geometry::Vec2;
 use crate::model::{FieldError, ImpactObjective, Pose, Side, Structure, StructureRow, Task, Twist};
 use crate::nlp::{ProblemBuilder, ProblemError, Settings, SolveResult, VarRange, solver_for};
-use crate::plan::{EndEffectorKnot, Knot, PLAN_FORMAT_VERSION, PhaseTiming, Plan, Segment, SegmentOrigin, SolverStats};
+use crate::plan::{
+    EndEffectorKnot, Knot, PLAN_FORMAT_VERSION, PhaseTiming, Plan, Segment, SegmentKind, SegmentOrigin, SolverStats,
+};
 
 /// Which model plans the contact.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -994,7 +996,7 @@ impl Layout {
             knots,
             phases,
             structure,
-            segments: vec![Segment { primitive: method.name().to_string(), start: 0.0, end, origin }],
+            segments: vec![Segment { primitive: SegmentKind::Impact(method), start: 0.0, end, origin }],
         };
         let (impact_velocity, contact_time, contact_duration) = self.contact_figures(x, ap, &rows, &times);
         let peak_force = rows.iter().filter(|r| r.3).map(|r| r.2 * mass).fold(0.0, f64::max);

@@ -480,9 +480,14 @@ impl Segment {
         self.problem.num_variables()
     }
 
-    /// The HOLM name of the segment's structure, e.g. `Cnt&Sw2Cnt`, or `whole-path`.
+    /// What the segment solves: the HOLM primitive of its structure, or the whole path.
+    pub fn kind(&self) -> crate::plan::SegmentKind {
+        crate::plan::SegmentKind::of_structure(&self.spec.structure)
+    }
+
+    /// The kind's name, e.g. `Cnt&Sw2Cnt`, or `whole-path`.
     pub fn name(&self) -> String {
-        Primitive::from_structure(&self.spec.structure).map_or_else(|| "whole-path".to_string(), |p| p.name())
+        self.kind().name()
     }
 
     /// The initial guess for a seed.
@@ -700,7 +705,7 @@ impl Segment {
             phases,
             structure: self.spec.structure.clone(),
             segments: vec![PlanSegment {
-                primitive: self.name(),
+                primitive: self.kind(),
                 start: 0.0,
                 end,
                 origin: SegmentOrigin::Solved { stats },

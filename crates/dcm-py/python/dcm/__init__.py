@@ -18,7 +18,7 @@ Errors are ``dcm.InvalidArgument``, ``dcm.Infeasible``, ``dcm.DeadlineExceeded``
 status and message a daemon would send.
 """
 
-from . import sim
+from . import _errors, sim
 from ._errors import Cancelled, DcmError, DeadlineExceeded, Infeasible, Internal, InvalidArgument, Unavailable
 from ._native import (
     DEFAULT_SERVICE,
@@ -57,11 +57,5 @@ __all__ = [
     "Partner",
     "Time",
     "Corridor",
-    "DcmError",
-    "InvalidArgument",
-    "Infeasible",
-    "DeadlineExceeded",
-    "Cancelled",
-    "Unavailable",
-    "Internal",
+    *_errors.__all__,
 ]

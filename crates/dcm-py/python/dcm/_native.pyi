@@ -171,7 +171,8 @@ def solve(
     """Solves a task for a fixed structure with the hybrid trajectory optimisation."""
 
 class Segment:
-    """One segment of a plan, as the daemon streamed it (read-only)."""
+    """One segment of a plan, as the daemon streamed it (read-only): the fields of an entry of
+    ``plan.report["segments"]``, and its own plan."""
 
     @property
     def index(self) -> int: ...
@@ -180,7 +181,12 @@ class Segment:
     @property
     def transition(self) -> str: ...
     @property
-    def solver_status(self) -> str: ...
+    def status(self) -> str: ...
+    @property
+    def solver_status(self) -> str:
+        """``status``, by its name in protocol version 2."""
+    @property
+    def exact_goal(self) -> bool: ...
     @property
     def iterations(self) -> int: ...
     @property

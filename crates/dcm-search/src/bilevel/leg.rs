@@ -358,9 +358,9 @@ impl<'p, 'c> Leg<'p, 'c> {
         };
         let report = SegmentReport {
             index: self.outcome.segments.len(),
-            primitive: plan.segments.first().map_or_else(String::new, |s| s.primitive.clone()),
+            primitive: plan.segments.first().map_or(SegmentKind::WholePath, |s| s.primitive),
             transition: label,
-            status: "fallback".into(),
+            status: SegmentStatus::Fallback,
             iterations,
             solve_ms,
             fallback: true,

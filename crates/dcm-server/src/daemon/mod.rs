@@ -16,6 +16,7 @@
 pub mod client;
 pub mod protocol;
 pub mod server;
+pub mod vocabulary;
 
 pub use client::{Client, ClientError};
 /// Whether iceoryx2 takes SIGINT and SIGTERM in a client ([`Client::connect_with`]).

@@ -10,14 +10,24 @@ pub mod pb {
 }
 
 /// The protocol version this build speaks. 2: plans are `Plan` messages (version 1 carried
-/// them as JSON text in fields now reserved).
-pub const PROTOCOL_VERSION: u32 = 2;
+/// them as JSON text in fields now reserved). 3: solver statuses, primitives and plan
+/// outcomes are enums (version 2 carried their names), and a PlanReply carries the whole
+/// [`crate::PlanReport`].
+pub const PROTOCOL_VERSION: u32 = 3;
+
+pub use super::vocabulary::{segment_kind, solver_status};
 
 /// The iceoryx2 service name clients and the daemon meet on by default.
 pub const DEFAULT_SERVICE: &str = "dcm/planner";
 
 /// The schema as an encoded `FileDescriptorSet` (what MCAP channels carry as their schema).
 pub const DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/planner_descriptor.bin"));
+
+/// Serialises an empty string as `null`: the wire's "not set" (`Execution.error`).
+#[allow(clippy::ptr_arg)] // serde's `serialize_with` passes the field as it is
+pub fn empty_as_none<S: serde::Serializer>(text: &String, serializer: S) -> Result<S::Ok, S::Error> {
+    if text.is_empty() { serializer.serialize_none() } else { serializer.serialize_str(text) }
+}
 
 /// A response of this protocol version.
 pub fn response(request_id: u64, status: pb::Status, message: impl Into<String>, last: bool) -> pb::Response {
@@ -107,7 +117,7 @@ fn side(value: i32, field: &str) -> Result<dcm_core::Side, String> {
 impl From<&dcm_core::plan::SolverStats> for pb::SolverStatistics {
     fn from(s: &dcm_core::plan::SolverStats) -> Self {
         Self {
-            status: s.status.clone(),
+            status: pb::SolverStatus::from(s.status) as i32,
             iterations: s.iterations,
             solve_ms: s.solve_ms,
             objective: s.objective,
@@ -118,16 +128,17 @@ impl From<&dcm_core::plan::SolverStats> for pb::SolverStatistics {
     }
 }
 
-impl From<&pb::SolverStatistics> for dcm_core::plan::SolverStats {
-    fn from(s: &pb::SolverStatistics) -> Self {
-        Self {
-            status: s.status.clone(),
-            iterations: s.iterations,
-            solve_ms: s.solve_ms,
-            objective: s.objective,
-            constraint_violation: s.constraint_violation,
-            variables: s.variables,
-        }
+impl pb::SolverStatistics {
+    /// The statistics (`field` names them in the error).
+    pub fn to_stats(&self, field: &str) -> Result<dcm_core::plan::SolverStats, String> {
+        Ok(dcm_core::plan::SolverStats {
+            status: solver_status(self.status, &format!("{field}.status"))?,
+            iterations: self.iterations,
+            solve_ms: self.solve_ms,
+            objective: self.objective,
+            constraint_violation: self.constraint_violation,
+            variables: self.variables,
+        })
     }
 }
 
@@ -230,7 +241,7 @@ impl From<&dcm_core::Plan> for pb::Plan {
                         SegmentOrigin::Hold => (false, String::new(), None),
                     };
                     pb::PlanSegment {
-                        primitive: s.primitive.clone(),
+                        primitive: Some(s.primitive.into()),
                         start: s.start,
                         end: s.end,
                         fallback,
@@ -342,7 +353,9 @@ impl pb::Plan {
                 .iter()
                 .enumerate()
                 .map(|(i, s)| {
-                    let stats = s.solver.as_ref().map(dcm_core::plan::SolverStats::from);
+                    let at = format!("{field}.segments[{i}]");
+                    let stats = s.solver.as_ref().map(|st| st.to_stats(&format!("{at}.solver"))).transpose()?;
+                    let primitive = segment_kind(s.primitive.as_ref(), &format!("{at}.primitive"))?;
                     let origin = match (s.fallback, s.hold, stats) {
                         (false, false, Some(stats)) => SegmentOrigin::Solved { stats },
                         (false, false, None) => {
@@ -357,7 +370,7 @@ impl pb::Plan {
                             return Err(format!("{field}.segments[{i}]: a hold is not a fallback"));
                         }
                     };
-                    Ok(Segment { primitive: s.primitive.clone(), start: s.start, end: s.end, origin })
+                    Ok(Segment { primitive, start: s.start, end: s.end, origin })
                 })
                 .collect::<Result<_, String>>()?,
         };
@@ -426,7 +439,7 @@ mod tests {
             })
             .collect();
         let stats = SolverStats {
-            status: "Converged".into(),
+            status: dcm_core::nlp::Status::Converged,
             iterations: 7,
             solve_ms: 3.25,
             objective: 1.5,
@@ -454,13 +467,13 @@ mod tests {
             },
             segments: vec![
                 Segment {
-                    primitive: "Cnt&Sw2Cnt".into(),
+                    primitive: SegmentKind::parse("Cnt&Sw2Cnt").expect("a segment kind"),
                     start: 0.0,
                     end: 0.3,
                     origin: SegmentOrigin::Solved { stats },
                 },
                 Segment {
-                    primitive: "Cnt&Cnt".into(),
+                    primitive: SegmentKind::Brake { landings: 2 },
                     start: 0.3,
                     end: 0.4,
                     origin: SegmentOrigin::Fallback { reason: "MaxIterations".into(), stats: None },

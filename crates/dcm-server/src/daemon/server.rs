@@ -13,14 +13,15 @@ use std::time::{Duration, Instant};
 
 use dcm_core::model::PartnerParams;
 use dcm_core::{Plan, Scenario, Task};
-use dcm_search::{GridSettings, PlanStatus, PlannerSettings, SegmentReport, Session, Stop};
+use dcm_search::{GridSettings, PlannerSettings, SegmentReport, Session, Stop};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::prelude::*;
 use prost::Message;
 
 use super::protocol::{PROTOCOL_VERSION, decode_request, pb, response};
-use crate::planning::{PlanSummary, plan_task, summarise};
+use crate::error::FrontEnd;
+use crate::planning::{PlanOptions, PlanReport, plan_with};
 use crate::record::Recorder;
 use crate::solve::pick_task;
 
@@ -230,11 +231,13 @@ impl Shared {
         };
         let id = request.request_id;
         let refuse = |status: pb::Status, message: String| response(id, status, message, true);
+        // 0 is the wire's "no deadline"; anything else is checked as every front end checks it.
         let deadline = |d: f64, field: &str| -> Result<Option<Instant>, String> {
-            if !(0.0..=1e6).contains(&d) {
-                return Err(format!("{field}: must be a number of seconds in [0, 1e6] (0: none), got {d}"));
+            if d == 0.0 {
+                return Ok(None);
             }
-            Ok((d > 0.0).then(|| Instant::now() + Duration::from_secs_f64(d)))
+            let d = PlanOptions::check_deadline(d).map_err(|e| format!("{field}: {} (or 0: none)", e.problem()))?;
+            Ok(Some(Instant::now() + Duration::from_secs_f64(d)))
         };
         match request.kind {
             Some(pb::request::Kind::Health(_)) => {
@@ -750,16 +753,10 @@ struct Scene {
 
 /// The final reply of a planned (or replanned) session, with the plan executed in dcm-sim
 /// first when `simulate` asks for it.
-fn finish(
-    id: u64,
-    session_id: u64,
-    planned: &PlanStatus,
-    task: &Task,
-    summary: PlanSummary,
-    simulate: bool,
-) -> (pb::Response, Option<Scene>) {
-    let mut reply = plan_reply(id, session_id, planned, &summary);
-    let Some(plan) = summary.plan else { return (reply, None) };
+fn finish(id: u64, session_id: u64, task: &Task, report: PlanReport, simulate: bool) -> (pb::Response, Option<Scene>) {
+    let mut reply = response(id, report.status.response_status(), report.headline(), true);
+    reply.kind = Some(pb::response::Kind::Plan(pb::PlanReply::of_report(session_id, &report)));
+    let Some(plan) = report.plan else { return (reply, None) };
     let mut simulation = None;
     if simulate {
         let executed = crate::verify::verify_trace(task, &plan, &crate::verify::Tolerances::default());
@@ -797,19 +794,8 @@ fn run(job: Job, shared: &Shared) -> (pb::Response, Option<Scene>) {
     let Job { stream, request_id: id, session: session_id, stop, work, .. } = job;
     let segment = |report: &SegmentReport, plan: &Plan| {
         let mut r = response(id, pb::Status::Ok, "", false);
-        r.kind = Some(pb::response::Kind::Segment(pb::Segment {
-            session_id,
-            index: report.index as u32,
-            primitive: report.primitive.clone(),
-            transition: report.transition.clone(),
-            solver_status: report.status.clone(),
-            iterations: report.iterations as u32,
-            solve_ms: report.solve_ms,
-            ready_ms: report.ready_ms,
-            duration_s: report.duration,
-            fallback: report.fallback,
-            plan: Some(pb::Plan::from(plan)),
-        }));
+        let segment = pb::Segment { session_id, plan: Some(pb::Plan::from(plan)), ..pb::Segment::from(report) };
+        r.kind = Some(pb::response::Kind::Segment(segment));
         shared.send(&locked(&stream), &r);
     };
     match work {
@@ -825,12 +811,11 @@ fn run(job: Job, shared: &Shared) -> (pb::Response, Option<Scene>) {
                     segment(r, p)
                 }
             };
-            match plan_task(&task, settings, &mut on_segment) {
-                Err(m) => (response(id, pb::Status::InvalidArgument, m, true), None),
-                Ok((session, first)) => {
-                    let summary = summarise(&task, &session, &first);
-                    let (reply, scene) = finish(id, session_id, session.status(), &task, summary, request.simulate);
-                    locked(&shared.sessions).insert(session_id, session);
+            match plan_with(&task, settings, &mut on_segment) {
+                Err(e) => (response(id, pb::Status::InvalidArgument, e.message(FrontEnd::Protocol), true), None),
+                Ok(planned) => {
+                    let (reply, scene) = finish(id, session_id, &task, planned.report, request.simulate);
+                    locked(&shared.sessions).insert(session_id, planned.session);
                     (reply, scene)
                 }
             }
@@ -845,16 +830,9 @@ fn run(job: Job, shared: &Shared) -> (pb::Response, Option<Scene>) {
                     segment(r, p)
                 }
             };
-            match session.replan(at, goal, partner, &mut on_segment) {
-                Err(e) => (response(id, pb::Status::InvalidArgument, format!("replan: {e}"), true), None),
-                Ok(replan) => {
-                    let first = replan.outcome.clone();
-                    let task = session.task().clone();
-                    let mut summary = summarise(&task, &session, &first);
-                    summary.first_segment_ms = first.first_segment_ms;
-                    summary.total_ms = first.total_ms;
-                    finish(id, session_id, session.status(), &task, summary, simulate)
-                }
+            match crate::planning::replan(&mut session, at, goal, partner, &mut on_segment) {
+                Err(e) => (response(id, pb::Status::InvalidArgument, e.message(FrontEnd::Protocol), true), None),
+                Ok(report) => finish(id, session_id, session.task(), report, simulate),
             }
         }
     }
@@ -867,43 +845,6 @@ fn task_of(request: &pb::PlanRequest) -> Result<(Task, GridSettings), String> {
     let scenario =
         Scenario::from_toml(&request.scenario_toml, Path::new(source), &base_dir).map_err(|e| e.to_string())?;
     let variant = (!request.variant.is_empty()).then_some(request.variant.as_str());
-    let task = pick_task(&scenario, variant).map_err(|e| e.replacen("--variant", "plan.variant", 1))?.clone();
+    let task = pick_task(&scenario, variant).map_err(|e| e.message(FrontEnd::Protocol))?.clone();
     Ok((task, GridSettings { simultaneous_regrasp: request.simultaneous_regrasp, ..Default::default() }))
-}
-
-/// The final reply for a planned (or replanned) session.
-fn plan_reply(id: u64, session_id: u64, planned: &PlanStatus, s: &PlanSummary) -> pb::Response {
-    let status = match planned {
-        PlanStatus::Ok => pb::Status::Ok,
-        PlanStatus::Cancelled => pb::Status::Cancelled,
-        PlanStatus::DeadlineExceeded => pb::Status::DeadlineExceeded,
-        // No structure reaches the goal, or the plan ends away from it.
-        PlanStatus::Infeasible(_) | PlanStatus::Incomplete(_) => pb::Status::Infeasible,
-    };
-    let message = match &s.reason {
-        Some(why) => format!("{}: {}: {why}", s.task, s.status),
-        None => format!("{}: {}", s.task, s.status),
-    };
-    let pose = |p: Option<[f64; 3]>| p.map(|[x, z, phi]| pb::Pose { x, z, phi });
-    let mut r = response(id, status, message, true);
-    r.kind = Some(pb::response::Kind::Plan(pb::PlanReply {
-        session_id,
-        task: s.task.clone(),
-        segments: s.segments.len() as u32,
-        contact_changes: s.contact_changes as u32,
-        fallbacks: s.fallbacks as u32,
-        rescues: s.rescues as u32,
-        searches: s.searches as u32,
-        graph_size: s.graph_size as u64,
-        horizon_s: s.horizon,
-        first_segment_ms: s.first_segment_ms,
-        planning_ms: s.total_ms,
-        final_pose: pose(s.final_pose),
-        goal: pose(Some(s.goal)),
-        reached_goal: s.reached_goal,
-        worker_ms: 0.0,
-        plan: s.plan.as_ref().map(pb::Plan::from),
-        execution: None,
-    }));
-    r
 }
