@@ -199,7 +199,12 @@ fn bad_requests_get_their_status_and_the_daemon_keeps_serving() {
     let reply =
         client.call(plan_request(scenario("box_translate_rotate.toml"), "no_such"), &mut |_| {}).expect("answer");
     assert_eq!(reply.status, Status::InvalidArgument as i32);
-    assert!(reply.message.contains("no variant `no_such`"), "{}", reply.message);
+    // The field as the protocol names it (the CLI says `--variant`, Python `variant`).
+    assert!(
+        reply.message.starts_with("plan.variant: box_translate_rotate has no variant `no_such`"),
+        "{}",
+        reply.message
+    );
     // A goal no structure reaches.
     let weak = scenario("box_translate_rotate.toml").replace("max_force = 50.0", "max_force = 1.0");
     let reply = client.call(plan_request(weak, ""), &mut |_| {}).expect("answer");
