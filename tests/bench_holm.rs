@@ -58,6 +58,24 @@ fn the_report_has_the_named_fields_and_consistent_figures() {
     assert!(rows[0]["casadi_median_ms"].is_null() && rows[0]["speedup"].is_null());
 }
 
+/// `--method sqp`: the SQP's figures, the interior point's on the same tasks beside them, and
+/// every converged plan held to the independent checker.
+#[test]
+fn the_sqp_is_benched_beside_the_interior_point() {
+    let r = report(&["--per-object", "2", "--no-baseline", "--primitives", "Cnt2Sw", "--method", "sqp"]);
+    let row = &r["primitives"][0];
+    assert_eq!((&row["name"], &row["method"]), (&Value::from("Cnt2Sw"), &Value::from("sqp")), "{row}");
+    // Measured: the SQP solves all 6 since the held-bound augmentation (docs/nlp.md).
+    assert_eq!(row["success_rate"], 1.0, "{row}");
+    assert_eq!(row["interior_success_rate"], 1.0, "{row}");
+    assert_eq!(row["checked_rate"], 1.0, "{row}");
+    let outcomes = row["outcomes"].as_array().expect("outcomes");
+    assert!(outcomes.iter().all(|o| o["checker_worst"].as_f64().is_some_and(|w| w <= 1e-6)), "{outcomes:?}");
+    let (sqp, interior) = (row["median_ms"].as_f64().expect("ms"), row["interior_median_ms"].as_f64().expect("ms"));
+    let ratio = row["time_ratio"].as_f64().expect("ratio");
+    assert!((ratio - sqp / interior).abs() <= 1e-9 * ratio, "{row}");
+}
+
 #[test]
 fn an_unknown_primitive_is_refused_by_name() {
     let out = common::dcm(&["bench", "holm", "--no-baseline", "--primitives", "Cnt2Jump"]);

@@ -166,3 +166,51 @@ fn the_derivative_check_lists_every_block_and_passes() {
     let out = dcm(&["solve", "examples/scenarios/box_translate_rotate.toml", "--check-derivatives", "--out", "x.json"]);
     assert_eq!(out.status.code(), Some(2), "a check writes no plan");
 }
+
+/// `--trace`: one entry per iteration, with each method's own figures, and the table in words.
+#[test]
+fn the_trace_shows_every_iteration() {
+    let out = dcm(&["solve", "tests/scenarios/solvable/bimanual_hold.toml", "--trace", "--json"]);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let trace = summary["trace"].as_array().expect("a trace");
+    assert_eq!(trace.len() as u64, summary["iterations"].as_u64().expect("iterations"));
+    assert!(trace.iter().enumerate().all(|(k, it)| it["iteration"] == k as u64), "{}", summary["trace"]);
+    assert!(trace[0]["method"]["InteriorPoint"]["barrier"].as_f64().is_some_and(|mu| mu > 0.0), "{}", trace[0]);
+    let last = trace.last().expect("an iteration");
+    assert!(last["kkt"]["primal"].as_f64().is_some_and(|v| v <= 1e-6), "{last}");
+    let out = dcm(&["solve", "tests/scenarios/solvable/bimanual_hold.toml", "--method", "sqp", "--trace"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.starts_with("iter    objective"), "{text}");
+    assert!(text.lines().filter(|l| l.contains(" qp ")).count() >= 2, "{text}");
+    let plain = dcm(&["solve", "tests/scenarios/solvable/bimanual_hold.toml", "--json"]);
+    let plain: serde_json::Value = serde_json::from_slice(&plain.stdout).expect("JSON");
+    assert!(plain.get("trace").is_none(), "no trace unless asked");
+}
+
+/// The SQP with the exact Hessian on a whole path with two regrasps: the variables its QP holds
+/// at a bound join the augmentation that makes the QP convex, and it reaches the interior
+/// point's optimum (before, it crept there linearly and stopped at the iteration limit).
+#[test]
+fn the_sqp_solves_a_whole_path_to_the_interior_points_optimum() {
+    let solve = |method: &str| {
+        let out = dcm(&["solve", "examples/scenarios/box_translate_rotate.toml", "--method", method, "--json"]);
+        let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+        assert!(out.status.success(), "{method}: {}", summary["message"]);
+        summary
+    };
+    let (sqp, interior) = (solve("sqp"), solve("interior-point"));
+    assert_eq!(sqp["status"], "Converged");
+    assert!(sqp["checker_worst"][1].as_f64().is_some_and(|v| v <= 1e-6), "{}", sqp["checker_worst"]);
+    // The same optimum: the same phase durations (s) and contact angles (degrees).
+    let numbers = |s: &serde_json::Value, key: &str| -> Vec<f64> {
+        let flat =
+            s[key].as_array().into_iter().flatten().flat_map(|v| v.as_array().cloned().unwrap_or(vec![v.clone()]));
+        flat.map(|v| v.as_f64().unwrap_or(f64::NAN)).collect()
+    };
+    // (A contact angle is weakly determined where the force on it is small: 0.01°.)
+    for (key, within) in [("phase_durations", 1e-4), ("contact_angles_deg", 1e-2)] {
+        let (a, b) = (numbers(&sqp, key), numbers(&interior, key));
+        assert!(!a.is_empty() && a.len() == b.len(), "{key}: {a:?} {b:?}");
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < within), "{key}: {a:?} against {b:?}");
+    }
+}

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use dcm_core::nlp::Settings;
-use dcm_core::transcription::{Primitive, Seed, Segment, TranscriptionOptions};
+use dcm_core::nlp::{Method, Settings};
+use dcm_core::transcription::{Primitive, Seed, Segment, TranscriptionOptions, check_plan};
 
 use crate::tasks::{PrimitiveTask, bench_tasks, primitive_spec};
 use serde::{Deserialize, Serialize};
@@ -24,8 +24,10 @@ pub struct HolmOptions {
     pub primitives: Vec<String>,
     /// Intervals per phase.
     pub knots_per_phase: usize,
-    /// SQP iteration limit.
+    /// Iteration limit.
     pub max_iterations: usize,
+    /// The NLP method; with the SQP, the interior point solves the same tasks beside it.
+    pub method: Method,
     /// Run the CasADi + IPOPT baseline (needs Python; the bench installs CasADi into its own
     /// virtual environment under `bench/.venv`).
     pub baseline: bool,
@@ -41,6 +43,7 @@ impl Default for HolmOptions {
             primitives: Vec::new(),
             knots_per_phase: 6,
             max_iterations: 500,
+            method: Method::InteriorPoint,
             baseline: true,
             baseline_dir: default_baseline_dir(),
         }
@@ -67,6 +70,9 @@ pub struct TaskOutcome {
     pub solve_ms: f64,
     /// Final objective.
     pub objective: f64,
+    /// The independent checker's largest violation of the plan, when it converged (dcm only).
+    #[serde(default)]
+    pub checker_worst: Option<f64>,
 }
 
 /// One row of the report.
@@ -86,6 +92,18 @@ pub struct PrimitiveRow {
     pub p90_ms: f64,
     /// Median iterations over the successful tasks.
     pub median_iterations: f64,
+    /// The NLP method of these figures (`interior-point` or `sqp`).
+    pub method: String,
+    /// Share of the converged plans the independent checker passes (largest violation ≤ 1e-6).
+    pub checked_rate: f64,
+    /// With `--method sqp`: the interior point on the same tasks, in the same run.
+    pub interior_success_rate: Option<f64>,
+    /// With `--method sqp`: the interior point's median solve time over its successes (ms).
+    pub interior_median_ms: Option<f64>,
+    /// With `--method sqp`: the interior point's median iterations.
+    pub interior_median_iterations: Option<f64>,
+    /// With `--method sqp`: `median_ms / interior_median_ms`.
+    pub time_ratio: Option<f64>,
     /// Baseline: variables of its NLP.
     pub casadi_variables: Option<usize>,
     /// Baseline: share of tasks IPOPT solved.
@@ -174,32 +192,32 @@ pub fn run(options: &HolmOptions) -> Result<HolmReport, HolmError> {
     let primitives = selected(options)?;
     let tasks = bench_tasks(options.per_object, options.seed);
     let transcription = reference_transcription(options);
-    let settings = Settings::builder()
-        .max_iterations(options.max_iterations)
-        .build()
-        .map_err(|e| HolmError::Transcription(e.to_string()))?;
+    let settings_for = |method: Method| {
+        Settings::builder()
+            .method(method)
+            .max_iterations(options.max_iterations)
+            .build()
+            .map_err(|e| HolmError::Transcription(e.to_string()))
+    };
+    let settings = settings_for(options.method)?;
+    let interior =
+        (options.method != Method::InteriorPoint).then(|| settings_for(Method::InteriorPoint)).transpose()?;
 
     let mut rows = Vec::new();
     for primitive in &primitives {
-        let mut outcomes = Vec::with_capacity(tasks.len());
-        let mut variables = 0;
-        for task in &tasks {
-            let segment = Segment::new(primitive_spec(*primitive, task), transcription.clone())
-                .map_err(|e| HolmError::Transcription(e.to_string()))?;
-            variables = variables.max(segment.variables());
-            let started = Instant::now();
-            let solution =
-                segment.solve(&Seed::Rest, &settings).map_err(|e| HolmError::Transcription(e.to_string()))?;
-            let wall = started.elapsed().as_secs_f64() * 1e3;
-            let r = &solution.result;
-            outcomes.push(TaskOutcome {
-                success: r.status.is_success() && solution.plan.is_some(),
-                iterations: r.iteration_count(),
-                solve_ms: wall,
-                objective: r.objective,
-            });
+        let (variables, outcomes) = solve_all(*primitive, &tasks, &transcription, &settings)?;
+        let mut row = row(primitive.name(), variables, outcomes);
+        row.method = options.method.name().to_string();
+        if let Some(interior) = &interior {
+            let (_, theirs) = solve_all(*primitive, &tasks, &transcription, interior)?;
+            let ok: Vec<&TaskOutcome> = theirs.iter().filter(|o| o.success).collect();
+            let ms = median(ok.iter().map(|o| o.solve_ms).collect());
+            row.interior_success_rate = Some(ok.len() as f64 / theirs.len().max(1) as f64);
+            row.interior_median_ms = Some(ms);
+            row.interior_median_iterations = Some(median(ok.iter().map(|o| o.iterations as f64).collect()));
+            row.time_ratio = (ms.is_finite() && row.median_ms.is_finite()).then(|| row.median_ms / ms);
         }
-        rows.push(row(primitive.name(), variables, outcomes));
+        rows.push(row);
     }
 
     let mut baseline_error = None;
@@ -236,6 +254,39 @@ pub fn run(options: &HolmOptions) -> Result<HolmReport, HolmError> {
     })
 }
 
+/// Solves `primitive` on every task from the zero (rest) guess: the largest NLP's variables and
+/// each task's outcome, converged plans held to the independent checker.
+fn solve_all(
+    primitive: Primitive,
+    tasks: &[PrimitiveTask],
+    transcription: &TranscriptionOptions,
+    settings: &Settings,
+) -> Result<(usize, Vec<TaskOutcome>), HolmError> {
+    let mut outcomes = Vec::with_capacity(tasks.len());
+    let mut variables = 0;
+    for task in tasks {
+        let spec = primitive_spec(primitive, task);
+        let segment =
+            Segment::new(spec.clone(), transcription.clone()).map_err(|e| HolmError::Transcription(e.to_string()))?;
+        variables = variables.max(segment.variables());
+        let started = Instant::now();
+        let solution = segment.solve(&Seed::Rest, settings).map_err(|e| HolmError::Transcription(e.to_string()))?;
+        let wall = started.elapsed().as_secs_f64() * 1e3;
+        let r = &solution.result;
+        outcomes.push(TaskOutcome {
+            success: r.status.is_success() && solution.plan.is_some(),
+            iterations: r.iteration_count(),
+            solve_ms: wall,
+            objective: r.objective,
+            checker_worst: solution.plan.as_ref().map(|plan| {
+                let report = check_plan(plan, &spec);
+                if report.refused.is_some() { f64::INFINITY } else { report.worst().1 }
+            }),
+        });
+    }
+    Ok((variables, outcomes))
+}
+
 fn row(name: String, variables: usize, outcomes: Vec<TaskOutcome>) -> PrimitiveRow {
     let ok: Vec<&TaskOutcome> = outcomes.iter().filter(|o| o.success).collect();
     let ms: Vec<f64> = ok.iter().map(|o| o.solve_ms).collect();
@@ -247,6 +298,13 @@ fn row(name: String, variables: usize, outcomes: Vec<TaskOutcome>) -> PrimitiveR
         median_ms: median(ms.clone()),
         p90_ms: percentile(ms, 0.9),
         median_iterations: median(ok.iter().map(|o| o.iterations as f64).collect()),
+        method: Method::InteriorPoint.name().to_string(),
+        checked_rate: ok.iter().filter(|o| o.checker_worst.is_some_and(|w| w <= 1e-6)).count() as f64
+            / ok.len().max(1) as f64,
+        interior_success_rate: None,
+        interior_median_ms: None,
+        interior_median_iterations: None,
+        time_ratio: None,
         casadi_variables: None,
         casadi_success_rate: None,
         casadi_median_ms: None,
@@ -380,7 +438,29 @@ pub fn table(report: &HolmReport) -> String {
             r.speedup.map_or("-".into(), |s| format!("{s:.1}×")),
         ));
     }
-    out.push_str("left: dcm (interior point, QDLDL); right: CasADi + IPOPT (exact Hessian, MUMPS) on the same NLP; times are medians over solved tasks; speedup = IPOPT median / dcm median\n");
+    let method = report.primitives.first().map_or("interior-point", |r| r.method.as_str());
+    out.push_str(&format!("left: dcm ({method}); right: CasADi + IPOPT (exact Hessian, MUMPS) on the same NLP; times are medians over solved tasks; speedup = IPOPT median / dcm median\n"));
+    if report.primitives.iter().any(|r| r.interior_success_rate.is_some()) {
+        out.push_str(&format!(
+            "\n{:<15} {:>6} {:>9} {:>6} {:>8} | {:>6} {:>9} {:>6} | {:>6}\n",
+            "primitive", method, "median ms", "iter", "checked", "ip", "median ms", "iter", "ratio"
+        ));
+        for r in &report.primitives {
+            out.push_str(&format!(
+                "{:<15} {:>5.0}% {:>9.1} {:>6.0} {:>7.0}% | {:>6} {:>9} {:>6} | {:>6}\n",
+                r.name,
+                100.0 * r.success_rate,
+                r.median_ms,
+                r.median_iterations,
+                100.0 * r.checked_rate,
+                r.interior_success_rate.map_or("-".into(), |s| format!("{:.0}%", 100.0 * s)),
+                opt(r.interior_median_ms, 1),
+                opt(r.interior_median_iterations, 0),
+                r.time_ratio.map_or("-".into(), |t| format!("{t:.2}×")),
+            ));
+        }
+        out.push_str(&format!("ratio = {method} median / interior-point median, the same tasks in the same run\n"));
+    }
     if let Some(e) = &report.baseline_error {
         out.push_str(&format!("baseline not run: {e}\n"));
     }

@@ -49,6 +49,11 @@ enum Command {
         /// Print JSON (with the plan) instead of a summary.
         #[arg(long)]
         json: bool,
+        /// Show every iteration: objective, violation, dual and complementarity residuals,
+        /// the Hessian's shift and augmentation, the step length, each method's own figures
+        /// (JSON: `trace`, one object per iteration).
+        #[arg(long)]
+        trace: bool,
         /// Draw the hybrid-plan figure into this PNG file (when the solve converged).
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
@@ -325,9 +330,13 @@ enum BenchCommand {
         /// Intervals per phase.
         #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u32).range(2..=1000))]
         knots: u32,
-        /// SQP iteration limit.
+        /// Iteration limit.
         #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u32).range(1..=100_000))]
         max_iterations: u32,
+        /// NLP method: `interior-point` (the default) or `sqp`; with `sqp` the interior point
+        /// solves the same tasks beside it (`interior_success_rate`, `interior_median_ms`, …).
+        #[arg(long, default_value = "interior-point", value_parser = ["interior-point", "interior", "sqp"])]
+        method: String,
         /// Skip the CasADi + IPOPT baseline.
         #[arg(long)]
         no_baseline: bool,
@@ -381,7 +390,17 @@ pub fn run() -> ExitCode {
         }
         Command::Bench {
             command:
-                BenchCommand::Holm { json, per_object, seed, primitives, knots, max_iterations, no_baseline, export_tasks },
+                BenchCommand::Holm {
+                    json,
+                    per_object,
+                    seed,
+                    primitives,
+                    knots,
+                    max_iterations,
+                    method,
+                    no_baseline,
+                    export_tasks,
+                },
         } => {
             let options = dcm_bench::holm::HolmOptions {
                 per_object: per_object as usize,
@@ -389,6 +408,7 @@ pub fn run() -> ExitCode {
                 primitives,
                 knots_per_phase: knots as usize,
                 max_iterations: max_iterations as usize,
+                method: if method == "sqp" { dcm_core::nlp::Method::Sqp } else { dcm_core::nlp::Method::InteriorPoint },
                 baseline: !no_baseline,
                 ..Default::default()
             };
@@ -564,6 +584,7 @@ pub fn run() -> ExitCode {
             method,
             hessian,
             json,
+            trace,
             plot,
             out,
             check_derivatives,
@@ -575,6 +596,7 @@ pub fn run() -> ExitCode {
                 block_hessian: hessian == "block",
                 sqp: method == "sqp",
                 variant,
+                trace,
             };
             if check_derivatives {
                 return derivatives(&scenario, &options, json);

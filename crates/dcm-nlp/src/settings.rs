@@ -100,6 +100,12 @@ pub struct SqpSettings {
     /// Clarabel's iterative refinement of its linear solves. Off by default: on the
     /// transcription it costs a third of the QP time without changing the SQP's iterations.
     pub qp_iterative_refinement: bool,
+    /// Whether the augmentation ρ that makes the QP convex acts also on the variables the
+    /// last QP held at a bound (their multiplier beyond `tolerance`), not only on the
+    /// equalities and fixed variables. The step is the same while they stay at their bound,
+    /// and the Lagrangian's missing curvature there (forces at zero, bilinear in force and
+    /// angle) no longer needs a shift δ of every variable (docs/nlp.md: measured).
+    pub held_bound_augmentation: bool,
 }
 
 impl Default for SqpSettings {
@@ -116,6 +122,7 @@ impl Default for SqpSettings {
             qp_tolerance: 1e-10,
             qp_max_iterations: 200,
             qp_iterative_refinement: false,
+            held_bound_augmentation: true,
         }
     }
 }

@@ -83,9 +83,11 @@ enum Next {
     Retry,
 }
 
-/// The rows and variables the augmentation ρ·J_Eᵀ J_E acts on: equalities and fixed variables.
-/// (Active inequalities and bounds do not take part: a constant ρ on them holds the iterate
-/// at a bound it should leave.)
+/// The rows and variables the augmentation ρ·J_Eᵀ J_E acts on: equalities and fixed variables,
+/// and (`held_bound_augmentation`) the variables the last QP's multipliers hold at a bound.
+/// (Inequality rows do not take part, to keep P sparse; a bound without a multiplier does
+/// not either: ρ on it would hold the iterate at a bound it should leave.)
+#[derive(Clone)]
 struct Augmented {
     rows: Vec<bool>,
     vars: Vec<bool>,
@@ -94,6 +96,22 @@ struct Augmented {
 }
 
 impl Augmented {
+    /// The same, with the variables the last QP held at a bound (a multiplier beyond
+    /// `threshold` and the variable at that bound) taking part too: the step is unchanged
+    /// while they stay there, and the curvature the Lagrangian lacks in them (forces at zero
+    /// with bilinear terms) no longer needs a shift of every variable.
+    fn with_held_bounds(&self, p: &Problem, x: &[f64], zeta: &[f64], threshold: f64) -> Self {
+        let (lo, hi) = p.variable_bounds();
+        let at = |v: f64, bound: f64| bound.is_finite() && (v - bound).abs() <= 1e-9 * (1.0 + bound.abs());
+        let vars: Vec<bool> = (0..x.len())
+            .map(|j| {
+                self.vars[j] || (zeta[j] < -threshold && at(x[j], lo[j])) || (zeta[j] > threshold && at(x[j], hi[j]))
+            })
+            .collect();
+        let anything = self.anything || vars.iter().any(|v| *v);
+        Self { rows: self.rows.clone(), vars, anything }
+    }
+
     fn of(p: &Problem) -> Self {
         let (c_lo, c_hi) = p.constraint_bounds();
         let (v_lo, v_hi) = p.variable_bounds();
@@ -176,8 +194,13 @@ impl<'p> Sqp<'p> {
                 ..Default::default()
             };
             let mut it = IterationStats::start(k, point.f, kkt.primal, kkt, MethodIteration::Sqp(own));
+            let held = if self.settings.sqp.held_bound_augmentation {
+                augmented.with_held_bounds(self.problem, &point.x, &zeta, self.settings.tolerance)
+            } else {
+                augmented.clone()
+            };
             let next =
-                self.direction(k, &point, &lambda, &kkt, &augmented, &mut carry, &mut it).and_then(|next| match next {
+                self.direction(k, &point, &lambda, &kkt, &held, &mut carry, &mut it).and_then(|next| match next {
                     Next::Retry => Ok(None),
                     Next::Step { d, lambda, zeta, linear_violation } => self
                         .advance(k, &point, &d, &lambda, linear_violation, &kkt, &mut carry, &mut it)

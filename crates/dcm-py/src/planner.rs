@@ -172,6 +172,7 @@ pub fn solve(
         block_hessian,
         sqp,
         variant: None,
+        trace: false,
     };
     let solved = py.detach(|| dcm_server::solve::solve_task(&task, &options));
     let summary = solved.map_err(|e| app_error(py, &e))?;

@@ -43,6 +43,9 @@ pub struct SolveSummary {
     pub contact_angles_deg: Vec<Vec<f64>>,
     /// Largest violation found by the independent checker, when solved.
     pub checker_worst: Option<(String, f64)>,
+    /// Every iteration's statistics, when asked (`--trace`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trace: Option<Vec<dcm_core::nlp::IterationStats>>,
     /// The plan, when solved (JSON only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plan: Option<dcm_core::Plan>,
@@ -98,6 +101,8 @@ pub struct SolveOptions {
     pub sqp: bool,
     /// A variant of the scenario instead of its base task.
     pub variant: Option<String>,
+    /// Keep every iteration's statistics in the summary (`dcm solve --trace`).
+    pub trace: bool,
 }
 
 /// The scenario's base task, or its variant `variant`.
@@ -186,6 +191,7 @@ pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, A
         phase_durations: Vec::new(),
         contact_angles_deg: Vec::new(),
         checker_worst: None,
+        trace: options.trace.then(|| r.iterations.clone()),
         plan: None,
     };
     if let Some(plan) = solution.plan {
@@ -212,9 +218,49 @@ pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, A
     Ok(summary)
 }
 
-/// The summary in words.
+/// The iterations in words, one line each as IPOPT prints them: the objective, the
+/// constraint violation and the scaled dual and complementarity residuals, the Hessian's shift
+/// δ and augmentation ρ, the step length (`s` after a second-order correction), and each
+/// method's own figures.
+pub fn describe_trace(trace: &[dcm_core::nlp::IterationStats]) -> String {
+    use dcm_core::nlp::MethodIteration;
+    let mut out = String::from("iter    objective     inf_pr     inf_du      compl    delta      rho  alpha   own\n");
+    for it in trace {
+        let own = match &it.method {
+            MethodIteration::Sqp(s) => format!(
+                "qp {:>3} it, penalty {:.1e}{}{}",
+                s.qp_iterations,
+                s.penalty,
+                if s.elastic { ", elastic" } else { "" },
+                if s.convexified { ", convexified" } else { "" }
+            ),
+            MethodIteration::InteriorPoint(i) => format!(
+                "mu {:.1e}, {} factorisations{}",
+                i.barrier,
+                i.factorisations,
+                if i.restoration { ", restoration" } else { "" }
+            ),
+        };
+        out += &format!(
+            "{:>4} {:>12.5e} {:>10.3e} {:>10.3e} {:>10.3e} {:>8.1e} {:>8.1e} {:>6.3}{} {own}\n",
+            it.iteration,
+            it.objective,
+            it.constraint_violation,
+            it.kkt.dual,
+            it.kkt.complementarity,
+            it.regularization,
+            it.augmentation,
+            it.step_length,
+            if it.second_order_correction { "s" } else { " " },
+        );
+    }
+    out
+}
+
+/// The summary in words (with the iterations first, when traced).
 pub fn describe(s: &SolveSummary) -> String {
-    let mut out = format!(
+    let mut out = s.trace.as_deref().map(describe_trace).unwrap_or_default();
+    out += &format!(
         "{}: {} [{}], {} variables, {} constraints\n{} ({}) after {} iterations in {:.1} ms: {}\n",
         s.task,
         s.problem,
