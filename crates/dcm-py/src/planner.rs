@@ -134,8 +134,9 @@ fn structure_text(py: Python<'_>, structure: &Bound<'_, PyAny>) -> PyResult<Stri
 #[pyfunction]
 /// `method` is the NLP method, as `dcm solve --method`: `"interior-point"` (the default) or
 /// `"sqp"` (`sqp=True` says the same); `hessian` the SQP's Hessian, as `--hessian`: `"exact"`
-/// or `"block"` (per-block convexified).
-#[pyo3(signature = (task, structure = None, *, variant = None, knots_per_phase = None, max_iterations = 300, method = None, hessian = "exact", sqp = false))]
+/// or `"block"` (per-block convexified); with `trace`, as `--trace`, `report["solve"]["trace"]`
+/// holds every iteration's statistics.
+#[pyo3(signature = (task, structure = None, *, variant = None, knots_per_phase = None, max_iterations = 300, method = None, hessian = "exact", sqp = false, trace = false))]
 #[allow(clippy::too_many_arguments)]
 pub fn solve(
     py: Python<'_>,
@@ -147,6 +148,7 @@ pub fn solve(
     method: Option<&str>,
     hessian: &str,
     sqp: bool,
+    trace: bool,
 ) -> PyResult<PyPlan> {
     let sqp = match (method, sqp) {
         (None, sqp) => sqp,
@@ -172,7 +174,7 @@ pub fn solve(
         block_hessian,
         sqp,
         variant: None,
-        trace: false,
+        trace,
     };
     let solved = py.detach(|| dcm_server::solve::solve_task(&task, &options));
     let summary = solved.map_err(|e| app_error(py, &e))?;

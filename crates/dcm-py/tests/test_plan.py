@@ -224,6 +224,11 @@ def test_the_method_and_hessian_are_named_as_on_the_command_line() -> None:
     assert plan.report["solve"]["method"] == "sqp" and plan.report["solve"]["status"] == "Converged", plan.report
     assert dcm.solve(hold, method="interior-point").report["solve"]["method"] == "interior-point"
     assert dcm.solve(hold, sqp=True, hessian="block").report["solve"]["method"] == "sqp"
+    # `trace`, as `--trace`: every iteration, with each method's own figures.
+    traced = dcm.solve(hold, method="sqp", trace=True).report["solve"]
+    assert [it["iteration"] for it in traced["trace"]] == list(range(traced["iterations"]))
+    assert all("Sqp" in it["method"] and it["kkt"]["primal"] >= 0 for it in traced["trace"])
+    assert "trace" not in plan.report["solve"]
     for bad, field in [({"method": "newton"}, "method"), ({"hessian": "diagonal"}, "hessian"), ({"method": "interior-point", "sqp": True}, "method")]:
         with pytest.raises(dcm.InvalidArgument, match=field):
             dcm.solve(hold, **bad)

@@ -167,8 +167,10 @@ def solve(
     method: Optional[str] = None,
     hessian: str = "exact",
     sqp: bool = False,
+    trace: bool = False,
 ) -> Plan:
-    """Solves a task for a fixed structure with the hybrid trajectory optimisation."""
+    """Solves a task for a fixed structure with the hybrid trajectory optimisation; with
+    ``trace`` (as ``dcm solve --trace``), ``report["solve"]["trace"]`` holds every iteration."""
 
 class Segment:
     """One segment of a plan, as the daemon streamed it (read-only): the fields of an entry of
