@@ -87,7 +87,6 @@ enum Next {
 /// and (`held_bound_augmentation`) the variables the last QP's multipliers hold at a bound.
 /// (Inequality rows do not take part, to keep P sparse; a bound without a multiplier does
 /// not either: ρ on it would hold the iterate at a bound it should leave.)
-#[derive(Clone)]
 struct Augmented {
     rows: Vec<bool>,
     vars: Vec<bool>,
@@ -194,13 +193,15 @@ impl<'p> Sqp<'p> {
                 ..Default::default()
             };
             let mut it = IterationStats::start(k, point.f, kkt.primal, kkt, MethodIteration::Sqp(own));
+            let held_bounds;
             let held = if self.settings.sqp.held_bound_augmentation {
-                augmented.with_held_bounds(self.problem, &point.x, &zeta, self.settings.tolerance)
+                held_bounds = augmented.with_held_bounds(self.problem, &point.x, &zeta, self.settings.tolerance);
+                &held_bounds
             } else {
-                augmented.clone()
+                &augmented
             };
             let next =
-                self.direction(k, &point, &lambda, &kkt, &held, &mut carry, &mut it).and_then(|next| match next {
+                self.direction(k, &point, &lambda, &kkt, held, &mut carry, &mut it).and_then(|next| match next {
                     Next::Retry => Ok(None),
                     Next::Step { d, lambda, zeta, linear_violation } => self
                         .advance(k, &point, &d, &lambda, linear_violation, &kkt, &mut carry, &mut it)

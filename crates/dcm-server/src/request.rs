@@ -146,7 +146,9 @@ pub fn plan(
                         on_segment(&line);
                         segments.push(line);
                     }
-                    Err(e) => refused = refused.take().or(Some(e)),
+                    Err(e) => {
+                        refused.get_or_insert(e);
+                    }
                 }
             }
         })

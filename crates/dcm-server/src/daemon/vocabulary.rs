@@ -5,7 +5,7 @@
 use dcm_core::impact::ImpactMethod;
 use dcm_core::nlp::Status;
 use dcm_core::plan::SegmentKind;
-use dcm_core::transcription::{ArmPhases, Primitive};
+use dcm_core::transcription::Primitive;
 use dcm_search::{SegmentReport, SegmentStatus};
 
 use super::protocol::pb;
@@ -39,23 +39,10 @@ pub fn solver_status(value: i32, field: &str) -> Result<Status, String> {
     }
 }
 
-/// The HOLM primitives in the order of the protocol's values (1…10).
-fn holm_primitives() -> [Primitive; 10] {
-    use ArmPhases::*;
-    let one = |a| Primitive { left: a, right: None };
-    let two = |l, r| Primitive { left: l, right: Some(r) };
-    [
-        one(Cnt),
-        one(Cnt2Sw),
-        one(Sw2Cnt),
-        two(Cnt, Cnt),
-        two(Cnt, Cnt2Sw),
-        two(Cnt2Sw, Cnt),
-        two(Cnt, Sw2Cnt),
-        two(Sw2Cnt, Cnt),
-        two(Cnt2Sw, Sw2Cnt),
-        two(Sw2Cnt, Cnt2Sw),
-    ]
+/// The HOLM primitives in the order of the protocol's values 1…10: [`Primitive::all`]'s order,
+/// pinned to the values' names by a test.
+fn holm_primitives() -> Vec<Primitive> {
+    Primitive::all()
 }
 
 impl From<SegmentKind> for pb::SegmentKind {
@@ -89,7 +76,11 @@ pub fn segment_kind(kind: Option<&pb::SegmentKind>, field: &str) -> Result<Segme
         Ok(pb::Primitive::Unspecified) | Err(_) => {
             Err(format!("{field}.primitive: not a primitive ({})", kind.primitive))
         }
-        Ok(_) => Ok(SegmentKind::Holm(holm_primitives()[holm])),
+        Ok(_) => holm_primitives()
+            .get(holm)
+            .copied()
+            .map(SegmentKind::Holm)
+            .ok_or_else(|| format!("{field}.primitive: not a primitive ({})", kind.primitive)),
     }
 }
 
@@ -293,6 +284,16 @@ mod tests {
             assert_eq!(segment_kind(Some(&wire), "k"), Ok(kind));
         }
         assert_eq!(values.len(), 15);
+        // The wire values are the proto's names: PRIMITIVE_CNT_SW2CNT is `Cnt&Sw2Cnt`.
+        for p in Primitive::all() {
+            let wire = pb::Primitive::try_from(pb::SegmentKind::from(SegmentKind::Holm(p)).primitive).expect("a value");
+            assert_eq!(
+                wire.as_str_name(),
+                format!("PRIMITIVE_{}", p.name().to_uppercase().replace('&', "_")),
+                "{}",
+                p.name()
+            );
+        }
         let bad = pb::SegmentKind { primitive: 99, landings: 0 };
         assert_eq!(
             segment_kind(Some(&bad), "plan.segments[0].primitive").expect_err("refused"),
