@@ -65,7 +65,7 @@ fn the_sqp_is_benched_beside_the_interior_point() {
     let r = report(&["--per-object", "2", "--no-baseline", "--primitives", "Cnt2Sw", "--method", "sqp"]);
     let row = &r["primitives"][0];
     assert_eq!((&row["name"], &row["method"]), (&Value::from("Cnt2Sw"), &Value::from("sqp")), "{row}");
-    // Measured: the SQP solves all 6 since the held-bound augmentation (docs/nlp.md).
+    // Measured: the SQP solves all 6 (docs/nlp.md).
     assert_eq!(row["success_rate"], 1.0, "{row}");
     assert_eq!(row["interior_success_rate"], 1.0, "{row}");
     assert_eq!(row["checked_rate"], 1.0, "{row}");
@@ -74,6 +74,17 @@ fn the_sqp_is_benched_beside_the_interior_point() {
     let (sqp, interior) = (row["median_ms"].as_f64().expect("ms"), row["interior_median_ms"].as_f64().expect("ms"));
     let ratio = row["time_ratio"].as_f64().expect("ratio");
     assert!((ratio - sqp / interior).abs() <= 1e-9 * ratio, "{row}");
+    // The control case: every solved task shifted by 10 ms and re-solved warm, its QPs kept
+    // from the cold solve (measured: all 6 in 2 iterations, no Clarabel solver built).
+    let warm: Vec<&Value> = outcomes.iter().map(|o| &o["warm"]).collect();
+    assert_eq!(row["warm_tasks"], 6, "{row}");
+    assert!(warm.iter().all(|w| w["success"] == true), "{warm:?}");
+    assert_eq!(row["warm_qp_builds"], 0, "{row}");
+    assert!(row["warm_median_iterations"].as_f64().is_some_and(|i| i <= 3.0), "{row}");
+    let cold = row["median_iterations"].as_f64().expect("iterations");
+    assert!(row["warm_median_iterations"].as_f64().is_some_and(|i| i < cold), "{row}");
+    assert!(row["warm_median_ms"].as_f64().is_some_and(|ms| ms > 0.0), "{row}");
+    assert!(row["interior_warm_median_iterations"].as_f64().is_some(), "{row}");
 }
 
 #[test]

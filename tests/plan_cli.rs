@@ -81,6 +81,30 @@ fn a_switching_goal_is_replanned_mid_motion_and_reached() {
 }
 
 #[test]
+fn the_planner_solves_its_segments_by_the_sqp_when_asked() {
+    let out = dcm(&["plan", "examples/scenarios/box_translate_rotate.toml", "--method", "sqp", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s = json(&out);
+    assert_eq!(s["status"], "OK", "{}", s["reason"]);
+    assert_eq!(s["fallbacks"], 0);
+    let (pose, goal) = (&s["final_pose"], &s["goal"]);
+    assert!(
+        (pose[2].as_f64().expect("φ") - goal[2].as_f64().expect("φ")).abs() < 2f64.to_radians(),
+        "{pose} vs {goal}"
+    );
+    // The bilevel bench names the method its segments were solved by.
+    let out = dcm(&["bench", "bilevel", "--per-group", "1", "--method", "sqp", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r = json(&out);
+    assert_eq!(r["method"], "sqp");
+    assert!(r["groups"].as_array().expect("groups").iter().all(|g| g["success_rate"] == 1.0), "{r}");
+    // A method that is not one is refused by its flag.
+    let out = dcm(&["plan", "examples/scenarios/box_translate_rotate.toml", "--method", "newton"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--method"));
+}
+
+#[test]
 fn bench_bilevel_reports_the_five_groups_and_the_goal_change() {
     let out = dcm(&["bench", "bilevel", "--per-group", "2", "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use dcm_core::nlp::Method;
 use dcm_core::{ContactAngle, Pose, Scenario, Side};
 use dcm_search::{GridSettings, PlanStatus, Planner, PlannerSettings, StateSpace, plan_with_switches};
 use serde::Serialize;
@@ -79,6 +80,8 @@ pub struct BilevelReport {
     pub scenario: String,
     /// Seed.
     pub seed: u64,
+    /// The NLP method of every segment (`interior-point` or `sqp`).
+    pub method: String,
     /// Groups.
     pub groups: Vec<GroupRow>,
     /// The goal change.
@@ -118,6 +121,7 @@ pub fn run(
     per_group: usize,
     seed: u64,
     grid_settings: GridSettings,
+    method: Method,
 ) -> Result<BilevelReport, String> {
     let base = Scenario::load(scenario).map_err(|e| e.to_string())?.base().clone();
     let grid = StateSpace::new(&base, GridSettings::default()).map_err(|e| e.to_string())?;
@@ -176,7 +180,8 @@ pub fn run(
             if let Some(p) = &mut task.partner {
                 p.initial.goal = task.goal.pose;
             }
-            let settings = PlannerSettings { grid: grid_settings, ..PlannerSettings::for_task(&task) };
+            let mut settings = PlannerSettings { grid: grid_settings, ..PlannerSettings::for_task(&task) };
+            settings.solver.method = method;
             let planner = Planner::new(&task, settings).map_err(|e| e.to_string())?;
             let o = planner.plan(&mut |_, _| {});
             let reached = o.plan.as_ref().and_then(|p| p.knots.last()).is_some_and(|k| {
@@ -253,7 +258,8 @@ pub fn run(
         });
     }
     let change_task = Scenario::load(goal_change).map_err(|e| e.to_string())?.base().clone();
-    let settings = PlannerSettings { grid: grid_settings, ..PlannerSettings::for_task(&change_task) };
+    let mut settings = PlannerSettings { grid: grid_settings, ..PlannerSettings::for_task(&change_task) };
+    settings.solver.method = method;
     let (session, _) = plan_with_switches(&change_task, settings, &mut |_, _| {}).map_err(|e| e.to_string())?;
     let replan = session.replans().first().ok_or("the goal-change scenario has no switch")?;
     let goal_change = GoalChange {
@@ -266,6 +272,7 @@ pub fn run(
     Ok(BilevelReport {
         scenario: scenario.display().to_string(),
         seed,
+        method: method.name().to_string(),
         groups,
         goal_change,
         peak_rss_mb: peak_rss_mb(),
@@ -275,10 +282,11 @@ pub fn run(
 /// The report as a table.
 pub fn table(r: &BilevelReport) -> String {
     let mut out = format!(
-        "Bilevel planner: {} tasks per group from {} (seed {})\n",
+        "Bilevel planner: {} tasks per group from {} (seed {}), segments solved by the {}\n",
         r.groups.first().map_or(0, |g| g.tasks),
         r.scenario,
-        r.seed
+        r.seed,
+        r.method
     );
     out += "group  Δφ (°)    tasks success changes segs  graph  first ms  per-seg ms  full ms  fallbacks rescues | [ref] graph  first ms  per-seg ms  full ms\n";
     for g in &r.groups {

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use dcm_core::nlp::{Method, Settings};
-use dcm_core::transcription::{Primitive, Seed, Segment, TranscriptionOptions, check_plan};
+use dcm_core::nlp::{Method, Settings, SolveResult, Solver, Sqp, solver_for};
+use dcm_core::transcription::{Primitive, Seed, Segment, TranscriptionError, TranscriptionOptions, check_plan};
 
 use crate::tasks::{PrimitiveTask, bench_tasks, primitive_spec};
 use serde::{Deserialize, Serialize};
@@ -73,7 +73,35 @@ pub struct TaskOutcome {
     /// The independent checker's largest violation of the plan, when it converged (dcm only).
     #[serde(default)]
     pub checker_worst: Option<f64>,
+    /// When it converged (dcm only): the segment shifted by 10 ms along its solution and
+    /// re-solved from the shifted primal and dual solution.
+    #[serde(default)]
+    pub warm: Option<WarmOutcome>,
 }
+
+/// A warm start, the control case: a solved segment started [`WARM_SHIFT_S`] later along its
+/// solution (the goal unchanged, the first phase that much shorter), re-solved from its
+/// solution resampled at the new knots and its multipliers, by the same method — the SQP
+/// with its QPs kept from the cold solve and updated in place.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct WarmOutcome {
+    /// Converged (or acceptable).
+    pub success: bool,
+    /// Iterations.
+    pub iterations: usize,
+    /// Solve time (ms), the shifted NLP's construction excluded.
+    pub solve_ms: f64,
+    /// Clarabel solvers built (none when the cold solve's are updated in place).
+    pub qp_builds: usize,
+    /// Iterations whose step needed a Clarabel QP (the others' came from the EQP on the
+    /// active set carried over).
+    pub clarabel_iterations: usize,
+    /// Time computing steps (QP and EQP solves) per iteration (ms).
+    pub step_ms_per_iteration: f64,
+}
+
+/// The shift of the warm-start measurement (s).
+pub const WARM_SHIFT_S: f64 = 0.010;
 
 /// One row of the report.
 #[derive(Clone, Debug, Serialize)]
@@ -104,6 +132,23 @@ pub struct PrimitiveRow {
     pub interior_median_iterations: Option<f64>,
     /// With `--method sqp`: `median_ms / interior_median_ms`.
     pub time_ratio: Option<f64>,
+    /// Warm starts run (one per converged task whose first phase can be 10 ms shorter).
+    pub warm_tasks: usize,
+    /// Share of the warm starts that converged.
+    pub warm_success_rate: f64,
+    /// Median iterations of the converged warm starts.
+    pub warm_median_iterations: f64,
+    /// Median time of the converged warm starts (ms).
+    pub warm_median_ms: f64,
+    /// Clarabel solvers built over all warm starts (0: every QP updated in place).
+    pub warm_qp_builds: usize,
+    /// Median over the converged warm starts of the step time per iteration (ms).
+    pub warm_median_step_ms: f64,
+    /// With `--method sqp`: the interior point's warm starts from the same shifted solutions
+    /// (its own cold solutions), median iterations and time (ms).
+    pub interior_warm_median_iterations: Option<f64>,
+    /// See `interior_warm_median_iterations`.
+    pub interior_warm_median_ms: Option<f64>,
     /// Baseline: variables of its NLP.
     pub casadi_variables: Option<usize>,
     /// Baseline: share of tasks IPOPT solved.
@@ -216,6 +261,9 @@ pub fn run(options: &HolmOptions) -> Result<HolmReport, HolmError> {
             row.interior_median_ms = Some(ms);
             row.interior_median_iterations = Some(median(ok.iter().map(|o| o.iterations as f64).collect()));
             row.time_ratio = (ms.is_finite() && row.median_ms.is_finite()).then(|| row.median_ms / ms);
+            let warm: Vec<&WarmOutcome> = theirs.iter().filter_map(|o| o.warm.as_ref()).filter(|w| w.success).collect();
+            row.interior_warm_median_iterations = Some(median(warm.iter().map(|w| w.iterations as f64).collect()));
+            row.interior_warm_median_ms = Some(median(warm.iter().map(|w| w.solve_ms).collect()));
         }
         rows.push(row);
     }
@@ -255,7 +303,8 @@ pub fn run(options: &HolmOptions) -> Result<HolmReport, HolmError> {
 }
 
 /// Solves `primitive` on every task from the zero (rest) guess: the largest NLP's variables and
-/// each task's outcome, converged plans held to the independent checker.
+/// each task's outcome, converged plans held to the independent checker and warm-started
+/// shifted by [`WARM_SHIFT_S`].
 fn solve_all(
     primitive: Primitive,
     tasks: &[PrimitiveTask],
@@ -264,15 +313,25 @@ fn solve_all(
 ) -> Result<(usize, Vec<TaskOutcome>), HolmError> {
     let mut outcomes = Vec::with_capacity(tasks.len());
     let mut variables = 0;
+    let failed = |e: TranscriptionError| HolmError::Transcription(e.to_string());
     for task in tasks {
         let spec = primitive_spec(primitive, task);
-        let segment =
-            Segment::new(spec.clone(), transcription.clone()).map_err(|e| HolmError::Transcription(e.to_string()))?;
+        let segment = Segment::new(spec.clone(), transcription.clone()).map_err(failed)?;
         variables = variables.max(segment.variables());
+        let x0 = segment.seed(&Seed::Rest).map_err(failed)?;
         let started = Instant::now();
-        let solution = segment.solve(&Seed::Rest, settings).map_err(|e| HolmError::Transcription(e.to_string()))?;
+        // The SQP's solver is kept for the warm start (its QPs updated in place).
+        let (result, sqp) = match settings.method {
+            Method::Sqp => {
+                let mut sqp = Sqp::new(segment.problem(), settings.clone());
+                (sqp.solve_from(&x0, None), Some(sqp))
+            }
+            Method::InteriorPoint => (solver_for(segment.problem(), settings.clone()).solve_from(&x0, None), None),
+        };
         let wall = started.elapsed().as_secs_f64() * 1e3;
+        let solution = segment.solution(result);
         let r = &solution.result;
+        let warm = solution.plan.as_ref().and_then(|_| warm_start(&segment, r, sqp, settings));
         outcomes.push(TaskOutcome {
             success: r.status.is_success() && solution.plan.is_some(),
             iterations: r.iteration_count(),
@@ -282,16 +341,48 @@ fn solve_all(
                 let report = check_plan(plan, &spec);
                 if report.refused.is_some() { f64::INFINITY } else { report.worst().1 }
             }),
+            warm,
         });
     }
     Ok((variables, outcomes))
 }
 
+/// The warm start of a converged segment (see [`WarmOutcome`]); `None` when its first phase
+/// is too short to be shifted.
+fn warm_start(segment: &Segment, cold: &SolveResult, sqp: Option<Sqp<'_>>, settings: &Settings) -> Option<WarmOutcome> {
+    let (shifted, seed) = segment.shifted(&cold.x, WARM_SHIFT_S).ok()?;
+    let started = Instant::now();
+    let r = match sqp {
+        Some(sqp) => sqp.rebind(shifted.problem()).solve_from(&seed, Some(cold.multipliers())),
+        None => solver_for(shifted.problem(), settings.clone()).solve_from(&seed, Some(cold.multipliers())),
+    };
+    let solve_ms = started.elapsed().as_secs_f64() * 1e3;
+    let iterations = r.iteration_count();
+    Some(WarmOutcome {
+        success: r.status.is_success(),
+        iterations,
+        solve_ms,
+        qp_builds: r.qp_builds,
+        clarabel_iterations: r.iterations.iter().filter(|it| it.sqp().is_some_and(|own| own.qp_iterations > 0)).count(),
+        step_ms_per_iteration: r.step_ms() / iterations.max(1) as f64,
+    })
+}
+
 fn row(name: String, variables: usize, outcomes: Vec<TaskOutcome>) -> PrimitiveRow {
     let ok: Vec<&TaskOutcome> = outcomes.iter().filter(|o| o.success).collect();
     let ms: Vec<f64> = ok.iter().map(|o| o.solve_ms).collect();
+    let warm: Vec<&WarmOutcome> = outcomes.iter().filter_map(|o| o.warm.as_ref()).collect();
+    let warm_ok: Vec<&&WarmOutcome> = warm.iter().filter(|w| w.success).collect();
     PrimitiveRow {
         name,
+        warm_tasks: warm.len(),
+        warm_success_rate: warm_ok.len() as f64 / warm.len().max(1) as f64,
+        warm_median_iterations: median(warm_ok.iter().map(|w| w.iterations as f64).collect()),
+        warm_median_ms: median(warm_ok.iter().map(|w| w.solve_ms).collect()),
+        warm_qp_builds: warm.iter().map(|w| w.qp_builds).sum(),
+        warm_median_step_ms: median(warm_ok.iter().map(|w| w.step_ms_per_iteration).collect()),
+        interior_warm_median_iterations: None,
+        interior_warm_median_ms: None,
         tasks: outcomes.len(),
         variables,
         success_rate: ok.len() as f64 / outcomes.len().max(1) as f64,
@@ -461,6 +552,28 @@ pub fn table(report: &HolmReport) -> String {
         }
         out.push_str(&format!("ratio = {method} median / interior-point median, the same tasks in the same run\n"));
     }
+    out.push_str(&format!(
+        "\n{:<15} {:>6} {:>6} {:>9} {:>6} {:>8} | {:>7} {:>9}\n",
+        "warm start", "tasks", "solved", "median ms", "iter", "step ms", "ip iter", "ip ms"
+    ));
+    for r in &report.primitives {
+        out.push_str(&format!(
+            "{:<15} {:>6} {:>5.0}% {:>9.2} {:>6.0} {:>8.3} | {:>7} {:>9}\n",
+            r.name,
+            r.warm_tasks,
+            100.0 * r.warm_success_rate,
+            r.warm_median_ms,
+            r.warm_median_iterations,
+            r.warm_median_step_ms,
+            opt(r.interior_warm_median_iterations, 0),
+            opt(r.interior_warm_median_ms, 2),
+        ));
+    }
+    let builds: usize = report.primitives.iter().map(|r| r.warm_qp_builds).sum();
+    out.push_str(&format!(
+        "warm start: each converged segment shifted by {:.0} ms along its solution and re-solved from the shifted primal and dual solution ({method}); Clarabel solvers built for them: {builds}; step ms = QP/EQP time per iteration\n",
+        1e3 * WARM_SHIFT_S
+    ));
     if let Some(e) = &report.baseline_error {
         out.push_str(&format!("baseline not run: {e}\n"));
     }

@@ -97,6 +97,10 @@ enum Command {
         /// DEADLINE_EXCEEDED [default: no deadline].
         #[arg(long, value_parser = deadline_seconds)]
         deadline: Option<f64>,
+        /// NLP method of every segment: `interior-point` (the default; `interior` says the
+        /// same) or `sqp` (SQP over Clarabel).
+        #[arg(long, default_value = "interior-point", value_parser = ["interior-point", "interior", "sqp"])]
+        method: String,
     },
     /// The whole service in one run: a daemon (recording to MCAP), catalogue plans streamed
     /// from it, and a plan executed in dcm-sim against a partner whose goal switches mid-run,
@@ -231,6 +235,9 @@ enum BenchCommand {
         /// Let both hands change their grip in one transition.
         #[arg(long)]
         simultaneous_regrasp: bool,
+        /// NLP method of every segment: `interior-point` (the default) or `sqp`.
+        #[arg(long, default_value = "interior-point", value_parser = ["interior-point", "interior", "sqp"])]
+        method: String,
     },
     /// Every non-impact catalogue scenario and variant planned by the bilevel planner and
     /// executed in dcm-sim (impedance hands, real contacts, the partner): deviation, duration,
@@ -408,17 +415,19 @@ pub fn run() -> ExitCode {
                 primitives,
                 knots_per_phase: knots as usize,
                 max_iterations: max_iterations as usize,
-                method: if method == "sqp" { dcm_core::nlp::Method::Sqp } else { dcm_core::nlp::Method::InteriorPoint },
+                method: nlp_method(&method),
                 baseline: !no_baseline,
                 ..Default::default()
             };
             bench_holm(&options, json, export_tasks.as_deref())
         }
         Command::Bench {
-            command: BenchCommand::Bilevel { json, per_group, seed, scenario, goal_change, simultaneous_regrasp },
+            command:
+                BenchCommand::Bilevel { json, per_group, seed, scenario, goal_change, simultaneous_regrasp, method },
         } => {
             let grid = dcm_search::GridSettings { simultaneous_regrasp, ..Default::default() };
-            let report = dcm_bench::bilevel::run(&scenario, &goal_change, per_group as usize, seed, grid);
+            let method = nlp_method(&method);
+            let report = dcm_bench::bilevel::run(&scenario, &goal_change, per_group as usize, seed, grid, method);
             print_report(report, json, dcm_bench::bilevel::table)
         }
         Command::Bench { command: BenchCommand::Execution { json, scenarios, only, carrying } } => {
@@ -536,9 +545,10 @@ pub fn run() -> ExitCode {
             }
             printed
         }
-        Command::Plan { scenario, variant, json, out, plot, simultaneous_regrasp, verify, deadline } => {
+        Command::Plan { scenario, variant, json, out, plot, simultaneous_regrasp, verify, deadline, method } => {
             let grid = dcm_search::GridSettings { simultaneous_regrasp, ..Default::default() };
-            let options = dcm_server::planning::PlanOptions { variant, grid, verify, deadline_s: deadline };
+            let method = nlp_method(&method);
+            let options = dcm_server::planning::PlanOptions { variant, grid, verify, deadline_s: deadline, method };
             plan(&scenario, &options, json, out.as_deref(), plot.as_deref())
         }
         Command::Sim {
@@ -840,4 +850,9 @@ fn expand(path: &Path) -> Result<Vec<PathBuf>, String> {
         return Err(format!("{}: no .toml files in this directory", path.display()));
     }
     Ok(files)
+}
+
+/// The NLP method a `--method` value names (clap has checked it is one of them).
+fn nlp_method(name: &str) -> dcm_core::nlp::Method {
+    if name == "sqp" { dcm_core::nlp::Method::Sqp } else { dcm_core::nlp::Method::InteriorPoint }
 }

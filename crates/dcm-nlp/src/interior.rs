@@ -11,8 +11,7 @@
 
 use std::time::Instant;
 
-use clarabel::algebra::CscMatrix;
-use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
+use crate::sparse::SymmetricSystem;
 
 use crate::problem::{NonFinite, Problem};
 use crate::settings::Settings;
@@ -76,10 +75,7 @@ impl Unknowns {
 
 /// The KKT matrix (upper triangle) with the sources of its entries and its factorisation.
 struct KktSystem {
-    matrix: CscMatrix<f64>,
-    sources: Vec<(usize, Source)>,
-    factor: QDLDLFactorisation<f64>,
-    all_entries: Vec<usize>,
+    system: SymmetricSystem<Source>,
 }
 
 impl KktSystem {
@@ -123,32 +119,7 @@ impl KktSystem {
                 }
             }
         }
-        triplets.sort_by_key(|&(r, c, _)| (c, r));
-        let dim = nw + m;
-        let mut colptr = vec![0usize; dim + 1];
-        let mut rowval = Vec::new();
-        let mut sources = Vec::with_capacity(triplets.len());
-        let mut last: Option<(usize, usize)> = None;
-        for &(r, c, source) in &triplets {
-            if last != Some((r, c)) {
-                rowval.push(r);
-                colptr[c + 1] += 1;
-                last = Some((r, c));
-            }
-            sources.push((rowval.len() - 1, source));
-        }
-        for c in 0..dim {
-            colptr[c + 1] += colptr[c];
-        }
-        let nnz = rowval.len();
-        let matrix = CscMatrix::new(dim, dim, colptr, rowval, vec![1.0; nnz]);
-        let settings = QDLDLSettingsBuilder::<f64>::default()
-            .regularize_enable(false)
-            .logical(true)
-            .build()
-            .map_err(|e| format!("factorisation settings: {e}"))?;
-        let factor = QDLDLFactorisation::new(&matrix, Some(settings)).map_err(|e| format!("KKT pattern: {e}"))?;
-        Ok(Self { matrix, sources, factor, all_entries: (0..nnz).collect() })
+        Ok(Self { system: SymmetricSystem::new(nw + m, triplets)? })
     }
 
     /// Fills the values and factorises; returns the number of positive pivots, or `None` when a
@@ -162,13 +133,13 @@ impl KktSystem {
         shift: Shift,
     ) -> Option<usize> {
         let Shift { delta_w, delta_c, rho } = shift;
-        let values = &mut self.matrix.nzval;
+        let values = &mut self.system.matrix.nzval;
         values.iter_mut().for_each(|v| *v = 0.0);
         let entry = |e: RowEntry, r: usize| match e {
             RowEntry::Jacobian(k) => jacobian[k] * row_scale[r],
             RowEntry::Slack => -1.0,
         };
-        for &(at, source) in &self.sources {
+        for &(at, source) in &self.system.sources {
             values[at] += match source {
                 Source::Gram(a, b, r) => {
                     if rho == 0.0 {
@@ -185,13 +156,11 @@ impl KktSystem {
                 Source::RowDiagonal => -delta_c,
             };
         }
-        self.factor.update_values(&self.all_entries, values);
-        self.factor.refactor().ok()?;
-        self.factor.D.iter().all(|d| *d != 0.0 && d.is_finite()).then(|| self.factor.positive_inertia())
+        self.system.factorise()
     }
 
     fn solve(&mut self, rhs: &mut [f64]) {
-        self.factor.solve(rhs);
+        self.system.factor.solve(rhs);
     }
 }
 

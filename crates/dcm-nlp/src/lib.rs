@@ -11,9 +11,11 @@
 //!   reads and its Hessian pairs come from one declaration.
 //! - Two methods solve it behind one [`Solver`] trait, both warm-startable from a primal point
 //!   and multipliers ([`Solver::solve_from`]); [`solver_for`] picks the one the settings name.
-//! - [`Sqp`]: exact Hessian of the Lagrangian (convexified per block where needed),
-//!   one Clarabel QP per iteration (built once, updated in place), ℓ1 merit line search with a
-//!   second-order correction, elastic mode for inconsistent linearisations.
+//! - [`Sqp`]: exact Hessian of the Lagrangian; the step from the EQP on the predicted active
+//!   set (one factorisation) where that is the QP's solution, otherwise from a Clarabel QP
+//!   made convex (built once, updated in place; [`Sqp::rebind`] carries it to a problem of the
+//!   same structure); a filter line search with a second-order correction, elastic mode for
+//!   inconsistent linearisations.
 //! - [`InteriorPoint`]: IPOPT's method, a barrier on the bounds,
 //!   one sparse LDLᵀ (QDLDL, Clarabel's) of the primal-dual system per iteration, inertia
 //!   correction with an augmentation ρJᵀJ that keeps the system quasi-definite, a filter line
@@ -50,6 +52,7 @@
 //! assert!((warm.x[1] - 1.0).abs() < 1e-6);
 //! ```
 
+mod active_set;
 mod derivatives;
 pub mod hock_schittkowski;
 mod interior;
@@ -62,6 +65,7 @@ pub mod scalar;
 mod settings;
 mod solution;
 mod solver;
+mod sparse;
 mod sqp;
 #[cfg(test)]
 mod tests;
@@ -72,11 +76,12 @@ pub use locals::{Locals, pairs_between, pairs_within};
 pub use problem::{NonFinite, Problem, ProblemBuilder, ProblemError, Residual, VarRange};
 pub use scalar::Scalar;
 pub use settings::{
-    Convexification, InteriorPointSettings, Method, Settings, SettingsBuilder, SettingsError, SqpSettings,
+    Convexification, Globalisation, InteriorPointSettings, Method, Settings, SettingsBuilder, SettingsError,
+    SqpSettings, TrustUpdate,
 };
 pub use solution::{
     InteriorPointIteration, IterationStats, KktResiduals, MethodIteration, Multipliers, SolveResult, SqpIteration,
-    Status,
+    Status, StepSource,
 };
 pub use solver::{Solver, solver_for};
 pub use sqp::Sqp;

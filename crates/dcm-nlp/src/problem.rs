@@ -593,6 +593,24 @@ impl Problem {
         (&self.hess_rows, &self.hess_cols)
     }
 
+    /// Whether `other` has this problem's structure: the same variables and rows, the same
+    /// Jacobian and Hessian sparsity, and bounds of the same kind (equal, finite or infinite on
+    /// each side) — so that a solver set up for one (the SQP's QPs) serves the other, with
+    /// only values changed. A segment shifted in time is such a problem.
+    pub fn same_structure(&self, other: &Problem) -> bool {
+        let kind = |lo: f64, hi: f64| (lo == hi, lo.is_finite(), hi.is_finite());
+        let same_kinds = |a: (&[f64], &[f64]), b: (&[f64], &[f64])| {
+            a.0.len() == b.0.len() && (0..a.0.len()).all(|i| kind(a.0[i], a.1[i]) == kind(b.0[i], b.1[i]))
+        };
+        self.n == other.n
+            && self.jac_rows == other.jac_rows
+            && self.jac_cols == other.jac_cols
+            && self.hess_rows == other.hess_rows
+            && self.hess_cols == other.hess_cols
+            && same_kinds(self.variable_bounds(), other.variable_bounds())
+            && same_kinds(self.constraint_bounds(), other.constraint_bounds())
+    }
+
     /// The names of the constraint blocks, with the first row of each, and of the cost terms.
     pub fn block_names(&self) -> (Vec<(&str, usize)>, Vec<&str>) {
         let constraints = self.constraints.iter().zip(&self.row_offset).map(|(b, &r)| (b.name(), r)).collect();

@@ -357,6 +357,11 @@ impl StepQp {
         &self.hess
     }
 
+    /// A as last filled (QP rows × columns, the elastic slacks' columns and rows last).
+    pub fn constraint_matrix(&self) -> &CscMatrix<f64> {
+        &self.a
+    }
+
     /// Composes the QP's P from the Hessian, the shift δ·I and, with `rho > 0`, the
     /// augmentation ρ·Σ J_iᵀ J_i over the rows `rows` marks (and ρ·e_jᵀ e_j over the variables
     /// `vars` marks). On the part of the QP's feasible set where those rows and variables stay
@@ -449,6 +454,26 @@ impl StepQp {
     /// augmentation, its gradient ρ·Jᵢᵀ(Jᵢ d) (and ρ·d_j) is part of them: `d` is the step and
     /// `jacobian` the values the QP was built with.
     pub fn multipliers(&self, z: &[f64], m: usize, d: &[f64], jacobian: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let (mut lambda, mut zeta) = self.split_duals(z, m);
+        if self.rho > 0.0 {
+            for (i, entries) in self.by_row.iter().enumerate() {
+                if self.augmented_rows[i] {
+                    let jd: f64 = entries.iter().map(|&(c, k)| jacobian[k] * d[c]).sum();
+                    lambda[i] += self.rho * jd;
+                }
+            }
+            for j in 0..self.layout.n {
+                if self.augmented_vars[j] {
+                    zeta[j] += self.rho * d[j];
+                }
+            }
+        }
+        (lambda, zeta)
+    }
+
+    /// The QP duals as constraint multipliers λ and bound multipliers ζ, as they stand (no
+    /// augmentation to account for: the active-set step's duals).
+    pub fn split_duals(&self, z: &[f64], m: usize) -> (Vec<f64>, Vec<f64>) {
         let l = &self.layout;
         let mut lambda = vec![0.0; m];
         let mut zeta = vec![0.0; l.n];
@@ -458,19 +483,6 @@ impl StepQp {
                 QpRow::Lower(i) => lambda[i] -= z[row],
                 QpRow::Fixed(j) | QpRow::VariableUpper(j) => zeta[j] += z[row],
                 QpRow::VariableLower(j) => zeta[j] -= z[row],
-            }
-        }
-        if self.rho > 0.0 {
-            for (i, entries) in self.by_row.iter().enumerate() {
-                if self.augmented_rows[i] {
-                    let jd: f64 = entries.iter().map(|&(c, k)| jacobian[k] * d[c]).sum();
-                    lambda[i] += self.rho * jd;
-                }
-            }
-            for j in 0..l.n {
-                if self.augmented_vars[j] {
-                    zeta[j] += self.rho * d[j];
-                }
             }
         }
         (lambda, zeta)

@@ -21,13 +21,15 @@ pub enum Convexification {
 }
 
 /// Which NLP method solves a problem ([`crate::solver_for`] dispatches on it).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Method {
     /// [`crate::InteriorPoint`]: primal-dual interior point with a filter line search
-    /// (IPOPT's method). The default: on the HOLM bench it solves every primitive in about as
-    /// many iterations as IPOPT, where the SQP stalls on the non-convexity of the dynamics.
+    /// (IPOPT's method). The default: on the HOLM bench it solves every primitive, and it is
+    /// still the faster from a cold start (docs/nlp.md).
+    #[default]
     InteriorPoint,
-    /// [`crate::Sqp`]: SQP with one Clarabel QP per iteration.
+    /// [`crate::Sqp`]: SQP over Clarabel with steps on the predicted active set and a filter
+    /// line search; the one to warm-start (a shifted segment in a few iterations).
     Sqp,
 }
 
@@ -106,6 +108,35 @@ pub struct SqpSettings {
     /// and the Lagrangian's missing curvature there (forces at zero, bilinear in force and
     /// angle) no longer needs a shift δ of every variable (docs/nlp.md: measured).
     pub held_bound_augmentation: bool,
+    /// Whether steps come from the EQP on an active set where it is the QP's solution: on
+    /// the active set Clarabel's QP identified (with the Hessian as it is, needing only the
+    /// reduced Hessian positive definite, instead of the convexified one), and on the last
+    /// iteration's active set before any Clarabel solve (one factorisation instead of a
+    /// Clarabel interior point). docs/nlp.md: measured.
+    pub active_set_steps: bool,
+    /// How the trust shift (a Levenberg–Marquardt δ that shortens steps) follows the steps.
+    pub trust_update: TrustUpdate,
+    /// How a step is accepted: the ℓ1 merit line search or the filter line search.
+    pub globalisation: Globalisation,
+}
+
+/// How the SQP accepts a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Globalisation {
+    /// Armijo backtracking on the ℓ1 merit f + ν·θ, ν raised to 1.5·max|λ| when needed.
+    MeritLineSearch,
+    /// Backtracking until the filter on (θ, f) accepts (Wächter & Biegler).
+    Filter,
+}
+
+/// How the SQP's trust shift follows the line search.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrustUpdate {
+    /// ×4 when the line search shortened the step, ÷4 after a full step.
+    StepLength,
+    /// From the ratio of actual to predicted merit reduction at the full step (Nielsen's
+    /// rule), ×2 when the step was shortened, ÷2 after a second-order correction.
+    Ratio,
 }
 
 impl Default for SqpSettings {
@@ -123,6 +154,9 @@ impl Default for SqpSettings {
             qp_max_iterations: 200,
             qp_iterative_refinement: false,
             held_bound_augmentation: true,
+            active_set_steps: true,
+            trust_update: TrustUpdate::StepLength,
+            globalisation: Globalisation::Filter,
         }
     }
 }

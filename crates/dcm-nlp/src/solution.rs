@@ -122,6 +122,24 @@ pub struct SqpIteration {
     pub convexified: bool,
     /// Wall time making the QP convex: factorisations while searching ρ and δ (ms).
     pub convexification_ms: f64,
+    /// Where the step came from: Clarabel's QP, or the EQP on an active set.
+    pub step_source: StepSource,
+    /// Whether the step was a restoration step (the filter accepted none; the elastic QP cut
+    /// the violation instead).
+    pub restoration: bool,
+}
+
+/// Where an SQP iteration's step came from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepSource {
+    /// Clarabel's solution of the (convexified) QP.
+    #[default]
+    Qp,
+    /// The EQP with the Hessian as it is, on the active set Clarabel's solution identified.
+    ActiveSet,
+    /// The EQP on the last iteration's active set, with no Clarabel solve.
+    PredictedActiveSet,
 }
 
 /// An interior-point iteration's own figures.

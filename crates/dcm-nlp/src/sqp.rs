@@ -1,23 +1,29 @@
 //! Sequential quadratic programming over Clarabel.
 //!
-//! Each iteration linearises the constraints, builds the exact Hessian of the Lagrangian from
-//! the blocks' second derivatives (convexified per block where it is not positive definite),
-//! solves the step's QP with Clarabel (built once, then updated in place), and globalises with
-//! an ℓ1 merit function, Armijo backtracking and a second-order correction against the
-//! Maratos effect. When the linearised constraints are inconsistent it switches to the elastic
-//! (ℓ1-penalised, Sℓ1QP) form of the QP; if even that can no longer reduce the violation the
-//! problem is declared locally infeasible.
+//! Each iteration linearises the constraints and builds the exact Hessian of the Lagrangian
+//! from the blocks' second derivatives. The step is the QP's: first the EQP on the last QP's
+//! active set (`active_set.rs`: one factorisation, curvature needed only on the reduced
+//! space), accepted when it is the QP's solution; otherwise Clarabel's solution of the QP made
+//! convex (augmentation on the equalities and held bounds, a shift where that is not enough;
+//! built once, updated in place), refined by the EQP on the active set it identifies. A
+//! filter line search (or the ℓ1 merit with Armijo backtracking) with a second-order
+//! correction against the Maratos effect accepts the step, and a Levenberg–Marquardt trust
+//! shift shortens the next one after a short step. When the linearised constraints are
+//! inconsistent it switches to the elastic (ℓ1-penalised, Sℓ1QP) form of the QP; if even that
+//! can no longer reduce the violation the problem is declared locally infeasible.
 
 use std::time::Instant;
 
 use clarabel::solver::SolverStatus;
 use nalgebra::{DMatrix, SymmetricEigen};
 
+use crate::active_set::{ActiveSetKkt, ActiveSetStep};
 use crate::problem::{NonFinite, Problem, scatter_upper};
-use crate::qp::{QpOutcome, StepQp};
-use crate::settings::{Convexification, Settings};
+use crate::qp::{QpOutcome, QpRow, StepQp};
+use crate::settings::{Convexification, Globalisation, Settings, TrustUpdate};
 use crate::solution::{
-    IterationStats, KktResiduals, MethodIteration, Multipliers, SolveResult, SqpIteration, Status, elapsed_ms,
+    IterationStats, KktResiduals, MethodIteration, Multipliers, SolveResult, SqpIteration, Status, StepSource,
+    elapsed_ms,
 };
 use crate::solver::Solver;
 
@@ -28,6 +34,13 @@ pub struct Sqp<'p> {
     settings: Settings,
     qp: Option<StepQp>,
     elastic_qp: Option<StepQp>,
+    /// The EQP's system on an active set (`active_set_steps`), built with the QP.
+    active_set: Option<ActiveSetKkt>,
+    /// The QP rows the last QP held active: the prediction for the next step.
+    working_set: Option<Vec<bool>>,
+    /// The shift δ of this iteration's step when it is an EQP's (its second-order correction
+    /// is then an EQP too), `None` when it is Clarabel's.
+    eqp_delta: Option<f64>,
     diagonal: Vec<usize>,
 }
 
@@ -56,6 +69,8 @@ struct Carry {
     /// lowered when full steps are accepted: it plays the part of a trust region (a floor on
     /// δ with the exact Hessian, a shift of the convexified one otherwise).
     trust_delta: f64,
+    /// The filter line search's filter (`Globalisation::Filter`).
+    filter: Filter,
 }
 
 /// Why an iteration ends the solve, and whether the iteration is recorded.
@@ -147,6 +162,8 @@ impl Solver for Sqp<'_> {
         if let Err(e) = self.ensure_qps() {
             return fail(Status::NumericalError, e, point.x);
         }
+        // A warm start's multipliers name the active set of the first step's EQP.
+        self.working_set = multipliers.is_some().then(|| self.held_by(&lambda, &zeta)).flatten();
         self.iterate(point, lambda, zeta, start)
     }
 }
@@ -162,7 +179,56 @@ impl<'p> Sqp<'p> {
             .filter(|(_, (r, c))| r == c)
             .map(|(k, _)| k)
             .collect();
-        Self { problem, settings, qp: None, elastic_qp: None, diagonal }
+        Self {
+            problem,
+            settings,
+            qp: None,
+            elastic_qp: None,
+            active_set: None,
+            working_set: None,
+            eqp_delta: None,
+            diagonal,
+        }
+    }
+
+    /// This solver for `problem`, a problem of the same structure ([`Problem::same_structure`])
+    /// with other values — a segment shifted in time, say: its Clarabel QPs and active-set
+    /// system are kept and updated in place (`SolveResult::qp_builds` counts none). For a
+    /// problem of another structure they are set up again at the next solve.
+    pub fn rebind<'q>(self, problem: &'q Problem) -> Sqp<'q> {
+        if !self.problem.same_structure(problem) {
+            return Sqp::new(problem, self.settings);
+        }
+        Sqp {
+            problem,
+            settings: self.settings,
+            qp: self.qp,
+            elastic_qp: self.elastic_qp,
+            active_set: self.active_set,
+            working_set: None,
+            eqp_delta: None,
+            diagonal: self.diagonal,
+        }
+    }
+
+    /// The QP rows multipliers hold active: the equalities, and each inequality side or bound
+    /// whose multiplier is beyond the tolerance with its sign. `None` without active-set steps.
+    fn held_by(&self, lambda: &[f64], zeta: &[f64]) -> Option<Vec<bool>> {
+        self.active_set.as_ref()?;
+        let qp = self.qp.as_ref()?;
+        let threshold = self.settings.tolerance;
+        Some(
+            qp.layout
+                .qp_rows()
+                .map(|row| match row {
+                    QpRow::Equality(_) | QpRow::Fixed(_) => true,
+                    QpRow::Upper(i) => lambda[i] > threshold,
+                    QpRow::Lower(i) => lambda[i] < -threshold,
+                    QpRow::VariableUpper(j) => zeta[j] > threshold,
+                    QpRow::VariableLower(j) => zeta[j] < -threshold,
+                })
+                .collect(),
+        )
     }
 
     /// The iterations from an evaluated start, to the end of the solve.
@@ -176,6 +242,7 @@ impl<'p> Sqp<'p> {
             exact_delta: 0.0,
             augmentation: 1.0,
             trust_delta: 0.0,
+            filter: Filter::new(),
         };
         let augmented = Augmented::of(self.problem);
         let mut status = Status::MaxIterations;
@@ -277,6 +344,10 @@ impl<'p> Sqp<'p> {
     ) -> Result<Next, Stop> {
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
+        self.eqp_delta = None;
+        if let Some(next) = self.predicted_step(k, point, lambda, carry, it)? {
+            return Ok(next);
+        }
         let unbounded_probe = self.convex_qp(k, point, lambda, augmented, carry, it)?;
         let qp = self.qp.as_mut().expect("QP built by ensure_qps");
         let outcome = match unbounded_probe {
@@ -290,14 +361,18 @@ impl<'p> Sqp<'p> {
                 outcome
             }
         };
-        let qp = self.qp.as_mut().expect("QP built by ensure_qps");
         let violation = l1_violation(p, &point.c);
         match outcome.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                if let Some(next) = self.refined_step(&outcome, carry, it) {
+                    return Ok(next);
+                }
+                let qp = self.qp.as_ref().expect("QP built by ensure_qps");
                 let (l, z) = qp.multipliers(&outcome.z, m, &outcome.x[..n], &point.jac);
                 Ok(Next::Step { d: outcome.x[..n].to_vec(), lambda: l, zeta: z, linear_violation: 0.0 })
             }
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                self.working_set = None;
                 it.sqp_mut().elastic = true;
                 match self.elastic_step(point, lambda, &mut carry.penalty, violation, it) {
                     Ok(Some((d, lambda, zeta, linear_violation))) => {
@@ -326,6 +401,16 @@ impl<'p> Sqp<'p> {
                 Ok(Next::Retry)
             }
             other => {
+                self.working_set = None;
+                // Clarabel could not solve the QP as it stands (an ill-conditioned P): the
+                // elastic QP, convexified per block and without augmentation, gives the step.
+                if let Ok(Some((d, lambda, zeta, linear_violation))) =
+                    self.elastic_step(point, lambda, &mut carry.penalty, violation, it)
+                {
+                    it.sqp_mut().elastic = true;
+                    carry.augmentation = 1.0;
+                    return Ok(Next::Step { d, lambda, zeta, linear_violation });
+                }
                 carry.regularization = (carry.regularization * 100.0).max(1e-8);
                 carry.stalls += 1;
                 if carry.stalls > 5 {
@@ -337,6 +422,88 @@ impl<'p> Sqp<'p> {
                 Ok(Next::Retry)
             }
         }
+    }
+
+    /// The EQP step on the last QP's active set, before any Clarabel solve: the Hessian (as
+    /// the QP takes it, not made convex), the Jacobian and the point into the QP's data, and
+    /// the EQP's solution when it is the QP's. `None`: no prediction, or it failed.
+    fn predicted_step(
+        &mut self,
+        k: usize,
+        point: &Point,
+        lambda: &[f64],
+        carry: &Carry,
+        it: &mut IterationStats,
+    ) -> Result<Option<Next>, Stop> {
+        let Some(mut active) = self.working_set.take() else { return Ok(None) };
+        let t = Instant::now();
+        let exact = self.settings.sqp.convexification == Convexification::Exact;
+        let shift = if exact { carry.regularization } else { carry.regularization + carry.trust_delta };
+        self.assemble_hessian(&point.x, lambda, shift, exact)
+            .map_err(|e| Stop::new(Status::NumericalError, format!("{e} at iteration {k}")))?;
+        it.derivatives_ms += elapsed_ms(t);
+        let t = Instant::now();
+        let tolerance = self.active_set_tolerance();
+        let qp = self.qp.as_mut().expect("QP built by ensure_qps");
+        qp.set_jacobian(&point.jac);
+        qp.set_point(self.problem, &point.g, &point.c, &point.x, 0.0);
+        let kkt = self.active_set.as_mut().expect("built with the QP");
+        let delta = if exact { carry.trust_delta } else { 0.0 };
+        let step = kkt.solve(qp, &mut active, delta, 1e4, tolerance, ACTIVE_SET_CHANGES);
+        it.step_ms += elapsed_ms(t);
+        let Some(step) = step else { return Ok(None) };
+        self.working_set = Some(active);
+        Ok(Some(self.active_set_next(step, StepSource::PredictedActiveSet, it)))
+    }
+
+    /// After Clarabel solved the QP: the EQP on the active set its solution identifies, with
+    /// the Hessian as the QP took it before any augmentation or shift, when that is the QP's
+    /// solution (so the curvature comes from the reduced Hessian, not the convexified one).
+    /// The identified set becomes the next prediction either way.
+    fn refined_step(&mut self, outcome: &QpOutcome, carry: &Carry, it: &mut IterationStats) -> Option<Next> {
+        let n = self.problem.num_variables();
+        let tolerance = self.active_set_tolerance();
+        let kkt = self.active_set.as_mut()?;
+        let qp = self.qp.as_ref().expect("QP built by ensure_qps");
+        let mut active = kkt.identify(qp, &outcome.x[..n], &outcome.z, 0.0);
+        if it.sqp().is_some_and(|own| own.convexified) {
+            // The Hessian in the QP is already the convexified one: nothing to refine.
+            self.working_set = Some(active);
+            return None;
+        }
+        let t = Instant::now();
+        let step = kkt.solve(qp, &mut active, carry.trust_delta, 1e4, tolerance, ACTIVE_SET_CHANGES);
+        self.working_set = Some(active);
+        it.step_ms += elapsed_ms(t);
+        Some(self.active_set_next(step?, StepSource::ActiveSet, it))
+    }
+
+    /// The step and multipliers of an EQP solution that held.
+    fn active_set_next(&mut self, step: ActiveSetStep, source: StepSource, it: &mut IterationStats) -> Next {
+        let m = self.problem.num_constraints();
+        let qp = self.qp.as_ref().expect("QP built by ensure_qps");
+        let (lambda, zeta) = qp.split_duals(&step.z, m);
+        it.regularization = step.delta;
+        it.augmentation = step.rho;
+        it.sqp_mut().step_source = source;
+        self.eqp_delta = Some(step.delta);
+        Next::Step { d: step.d, lambda, zeta, linear_violation: 0.0 }
+    }
+
+    /// dᵀ (H + δI) d with the Hessian as the QP last took it (before augmentation).
+    fn curvature(&self, d: &[f64], delta: f64) -> f64 {
+        let p = self.problem;
+        let hess = self.qp.as_ref().expect("QP built by ensure_qps").hessian_values();
+        let mut total = delta * dot(d, d);
+        for (k, (&r, &c)) in p.hess_rows.iter().zip(&p.hess_cols).enumerate() {
+            total += if r == c { hess[k] * d[r] * d[r] } else { 2.0 * hess[k] * d[r] * d[c] };
+        }
+        total
+    }
+
+    /// How closely an EQP's solution must satisfy the QP's optimality conditions.
+    fn active_set_tolerance(&self) -> f64 {
+        (10.0 * self.settings.sqp.qp_tolerance).max(1e-12)
     }
 
     /// The Hessian of the Lagrangian into the QP, made convex. `Exact`: the exact Hessian,
@@ -481,8 +648,30 @@ impl<'p> Sqp<'p> {
         let merit0 = point.f + carry.penalty * violation;
         let slope = dot(&point.g, d) + carry.penalty * (linear_violation - violation);
         let t = Instant::now();
-        let (accepted, alpha, last_non_finite) = self.line_search(point, d, carry.penalty, merit0, slope, it);
+        let judge = match self.settings.sqp.globalisation {
+            Globalisation::MeritLineSearch => {
+                Judge::Merit { penalty: carry.penalty, merit0, slope, armijo: self.settings.sqp.armijo }
+            }
+            Globalisation::Filter => {
+                carry.filter.start_at(violation);
+                Judge::Filter { filter: &mut carry.filter, theta: violation, f: point.f, slope: dot(&point.g, d) }
+            }
+        };
+        let (accepted, alpha, last_non_finite) = self.line_search(point, d, judge, it);
         it.line_search_ms += elapsed_ms(t);
+        // With the filter, a step that no longer finds one the filter accepts gives way to a
+        // restoration step (as IPOPT's restoration phase, in one elastic QP): the violation
+        // cut, the current point into the filter so that the solve does not come back to it.
+        let accepted = match accepted {
+            None if self.settings.sqp.globalisation == Globalisation::Filter => {
+                let restored = self.restoration_step(point, lambda_qp, &mut carry.filter, it);
+                if restored.is_some() {
+                    it.sqp_mut().restoration = true;
+                }
+                restored
+            }
+            other => other,
+        };
         let Some((x_new, f_new, c_new)) = accepted else {
             if kkt.max() <= self.settings.acceptable_tolerance {
                 let why = format!("no further progress at iteration {k}; residuals acceptable");
@@ -495,17 +684,42 @@ impl<'p> Sqp<'p> {
             }
             let why = match last_non_finite {
                 Some(e) => format!("{e} at every trial point of the line search (iteration {k})"),
-                None => format!("the line search found no decrease of the merit function (iteration {k})"),
+                None => match self.settings.sqp.globalisation {
+                    Globalisation::MeritLineSearch => {
+                        format!("the line search found no decrease of the merit function (iteration {k})")
+                    }
+                    Globalisation::Filter => {
+                        format!("the line search found no step the filter accepts (iteration {k})")
+                    }
+                },
             };
             return Err(Stop::recorded(Status::NumericalError, why));
         };
         it.step_length = if it.second_order_correction { 1.0 } else { alpha };
         if self.settings.sqp.convexification != Convexification::None {
-            if it.step_length < 1.0 {
-                carry.trust_delta = carry.trust_delta.max(it.regularization).max(1e-6) * 4.0;
-            } else {
-                carry.trust_delta = if carry.trust_delta > 1e-8 { carry.trust_delta / 4.0 } else { 0.0 };
-            }
+            let used = carry.trust_delta.max(it.regularization);
+            carry.trust_delta = match self.settings.sqp.trust_update {
+                TrustUpdate::StepLength if it.step_length < 1.0 => used.max(1e-6) * 4.0,
+                TrustUpdate::StepLength => {
+                    if carry.trust_delta > 1e-8 {
+                        carry.trust_delta / 4.0
+                    } else {
+                        0.0
+                    }
+                }
+                TrustUpdate::Ratio => {
+                    let merit = f_new + carry.penalty * l1_violation(p, &c_new);
+                    let predicted = -(dot(&point.g, d) + 0.5 * self.curvature(d, it.regularization))
+                        + carry.penalty * (violation - linear_violation);
+                    trust_ratio_update(
+                        carry.trust_delta,
+                        used,
+                        alpha,
+                        it.second_order_correction,
+                        (merit0 - merit) / predicted,
+                    )
+                }
+            };
         }
         // Move, and evaluate derivatives at the new point.
         let t = Instant::now();
@@ -519,38 +733,39 @@ impl<'p> Sqp<'p> {
         Ok(Some(Point { x: x_new, f: f_new, g, c: c_new, jac }))
     }
 
-    /// Backtracking from the full step on the ℓ1 merit, with one second-order correction at
-    /// the full step: the accepted point (with its objective and constraints), the last step
-    /// length tried, and the last non-finite value met.
+    /// Backtracking from the full step until `judge` accepts the trial point, with one
+    /// second-order correction at the full step (where the judge asks for one): the accepted
+    /// point (with its objective and constraints), the last step length tried, and the last
+    /// non-finite value met.
     #[allow(clippy::type_complexity)]
     fn line_search(
         &mut self,
         point: &Point,
         d: &[f64],
-        penalty: f64,
-        merit0: f64,
-        slope: f64,
+        mut judge: Judge<'_>,
         it: &mut IterationStats,
     ) -> (Option<(Vec<f64>, f64, Vec<f64>)>, f64, Option<NonFinite>) {
         let p = self.problem;
         let (xl, xu) = p.variable_bounds();
-        let tiny = 1e-14 * (1.0 + merit0.abs());
+        let alpha_min = judge.min_step().max(self.settings.sqp.min_step);
         let mut alpha = 1.0;
         let mut last_non_finite: Option<NonFinite> = None;
         let mut soc_tried = !self.settings.sqp.second_order_correction;
-        while alpha >= self.settings.sqp.min_step {
+        while alpha >= alpha_min {
             let trial = step(&point.x, d, alpha, xl, xu);
             match self.values(&trial) {
                 Ok((f, c)) => {
-                    let merit = f + penalty * l1_violation(p, &c);
-                    if merit <= merit0 + self.settings.sqp.armijo * alpha * slope.min(0.0) + tiny {
+                    let theta_t = l1_violation(p, &c);
+                    if judge.accepts(alpha, f, theta_t) {
                         return (Some((trial, f, c)), alpha, last_non_finite);
                     }
-                    if alpha == 1.0 && !soc_tried {
+                    if alpha == 1.0 && !soc_tried && judge.wants_correction(theta_t) {
                         soc_tried = true;
-                        if let Some(found) = self.second_order_correction(point, d, &c, penalty, merit0, slope, it) {
+                        if let Some((x, f, c)) = self.second_order_correction(point, d, &c, it)
+                            && judge.accepts_correction(f, l1_violation(p, &c))
+                        {
                             it.second_order_correction = true;
-                            return (Some(found), alpha, last_non_finite);
+                            return (Some((x, f, c)), alpha, last_non_finite);
                         }
                     }
                 }
@@ -559,6 +774,43 @@ impl<'p> Sqp<'p> {
             alpha *= 0.5;
         }
         (None, alpha, last_non_finite)
+    }
+
+    /// A step that reduces the violation alone: the elastic QP with the violation weighted far
+    /// above the objective, backtracked until θ falls by a margin and the point is acceptable
+    /// to the filter once the current one has joined it. `None` when the point is feasible
+    /// already or no such step is found.
+    #[allow(clippy::type_complexity)]
+    fn restoration_step(
+        &mut self,
+        point: &Point,
+        lambda: &[f64],
+        filter: &mut Filter,
+        it: &mut IterationStats,
+    ) -> Option<(Vec<f64>, f64, Vec<f64>)> {
+        let p = self.problem;
+        let theta = l1_violation(p, &point.c);
+        if theta <= self.settings.tolerance {
+            return None;
+        }
+        let gradient = point.g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut weight = 1e4 * (1.0 + gradient);
+        let (d, _, _, _) = self.elastic_step(point, lambda, &mut weight, theta, it).ok()??;
+        filter.add(theta, point.f);
+        let (xl, xu) = p.variable_bounds();
+        let mut alpha = 1.0;
+        while alpha >= 1e-4 {
+            let trial = step(&point.x, &d, alpha, xl, xu);
+            if let Ok((f, c)) = self.values(&trial) {
+                let theta_t = l1_violation(p, &c);
+                if theta_t <= (1.0 - 1e-4 * alpha) * theta && filter.acceptable(theta_t, f) {
+                    it.step_length = alpha;
+                    return Some((trial, f, c));
+                }
+            }
+            alpha *= 0.5;
+        }
+        None
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -607,6 +859,10 @@ impl<'p> Sqp<'p> {
                 self.settings.sqp.qp_max_iterations,
                 self.settings.sqp.qp_iterative_refinement,
             )?);
+        }
+        if self.settings.sqp.active_set_steps && self.active_set.is_none() {
+            let qp = self.qp.as_ref().expect("QP built above");
+            self.active_set = Some(ActiveSetKkt::new(self.problem, qp)?);
         }
         Ok(())
     }
@@ -727,16 +983,13 @@ impl<'p> Sqp<'p> {
         }
     }
 
-    /// One second-order correction: the QP with the constraints re-linearised at `x + d`.
-    #[allow(clippy::too_many_arguments)]
+    /// One second-order correction: the QP with the constraints re-linearised at `x + d`; the
+    /// corrected trial point with its objective and constraints (the caller judges it).
     fn second_order_correction(
         &mut self,
         point: &Point,
         d: &[f64],
         c_trial: &[f64],
-        penalty: f64,
-        merit0: f64,
-        slope: f64,
         it: &mut IterationStats,
     ) -> Option<(Vec<f64>, f64, Vec<f64>)> {
         let p = self.problem;
@@ -746,20 +999,31 @@ impl<'p> Sqp<'p> {
         for (k, (&r, &col)) in p.jac_rows.iter().zip(&p.jac_cols).enumerate() {
             c_soc[r] -= point.jac[k] * d[col];
         }
+        let tolerance = self.active_set_tolerance();
         let qp = self.qp.as_mut()?;
         qp.set_point(p, &point.g, &c_soc, &point.x, 0.0);
         let t = Instant::now();
-        let outcome = qp.solve().ok()?;
+        let corrected = match self.eqp_delta {
+            // The step was an EQP's: so is its correction, on the same active set and shift
+            // (Clarabel's P was not composed for this iteration).
+            Some(delta) => {
+                let mut active = self.working_set.clone()?;
+                let kkt = self.active_set.as_mut()?;
+                kkt.solve(qp, &mut active, delta, delta, tolerance, ACTIVE_SET_CHANGES).map(|s| s.d)
+            }
+            None => {
+                let outcome = qp.solve().ok()?;
+                it.sqp_mut().qp_iterations += outcome.iterations;
+                matches!(outcome.status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+                    .then(|| outcome.x[..n].to_vec())
+            }
+        };
         it.step_ms += elapsed_ms(t);
-        it.sqp_mut().qp_iterations += outcome.iterations;
-        if !matches!(outcome.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-            return None;
-        }
+        let corrected = corrected?;
         let (xl, xu) = p.variable_bounds();
-        let trial = step(&point.x, &outcome.x[..n], 1.0, xl, xu);
+        let trial = step(&point.x, &corrected, 1.0, xl, xu);
         let (f, c) = self.values(&trial).ok()?;
-        let merit = f + penalty * l1_violation(p, &c);
-        (merit <= merit0 + self.settings.sqp.armijo * slope.min(0.0)).then_some((trial, f, c))
+        Some((trial, f, c))
     }
 
     /// Whether the objective goes below the unboundedness threshold along `direction` without
@@ -818,6 +1082,157 @@ impl<'p> Sqp<'p> {
         KktResiduals { primal, dual: dual / scale, complementarity: comp / scale }
     }
 }
+
+/// How the line search judges a trial point.
+enum Judge<'f> {
+    /// Armijo on the ℓ1 merit f + ν·θ from `merit0` with the merit's `slope`.
+    Merit { penalty: f64, merit0: f64, slope: f64, armijo: f64 },
+    /// The filter on (θ, f) from the current point's (Wächter & Biegler's Algorithm A on the
+    /// objective instead of the barrier function: Armijo on f where the step is f-type, else a
+    /// decrease of θ or f by a margin of θ). No penalty to choose: a merit whose penalty had to
+    /// grow with a transient multiplier keeps cutting steps long after (docs/nlp.md).
+    Filter { filter: &'f mut Filter, theta: f64, f: f64, slope: f64 },
+}
+
+impl Judge<'_> {
+    fn min_step(&self) -> f64 {
+        match self {
+            Judge::Merit { .. } => 0.0,
+            Judge::Filter { filter, theta, slope, .. } => filter.min_step(*theta, *slope),
+        }
+    }
+
+    fn accepts(&mut self, alpha: f64, f_t: f64, theta_t: f64) -> bool {
+        match self {
+            Judge::Merit { penalty, merit0, slope, armijo } => {
+                let tiny = 1e-14 * (1.0 + merit0.abs());
+                f_t + *penalty * theta_t <= *merit0 + *armijo * alpha * slope.min(0.0) + tiny
+            }
+            Judge::Filter { filter, theta, f, slope } => filter.accepts(*theta, *f, *slope, alpha, theta_t, f_t),
+        }
+    }
+
+    /// A corrected full step is judged as the full step, without the merit's round-off slack.
+    fn accepts_correction(&mut self, f_t: f64, theta_t: f64) -> bool {
+        match self {
+            Judge::Merit { penalty, merit0, slope, armijo } => {
+                f_t + *penalty * theta_t <= *merit0 + *armijo * slope.min(0.0)
+            }
+            Judge::Filter { .. } => self.accepts(1.0, f_t, theta_t),
+        }
+    }
+
+    /// Whether a rejected full step deserves a second-order correction: always on the merit;
+    /// with the filter, when it raised the violation (the Maratos effect's mark).
+    fn wants_correction(&self, theta_t: f64) -> bool {
+        match self {
+            Judge::Merit { .. } => true,
+            Judge::Filter { theta, .. } => theta_t >= *theta,
+        }
+    }
+}
+
+/// The filter of the SQP's filter line search: (θ, f) pairs no trial may be dominated by, and
+/// the bounds on θ set from the start. The constants are Wächter & Biegler's (IPOPT's
+/// defaults, as the interior point's).
+struct Filter {
+    entries: Vec<(f64, f64)>,
+    /// θ_max = 10⁴·max(1, θ₀) and θ_min = 10⁻⁴·max(1, θ₀), once started.
+    bounds: Option<(f64, f64)>,
+}
+
+impl Filter {
+    const GAMMA_THETA: f64 = 1e-5;
+    const GAMMA_F: f64 = 1e-8;
+    const DELTA: f64 = 1.0;
+    const S_THETA: f64 = 1.1;
+    const S_F: f64 = 2.3;
+    const ETA_F: f64 = 1e-8;
+    const ALPHA_MIN_FRAC: f64 = 0.05;
+    const VIOLATION_GROWTH: f64 = 4.0;
+
+    fn new() -> Self {
+        Self { entries: Vec::new(), bounds: None }
+    }
+
+    fn start_at(&mut self, theta: f64) {
+        if self.bounds.is_none() {
+            self.bounds = Some((1e4 * theta.max(1.0), 1e-4 * theta.max(1.0)));
+        }
+    }
+
+    /// Whether no filter entry dominates (θ_t, f_t).
+    fn acceptable(&self, theta_t: f64, f_t: f64) -> bool {
+        self.entries.iter().all(|&(ft, ff)| theta_t < ft || f_t < ff)
+    }
+
+    /// The point (θ, f) joins the filter, with the margins.
+    fn add(&mut self, theta: f64, f: f64) {
+        self.entries.push(((1.0 - Self::GAMMA_THETA) * theta, f - Self::GAMMA_F * theta));
+    }
+
+    /// The smallest step length worth trying (Wächter & Biegler's α_min).
+    fn min_step(&self, theta: f64, slope: f64) -> f64 {
+        Self::ALPHA_MIN_FRAC
+            * if slope < 0.0 {
+                Self::GAMMA_THETA
+                    .min(Self::GAMMA_F * theta / -slope)
+                    .min(Self::DELTA * theta.powf(Self::S_THETA) / (-slope).powf(Self::S_F))
+            } else {
+                Self::GAMMA_THETA
+            }
+    }
+
+    /// Whether the trial (θ_t, f_t) at step length `alpha` from (θ, f) with slope gᵀd is
+    /// accepted; an accepted θ-type step enters the filter.
+    fn accepts(&mut self, theta: f64, f: f64, slope: f64, alpha: f64, theta_t: f64, f_t: f64) -> bool {
+        let (theta_max, theta_min) = self.bounds.unwrap_or((f64::INFINITY, 0.0));
+        // Beyond θ_max, as the interior point: no step multiplies the violation by more than
+        // VIOLATION_GROWTH (a step that trades a little objective for many times the
+        // violation leaves the filter with nowhere to go).
+        let cap = theta_max.min((Self::VIOLATION_GROWTH * theta).max(theta_min));
+        if !f_t.is_finite() || theta_t > cap {
+            return false;
+        }
+        let switching = slope < 0.0 && alpha * (-slope).powf(Self::S_F) > Self::DELTA * theta.powf(Self::S_THETA);
+        let armijo = f_t <= f + Self::ETA_F * alpha * slope;
+        let f_type = theta <= theta_min && switching;
+        let decrease = if f_type {
+            armijo
+        } else {
+            theta_t <= (1.0 - Self::GAMMA_THETA) * theta || f_t <= f - Self::GAMMA_F * theta
+        };
+        if !(decrease && self.acceptable(theta_t, f_t)) {
+            return false;
+        }
+        if !f_type {
+            self.add(theta, f);
+        }
+        true
+    }
+}
+
+/// The trust shift after an accepted step, from the ratio of the merit's actual to its
+/// predicted reduction at the full step (Nielsen's rule for Levenberg–Marquardt: ÷3 for a
+/// model that predicted well, kept for a fair one, raised for a poor one), doubled when the
+/// line search had to shorten the step, and halved after a second-order correction (the
+/// ratio says nothing about the corrected step; kept, δ stalled every step on
+/// `box_translate_rotate`, docs/nlp.md).
+fn trust_ratio_update(trust: f64, used: f64, alpha: f64, corrected: bool, ratio: f64) -> f64 {
+    if corrected {
+        let next = trust / 2.0;
+        return if next < 1e-10 { 0.0 } else { next };
+    }
+    if alpha < 1.0 || !ratio.is_finite() || ratio <= 0.0 {
+        return used.max(1e-6) * 2.0;
+    }
+    let factor = (1.0 - (2.0 * ratio - 1.0).powi(3)).max(1.0 / 3.0);
+    let next = trust * factor;
+    if next < 1e-10 { 0.0 } else { next }
+}
+
+/// How many active sets one EQP solve may go through before Clarabel is asked instead.
+const ACTIVE_SET_CHANGES: usize = 8;
 
 /// How the search for ρ and δ ended.
 enum Shifted {

@@ -295,7 +295,10 @@ fn iteration_statistics_are_recorded() {
     assert!(!r.iterations.is_empty());
     for it in &r.iterations {
         let own = it.sqp().expect("an SQP iteration");
-        assert!(own.qp_iterations > 0 && it.step_ms > 0.0 && it.step_length > 0.0 && it.step_length <= 1.0);
+        // A step on the predicted active set needs no Clarabel iterations; any other does.
+        let clarabel = own.step_source != StepSource::PredictedActiveSet;
+        assert_eq!(own.qp_iterations > 0, clarabel, "{own:?}");
+        assert!(it.step_ms > 0.0 && it.step_length > 0.0 && it.step_length <= 1.0);
         assert!(it.objective.is_finite() && it.constraint_violation >= 0.0);
     }
     // The residuals fall by orders of magnitude from the first iteration to the solution.
@@ -316,4 +319,85 @@ fn variables_with_equal_bounds_stay_fixed() {
     assert!((r.x[0] - 1.0).abs() < 1e-9);
     // ∂f/∂y = 2(y − 2) = −3 is balanced by the bound multiplier.
     assert!((r.bound_multipliers[1] - 3.0).abs() < 1e-6, "{:?}", r.bound_multipliers);
+}
+
+#[test]
+fn active_set_steps_change_the_path_not_the_optimum() {
+    let without =
+        Settings { sqp: SqpSettings { active_set_steps: false, ..SqpSettings::default() }, ..Settings::default() };
+    let mut predicted = 0;
+    for t in collection() {
+        let with = solve(&t.problem);
+        let plain = Sqp::new(&t.problem, without.clone()).solve();
+        assert_eq!(with.status, Status::Converged, "{}: {}", t.name, with.message);
+        assert_eq!(plain.status, Status::Converged, "{}: {}", t.name, plain.message);
+        let scale = t.reference_objective.abs().max(1.0);
+        assert!(
+            (with.objective - plain.objective).abs() <= 1e-6 * scale,
+            "{}: {} vs {}",
+            t.name,
+            with.objective,
+            plain.objective
+        );
+        assert!(plain.iterations.iter().all(|it| it.sqp().is_some_and(|own| own.step_source == StepSource::Qp)));
+        predicted += with
+            .iterations
+            .iter()
+            .filter(|it| it.sqp().is_some_and(|own| own.step_source == StepSource::PredictedActiveSet))
+            .count();
+    }
+    // The collection's longer solves end on the active set the QPs settled on.
+    assert!(predicted >= 10, "{predicted} steps on a predicted active set");
+}
+
+#[test]
+fn a_warm_start_takes_its_first_step_on_the_active_set_its_multipliers_name() {
+    let t = collection().into_iter().find(|t| t.name == "HS71").expect("HS71");
+    let mut sqp = Sqp::new(&t.problem, Settings::default());
+    let cold = sqp.solve();
+    // Off the solution, so that there is a step to take.
+    let moved: Vec<f64> = cold.x.iter().map(|v| v + 1e-3).collect();
+    let warm = sqp.solve_from(&moved, Some(cold.multipliers()));
+    assert_eq!(warm.status, Status::Converged, "{}", warm.message);
+    let first = warm.iterations.first().and_then(|it| it.sqp()).expect("an SQP iteration");
+    assert_eq!(first.step_source, StepSource::PredictedActiveSet);
+    assert_eq!(first.qp_iterations, 0, "no Clarabel solve");
+    assert!((warm.objective - cold.objective).abs() < 1e-8);
+}
+
+residual!(Distance34, |x| [(x[0] - 3.0).powi(2) + (x[1] - 4.0).powi(2)]);
+
+/// (x − 3)² + (y − 4)² on a box and under x + y ≤ `sum`: the box and the row change values
+/// between problems, not structure (unless `free_y`: y unbounded above).
+fn boxed_distance(hi: f64, sum: f64, free_y: bool) -> Problem {
+    let mut b = ProblemBuilder::new();
+    let y_hi = if free_y { f64::INFINITY } else { hi };
+    let v = b.add_variables("xy", &[0.0, 0.0], &[hi, y_hi], &[0.0, 0.0]).indices();
+    b.add_cost("distance", &v, Distance34);
+    b.add_constraint("sum", &v, &[f64::NEG_INFINITY], &[sum], SumXY);
+    b.build().expect("problem")
+}
+
+#[test]
+fn a_problem_of_the_same_structure_reuses_the_qps() {
+    let first = boxed_distance(2.5, 4.0, false);
+    let mut sqp = Sqp::new(&first, Settings::default());
+    let cold = sqp.solve();
+    assert_eq!(cold.status, Status::Converged, "{}", cold.message);
+    assert_eq!(cold.qp_builds, 1);
+    // Other bounds, the same kinds: the QP is updated in place.
+    let second = boxed_distance(3.0, 5.0, false);
+    assert!(first.same_structure(&second));
+    let mut sqp = sqp.rebind(&second);
+    let warm = sqp.solve_from(&cold.x, Some(cold.multipliers()));
+    assert_eq!(warm.status, Status::Converged, "{}", warm.message);
+    assert_eq!(warm.qp_builds, 0, "no new Clarabel solver");
+    // The projection of (3, 4) onto x + y ≤ 5 within [0, 3]²: (2, 3).
+    assert!((warm.x[0] - 2.0).abs() < 1e-7 && (warm.x[1] - 3.0).abs() < 1e-7, "{:?}", warm.x);
+    // A bound that disappears changes the QP's rows: set up again.
+    let third = boxed_distance(3.0, 5.0, true);
+    assert!(!second.same_structure(&third));
+    let again = sqp.rebind(&third).solve_from(&warm.x, None);
+    assert_eq!(again.status, Status::Converged, "{}", again.message);
+    assert_eq!(again.qp_builds, 1);
 }

@@ -66,6 +66,7 @@ pub fn plan(
         grid: GridSettings { simultaneous_regrasp, ..Default::default() },
         verify,
         deadline_s: deadline_seconds(py, deadline)?,
+        method: dcm_core::nlp::Method::InteriorPoint,
     };
     let planned = py.detach(|| {
         let mut raised: Option<PyErr> = None;

@@ -25,6 +25,8 @@ pub struct PlanOptions {
     pub verify: bool,
     /// Seconds planning may take (`None`: no deadline); in (0, 1e6].
     pub deadline_s: Option<f64>,
+    /// The NLP method of every segment's solve (the interior point by default).
+    pub method: dcm_core::nlp::Method,
 }
 
 impl PlanOptions {
@@ -75,7 +77,8 @@ pub fn plan_task(
     on_segment: &mut dyn FnMut(&SegmentReport, &dcm_core::Plan),
 ) -> Result<Planned, AppError> {
     let stop = Stop { cancelled, deadline: options.deadline()? };
-    let settings = PlannerSettings { grid: options.grid, stop, ..PlannerSettings::for_task(task) };
+    let mut settings = PlannerSettings { grid: options.grid, stop, ..PlannerSettings::for_task(task) };
+    settings.solver.method = options.method;
     let mut planned = plan_with(task, settings, on_segment)?;
     if options.verify
         && planned.report.status != Outcome::Cancelled

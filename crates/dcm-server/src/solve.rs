@@ -27,10 +27,12 @@ pub struct SolveSummary {
     pub status: dcm_core::nlp::Status,
     /// The solver's message.
     pub message: String,
-    /// SQP iterations.
+    /// Iterations of the NLP method.
     pub iterations: usize,
     /// Solve time (ms).
     pub solve_ms: f64,
+    /// The NLP's objective where the solve ended (a local optimum when it converged).
+    pub objective: f64,
     /// Decision variables.
     pub variables: usize,
     /// Constraint rows.
@@ -185,6 +187,7 @@ pub fn solve_task(task: &Task, options: &SolveOptions) -> Result<SolveSummary, A
         message: r.message.clone(),
         iterations: r.iteration_count(),
         solve_ms: r.solve_ms,
+        objective: r.objective,
         variables: segment.variables(),
         constraints: segment.problem().num_constraints(),
         contact_changes: structure.rows.iter().map(|r| r.in_contact.windows(2).filter(|w| !w[0] && w[1]).count()).sum(),

@@ -14,6 +14,7 @@ mod assemble;
 mod blocks;
 mod checker;
 mod primitive;
+mod shift;
 #[cfg(test)]
 mod tests;
 

@@ -422,3 +422,42 @@ proptest! {
         prop_assert!(checked.as_ref().is_ok_and(|n| *n > 20), "{checked:?}");
     }
 }
+
+#[test]
+fn a_segment_shifted_along_its_solution_starts_where_the_solution_is_then() {
+    let spec =
+        spec_for(Primitive::parse("Cnt&Sw2Cnt").expect("primitive"), ReferenceObject::Box, Pose::new(0.3, 0.0, 0.4));
+    let segment = Segment::new(spec, TranscriptionOptions::default()).expect("segment");
+    let settings = Settings::builder().method(crate::nlp::Method::Sqp).max_iterations(400).build().expect("settings");
+    let solution = segment.solve(&Seed::Rest, &settings).expect("solve");
+    assert!(solution.result.status.is_success(), "{}", solution.result.message);
+    let x = &solution.result.x;
+    let plan = solution.plan.as_ref().expect("plan");
+    let dt = 0.01;
+    let (shifted, seed) = segment.shifted(x, dt).expect("shift");
+    // The same NLP but for its values: a solver set up for one serves the other.
+    assert!(segment.problem().same_structure(shifted.problem()));
+    assert_eq!(seed.len(), x.len());
+    // It starts where the plan is at dt, the first phase dt shorter, the goal as it was.
+    let l = segment.layout();
+    let at = plan.at(plan.span().expect("span").0 + dt).expect("sample");
+    let start = shifted.spec().start.state;
+    for (a, b) in start.pose.to_array().iter().zip(at.pose.to_array()) {
+        assert!((a - b).abs() < 1e-9, "{:?} vs {:?}", start.pose, at.pose);
+    }
+    for (a, b) in start.velocity.to_array().iter().zip(at.velocity.to_array()) {
+        assert!((a - b).abs() < 1e-9, "{:?} vs {:?}", start.velocity, at.velocity);
+    }
+    assert!((seed[l.durations[0]] - (x[l.durations[0]] - dt)).abs() < 1e-12);
+    assert_eq!(seed[l.durations[1]], x[l.durations[1]]);
+    assert_eq!(shifted.spec().goal, segment.spec().goal);
+    // Later phases keep their knots' values.
+    let n = l.intervals;
+    assert_eq!(seed[l.pose[n + 1][0]], x[l.pose[n + 1][0]]);
+    // Not by more than the first phase allows, nor by a time that is not one.
+    let first = x[l.durations[0]];
+    assert!(matches!(segment.shifted(x, first), Err(TranscriptionError::Start(_))));
+    assert!(matches!(segment.shifted(x, -dt), Err(TranscriptionError::Start(_))));
+    assert!(matches!(segment.shifted(x, f64::NAN), Err(TranscriptionError::Start(_))));
+    assert!(matches!(segment.shifted(&x[1..], dt), Err(TranscriptionError::SeedSize { .. })));
+}

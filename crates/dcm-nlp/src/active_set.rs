@@ -1,0 +1,331 @@
+//! The equality-constrained QP (EQP) of an SQP step on a predicted active set.
+//!
+//! Clarabel solves each step's QP by an interior point of its own (30–40 iterations on a
+//! transcription) and needs P convex on the whole space, which the exact Hessian of a
+//! transcription is not. Near a solution the active set of the step's QP stops changing, and
+//! then the QP's solution is that of one linear system,
+//!
+//! ```text
+//! [ H + δI + ρ A_Wᵀ A_W   A_Wᵀ  ] [ d ]   [ −g + ρ A_Wᵀ b_W ]
+//! [ A_W                   −δ_c I ] [ y ] = [ b_W             ]
+//! ```
+//!
+//! over the QP's rows W held active (equalities, and the inequality rows and bounds the
+//! prediction names). The augmentation ρ A_Wᵀ A_W leaves d and y unchanged (A_W d = b_W) and
+//! makes the primal block positive definite whenever H + δI is on the null space of A_W
+//! (Finsler's lemma): the curvature the QP has to have is only that of the *reduced*
+//! Hessian, as in SQP+ (Morales, Nocedal & Wu 2012) and the EQP phase of SLIQP methods. With
+//! the small δ_c the system is quasi-definite, so QDLDL's LDLᵀ without pivoting (AMD order
+//! from a pattern built once) is stable and shows whether it is.
+//!
+//! The solution is used only when it is the QP's: the inactive rows hold, the active
+//! inequalities' multipliers are not negative, and the residuals of the system are small.
+//! Otherwise the caller solves the QP with Clarabel, and that solution names the next
+//! prediction.
+
+use crate::problem::Problem;
+use crate::qp::{QpRow, StepQp};
+use crate::sparse::SymmetricSystem;
+
+/// Where a value of the KKT matrix comes from.
+/// The augmentation ρ on the active rows.
+const AUGMENTATION: f64 = 1.0;
+
+/// Iterative refinement steps at most per EQP solve.
+const REFINEMENTS: usize = 10;
+
+#[derive(Clone, Copy, Debug)]
+enum Entry {
+    /// The Hessian nonzero of that index.
+    Hessian(usize),
+    /// A primal diagonal: the shift δ.
+    PrimalDiagonal,
+    /// The QP row's nonzero of A (index into A's values): in the system when the row is active.
+    Row(usize, usize),
+    /// ρ · a_k · a_l over a QP row's two nonzeros of A, when the row is active.
+    Gram(usize, usize, usize),
+    /// A QP row's diagonal: −δ_c when active, −1 (its multiplier zero) when not.
+    RowDiagonal(usize),
+}
+
+/// The outcome of an EQP solve that held: the step and the QP duals (per QP row, Clarabel's
+/// sign convention: P d + q + Aᵀ z = 0, z ≥ 0 on inequality rows).
+pub(crate) struct ActiveSetStep {
+    pub d: Vec<f64>,
+    pub z: Vec<f64>,
+    pub delta: f64,
+    pub rho: f64,
+}
+
+/// The KKT system of the EQP over every QP row, with the pattern of every row fixed once, so
+/// that a different active set is only different values.
+pub(crate) struct ActiveSetKkt {
+    n: usize,
+    rows: usize,
+    /// Per QP row: its nonzeros of A (column, index into A's values).
+    by_row: Vec<Vec<(usize, usize)>>,
+    /// Whether the QP row is an equality (always active).
+    equality: Vec<bool>,
+    system: SymmetricSystem<Entry>,
+    /// δ_c: the rows' regularisation.
+    row_regularisation: f64,
+    /// The Hessian's nonzeros (row, column), one per symmetric pair.
+    hessian_pattern: Vec<(usize, usize)>,
+    /// The shift δ of the last system that was quasi-definite.
+    last_delta: f64,
+}
+
+impl ActiveSetKkt {
+    pub fn new(problem: &Problem, qp: &StepQp) -> Result<Self, String> {
+        let n = problem.num_variables();
+        let (a, layout) = (qp.constraint_matrix(), &qp.layout);
+        let rows = layout.rows() - layout.slacks;
+        let mut by_row: Vec<Vec<(usize, usize)>> = vec![Vec::new(); rows];
+        for col in 0..n {
+            for k in a.colptr[col]..a.colptr[col + 1] {
+                if a.rowval[k] < rows {
+                    by_row[a.rowval[k]].push((col, k));
+                }
+            }
+        }
+        let equality = layout.qp_rows().map(|r| matches!(r, QpRow::Equality(_) | QpRow::Fixed(_))).collect();
+        let mut triplets: Vec<(usize, usize, Entry)> = Vec::new();
+        for j in 0..n {
+            triplets.push((j, j, Entry::PrimalDiagonal));
+        }
+        for (k, (&r, &c)) in problem.hess_rows.iter().zip(&problem.hess_cols).enumerate() {
+            triplets.push((r.min(c), r.max(c), Entry::Hessian(k)));
+        }
+        for (row, entries) in by_row.iter().enumerate() {
+            for (i, &(c1, k1)) in entries.iter().enumerate() {
+                triplets.push((c1, n + row, Entry::Row(row, k1)));
+                for &(c2, k2) in &entries[i..] {
+                    triplets.push((c1.min(c2), c1.max(c2), Entry::Gram(row, k1, k2)));
+                }
+            }
+            triplets.push((n + row, n + row, Entry::RowDiagonal(row)));
+        }
+        let system = SymmetricSystem::new(n + rows, triplets).map_err(|e| format!("active-set system: {e}"))?;
+        Ok(Self {
+            n,
+            rows,
+            by_row,
+            equality,
+            system,
+            row_regularisation: 1e-8,
+            hessian_pattern: problem.hess_rows.iter().copied().zip(problem.hess_cols.iter().copied()).collect(),
+            last_delta: 0.0,
+        })
+    }
+
+    /// The QP rows a QP solution holds active: the equalities, and each inequality whose
+    /// multiplier exceeds its slack (the usual identification from an interior-point
+    /// solution, where one of the pair goes to zero).
+    /// Within `margin`, a row on the fence keeps its state.
+    pub fn identify(&self, qp: &StepQp, d: &[f64], z: &[f64], margin: f64) -> Vec<bool> {
+        let a = qp.constraint_matrix();
+        (0..self.rows)
+            .map(|row| {
+                if self.equality[row] {
+                    return true;
+                }
+                let ad: f64 = self.by_row[row].iter().map(|&(c, k)| a.nzval[k] * d[c]).sum();
+                let slack = qp.b[row] - ad;
+                // Held if its multiplier exceeds its slack; a violated row (slack < 0) too.
+                if z[row] != 0.0 { z[row] - slack > -margin } else { slack < -margin }
+            })
+            .collect()
+    }
+
+    /// Solves the QP as `qp` holds it now (A, b, q and the Hessian in its un-augmented form)
+    /// by EQPs from the active set `active`: each EQP's solution names the next set the way
+    /// [`identify`](Self::identify) does (a primal-dual active-set step: a violated row joins,
+    /// a row whose multiplier turns negative leaves), until the set repeats and the solution
+    /// is the QP's, at most `max_sets` sets. Each EQP from the shift `delta` or a third of the
+    /// last one needed, whichever is more (raised ×10, from 1e-4, up to `max_delta` until the
+    /// system is quasi-definite and solved accurately). `active` ends as the last set tried.
+    /// `None` when no shift works or no set within `max_sets` gives the QP's solution.
+    pub fn solve(
+        &mut self,
+        qp: &StepQp,
+        active: &mut Vec<bool>,
+        delta: f64,
+        max_delta: f64,
+        tolerance: f64,
+        max_sets: usize,
+    ) -> Option<ActiveSetStep> {
+        let mut delta = delta;
+        for _ in 0..max_sets {
+            let (d, z, shift, rho) = self.equality_step(qp, active, delta, max_delta)?;
+            delta = shift;
+            let scale = 1.0 + qp.q[..self.n].iter().chain(&qp.b[..self.rows]).fold(0.0f64, |m, v| m.max(v.abs()));
+            let next = self.identify(qp, &d, &z, tolerance * scale);
+            if next == *active && self.holds(qp, active, &d, &z, delta, tolerance) {
+                return Some(ActiveSetStep { d, z, delta, rho });
+            }
+            if next == *active {
+                return None;
+            }
+            *active = next;
+        }
+        None
+    }
+
+    /// The EQP's step and QP duals on `active` (zero off it), with the δ and ρ that made
+    /// the system quasi-definite.
+    fn equality_step(
+        &mut self,
+        qp: &StepQp,
+        active: &[bool],
+        delta: f64,
+        max_delta: f64,
+    ) -> Option<(Vec<f64>, Vec<f64>, f64, f64)> {
+        let (n, rows) = (self.n, self.rows);
+        // δ from a third of the last one that was needed (IPOPT's κ_w⁻) when that is more,
+        // raised from 1e-4 ×10. (A larger ρ never made a system quasi-definite that ρ = 1 did
+        // not on the HOLM bench and the whole paths: the search is over δ alone.)
+        let rho = AUGMENTATION;
+        let mut delta = delta.max(self.last_delta / 3.0).min(max_delta);
+        let a = qp.constraint_matrix();
+        let solution = loop {
+            if self.factorise(qp, active, delta, rho) {
+                let mut rhs = vec![0.0; n + rows];
+                rhs[..n].iter_mut().zip(&qp.q[..n]).for_each(|(r, q)| *r = -q);
+                for row in (0..rows).filter(|&r| active[r]) {
+                    rhs[n + row] = qp.b[row];
+                    for &(c, k) in &self.by_row[row] {
+                        rhs[c] += rho * a.nzval[k] * qp.b[row];
+                    }
+                }
+                // A quasi-definite system can still be too ill-conditioned for LDLᵀ without
+                // pivoting: then it counts as failed, and δ goes up.
+                if let Some(solution) = self.refined_solve(&rhs, active) {
+                    break solution;
+                }
+            }
+            if delta < max_delta {
+                delta = if delta == 0.0 { 1e-4 } else { delta * 10.0 };
+            } else {
+                return None;
+            }
+        };
+        self.last_delta = delta;
+        let (d, y) = solution.split_at(n);
+        // The first row reads H d + A_Wᵀ (y + ρ (A_W d − b_W)) = −g: that is the multiplier
+        // (ρ δ_c y away from y, which matters at ρ = 1e6).
+        let z = (0..rows)
+            .map(|row| {
+                if !active[row] {
+                    return 0.0;
+                }
+                let ad: f64 = self.by_row[row].iter().map(|&(c, k)| a.nzval[k] * d[c]).sum();
+                y[row] + rho * (ad - qp.b[row])
+            })
+            .collect();
+        Some((d.to_vec(), z, delta, rho))
+    }
+
+    /// Whether `d`, `y` solve the QP (H + δI, not augmented): stationarity and the active rows
+    /// within `tolerance` (relative to the data's size), the inactive rows satisfied, the
+    /// active inequalities' multipliers not negative.
+    fn holds(&self, qp: &StepQp, active: &[bool], d: &[f64], y: &[f64], delta: f64, tolerance: f64) -> bool {
+        let a = qp.constraint_matrix();
+        let hess = qp.hessian_values();
+        let scale = 1.0 + qp.q[..self.n].iter().chain(&qp.b[..self.rows]).fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut stationarity: Vec<f64> = qp.q[..self.n].to_vec();
+        for (j, s) in stationarity.iter_mut().enumerate() {
+            *s += delta * d[j];
+        }
+        for (k, &(r, c)) in self.hessian_pattern.iter().enumerate() {
+            stationarity[r] += hess[k] * d[c];
+            if r != c {
+                stationarity[c] += hess[k] * d[r];
+            }
+        }
+        let dual_tolerance = tolerance * (1.0 + y.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+        for row in 0..self.rows {
+            let ad: f64 = self.by_row[row].iter().map(|&(c, k)| a.nzval[k] * d[c]).sum();
+            let slack = qp.b[row] - ad;
+            if active[row] {
+                if slack.abs() > tolerance * scale || (!self.equality[row] && y[row] < -dual_tolerance) {
+                    return false;
+                }
+                for &(c, k) in &self.by_row[row] {
+                    stationarity[c] += a.nzval[k] * y[row];
+                }
+            } else if slack < -tolerance * scale {
+                return false;
+            }
+        }
+        stationarity.iter().all(|s| s.abs() <= tolerance * scale)
+    }
+
+    /// Fills the values for the active set, δ and ρ and factorises: whether the system is
+    /// quasi-definite (n positive pivots, the rest negative).
+    fn factorise(&mut self, qp: &StepQp, active: &[bool], delta: f64, rho: f64) -> bool {
+        let a = qp.constraint_matrix();
+        let hess = qp.hessian_values();
+        let values = &mut self.system.matrix.nzval;
+        values.iter_mut().for_each(|v| *v = 0.0);
+        for &(at, entry) in &self.system.sources {
+            values[at] += match entry {
+                Entry::Hessian(k) => hess[k],
+                Entry::PrimalDiagonal => delta,
+                Entry::Row(row, k) if active[row] => a.nzval[k],
+                Entry::Gram(row, k1, k2) if active[row] => {
+                    // A diagonal pair appears once, an off-diagonal one once in the upper triangle.
+                    rho * a.nzval[k1] * a.nzval[k2]
+                }
+                Entry::RowDiagonal(row) => {
+                    if active[row] {
+                        -self.row_regularisation
+                    } else {
+                        -1.0
+                    }
+                }
+                Entry::Row(..) | Entry::Gram(..) => 0.0,
+            };
+        }
+        self.system.factorise() == Some(self.n)
+    }
+
+    /// The solution of the system as factorised for `rhs`, refined against the system without
+    /// the rows' regularisation δ_c (as Clarabel and OSQP refine their regularised systems);
+    /// `None` when the refinement does not bring the residual down to 1e-10 of the data.
+    fn refined_solve(&mut self, rhs: &[f64], active: &[bool]) -> Option<Vec<f64>> {
+        let mut solution = rhs.to_vec();
+        self.system.factor.solve(&mut solution);
+        let size = 1.0 + rhs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for _ in 0..REFINEMENTS {
+            let mut correction = self.residual(&solution, rhs, active);
+            let worst = correction.iter().fold(0.0f64, |m, r| m.max(r.abs()));
+            if worst <= 1e-14 * size {
+                return Some(solution);
+            }
+            self.system.factor.solve(&mut correction);
+            solution.iter_mut().zip(&correction).for_each(|(s, c)| *s += c);
+        }
+        let worst = self.residual(&solution, rhs, active).iter().fold(0.0f64, |m, r| m.max(r.abs()));
+        (worst <= 1e-10 * size).then_some(solution)
+    }
+
+    /// rhs − K·solution, with K the symmetric matrix from its upper triangle, without the
+    /// regularisation δ_c of the active rows.
+    fn residual(&self, solution: &[f64], rhs: &[f64], active: &[bool]) -> Vec<f64> {
+        let mut r = rhs.to_vec();
+        let m = &self.system.matrix;
+        for col in 0..m.n {
+            for k in m.colptr[col]..m.colptr[col + 1] {
+                let (row, mut v) = (m.rowval[k], m.nzval[k]);
+                if row == col && row >= self.n && active[row - self.n] {
+                    v = 0.0;
+                }
+                r[row] -= v * solution[col];
+                if row != col {
+                    r[col] -= v * solution[row];
+                }
+            }
+        }
+        r
+    }
+}
