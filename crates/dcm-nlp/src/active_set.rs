@@ -6,17 +6,19 @@
 //! then the QP's solution is that of one linear system,
 //!
 //! ```text
-//! [ H + δI + ρ A_Wᵀ A_W   A_Wᵀ  ] [ d ]   [ −g + ρ A_Wᵀ b_W ]
-//! [ A_W                   −δ_c I ] [ y ] = [ b_W             ]
+//! [ H + δI   A_Wᵀ  ] [ d ]   [ −g  ]
+//! [ A_W    −δ_c I ] [ y ] = [ b_W ]
 //! ```
 //!
 //! over the QP's rows W held active (equalities, and the inequality rows and bounds the
-//! prediction names). The augmentation ρ A_Wᵀ A_W leaves d and y unchanged (A_W d = b_W) and
-//! makes the primal block positive definite whenever H + δI is on the null space of A_W
-//! (Finsler's lemma): the curvature the QP has to have is only that of the *reduced*
-//! Hessian, as in SQP+ (Morales, Nocedal & Wu 2012) and the EQP phase of SLIQP methods. With
-//! the small δ_c the system is quasi-definite, so QDLDL's LDLᵀ without pivoting (AMD order
-//! from a pattern built once) is stable and shows whether it is.
+//! prediction names), with the Hessian as it is — not made convex, as Clarabel needs it: this
+//! is the step of the non-convex QP on that set, as in SQP+ (Morales, Nocedal & Wu 2012) and
+//! the EQP phase of SLIQP methods. With the small δ_c the system is quasi-definite when
+//! H + δI is positive definite, so QDLDL's LDLᵀ without pivoting (AMD order from a pattern
+//! built once) is stable and its pivots show whether it is; δ is raised until it is. (An
+//! augmentation ρ A_WᵀA_W, which would ask for curvature only on the null space of A_W, made
+//! no difference on the bench or the whole paths — the same iterations for ρ = 0 and 1 — and
+//! makes the system denser: it is left out.)
 //!
 //! The solution is used only when it is the QP's: the inactive rows hold, the active
 //! inequalities' multipliers are not negative, and the residuals of the system are small.
@@ -27,13 +29,10 @@ use crate::problem::Problem;
 use crate::qp::{QpRow, StepQp};
 use crate::sparse::SymmetricSystem;
 
-/// Where a value of the KKT matrix comes from.
-/// The augmentation ρ on the active rows.
-const AUGMENTATION: f64 = 1.0;
-
 /// Iterative refinement steps at most per EQP solve.
 const REFINEMENTS: usize = 10;
 
+/// Where a value of the KKT matrix comes from.
 #[derive(Clone, Copy, Debug)]
 enum Entry {
     /// The Hessian nonzero of that index.
@@ -42,8 +41,6 @@ enum Entry {
     PrimalDiagonal,
     /// The QP row's nonzero of A (index into A's values): in the system when the row is active.
     Row(usize, usize),
-    /// ρ · a_k · a_l over a QP row's two nonzeros of A, when the row is active.
-    Gram(usize, usize, usize),
     /// A QP row's diagonal: −δ_c when active, −1 (its multiplier zero) when not.
     RowDiagonal(usize),
 }
@@ -54,7 +51,6 @@ pub(crate) struct ActiveSetStep {
     pub d: Vec<f64>,
     pub z: Vec<f64>,
     pub delta: f64,
-    pub rho: f64,
 }
 
 /// The KKT system of the EQP over every QP row, with the pattern of every row fixed once, so
@@ -97,11 +93,8 @@ impl ActiveSetKkt {
             triplets.push((r.min(c), r.max(c), Entry::Hessian(k)));
         }
         for (row, entries) in by_row.iter().enumerate() {
-            for (i, &(c1, k1)) in entries.iter().enumerate() {
-                triplets.push((c1, n + row, Entry::Row(row, k1)));
-                for &(c2, k2) in &entries[i..] {
-                    triplets.push((c1.min(c2), c1.max(c2), Entry::Gram(row, k1, k2)));
-                }
+            for &(c, k) in entries {
+                triplets.push((c, n + row, Entry::Row(row, k)));
             }
             triplets.push((n + row, n + row, Entry::RowDiagonal(row)));
         }
@@ -156,12 +149,12 @@ impl ActiveSetKkt {
     ) -> Option<ActiveSetStep> {
         let mut delta = delta;
         for _ in 0..max_sets {
-            let (d, z, shift, rho) = self.equality_step(qp, active, delta, max_delta)?;
+            let (d, z, shift) = self.equality_step(qp, active, delta, max_delta)?;
             delta = shift;
             let scale = 1.0 + qp.q[..self.n].iter().chain(&qp.b[..self.rows]).fold(0.0f64, |m, v| m.max(v.abs()));
             let next = self.identify(qp, &d, &z, tolerance * scale);
             if next == *active && self.holds(qp, active, &d, &z, delta, tolerance) {
-                return Some(ActiveSetStep { d, z, delta, rho });
+                return Some(ActiveSetStep { d, z, delta });
             }
             if next == *active {
                 return None;
@@ -171,31 +164,25 @@ impl ActiveSetKkt {
         None
     }
 
-    /// The EQP's step and QP duals on `active` (zero off it), with the δ and ρ that made
-    /// the system quasi-definite.
+    /// The EQP's step and QP duals on `active` (zero off it), with the δ that made the system
+    /// quasi-definite.
     fn equality_step(
         &mut self,
         qp: &StepQp,
         active: &[bool],
         delta: f64,
         max_delta: f64,
-    ) -> Option<(Vec<f64>, Vec<f64>, f64, f64)> {
+    ) -> Option<(Vec<f64>, Vec<f64>, f64)> {
         let (n, rows) = (self.n, self.rows);
         // δ from a third of the last one that was needed (IPOPT's κ_w⁻) when that is more,
-        // raised from 1e-4 ×10. (A larger ρ never made a system quasi-definite that ρ = 1 did
-        // not on the HOLM bench and the whole paths: the search is over δ alone.)
-        let rho = AUGMENTATION;
+        // raised from 1e-4 ×10.
         let mut delta = delta.max(self.last_delta / 3.0).min(max_delta);
-        let a = qp.constraint_matrix();
         let solution = loop {
-            if self.factorise(qp, active, delta, rho) {
+            if self.factorise(qp, active, delta) {
                 let mut rhs = vec![0.0; n + rows];
                 rhs[..n].iter_mut().zip(&qp.q[..n]).for_each(|(r, q)| *r = -q);
                 for row in (0..rows).filter(|&r| active[r]) {
                     rhs[n + row] = qp.b[row];
-                    for &(c, k) in &self.by_row[row] {
-                        rhs[c] += rho * a.nzval[k] * qp.b[row];
-                    }
                 }
                 // A quasi-definite system can still be too ill-conditioned for LDLᵀ without
                 // pivoting: then it counts as failed, and δ goes up.
@@ -210,22 +197,12 @@ impl ActiveSetKkt {
             }
         };
         self.last_delta = delta;
-        let (d, y) = solution.split_at(n);
-        // The first row reads H d + A_Wᵀ (y + ρ (A_W d − b_W)) = −g: that is the multiplier
-        // (ρ δ_c y away from y, which matters at ρ = 1e6).
-        let z = (0..rows)
-            .map(|row| {
-                if !active[row] {
-                    return 0.0;
-                }
-                let ad: f64 = self.by_row[row].iter().map(|&(c, k)| a.nzval[k] * d[c]).sum();
-                y[row] + rho * (ad - qp.b[row])
-            })
-            .collect();
-        Some((d.to_vec(), z, delta, rho))
+        // Refined against the system without δ_c, y is the QP's multiplier (zero off W).
+        let (d, z) = solution.split_at(n);
+        Some((d.to_vec(), z.to_vec(), delta))
     }
 
-    /// Whether `d`, `y` solve the QP (H + δI, not augmented): stationarity and the active rows
+    /// Whether `d`, `y` solve the QP (with H + δI): stationarity and the active rows
     /// within `tolerance` (relative to the data's size), the inactive rows satisfied, the
     /// active inequalities' multipliers not negative.
     fn holds(&self, qp: &StepQp, active: &[bool], d: &[f64], y: &[f64], delta: f64, tolerance: f64) -> bool {
@@ -260,9 +237,9 @@ impl ActiveSetKkt {
         stationarity.iter().all(|s| s.abs() <= tolerance * scale)
     }
 
-    /// Fills the values for the active set, δ and ρ and factorises: whether the system is
+    /// Fills the values for the active set and δ and factorises: whether the system is
     /// quasi-definite (n positive pivots, the rest negative).
-    fn factorise(&mut self, qp: &StepQp, active: &[bool], delta: f64, rho: f64) -> bool {
+    fn factorise(&mut self, qp: &StepQp, active: &[bool], delta: f64) -> bool {
         let a = qp.constraint_matrix();
         let hess = qp.hessian_values();
         let values = &mut self.system.matrix.nzval;
@@ -272,10 +249,6 @@ impl ActiveSetKkt {
                 Entry::Hessian(k) => hess[k],
                 Entry::PrimalDiagonal => delta,
                 Entry::Row(row, k) if active[row] => a.nzval[k],
-                Entry::Gram(row, k1, k2) if active[row] => {
-                    // A diagonal pair appears once, an off-diagonal one once in the upper triangle.
-                    rho * a.nzval[k1] * a.nzval[k2]
-                }
                 Entry::RowDiagonal(row) => {
                     if active[row] {
                         -self.row_regularisation
@@ -283,7 +256,7 @@ impl ActiveSetKkt {
                         -1.0
                     }
                 }
-                Entry::Row(..) | Entry::Gram(..) => 0.0,
+                Entry::Row(..) => 0.0,
             };
         }
         self.system.factorise() == Some(self.n)

@@ -118,6 +118,10 @@ pub struct SqpSettings {
     pub trust_update: TrustUpdate,
     /// How a step is accepted: the ℓ1 merit line search or the filter line search.
     pub globalisation: Globalisation,
+    /// With the filter: no step may multiply the ℓ1 violation by more than this (as the
+    /// interior point's `violation_growth_max`). 3 solves all 450 HOLM bench tasks; 4 leaves 7
+    /// unsolved in fewer iterations, 2 solves them in up to three times as many (docs/nlp.md).
+    pub violation_growth_max: f64,
 }
 
 /// How the SQP accepts a step.
@@ -157,6 +161,7 @@ impl Default for SqpSettings {
             active_set_steps: true,
             trust_update: TrustUpdate::StepLength,
             globalisation: Globalisation::Filter,
+            violation_growth_max: 3.0,
         }
     }
 }
@@ -337,6 +342,7 @@ impl SqpSettings {
         positive("sqp.max_penalty", self.max_penalty)?;
         positive("sqp.qp_tolerance", self.qp_tolerance)?;
         within("sqp.armijo", self.armijo, 0.0, 0.5)?;
+        within("sqp.violation_growth_max", self.violation_growth_max, 1.0, f64::INFINITY)?;
         if self.unbounded_objective.is_nan() {
             return Err(SettingsError { name: "sqp.unbounded_objective", problem: "must be a number".into() });
         }

@@ -162,8 +162,14 @@ impl Solver for Sqp<'_> {
         if let Err(e) = self.ensure_qps() {
             return fail(Status::NumericalError, e, point.x);
         }
-        // A warm start's multipliers name the active set of the first step's EQP.
-        self.working_set = multipliers.is_some().then(|| self.held_by(&lambda, &zeta)).flatten();
+        // A warm start's multipliers name the active set of the first step's EQP; a cold
+        // start's bounds do (the ones it sits on held, the active-set steps release those
+        // that should not be).
+        self.working_set = match multipliers {
+            Some(_) => self.held_by(&lambda, &zeta),
+            None if std::env::var("DCM_COLD_SET").is_ok() => self.at_bounds(&point.x),
+            None => None,
+        };
         self.iterate(point, lambda, zeta, start)
     }
 }
@@ -211,6 +217,25 @@ impl<'p> Sqp<'p> {
         }
     }
 
+    /// The QP rows at a bound at `x`: the equalities, and each variable bound `x` sits on.
+    /// `None` without active-set steps.
+    fn at_bounds(&self, x: &[f64]) -> Option<Vec<bool>> {
+        self.active_set.as_ref()?;
+        let qp = self.qp.as_ref()?;
+        let (lo, hi) = self.problem.variable_bounds();
+        Some(
+            qp.layout
+                .qp_rows()
+                .map(|row| match row {
+                    QpRow::Equality(_) | QpRow::Fixed(_) => true,
+                    QpRow::Upper(_) | QpRow::Lower(_) => false,
+                    QpRow::VariableUpper(j) => x[j] >= hi[j],
+                    QpRow::VariableLower(j) => x[j] <= lo[j],
+                })
+                .collect(),
+        )
+    }
+
     /// The QP rows multipliers hold active: the equalities, and each inequality side or bound
     /// whose multiplier is beyond the tolerance with its sign. `None` without active-set steps.
     fn held_by(&self, lambda: &[f64], zeta: &[f64]) -> Option<Vec<bool>> {
@@ -242,7 +267,7 @@ impl<'p> Sqp<'p> {
             exact_delta: 0.0,
             augmentation: 1.0,
             trust_delta: 0.0,
-            filter: Filter::new(),
+            filter: Filter::new(self.settings.sqp.violation_growth_max),
         };
         let augmented = Augmented::of(self.problem);
         let mut status = Status::MaxIterations;
@@ -484,7 +509,7 @@ impl<'p> Sqp<'p> {
         let qp = self.qp.as_ref().expect("QP built by ensure_qps");
         let (lambda, zeta) = qp.split_duals(&step.z, m);
         it.regularization = step.delta;
-        it.augmentation = step.rho;
+        it.augmentation = 0.0;
         it.sqp_mut().step_source = source;
         self.eqp_delta = Some(step.delta);
         Next::Step { d: step.d, lambda, zeta, linear_violation: 0.0 }
@@ -1137,6 +1162,8 @@ impl Judge<'_> {
 /// defaults, as the interior point's).
 struct Filter {
     entries: Vec<(f64, f64)>,
+    /// `violation_growth_max`.
+    growth: f64,
     /// θ_max = 10⁴·max(1, θ₀) and θ_min = 10⁻⁴·max(1, θ₀), once started.
     bounds: Option<(f64, f64)>,
 }
@@ -1149,10 +1176,9 @@ impl Filter {
     const S_F: f64 = 2.3;
     const ETA_F: f64 = 1e-8;
     const ALPHA_MIN_FRAC: f64 = 0.05;
-    const VIOLATION_GROWTH: f64 = 4.0;
 
-    fn new() -> Self {
-        Self { entries: Vec::new(), bounds: None }
+    fn new(growth: f64) -> Self {
+        Self { entries: Vec::new(), growth, bounds: None }
     }
 
     fn start_at(&mut self, theta: f64) {
@@ -1188,9 +1214,9 @@ impl Filter {
     fn accepts(&mut self, theta: f64, f: f64, slope: f64, alpha: f64, theta_t: f64, f_t: f64) -> bool {
         let (theta_max, theta_min) = self.bounds.unwrap_or((f64::INFINITY, 0.0));
         // Beyond θ_max, as the interior point: no step multiplies the violation by more than
-        // VIOLATION_GROWTH (a step that trades a little objective for many times the
+        // `violation_growth_max` (a step that trades a little objective for many times the
         // violation leaves the filter with nowhere to go).
-        let cap = theta_max.min((Self::VIOLATION_GROWTH * theta).max(theta_min));
+        let cap = theta_max.min((self.growth * theta).max(theta_min));
         if !f_t.is_finite() || theta_t > cap {
             return false;
         }
