@@ -162,14 +162,8 @@ impl Solver for Sqp<'_> {
         if let Err(e) = self.ensure_qps() {
             return fail(Status::NumericalError, e, point.x);
         }
-        // A warm start's multipliers name the active set of the first step's EQP; a cold
-        // start's bounds do (the ones it sits on held, the active-set steps release those
-        // that should not be).
-        self.working_set = match multipliers {
-            Some(_) => self.held_by(&lambda, &zeta),
-            None if std::env::var("DCM_COLD_SET").is_ok() => self.at_bounds(&point.x),
-            None => None,
-        };
+        // A warm start's multipliers name the active set of the first step's EQP.
+        self.working_set = multipliers.is_some().then(|| self.held_by(&lambda, &zeta)).flatten();
         self.iterate(point, lambda, zeta, start)
     }
 }
@@ -215,25 +209,6 @@ impl<'p> Sqp<'p> {
             eqp_delta: None,
             diagonal: self.diagonal,
         }
-    }
-
-    /// The QP rows at a bound at `x`: the equalities, and each variable bound `x` sits on.
-    /// `None` without active-set steps.
-    fn at_bounds(&self, x: &[f64]) -> Option<Vec<bool>> {
-        self.active_set.as_ref()?;
-        let qp = self.qp.as_ref()?;
-        let (lo, hi) = self.problem.variable_bounds();
-        Some(
-            qp.layout
-                .qp_rows()
-                .map(|row| match row {
-                    QpRow::Equality(_) | QpRow::Fixed(_) => true,
-                    QpRow::Upper(_) | QpRow::Lower(_) => false,
-                    QpRow::VariableUpper(j) => x[j] >= hi[j],
-                    QpRow::VariableLower(j) => x[j] <= lo[j],
-                })
-                .collect(),
-        )
     }
 
     /// The QP rows multipliers hold active: the equalities, and each inequality side or bound
