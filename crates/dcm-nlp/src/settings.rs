@@ -109,8 +109,8 @@ pub struct SqpSettings {
     /// angle) no longer needs a shift δ of every variable (docs/nlp.md: measured).
     pub held_bound_augmentation: bool,
     /// Whether steps come from the EQP on an active set where it is the QP's solution: on
-    /// the active set Clarabel's QP identified (with the Hessian as it is, needing only the
-    /// reduced Hessian positive definite, instead of the convexified one), and on the last
+    /// the active set Clarabel's QP identified (with the Hessian as it is plus the shift its
+    /// system needs, instead of the convexified one), and on the last
     /// iteration's active set before any Clarabel solve (one factorisation instead of a
     /// Clarabel interior point). docs/nlp.md: measured.
     pub active_set_steps: bool,

@@ -2,8 +2,8 @@
 //!
 //! Each iteration linearises the constraints and builds the exact Hessian of the Lagrangian
 //! from the blocks' second derivatives. The step is the QP's: first the EQP on the last QP's
-//! active set (`active_set.rs`: one factorisation, curvature needed only on the reduced
-//! space), accepted when it is the QP's solution; otherwise Clarabel's solution of the QP made
+//! active set (`active_set.rs`: one factorisation, the Hessian as it is plus the shift its
+//! system needs), accepted when it is the QP's solution; otherwise Clarabel's solution of the QP made
 //! convex (augmentation on the equalities and held bounds, a shift where that is not enough;
 //! built once, updated in place), refined by the EQP on the active set it identifies. A
 //! filter line search (or the ℓ1 merit with Armijo backtracking) with a second-order
@@ -458,7 +458,7 @@ impl<'p> Sqp<'p> {
 
     /// After Clarabel solved the QP: the EQP on the active set its solution identifies, with
     /// the Hessian as the QP took it before any augmentation or shift, when that is the QP's
-    /// solution (so the curvature comes from the reduced Hessian, not the convexified one).
+    /// solution (so the step takes the Hessian as it is, not the convexified one).
     /// The identified set becomes the next prediction either way.
     fn refined_step(&mut self, outcome: &QpOutcome, carry: &Carry, it: &mut IterationStats) -> Option<Next> {
         let n = self.problem.num_variables();
