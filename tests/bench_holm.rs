@@ -74,10 +74,17 @@ fn the_sqp_is_benched_beside_the_interior_point() {
     let (sqp, interior) = (row["median_ms"].as_f64().expect("ms"), row["interior_median_ms"].as_f64().expect("ms"));
     let ratio = row["time_ratio"].as_f64().expect("ratio");
     assert!((ratio - sqp / interior).abs() <= 1e-9 * ratio, "{row}");
-    // The control case: every solved task shifted by 10 ms and re-solved warm, its QPs kept
-    // from the cold solve (measured: all 6 in 2 iterations, no Clarabel solver built).
+    // The control case: every task solved in the control formulation (the smoothness cost
+    // on), shifted by 10 ms and re-solved warm, its QPs kept from the cold solve (measured:
+    // all 6 in 2 iterations, no Clarabel solver built).
     let warm: Vec<&Value> = outcomes.iter().map(|o| &o["warm"]).collect();
+    assert_eq!(row["control_success_rate"], 1.0, "{row}");
+    assert!(row["warm_object_smoothness"].as_f64().is_some_and(|w| w > 0.0), "{row}");
     assert_eq!(row["warm_tasks"], 6, "{row}");
+    assert!(row["warm_within_three_rate"].as_f64().is_some_and(|r| r >= 0.5), "{row}");
+    // The same shift in the reference formulation, reported beside it.
+    assert_eq!(row["reference_warm_tasks"], 6, "{row}");
+    assert!(outcomes.iter().all(|o| o["reference_warm"]["iterations"].as_u64().is_some()), "{outcomes:?}");
     assert!(warm.iter().all(|w| w["success"] == true), "{warm:?}");
     assert_eq!(row["warm_qp_builds"], 0, "{row}");
     assert!(row["warm_median_iterations"].as_f64().is_some_and(|i| i <= 3.0), "{row}");

@@ -73,10 +73,19 @@ pub struct TaskOutcome {
     /// The independent checker's largest violation of the plan, when it converged (dcm only).
     #[serde(default)]
     pub checker_worst: Option<f64>,
-    /// When it converged (dcm only): the segment shifted by 10 ms along its solution and
-    /// re-solved from the shifted primal and dual solution.
+    /// The control case (dcm only): the task solved in the control formulation (the reference
+    /// one with [`WARM_OBJECT_SMOOTHNESS`]), then shifted by 10 ms along its solution and
+    /// re-solved from the shifted primal and dual solution; `None` when that cold solve did
+    /// not converge or its first phase cannot be 10 ms shorter.
     #[serde(default)]
     pub warm: Option<WarmOutcome>,
+    /// The same shift of this task's own solution, in the reference formulation (whose
+    /// solutions chatter, docs/nlp.md), when it converged.
+    #[serde(default)]
+    pub reference_warm: Option<WarmOutcome>,
+    /// Whether the control formulation's cold solve converged (dcm only).
+    #[serde(default)]
+    pub control_success: Option<bool>,
 }
 
 /// A warm start, the control case: a solved segment started [`WARM_SHIFT_S`] later along its
@@ -102,6 +111,12 @@ pub struct WarmOutcome {
 
 /// The shift of the warm-start measurement (s).
 pub const WARM_SHIFT_S: f64 = 0.010;
+
+/// The control case's smoothness weight (`CostWeights::object_smoothness`): the reference
+/// formulation's solutions chatter, so that the segment 10 ms on is a different problem; 1e-3
+/// takes the warm starts' median to 2–3 SQP iterations on every primitive (1e-4 leaves one
+/// primitive at 4, with 28 of 45 above 3; 3e-3 measures as 1e-3; docs/nlp.md).
+pub const WARM_OBJECT_SMOOTHNESS: f64 = 1e-3;
 
 /// One row of the report.
 #[derive(Clone, Debug, Serialize)]
@@ -132,12 +147,19 @@ pub struct PrimitiveRow {
     pub interior_median_iterations: Option<f64>,
     /// With `--method sqp`: `median_ms / interior_median_ms`.
     pub time_ratio: Option<f64>,
-    /// Warm starts run (one per converged task whose first phase can be 10 ms shorter).
+    /// The control case's `object_smoothness` ([`WARM_OBJECT_SMOOTHNESS`]).
+    pub warm_object_smoothness: f64,
+    /// Share of the tasks the control formulation's cold solve converged on.
+    pub control_success_rate: f64,
+    /// Warm starts run (one per task converged in the control formulation whose first phase
+    /// can be 10 ms shorter).
     pub warm_tasks: usize,
     /// Share of the warm starts that converged.
     pub warm_success_rate: f64,
     /// Median iterations of the converged warm starts.
     pub warm_median_iterations: f64,
+    /// Share of the warm starts that converged within 3 iterations.
+    pub warm_within_three_rate: f64,
     /// Median time of the converged warm starts (ms).
     pub warm_median_ms: f64,
     /// Clarabel solvers built over all warm starts (0: every QP updated in place).
@@ -149,6 +171,14 @@ pub struct PrimitiveRow {
     pub interior_warm_median_iterations: Option<f64>,
     /// See `interior_warm_median_iterations`.
     pub interior_warm_median_ms: Option<f64>,
+    /// The same shift in the reference formulation: warm starts run.
+    pub reference_warm_tasks: usize,
+    /// Their share that converged.
+    pub reference_warm_success_rate: f64,
+    /// Median iterations of those that converged.
+    pub reference_warm_median_iterations: f64,
+    /// Median time of those that converged (ms).
+    pub reference_warm_median_ms: f64,
     /// Baseline: variables of its NLP.
     pub casadi_variables: Option<usize>,
     /// Baseline: share of tasks IPOPT solved.
@@ -221,6 +251,13 @@ fn reference_transcription(options: &HolmOptions) -> TranscriptionOptions {
         friction_margin: 0.0,
         ..Default::default()
     }
+}
+
+/// The control case's transcription: the reference one with [`WARM_OBJECT_SMOOTHNESS`].
+fn control_transcription(reference: &TranscriptionOptions) -> TranscriptionOptions {
+    let mut options = reference.clone();
+    options.weights.object_smoothness = WARM_OBJECT_SMOOTHNESS;
+    options
 }
 
 /// Writes the task file the baseline reads (`bench/holm_casadi.py FILE`).
@@ -314,6 +351,7 @@ fn solve_all(
     let mut outcomes = Vec::with_capacity(tasks.len());
     let mut variables = 0;
     let failed = |e: TranscriptionError| HolmError::Transcription(e.to_string());
+    let control = control_transcription(transcription);
     for task in tasks {
         let spec = primitive_spec(primitive, task);
         let segment = Segment::new(spec.clone(), transcription.clone()).map_err(failed)?;
@@ -331,7 +369,8 @@ fn solve_all(
         let wall = started.elapsed().as_secs_f64() * 1e3;
         let solution = segment.solution(result);
         let r = &solution.result;
-        let warm = solution.plan.as_ref().and_then(|_| warm_start(&segment, r, sqp, settings));
+        let reference_warm = solution.plan.as_ref().and_then(|_| warm_start(&segment, r, sqp, settings));
+        let (control_success, warm) = control_case(&spec, &control, settings).map_err(failed)?;
         outcomes.push(TaskOutcome {
             success: r.status.is_success() && solution.plan.is_some(),
             iterations: r.iteration_count(),
@@ -342,9 +381,33 @@ fn solve_all(
                 if report.refused.is_some() { f64::INFINITY } else { report.worst().1 }
             }),
             warm,
+            reference_warm,
+            control_success: Some(control_success),
         });
     }
     Ok((variables, outcomes))
+}
+
+/// The control case of one task: solved cold in the control formulation, then warm-started
+/// shifted (see [`TaskOutcome::warm`]); whether the cold solve converged, and the warm start.
+fn control_case(
+    spec: &dcm_core::transcription::SegmentSpec,
+    control: &TranscriptionOptions,
+    settings: &Settings,
+) -> Result<(bool, Option<WarmOutcome>), TranscriptionError> {
+    let segment = Segment::new(spec.clone(), control.clone())?;
+    let x0 = segment.seed(&Seed::Rest)?;
+    let (result, sqp) = match settings.method {
+        Method::Sqp => {
+            let mut sqp = Sqp::new(segment.problem(), settings.clone());
+            (sqp.solve_from(&x0, None), Some(sqp))
+        }
+        Method::InteriorPoint => (solver_for(segment.problem(), settings.clone()).solve_from(&x0, None), None),
+    };
+    if !result.status.is_success() {
+        return Ok((false, None));
+    }
+    Ok((true, warm_start(&segment, &result, sqp, settings)))
 }
 
 /// The warm start of a converged segment (see [`WarmOutcome`]); `None` when its first phase
@@ -373,8 +436,18 @@ fn row(name: String, variables: usize, outcomes: Vec<TaskOutcome>) -> PrimitiveR
     let ms: Vec<f64> = ok.iter().map(|o| o.solve_ms).collect();
     let warm: Vec<&WarmOutcome> = outcomes.iter().filter_map(|o| o.warm.as_ref()).collect();
     let warm_ok: Vec<&&WarmOutcome> = warm.iter().filter(|w| w.success).collect();
+    let reference: Vec<&WarmOutcome> = outcomes.iter().filter_map(|o| o.reference_warm.as_ref()).collect();
+    let reference_ok: Vec<&&WarmOutcome> = reference.iter().filter(|w| w.success).collect();
+    let controlled = outcomes.iter().filter(|o| o.control_success == Some(true)).count();
     PrimitiveRow {
         name,
+        warm_object_smoothness: WARM_OBJECT_SMOOTHNESS,
+        control_success_rate: controlled as f64 / outcomes.len().max(1) as f64,
+        warm_within_three_rate: warm_ok.iter().filter(|w| w.iterations <= 3).count() as f64 / warm.len().max(1) as f64,
+        reference_warm_tasks: reference.len(),
+        reference_warm_success_rate: reference_ok.len() as f64 / reference.len().max(1) as f64,
+        reference_warm_median_iterations: median(reference_ok.iter().map(|w| w.iterations as f64).collect()),
+        reference_warm_median_ms: median(reference_ok.iter().map(|w| w.solve_ms).collect()),
         warm_tasks: warm.len(),
         warm_success_rate: warm_ok.len() as f64 / warm.len().max(1) as f64,
         warm_median_iterations: median(warm_ok.iter().map(|w| w.iterations as f64).collect()),
@@ -553,25 +626,29 @@ pub fn table(report: &HolmReport) -> String {
         out.push_str(&format!("ratio = {method} median / interior-point median, the same tasks in the same run\n"));
     }
     out.push_str(&format!(
-        "\n{:<15} {:>6} {:>6} {:>9} {:>6} {:>8} | {:>7} {:>9}\n",
-        "warm start", "tasks", "solved", "median ms", "iter", "step ms", "ip iter", "ip ms"
+        "\n{:<15} {:>6} {:>6} {:>9} {:>6} {:>6} {:>8} | {:>7} {:>9} | {:>6} {:>6}\n",
+        "warm start", "tasks", "solved", "median ms", "iter", "≤ 3", "step ms", "ip iter", "ip ms", "ref", "iter"
     ));
     for r in &report.primitives {
         out.push_str(&format!(
-            "{:<15} {:>6} {:>5.0}% {:>9.2} {:>6.0} {:>8.3} | {:>7} {:>9}\n",
+            "{:<15} {:>6} {:>5.0}% {:>9.2} {:>6.0} {:>5.0}% {:>8.3} | {:>7} {:>9} | {:>5.0}% {:>6.0}\n",
             r.name,
             r.warm_tasks,
             100.0 * r.warm_success_rate,
             r.warm_median_ms,
             r.warm_median_iterations,
+            100.0 * r.warm_within_three_rate,
             r.warm_median_step_ms,
             opt(r.interior_warm_median_iterations, 0),
             opt(r.interior_warm_median_ms, 2),
+            100.0 * r.reference_warm_success_rate,
+            r.reference_warm_median_iterations,
         ));
     }
     let builds: usize = report.primitives.iter().map(|r| r.warm_qp_builds).sum();
     out.push_str(&format!(
-        "warm start: each converged segment shifted by {:.0} ms along its solution and re-solved from the shifted primal and dual solution ({method}); Clarabel solvers built for them: {builds}; step ms = QP/EQP time per iteration\n",
+        "warm start, the control case: each task solved in the control formulation (object smoothness {:e}), shifted by {:.0} ms along its solution and re-solved from the shifted primal and dual solution ({method}); Clarabel solvers built for them: {builds}; step ms = QP/EQP time per iteration; ref = the same shift in the reference formulation, whose solutions chatter\n",
+        WARM_OBJECT_SMOOTHNESS,
         1e3 * WARM_SHIFT_S
     ));
     if let Some(e) = &report.baseline_error {

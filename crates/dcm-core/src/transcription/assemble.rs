@@ -110,6 +110,22 @@ fn validate_options(options: &TranscriptionOptions) -> Result<(), TranscriptionE
             ));
         }
     }
+    let w = &options.weights;
+    for (name, v) in [
+        ("goal_position", w.goal_position),
+        ("goal_angle", w.goal_angle),
+        ("goal_velocity", w.goal_velocity),
+        ("force", w.force),
+        ("object_path", w.object_path),
+        ("free_path", w.free_path),
+        ("contact_target", w.contact_target),
+        ("object_tracking", w.object_tracking),
+        ("object_smoothness", w.object_smoothness),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return structure(format!("weights.{name} must be finite and not negative, got {v}"));
+        }
+    }
     if let Some(dt) = options.max_knot_interval
         && !(dt > 0.0 && dt.is_finite())
     {
@@ -454,13 +470,15 @@ impl<'s> Assembly<'s> {
         let b = &mut self.b;
         b.add_constraint("total_time", &layout.durations, &[-INF], &[spec.time.max_total], TotalTime);
         add_consecutive_cost(b, "object_path", &layout.pose, w.object_path, r_bar);
-        if let Some(c) = self.options.carrying {
-            if c.duration_weight > 0.0 {
-                b.add_cost("duration", &layout.durations, DurationCost { weight: c.duration_weight });
-            }
-            if c.smoothness_weight > 0.0 {
-                add_consecutive_cost(b, "smoothness", &layout.acceleration, c.smoothness_weight, r_bar);
-            }
+        if let Some(c) = self.options.carrying
+            && c.duration_weight > 0.0
+        {
+            b.add_cost("duration", &layout.durations, DurationCost { weight: c.duration_weight });
+        }
+        // One cost for the weight the options ask and the one carrying adds.
+        let smoothness = w.object_smoothness + self.options.carrying.map_or(0.0, |c| c.smoothness_weight);
+        if smoothness > 0.0 {
+            add_consecutive_cost(b, "smoothness", &layout.acceleration, smoothness, r_bar);
         }
         let last = layout.knots() - 1;
         if w.object_tracking > 0.0 {

@@ -92,6 +92,16 @@ pub struct CostWeights {
     /// way instead of letting it drop into the partner's springs between start and goal. 0 (the
     /// reference formulation's) by default; the bilevel planner sets it.
     pub object_tracking: f64,
+    /// Change of the object's acceleration between consecutive knots, per (m/s²)² (and per
+    /// (rad/s²)² times the object's radius squared), added to [`Carrying`]'s when carrying.
+    /// 0 (the reference formulation's) by default. Without it, solutions chatter: knot
+    /// accelerations alternating in sign (±60 rad/s² on bench tasks; the integration's
+    /// alternating mode costs nothing but the forces' small regularisation), so that the same
+    /// segment started 10 ms later is a different problem. The control case, a solved segment
+    /// re-solved warm along its solution, wants it: 1e-3 takes its median to 2–3 SQP iterations
+    /// on every primitive (docs/nlp.md).
+    #[serde(default)]
+    pub object_smoothness: f64,
 }
 
 impl Default for CostWeights {
@@ -105,6 +115,7 @@ impl Default for CostWeights {
             free_path: 1e-2,
             contact_target: 10.0,
             object_tracking: 0.0,
+            object_smoothness: 0.0,
         }
     }
 }

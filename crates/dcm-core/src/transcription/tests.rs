@@ -461,3 +461,61 @@ fn a_segment_shifted_along_its_solution_starts_where_the_solution_is_then() {
     assert!(matches!(segment.shifted(x, f64::NAN), Err(TranscriptionError::Start(_))));
     assert!(matches!(segment.shifted(&x[1..], dt), Err(TranscriptionError::SeedSize { .. })));
 }
+
+/// The control case: the reference formulation's solutions chatter (knot accelerations
+/// alternating in sign), so the same segment started 10 ms later is another problem; with the
+/// smoothness cost the warm start from the shifted solution takes a few SQP iterations.
+#[test]
+fn object_smoothness_calms_the_accelerations_and_the_warm_start() {
+    use crate::nlp::Solver;
+    // A bench task (`dcm bench holm`, Cnt2Cnt's first): one hand under a disc, a soft
+    // partner, the disc turned 175° and lowered 0.57 m.
+    let goal = Pose::new(-0.015, -0.566, 3.05);
+    let mut spec = spec_for(Primitive::parse("Cnt2Cnt").expect("primitive"), ReferenceObject::Circle, goal);
+    spec.start.end_effectors = vec![EndEffectorStart::Contact { beta: 1.5 * std::f64::consts::PI }];
+    spec.max_force = 20.0;
+    spec.partner =
+        Some(PartnerParams { goal, goal_velocity: Twist::default(), stiffness: [10.0, 10.0, 0.0], damping: [10.0; 3] });
+    let settings = Settings::builder().method(crate::nlp::Method::Sqp).max_iterations(400).build().expect("settings");
+    let run = |smoothness: f64| {
+        let mut options = TranscriptionOptions::default();
+        options.weights.object_smoothness = smoothness;
+        let segment = Segment::new(spec.clone(), options).expect("segment");
+        let mut sqp = crate::nlp::Sqp::new(segment.problem(), settings.clone());
+        let cold = sqp.solve_from(&segment.seed(&Seed::Rest).expect("seed"), None);
+        assert!(cold.status.is_success(), "{}", cold.message);
+        // The largest change of a knot's acceleration from the one before (rad/s² for φ).
+        let l = segment.layout();
+        let x = &cold.x;
+        let jump = l
+            .acceleration
+            .windows(2)
+            .flat_map(|w| (0..3).map(move |d| (x[w[1][d]] - x[w[0][d]]).abs()))
+            .fold(0.0, f64::max);
+        let (shifted, seed) = segment.shifted(&cold.x, 0.01).expect("shift");
+        let warm = sqp.rebind(shifted.problem()).solve_from(&seed, Some(cold.multipliers()));
+        (jump, warm.status.is_success(), warm.iteration_count(), warm.qp_builds)
+    };
+    let (reference, control) = (run(0.0), run(1e-3));
+    println!("reference: {reference:?}");
+    println!("smoothed: {control:?}");
+    assert!(control.0 < 0.5 * reference.0, "{reference:?} vs {control:?}");
+    assert!(control.1 && control.2 <= 3 && control.3 == 0, "{control:?}");
+    assert!(reference.2 > control.2, "{reference:?} vs {control:?}");
+}
+
+#[test]
+fn a_weight_that_is_not_one_is_refused_by_name() {
+    let spec = spec_for(Primitive::parse("Cnt&Cnt").expect("primitive"), ReferenceObject::Box, Pose::default());
+    for (name, bad) in [("object_smoothness", -1.0), ("force", f64::NAN)] {
+        let mut options = TranscriptionOptions::default();
+        match name {
+            "object_smoothness" => options.weights.object_smoothness = bad,
+            _ => options.weights.force = bad,
+        }
+        assert!(
+            matches!(Segment::new(spec.clone(), options), Err(TranscriptionError::Structure(m)) if m.contains(&format!("weights.{name}"))),
+            "{name}"
+        );
+    }
+}
