@@ -148,6 +148,10 @@ pub(crate) struct StepQp {
     cones: Vec<SupportedConeT<f64>>,
     settings: DefaultSettings<f64>,
     solver: Option<DefaultSolver<f64>>,
+    /// P's symbolic LDLᵀ for the convexity checks, made on the first, and every index of P's
+    /// values (what those checks update).
+    p_factor: Option<QDLDLFactorisation<f64>>,
+    p_entries: Vec<usize>,
     /// Number of Clarabel solvers built (1 when updating in place works).
     pub builds: usize,
 }
@@ -329,6 +333,8 @@ impl StepQp {
             augmented_vars: vec![false; problem.num_variables()],
             by_row,
             p_diagonal,
+            p_entries: (0..p.nzval.len()).collect(),
+            p_factor: None,
             p,
             cones,
             settings,
@@ -391,15 +397,20 @@ impl StepQp {
         }
     }
 
-    /// Whether the P last composed is positive definite: an LDLᵀ factorisation (QDLDL, AMD
-    /// ordering, no regularisation) succeeds with only positive pivots.
-    pub fn is_positive_definite(&self) -> bool {
-        let settings = QDLDLSettingsBuilder::<f64>::default().regularize_enable(false).build();
-        let Ok(settings) = settings else { return false };
-        match QDLDLFactorisation::new(&self.p, Some(settings)) {
-            Ok(f) => f.positive_inertia() == self.p.n && f.D.iter().all(|d| *d > 0.0 && d.is_finite()),
-            Err(_) => false,
+    /// Whether the P last composed is positive definite: an LDLᵀ factorisation (QDLDL, no
+    /// regularisation) succeeds with only positive pivots. P's pattern never changes, so its
+    /// AMD order and symbolic factorisation are made once and only the values refactorised
+    /// (the search for ρ and δ checks up to dozens of P per iteration).
+    pub fn is_positive_definite(&mut self) -> bool {
+        if self.p_factor.is_none() {
+            let settings = QDLDLSettingsBuilder::<f64>::default().regularize_enable(false).logical(true).build();
+            let Ok(settings) = settings else { return false };
+            let Ok(f) = QDLDLFactorisation::new(&self.p, Some(settings)) else { return false };
+            self.p_factor = Some(f);
         }
+        let (f, entries) = (self.p_factor.as_mut().expect("built above"), &self.p_entries);
+        f.update_values(entries, &self.p.nzval);
+        f.refactor().is_ok() && f.positive_inertia() == self.p.n && f.D.iter().all(|d| *d > 0.0 && d.is_finite())
     }
 
     /// Fills q and b for the point with objective gradient `g`, constraint values `c` (the

@@ -348,11 +348,19 @@ impl<'p> Sqp<'p> {
         if let Some(next) = self.predicted_step(k, point, lambda, carry, it)? {
             return Ok(next);
         }
-        let unbounded_probe = self.convex_qp(k, point, lambda, augmented, carry, it)?;
+        let probe = self.convex_qp(k, point, lambda, augmented, carry, it)?;
+        // The probe solved the QP as it stands (not convex, so Clarabel's solution is only a
+        // guess): if the EQP on the set it names is the QP's solution, that is the step, and
+        // the shifted QP need not be solved.
+        if let Probe::Solved(o) = &probe
+            && let Some(next) = self.refined_step(o, carry, it)
+        {
+            return Ok(next);
+        }
         let qp = self.qp.as_mut().expect("QP built by ensure_qps");
-        let outcome = match unbounded_probe {
-            Some(o) => o,
-            None => {
+        let outcome = match probe {
+            Probe::Unbounded(o) => o,
+            Probe::Solved(_) | Probe::None => {
                 qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
                 let t = Instant::now();
                 let outcome = qp.solve().map_err(|e| Stop::new(Status::NumericalError, e))?;
@@ -520,7 +528,7 @@ impl<'p> Sqp<'p> {
         augmented: &Augmented,
         carry: &mut Carry,
         it: &mut IterationStats,
-    ) -> Result<Option<QpOutcome>, Stop> {
+    ) -> Result<Probe, Stop> {
         let mut exact = self.settings.sqp.convexification == Convexification::Exact;
         let t = Instant::now();
         // With per-block convexification the trust-region shift is added to the Hessian
@@ -532,11 +540,10 @@ impl<'p> Sqp<'p> {
         let t = Instant::now();
         let qp = self.qp.as_mut().expect("QP built by ensure_qps");
         qp.set_jacobian(&point.jac);
-        let mut unbounded_probe = None;
+        let mut probe = Probe::None;
         if exact {
             match self.exact_shift(point, augmented, carry, it) {
-                Shifted::Convex => {}
-                Shifted::Unbounded(o) => unbounded_probe = Some(o),
+                Shifted::Convex(p) => probe = p,
                 Shifted::GaveUp => {
                     // No shift and augmentation up to the limits made P convex: this iteration
                     // uses the per-block convexified Hessian.
@@ -560,7 +567,7 @@ impl<'p> Sqp<'p> {
         // The search for ρ and δ (factorisations, and the one unbounded probe's QP, which
         // is also counted in the QP time).
         it.sqp_mut().convexification_ms += elapsed_ms(t);
-        Ok(unbounded_probe)
+        Ok(probe)
     }
 
     /// The smallest shift δ (from the last iteration's, ÷4) for which some augmentation
@@ -579,7 +586,7 @@ impl<'p> Sqp<'p> {
         let rho_start = carry.augmentation;
         let (mut rho, mut delta) = (rho_start, carry.exact_delta.max(carry.trust_delta));
         let mut probed = false;
-        let mut unbounded = None;
+        let (mut unbounded, mut solved) = (None, None);
         loop {
             qp.compose(rho, delta, &point.jac, &augmented.rows, &augmented.vars);
             if qp.is_positive_definite() {
@@ -598,7 +605,12 @@ impl<'p> Sqp<'p> {
                         unbounded = Some(o);
                         break;
                     }
-                    Ok(o) => it.sqp_mut().qp_iterations += o.iterations,
+                    Ok(o) => {
+                        it.sqp_mut().qp_iterations += o.iterations;
+                        if matches!(o.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+                            solved = Some(o);
+                        }
+                    }
                     Err(_) => {}
                 }
                 rho = rho_start;
@@ -616,8 +628,8 @@ impl<'p> Sqp<'p> {
         carry.augmentation = (rho / 10.0).max(1e-2);
         carry.exact_delta = if delta > 1e-12 { delta / 4.0 } else { 0.0 };
         match unbounded {
-            Some(o) => Shifted::Unbounded(o),
-            None => Shifted::Convex,
+            Some(o) => Shifted::Convex(Probe::Unbounded(o)),
+            None => Shifted::Convex(solved.map_or(Probe::None, Probe::Solved)),
         }
     }
 
@@ -1235,12 +1247,21 @@ fn trust_ratio_update(trust: f64, used: f64, alpha: f64, corrected: bool, ratio:
 /// How many active sets one EQP solve may go through before Clarabel is asked instead.
 const ACTIVE_SET_CHANGES: usize = 8;
 
+/// What the probe of the unshifted QP found.
+enum Probe {
+    /// No probe was made (P was convex without a shift), or it did not solve the QP.
+    None,
+    /// The QP is unbounded along its certificate.
+    Unbounded(QpOutcome),
+    /// Clarabel returned a solution of the QP as it stands.
+    Solved(QpOutcome),
+}
+
 /// How the search for ρ and δ ended.
 enum Shifted {
-    /// P is positive definite with the ρ and δ found.
-    Convex,
-    /// The unshifted QP is unbounded (the probe's outcome).
-    Unbounded(QpOutcome),
+    /// P is positive definite with the ρ and δ found, and what the probe found if one ran
+    /// (when it found the QP unbounded, the search stopped there).
+    Convex(Probe),
     /// No ρ and δ within the limits: per-block convexification instead.
     GaveUp,
 }
