@@ -587,14 +587,30 @@ impl<'p> Sqp<'p> {
         let (mut rho, mut delta) = (rho_start, carry.exact_delta.max(carry.trust_delta));
         let mut probed = false;
         let (mut unbounded, mut solved) = (None, None);
+        const RHO_MAX: f64 = 1e6;
         loop {
-            qp.compose(rho, delta, &point.jac, &augmented.rows, &augmented.vars);
-            if qp.is_positive_definite() {
-                break;
+            // Whether any ρ up to the largest makes P convex at this δ (positive definiteness
+            // grows with ρ): one factorisation instead of the whole ladder when none does.
+            let reachable = !augmented.anything || rho >= RHO_MAX || {
+                qp.compose(RHO_MAX, delta, &point.jac, &augmented.rows, &augmented.vars);
+                qp.is_positive_definite()
+            };
+            if reachable {
+                let convex = loop {
+                    qp.compose(rho, delta, &point.jac, &augmented.rows, &augmented.vars);
+                    if qp.is_positive_definite() {
+                        break true;
+                    }
+                    if rho >= RHO_MAX || !augmented.anything {
+                        break false;
+                    }
+                    rho *= 10.0;
+                };
+                if convex {
+                    break;
+                }
             }
-            if rho < 1e6 && augmented.anything {
-                rho *= 10.0;
-            } else if delta == 0.0 && !probed {
+            if delta == 0.0 && !probed {
                 qp.compose(rho_start, 0.0, &point.jac, &augmented.rows, &augmented.vars);
                 qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
                 let t = Instant::now();
