@@ -136,7 +136,8 @@ pub enum Globalisation {
 /// How the SQP's trust shift follows the line search.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TrustUpdate {
-    /// ×4 when the line search shortened the step, ÷4 after a full step.
+    /// ×2 when the line search shortened the step, ÷4 after a full step (×4 took the
+    /// two-switch HOLM primitives 40–70 % more iterations).
     StepLength,
     /// From the ratio of actual to predicted merit reduction at the full step (Nielsen's
     /// rule), ×2 when the step was shortened, ÷2 after a second-order correction.

@@ -727,7 +727,8 @@ impl<'p> Sqp<'p> {
         if self.settings.sqp.convexification != Convexification::None {
             let used = carry.trust_delta.max(it.regularization);
             carry.trust_delta = match self.settings.sqp.trust_update {
-                TrustUpdate::StepLength if it.step_length < 1.0 => used.max(1e-6) * 4.0,
+                // ×2 (measured against ×1.5, ×3 and ×4, docs/nlp.md).
+                TrustUpdate::StepLength if it.step_length < 1.0 => used.max(1e-6) * 2.0,
                 TrustUpdate::StepLength => {
                     if carry.trust_delta > 1e-8 {
                         carry.trust_delta / 4.0
