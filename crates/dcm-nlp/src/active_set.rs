@@ -165,7 +165,9 @@ impl ActiveSetKkt {
     }
 
     /// The EQP's step and QP duals on `active` (zero off it), with the δ that made the system
-    /// quasi-definite.
+    /// quasi-definite and the system without δ_c solved. `None` also when the set holds rows
+    /// the step cannot meet together (more rows than the step has freedom, or rows that
+    /// contradict), which no δ mends: δ is raised only while it brings the residual down.
     fn equality_step(
         &mut self,
         qp: &StepQp,
@@ -177,6 +179,7 @@ impl ActiveSetKkt {
         // δ from a third of the last one that was needed (IPOPT's κ_w⁻) when that is more,
         // raised from 1e-4 ×10.
         let mut delta = delta.max(self.last_delta / 3.0).min(max_delta);
+        let mut last_residual = f64::INFINITY;
         let solution = loop {
             if self.factorise(qp, active, delta) {
                 let mut rhs = vec![0.0; n + rows];
@@ -185,10 +188,13 @@ impl ActiveSetKkt {
                     rhs[n + row] = qp.b[row];
                 }
                 // A quasi-definite system can still be too ill-conditioned for LDLᵀ without
-                // pivoting: then it counts as failed, and δ goes up.
-                if let Some(solution) = self.refined_solve(&rhs, active) {
-                    break solution;
+                // pivoting: then it counts as failed, and δ goes up while that helps.
+                let (solution, residual) = self.refined_solve(&rhs, active);
+                let Some(residual) = residual else { break solution };
+                if residual.is_finite() && residual > 0.5 * last_residual {
+                    return None;
                 }
+                last_residual = residual;
             }
             if delta < max_delta {
                 delta = if delta == 0.0 { 1e-4 } else { delta * 10.0 };
@@ -263,9 +269,10 @@ impl ActiveSetKkt {
     }
 
     /// The solution of the system as factorised for `rhs`, refined against the system without
-    /// the rows' regularisation δ_c (as Clarabel and OSQP refine their regularised systems);
-    /// `None` when the refinement does not bring the residual down to 1e-10 of the data.
-    fn refined_solve(&mut self, rhs: &[f64], active: &[bool]) -> Option<Vec<f64>> {
+    /// the rows' regularisation δ_c (as Clarabel and OSQP refine their regularised systems),
+    /// and `None` when the refinement brings the residual down to 1e-10 of the data, else the
+    /// residual left (infinite when it is not finite).
+    fn refined_solve(&mut self, rhs: &[f64], active: &[bool]) -> (Vec<f64>, Option<f64>) {
         let mut solution = rhs.to_vec();
         self.system.factor.solve(&mut solution);
         let size = 1.0 + rhs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -273,13 +280,17 @@ impl ActiveSetKkt {
             let mut correction = self.residual(&solution, rhs, active);
             let worst = correction.iter().fold(0.0f64, |m, r| m.max(r.abs()));
             if worst <= 1e-14 * size {
-                return Some(solution);
+                return (solution, None);
             }
             self.system.factor.solve(&mut correction);
             solution.iter_mut().zip(&correction).for_each(|(s, c)| *s += c);
         }
         let worst = self.residual(&solution, rhs, active).iter().fold(0.0f64, |m, r| m.max(r.abs()));
-        (worst <= 1e-10 * size).then_some(solution)
+        if worst <= 1e-10 * size {
+            (solution, None)
+        } else {
+            (solution, Some(if worst.is_finite() { worst } else { f64::INFINITY }))
+        }
     }
 
     /// rhs − K·solution, with K the symmetric matrix from its upper triangle, without the
