@@ -268,7 +268,7 @@ impl<'p> Sqp<'p> {
                 &augmented
             };
             let next =
-                self.direction(k, &point, &lambda, &kkt, held, &mut carry, &mut it).and_then(|next| match next {
+                self.direction(k, &point, &lambda, &zeta, &kkt, held, &mut carry, &mut it).and_then(|next| match next {
                     Next::Retry => Ok(None),
                     Next::Step { d, lambda, zeta, linear_violation } => self
                         .advance(k, &point, &d, &lambda, linear_violation, &kkt, &mut carry, &mut it)
@@ -332,11 +332,13 @@ impl<'p> Sqp<'p> {
     /// The step of iteration `k`: the Hessian made convex for the QP, the QP solved (elastic
     /// when its linearisation is inconsistent), its outcome judged.
     #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)]
     fn direction(
         &mut self,
         k: usize,
         point: &Point,
         lambda: &[f64],
+        zeta: &[f64],
         kkt: &KktResiduals,
         augmented: &Augmented,
         carry: &mut Carry,
@@ -345,7 +347,7 @@ impl<'p> Sqp<'p> {
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
         self.eqp_delta = None;
-        if let Some(next) = self.predicted_step(k, point, lambda, carry, it)? {
+        if let Some(next) = self.predicted_step(k, point, lambda, zeta, carry, it)? {
             return Ok(next);
         }
         let probe = self.convex_qp(k, point, lambda, augmented, carry, it)?;
@@ -434,16 +436,21 @@ impl<'p> Sqp<'p> {
 
     /// The EQP step on the last QP's active set, before any Clarabel solve: the Hessian (as
     /// the QP takes it, not made convex), the Jacobian and the point into the QP's data, and
-    /// the EQP's solution when it is the QP's. `None`: no prediction, or it failed.
+    /// the EQP's solution when it is the QP's. When the last set fails, the set the current
+    /// multipliers hold (`lambda`, `zeta`): the last set may hold rows that were active with
+    /// no multiplier and that the step cannot meet together with the others at the new point
+    /// (more rows than the step has freedom). `None`: no prediction, or both failed.
     fn predicted_step(
         &mut self,
         k: usize,
         point: &Point,
         lambda: &[f64],
+        zeta: &[f64],
         carry: &Carry,
         it: &mut IterationStats,
     ) -> Result<Option<Next>, Stop> {
         let Some(mut active) = self.working_set.take() else { return Ok(None) };
+        let held = self.held_by(lambda, zeta).filter(|held| *held != active);
         let t = Instant::now();
         let exact = self.settings.sqp.convexification == Convexification::Exact;
         let shift = if exact { carry.regularization } else { carry.regularization + carry.trust_delta };
@@ -457,7 +464,13 @@ impl<'p> Sqp<'p> {
         qp.set_point(self.problem, &point.g, &point.c, &point.x, 0.0);
         let kkt = self.active_set.as_mut().expect("built with the QP");
         let delta = if exact { carry.trust_delta } else { 0.0 };
-        let step = kkt.solve(qp, &mut active, delta, 1e4, tolerance, ACTIVE_SET_CHANGES);
+        let mut step = kkt.solve(qp, &mut active, delta, 1e4, tolerance, ACTIVE_SET_CHANGES);
+        if step.is_none()
+            && let Some(mut held) = held
+        {
+            step = kkt.solve(qp, &mut held, delta, 1e4, tolerance, ACTIVE_SET_CHANGES);
+            active = held;
+        }
         it.step_ms += elapsed_ms(t);
         let Some(step) = step else { return Ok(None) };
         self.working_set = Some(active);
