@@ -268,12 +268,14 @@ impl<'p> Sqp<'p> {
                 &augmented
             };
             let next =
-                self.direction(k, &point, &lambda, &zeta, &kkt, held, &mut carry, &mut it).and_then(|next| match next {
-                    Next::Retry => Ok(None),
-                    Next::Step { d, lambda, zeta, linear_violation } => self
-                        .advance(k, &point, &d, &lambda, linear_violation, &kkt, &mut carry, &mut it)
-                        .map(|moved| moved.map(|p| (p, lambda, zeta))),
-                });
+                self.direction(k, &point, &lambda, &zeta, &kkt, held, &mut carry, &mut it).and_then(
+                    |next| match next {
+                        Next::Retry => Ok(None),
+                        Next::Step { d, lambda, zeta, linear_violation } => self
+                            .advance(k, &point, &d, &lambda, linear_violation, &kkt, &mut carry, &mut it)
+                            .map(|moved| moved.map(|p| (p, lambda, zeta))),
+                    },
+                );
             match next {
                 Err(stop) => {
                     if stop.record {
