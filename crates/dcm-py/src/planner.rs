@@ -47,9 +47,11 @@ fn plan_or_raise(py: Python<'_>, mut report: PlanReport, task: &dcm_core::Task) 
 /// `on_segment(dict)` is called as each segment is ready; an exception in it, or Ctrl-C,
 /// cancels planning and is raised. With `verify`, the plan is executed in dcm-sim as
 /// `dcm plan --verify` executes it, and `plan.report["verification"]` holds the executed figures
-/// beside the planned ones, `verified` and, when not, the `reason`.
+/// beside the planned ones, `verified` and, when not, the `reason`. `method` is the NLP method
+/// of every segment's solve, as `dcm plan --method`: `"interior-point"` (the default) or `"sqp"`.
 #[pyfunction]
-#[pyo3(signature = (task, *, variant = None, simultaneous_regrasp = false, deadline = None, on_segment = None, verify = false))]
+#[pyo3(signature = (task, *, variant = None, simultaneous_regrasp = false, deadline = None, on_segment = None, verify = false, method = "interior-point"))]
+#[allow(clippy::too_many_arguments)]
 pub fn plan(
     py: Python<'_>,
     task: &Bound<'_, PyAny>,
@@ -58,7 +60,13 @@ pub fn plan(
     deadline: Option<f64>,
     on_segment: Option<Py<PyAny>>,
     verify: bool,
+    method: &str,
 ) -> PyResult<PyPlan> {
+    let method = match method {
+        "interior-point" => dcm_core::nlp::Method::InteriorPoint,
+        "sqp" => dcm_core::nlp::Method::Sqp,
+        other => return Err(invalid(py, format!("method: \"interior-point\" or \"sqp\", got {other:?}"))),
+    };
     let task = resolve(task, variant)?.task;
     let cancelled = Arc::new(AtomicBool::new(false));
     let options = PlanOptions {
@@ -66,7 +74,7 @@ pub fn plan(
         grid: GridSettings { simultaneous_regrasp, ..Default::default() },
         verify,
         deadline_s: deadline_seconds(py, deadline)?,
-        method: dcm_core::nlp::Method::InteriorPoint,
+        method,
     };
     let planned = py.detach(|| {
         let mut raised: Option<PyErr> = None;

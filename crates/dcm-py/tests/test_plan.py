@@ -232,3 +232,15 @@ def test_the_method_and_hessian_are_named_as_on_the_command_line() -> None:
     for bad, field in [({"method": "newton"}, "method"), ({"hessian": "diagonal"}, "hessian"), ({"method": "interior-point", "sqp": True}, "method")]:
         with pytest.raises(dcm.InvalidArgument, match=field):
             dcm.solve(hold, **bad)
+
+
+def test_the_planner_solves_its_segments_by_the_method_asked(box: dcm.Scenario, box_plan: dcm.Plan) -> None:
+    # As `dcm plan --method sqp`: every segment solved by the SQP, the goal reached.
+    sqp = dcm.plan(box, method="sqp")
+    assert sqp.status == "OK" and sqp.report["reached_goal"] is True, sqp.report
+    iterations = lambda plan: [s["solver"]["iterations"] for s in plan.segments if s["solver"] is not None]  # noqa: E731
+    assert iterations(sqp) and all(i > 0 for i in iterations(sqp))
+    # The SQP takes its own path: not the interior point's iterations (measured: 5, 14, 22, 5 against 31, 24, 31, 35).
+    assert iterations(sqp) != iterations(box_plan), (iterations(sqp), iterations(box_plan))
+    with pytest.raises(dcm.InvalidArgument, match="^method: "):
+        dcm.plan(box, method="newton")

@@ -153,9 +153,11 @@ def plan(
     deadline: Optional[float] = None,
     on_segment: Optional[Callable[[Dict[str, Any]], Any]] = None,
     verify: bool = False,
+    method: str = "interior-point",
 ) -> Plan:
     """Plans a task with the bilevel planner (the GIL is released); with ``verify``, executes it
-    in dcm-sim and puts the verdict into ``plan.report["verification"]``."""
+    in dcm-sim and puts the verdict into ``plan.report["verification"]``; ``method`` is every
+    segment's NLP method, ``"interior-point"`` or ``"sqp"``."""
 
 def solve(
     task: _TaskLike,
