@@ -358,14 +358,7 @@ fn solve_all(
         variables = variables.max(segment.variables());
         let x0 = segment.seed(&Seed::Rest).map_err(failed)?;
         let started = Instant::now();
-        // The SQP's solver is kept for the warm start (its QPs updated in place).
-        let (result, sqp) = match settings.method {
-            Method::Sqp => {
-                let mut sqp = Sqp::new(segment.problem(), settings.clone());
-                (sqp.solve_from(&x0, None), Some(sqp))
-            }
-            Method::InteriorPoint => (solver_for(segment.problem(), settings.clone()).solve_from(&x0, None), None),
-        };
+        let (result, sqp) = solve_cold(&segment, &x0, settings);
         let wall = started.elapsed().as_secs_f64() * 1e3;
         let solution = segment.solution(result);
         let r = &solution.result;
@@ -388,6 +381,18 @@ fn solve_all(
     Ok((variables, outcomes))
 }
 
+/// `segment` solved from `x0` by the settings' method, with the SQP's solver kept for a warm
+/// start (its QPs updated in place).
+fn solve_cold<'s>(segment: &'s Segment, x0: &[f64], settings: &Settings) -> (SolveResult, Option<Sqp<'s>>) {
+    match settings.method {
+        Method::Sqp => {
+            let mut sqp = Sqp::new(segment.problem(), settings.clone());
+            (sqp.solve_from(x0, None), Some(sqp))
+        }
+        Method::InteriorPoint => (solver_for(segment.problem(), settings.clone()).solve_from(x0, None), None),
+    }
+}
+
 /// The control case of one task: solved cold in the control formulation, then warm-started
 /// shifted (see [`TaskOutcome::warm`]); whether the cold solve converged, and the warm start.
 fn control_case(
@@ -397,13 +402,7 @@ fn control_case(
 ) -> Result<(bool, Option<WarmOutcome>), TranscriptionError> {
     let segment = Segment::new(spec.clone(), control.clone())?;
     let x0 = segment.seed(&Seed::Rest)?;
-    let (result, sqp) = match settings.method {
-        Method::Sqp => {
-            let mut sqp = Sqp::new(segment.problem(), settings.clone());
-            (sqp.solve_from(&x0, None), Some(sqp))
-        }
-        Method::InteriorPoint => (solver_for(segment.problem(), settings.clone()).solve_from(&x0, None), None),
-    };
+    let (result, sqp) = solve_cold(&segment, &x0, settings);
     if !result.status.is_success() {
         return Ok((false, None));
     }

@@ -189,8 +189,10 @@ impl ActiveSetKkt {
                 }
                 // A quasi-definite system can still be too ill-conditioned for LDLᵀ without
                 // pivoting: then it counts as failed, and δ goes up while that helps.
-                let (solution, residual) = self.refined_solve(&rhs, active);
-                let Some(residual) = residual else { break solution };
+                let residual = match self.refined_solve(&rhs, active) {
+                    Ok(solution) => break solution,
+                    Err(residual) => residual,
+                };
                 if residual.is_finite() && residual > 0.5 * last_residual {
                     return None;
                 }
@@ -270,9 +272,9 @@ impl ActiveSetKkt {
 
     /// The solution of the system as factorised for `rhs`, refined against the system without
     /// the rows' regularisation δ_c (as Clarabel and OSQP refine their regularised systems),
-    /// and `None` when the refinement brings the residual down to 1e-10 of the data, else the
-    /// residual left (infinite when it is not finite).
-    fn refined_solve(&mut self, rhs: &[f64], active: &[bool]) -> (Vec<f64>, Option<f64>) {
+    /// when the refinement brings the residual down to 1e-10 of the data, else the residual
+    /// left (infinite when it is not finite).
+    fn refined_solve(&mut self, rhs: &[f64], active: &[bool]) -> Result<Vec<f64>, f64> {
         let mut solution = rhs.to_vec();
         self.system.factor.solve(&mut solution);
         let size = 1.0 + rhs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -280,17 +282,13 @@ impl ActiveSetKkt {
             let mut correction = self.residual(&solution, rhs, active);
             let worst = correction.iter().fold(0.0f64, |m, r| m.max(r.abs()));
             if worst <= 1e-14 * size {
-                return (solution, None);
+                return Ok(solution);
             }
             self.system.factor.solve(&mut correction);
             solution.iter_mut().zip(&correction).for_each(|(s, c)| *s += c);
         }
         let worst = self.residual(&solution, rhs, active).iter().fold(0.0f64, |m, r| m.max(r.abs()));
-        if worst <= 1e-10 * size {
-            (solution, None)
-        } else {
-            (solution, Some(if worst.is_finite() { worst } else { f64::INFINITY }))
-        }
+        if worst <= 1e-10 * size { Ok(solution) } else { Err(if worst.is_finite() { worst } else { f64::INFINITY }) }
     }
 
     /// rhs − K·solution, with K the symmetric matrix from its upper triangle, without the

@@ -601,7 +601,7 @@ impl<'p> Sqp<'p> {
         let rho_start = carry.augmentation;
         let (mut rho, mut delta) = (rho_start, carry.exact_delta.max(carry.trust_delta));
         let mut probed = false;
-        let (mut unbounded, mut solved) = (None, None);
+        let mut probe = Probe::None;
         const RHO_MAX: f64 = 1e6;
         loop {
             // Whether any ρ up to the largest makes P convex at this δ (positive definiteness
@@ -629,17 +629,17 @@ impl<'p> Sqp<'p> {
                 qp.compose(rho_start, 0.0, &point.jac, &augmented.rows, &augmented.vars);
                 qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
                 let t = Instant::now();
-                let probe = qp.solve();
+                let outcome = qp.solve();
                 it.step_ms += elapsed_ms(t);
-                match probe {
+                match outcome {
                     Ok(o) if matches!(o.status, SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible) => {
-                        unbounded = Some(o);
+                        probe = Probe::Unbounded(o);
                         break;
                     }
                     Ok(o) => {
                         it.sqp_mut().qp_iterations += o.iterations;
                         if matches!(o.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-                            solved = Some(o);
+                            probe = Probe::Solved(o);
                         }
                     }
                     Err(_) => {}
@@ -658,10 +658,7 @@ impl<'p> Sqp<'p> {
         it.augmentation = rho;
         carry.augmentation = (rho / 10.0).max(1e-2);
         carry.exact_delta = if delta > 1e-12 { delta / 4.0 } else { 0.0 };
-        match unbounded {
-            Some(o) => Shifted::Convex(Probe::Unbounded(o)),
-            None => Shifted::Convex(solved.map_or(Probe::None, Probe::Solved)),
-        }
+        Shifted::Convex(probe)
     }
 
     /// The merit penalty raised for the step, a backtracking line search on the ℓ1 merit with
