@@ -371,11 +371,23 @@ fn bad_carrying_limits_are_refused() {
 /// Every block of `segment` at random points around its seed: its Jacobian, and its weighted
 /// Hessian over every pair of its local variables (declared or not), against central
 /// differences. `Err` names the first block that disagrees.
+///
+/// The points keep off the seed's own values and off the bounds: a contact angle there sits on
+/// a knot of the boundary spline (0, π/2, π), where the spline's third derivative, so the
+/// normal's second, jumps, and a central difference across the knot reports half the jump
+/// (4e-4 on the square) as an error of a Hessian that is right on either side.
 fn check_every_block(segment: &Segment, shift: &[f64], weights: &[f64]) -> Result<usize, String> {
     let p = segment.problem();
     let seed = segment.seed(&Seed::Interpolated).map_err(|e| e.to_string())?;
     let (lo, hi) = p.variable_bounds();
-    let x: Vec<f64> = seed.iter().enumerate().map(|(j, v)| (v + shift[j % shift.len()]).clamp(lo[j], hi[j])).collect();
+    let off_the_knots = |j: usize| 1e-4 * (1.0 + (j as f64 * 0.618_033_988_749_895).fract());
+    let inside = |j: usize| if hi[j] - lo[j] > 1e-2 { (lo[j] + 1e-3, hi[j] - 1e-3) } else { (lo[j], hi[j]) };
+    let x: Vec<f64> = (0..seed.len())
+        .map(|j| {
+            let (a, b) = inside(j);
+            (seed[j] + shift[j % shift.len()] + off_the_knots(j)).clamp(a, b)
+        })
+        .collect();
     let w: Vec<f64> = (0..p.num_constraints()).map(|i| weights[i % weights.len()]).collect();
     let checks = check_blocks(p, &x, &w, 1e-6).map_err(|e| e.to_string())?;
     match checks.iter().find(|c| c.jacobian_error > 1e-5 || c.hessian_error > 1e-4) {
