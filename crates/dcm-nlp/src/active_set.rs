@@ -152,7 +152,12 @@ impl ActiveSetKkt {
             let (d, z, shift) = self.equality_step(qp, active, delta, max_delta)?;
             delta = shift;
             let scale = 1.0 + qp.q[..self.n].iter().chain(&qp.b[..self.rows]).fold(0.0f64, |m, v| m.max(v.abs()));
-            let next = self.identify(qp, &d, &z, tolerance * scale);
+            // The margin no wider than the sign test of `holds`: a row kept for a multiplier
+            // negative within the margin but beyond that test would name a set that never
+            // holds (on `goal_90`, five Clarabel QPs in a row over multipliers of −2e-8
+            // against a test of 1e-9).
+            let dual = tolerance * (1.0 + z.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+            let next = self.identify(qp, &d, &z, (tolerance * scale).min(dual));
             if next == *active && self.holds(qp, active, &d, &z, delta, tolerance) {
                 return Some(ActiveSetStep { d, z, delta });
             }
@@ -309,5 +314,37 @@ impl ActiveSetKkt {
             }
         }
         r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ProblemBuilder;
+    use crate::residual;
+
+    residual!(Distance, |x| [(x[0] - 30.0) * (x[0] - 30.0) * 0.5]);
+    residual!(linear Position, |x| [x[0]]);
+
+    /// min ½d² − 30d s.t. d ≤ 30 + 2e-8: the row's EQP multiplier is −2e-8, within the margin
+    /// by which `identify` keeps a row (1e-9 of data of size 30) but beyond the sign test of
+    /// `holds` (1e-9). The row has to leave, and the EQP without it is the QP's solution.
+    #[test]
+    fn a_weakly_active_row_with_a_negative_multiplier_leaves_the_set() {
+        let mut b = ProblemBuilder::new();
+        let x = b.add_variables("x", &[f64::NEG_INFINITY], &[f64::INFINITY], &[0.0]);
+        b.add_cost("distance", &[x.at(0)], Distance);
+        b.add_constraint("position", &[x.at(0)], &[f64::NEG_INFINITY], &[30.0 + 2e-8], Position);
+        let problem = b.build().expect("problem");
+        let mut qp = StepQp::new(&problem, false, false, 1e-10, 200, false).expect("QP");
+        qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
+        qp.set_jacobian(&[1.0]);
+        qp.set_point(&problem, &[-30.0], &[0.0], &[0.0], 0.0);
+        let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
+        let mut active = vec![true];
+        let step = kkt.solve(&qp, &mut active, 0.0, 1e4, 1e-9, 8).expect("the EQP without the row holds");
+        assert_eq!(active, vec![false]);
+        assert!((step.d[0] - 30.0).abs() < 1e-9, "{:?}", step.d);
+        assert!(step.z.iter().all(|z| *z == 0.0), "{:?}", step.z);
     }
 }
