@@ -136,8 +136,10 @@ impl ActiveSetKkt {
     /// a row whose multiplier turns negative leaves), until the set repeats and the solution
     /// is the QP's, at most `max_sets` sets. Each EQP from the shift `delta` or a third of the
     /// last one needed, whichever is more (raised ×10, from 1e-4, up to `max_delta` until the
-    /// system is quasi-definite and solved accurately). `active` ends as the last set tried.
-    /// `None` when no shift works or no set within `max_sets` gives the QP's solution.
+    /// system is quasi-definite and solved accurately). A set the step cannot meet (no shift
+    /// solves its system) falls back to the last set that solved, the most violated row not
+    /// yet tried joining it alone. `active` ends as the last set tried. `None` when the first
+    /// set cannot be solved, or no set within `max_sets` gives the QP's solution.
     pub fn solve(
         &mut self,
         qp: &StepQp,
@@ -148,8 +150,27 @@ impl ActiveSetKkt {
         max_sets: usize,
     ) -> Option<ActiveSetStep> {
         let mut delta = delta;
+        // The last set whose EQP solved, its solution, and the rows tried one at a time on it.
+        let mut solved: Option<(Vec<bool>, Vec<f64>, Vec<f64>, Vec<usize>)> = None;
         for _ in 0..max_sets {
-            let (d, z, shift) = self.equality_step(qp, active, delta, max_delta)?;
+            let Some((d, z, shift)) = self.equality_step(qp, active, delta, max_delta) else {
+                // The set holds rows the step cannot meet together: back to the last set that
+                // solved, with the most violated row not yet tried joining it alone (the
+                // step of a primal active-set method) and the negative multipliers leaving.
+                let (last, d, z, tried) = solved.as_mut()?;
+                let margin = tolerance * (1.0 + z.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+                let mut next = self.identify(qp, d, z, margin);
+                let joining: Vec<usize> = (0..self.rows).filter(|&r| next[r] && !last[r]).collect();
+                let pick = joining
+                    .iter()
+                    .copied()
+                    .filter(|r| !tried.contains(r))
+                    .max_by(|&a, &b| self.violation(qp, d, a).total_cmp(&self.violation(qp, d, b)))?;
+                tried.push(pick);
+                joining.iter().filter(|&&r| r != pick).for_each(|&r| next[r] = false);
+                *active = next;
+                continue;
+            };
             delta = shift;
             let scale = 1.0 + qp.q[..self.n].iter().chain(&qp.b[..self.rows]).fold(0.0f64, |m, v| m.max(v.abs()));
             // The margin no wider than the sign test of `holds`: a row kept for a multiplier
@@ -164,9 +185,19 @@ impl ActiveSetKkt {
             if next == *active {
                 return None;
             }
+            solved = Some((active.clone(), d, z, Vec::new()));
             *active = next;
         }
         None
+    }
+
+    /// How far QP row `row` is violated by the step `d`, relative to the row's size.
+    fn violation(&self, qp: &StepQp, d: &[f64], row: usize) -> f64 {
+        let a = qp.constraint_matrix();
+        let (ad, size) = self.by_row[row]
+            .iter()
+            .fold((0.0, 0.0f64), |(ad, size), &(c, k)| (ad + a.nzval[k] * d[c], size.max(a.nzval[k].abs())));
+        (ad - qp.b[row]) / size.max(1e-12)
     }
 
     /// The EQP's step and QP duals on `active` (zero off it), with the δ that made the system
@@ -324,6 +355,7 @@ mod tests {
     use crate::residual;
 
     residual!(Distance, |x| [(x[0] - 30.0) * (x[0] - 30.0) * 0.5]);
+    residual!(linear Twice, |x| [x[0] * 2.0]);
     residual!(linear Position, |x| [x[0]]);
 
     /// min ½d² − 30d s.t. d ≤ 30 + 2e-8: the row's EQP multiplier is −2e-8, within the margin
@@ -346,5 +378,29 @@ mod tests {
         assert_eq!(active, vec![false]);
         assert!((step.d[0] - 30.0).abs() < 1e-9, "{:?}", step.d);
         assert!(step.z.iter().all(|z| *z == 0.0), "{:?}", step.z);
+    }
+
+    /// min ½d² − 30d s.t. d ≤ 1 and 2d ≤ 2.5: from the empty set both rows are violated and
+    /// join, but together they ask for d = 1 and d = 1.25, which no step meets. The loop goes
+    /// back to the empty set's solution and adds the more violated row alone (d ≤ 1: 29
+    /// against 28.75 per unit of the row), which is the QP's solution.
+    #[test]
+    fn a_set_the_step_cannot_meet_is_built_up_one_row_at_a_time() {
+        let mut b = ProblemBuilder::new();
+        let x = b.add_variables("x", &[f64::NEG_INFINITY], &[f64::INFINITY], &[0.0]);
+        b.add_cost("distance", &[x.at(0)], Distance);
+        b.add_constraint("once", &[x.at(0)], &[f64::NEG_INFINITY], &[1.0], Position);
+        b.add_constraint("twice", &[x.at(0)], &[f64::NEG_INFINITY], &[2.5], Twice);
+        let problem = b.build().expect("problem");
+        let mut qp = StepQp::new(&problem, false, false, 1e-10, 200, false).expect("QP");
+        qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
+        qp.set_jacobian(&[1.0, 2.0]);
+        qp.set_point(&problem, &[-30.0], &[0.0, 0.0], &[0.0], 0.0);
+        let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
+        let mut active = vec![false, false];
+        let step = kkt.solve(&qp, &mut active, 0.0, 1e4, 1e-9, 8).expect("the set with d ≤ 1 alone holds");
+        assert_eq!(active, vec![true, false]);
+        assert!((step.d[0] - 1.0).abs() < 1e-9, "{:?}", step.d);
+        assert!((step.z[0] - 29.0).abs() < 1e-6 && step.z[1] == 0.0, "{:?}", step.z);
     }
 }
