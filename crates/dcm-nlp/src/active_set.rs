@@ -53,6 +53,15 @@ pub(crate) struct ActiveSetStep {
     pub delta: f64,
 }
 
+/// The last set of an active-set loop whose EQP solved, its solution, and the rows tried
+/// joining it one at a time.
+struct Solved {
+    set: Vec<bool>,
+    d: Vec<f64>,
+    z: Vec<f64>,
+    tried: Vec<usize>,
+}
+
 /// The KKT system of the EQP over every QP row, with the pattern of every row fixed once, so
 /// that a different active set is only different values.
 pub(crate) struct ActiveSetKkt {
@@ -150,14 +159,13 @@ impl ActiveSetKkt {
         max_sets: usize,
     ) -> Option<ActiveSetStep> {
         let mut delta = delta;
-        // The last set whose EQP solved, its solution, and the rows tried one at a time on it.
-        let mut solved: Option<(Vec<bool>, Vec<f64>, Vec<f64>, Vec<usize>)> = None;
+        let mut solved: Option<Solved> = None;
         for _ in 0..max_sets {
             let Some((d, z, shift)) = self.equality_step(qp, active, delta, max_delta) else {
                 // The set holds rows the step cannot meet together: back to the last set that
                 // solved, with the most violated row not yet tried joining it alone (the
                 // step of a primal active-set method) and the negative multipliers leaving.
-                let (last, d, z, tried) = solved.as_mut()?;
+                let Solved { set: last, d, z, tried } = solved.as_mut()?;
                 let margin = tolerance * (1.0 + z.iter().fold(0.0f64, |m, v| m.max(v.abs())));
                 let mut next = self.identify(qp, d, z, margin);
                 let joining: Vec<usize> = (0..self.rows).filter(|&r| next[r] && !last[r]).collect();
@@ -185,7 +193,7 @@ impl ActiveSetKkt {
             if next == *active {
                 return None;
             }
-            solved = Some((active.clone(), d, z, Vec::new()));
+            solved = Some(Solved { set: active.clone(), d, z, tried: Vec::new() });
             *active = next;
         }
         None
