@@ -159,6 +159,7 @@ impl ActiveSetKkt {
         max_sets: usize,
     ) -> Option<ActiveSetStep> {
         let mut delta = delta;
+        let scale = self.data_scale(qp);
         let mut solved: Option<Solved> = None;
         for _ in 0..max_sets {
             let Some((d, z, shift)) = self.equality_step(qp, active, delta, max_delta) else {
@@ -166,8 +167,7 @@ impl ActiveSetKkt {
                 // solved, with the most violated row not yet tried joining it alone (the
                 // step of a primal active-set method) and the negative multipliers leaving.
                 let Solved { set: last, d, z, tried } = solved.as_mut()?;
-                let margin = tolerance * (1.0 + z.iter().fold(0.0f64, |m, v| m.max(v.abs())));
-                let mut next = self.identify(qp, d, z, margin);
+                let mut next = self.identify(qp, d, z, dual_tolerance(tolerance, z));
                 let joining: Vec<usize> = (0..self.rows).filter(|&r| next[r] && !last[r]).collect();
                 let pick = joining
                     .iter()
@@ -180,13 +180,11 @@ impl ActiveSetKkt {
                 continue;
             };
             delta = shift;
-            let scale = 1.0 + qp.q[..self.n].iter().chain(&qp.b[..self.rows]).fold(0.0f64, |m, v| m.max(v.abs()));
             // The margin no wider than the sign test of `holds`: a row kept for a multiplier
             // negative within the margin but beyond that test would name a set that never
             // holds (on `goal_90`, five Clarabel QPs in a row over multipliers of −2e-8
             // against a test of 1e-9).
-            let dual = tolerance * (1.0 + z.iter().fold(0.0f64, |m, v| m.max(v.abs())));
-            let next = self.identify(qp, &d, &z, (tolerance * scale).min(dual));
+            let next = self.identify(qp, &d, &z, (tolerance * scale).min(dual_tolerance(tolerance, &z)));
             if next == *active && self.holds(qp, active, &d, &z, delta, tolerance) {
                 return Some(ActiveSetStep { d, z, delta });
             }
@@ -197,6 +195,11 @@ impl ActiveSetKkt {
             *active = next;
         }
         None
+    }
+
+    /// 1 + the size of the QP's data (q and b), which the tolerances on steps and rows scale by.
+    fn data_scale(&self, qp: &StepQp) -> f64 {
+        1.0 + qp.q[..self.n].iter().chain(&qp.b[..self.rows]).fold(0.0f64, |m, v| m.max(v.abs()))
     }
 
     /// How far QP row `row` is violated by the step `d`, relative to the row's size.
@@ -260,7 +263,7 @@ impl ActiveSetKkt {
     fn holds(&self, qp: &StepQp, active: &[bool], d: &[f64], y: &[f64], delta: f64, tolerance: f64) -> bool {
         let a = qp.constraint_matrix();
         let hess = qp.hessian_values();
-        let scale = 1.0 + qp.q[..self.n].iter().chain(&qp.b[..self.rows]).fold(0.0f64, |m, v| m.max(v.abs()));
+        let scale = self.data_scale(qp);
         let mut stationarity: Vec<f64> = qp.q[..self.n].to_vec();
         for (j, s) in stationarity.iter_mut().enumerate() {
             *s += delta * d[j];
@@ -271,7 +274,7 @@ impl ActiveSetKkt {
                 stationarity[c] += hess[k] * d[r];
             }
         }
-        let dual_tolerance = tolerance * (1.0 + y.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+        let dual_tolerance = dual_tolerance(tolerance, y);
         for row in 0..self.rows {
             let ad: f64 = self.by_row[row].iter().map(|&(c, k)| a.nzval[k] * d[c]).sum();
             let slack = qp.b[row] - ad;
@@ -354,6 +357,11 @@ impl ActiveSetKkt {
         }
         r
     }
+}
+
+/// The tolerance on multipliers `z`: `tolerance` relative to their size.
+fn dual_tolerance(tolerance: f64, z: &[f64]) -> f64 {
+    tolerance * (1.0 + z.iter().fold(0.0f64, |m, v| m.max(v.abs())))
 }
 
 #[cfg(test)]
