@@ -32,6 +32,10 @@ use crate::sparse::SymmetricSystem;
 /// Iterative refinement steps at most per EQP solve.
 const REFINEMENTS: usize = 10;
 
+/// Row changes at most in the dual active-set method that follows a primal-dual loop that did
+/// not settle (each one factorisation; a Clarabel QP costs 15–40 of a larger system).
+const DUAL_CHANGES: usize = 30;
+
 /// Where a value of the KKT matrix comes from.
 #[derive(Clone, Copy, Debug)]
 enum Entry {
@@ -53,12 +57,13 @@ pub(crate) struct ActiveSetStep {
     pub delta: f64,
 }
 
-/// The last set of an active-set loop whose EQP solved, its solution, and the rows tried
-/// joining it one at a time.
+/// The last set of an active-set loop whose EQP solved, its solution and shift, and the rows
+/// tried joining it one at a time.
 struct Solved {
     set: Vec<bool>,
     d: Vec<f64>,
     z: Vec<f64>,
+    delta: f64,
     tried: Vec<usize>,
 }
 
@@ -125,14 +130,12 @@ impl ActiveSetKkt {
     /// solution, where one of the pair goes to zero).
     /// Within `margin`, a row on the fence keeps its state.
     pub fn identify(&self, qp: &StepQp, d: &[f64], z: &[f64], margin: f64) -> Vec<bool> {
-        let a = qp.constraint_matrix();
         (0..self.rows)
             .map(|row| {
                 if self.equality[row] {
                     return true;
                 }
-                let ad: f64 = self.by_row[row].iter().map(|&(c, k)| a.nzval[k] * d[c]).sum();
-                let slack = qp.b[row] - ad;
+                let slack = self.slack(qp, d, row);
                 // Held if its multiplier exceeds its slack; a violated row (slack < 0) too.
                 if z[row] != 0.0 { z[row] - slack > -margin } else { slack < -margin }
             })
@@ -147,8 +150,10 @@ impl ActiveSetKkt {
     /// last one needed, whichever is more (raised ×10, from 1e-4, up to `max_delta` until the
     /// system is quasi-definite and solved accurately). A set the step cannot meet (no shift
     /// solves its system) falls back to the last set that solved, the most violated row not
-    /// yet tried joining it alone. `active` ends as the last set tried. `None` when the first
-    /// set cannot be solved, or no set within `max_sets` gives the QP's solution.
+    /// yet tried joining it alone. When the loop does not settle within `max_sets` sets (it
+    /// can cycle: H is not convex and every violated row joins at once), the dual active-set
+    /// method goes on from the last set that solved. `active` ends as the last set tried.
+    /// `None` when the first set cannot be solved, or neither finds the QP's solution.
     pub fn solve(
         &mut self,
         qp: &StepQp,
@@ -166,14 +171,18 @@ impl ActiveSetKkt {
                 // The set holds rows the step cannot meet together: back to the last set that
                 // solved, with the most violated row not yet tried joining it alone (the
                 // step of a primal active-set method) and the negative multipliers leaving.
-                let Solved { set: last, d, z, tried } = solved.as_mut()?;
+                let Solved { set: last, d, z, tried, .. } = solved.as_mut()?;
                 let mut next = self.identify(qp, d, z, dual_tolerance(tolerance, z));
                 let joining: Vec<usize> = (0..self.rows).filter(|&r| next[r] && !last[r]).collect();
                 let pick = joining
                     .iter()
                     .copied()
                     .filter(|r| !tried.contains(r))
-                    .max_by(|&a, &b| self.violation(qp, d, a).total_cmp(&self.violation(qp, d, b)))?;
+                    .max_by(|&a, &b| self.violation(qp, d, a).total_cmp(&self.violation(qp, d, b)));
+                let Some(pick) = pick else {
+                    let from = solved.take()?;
+                    return self.dual_active_set(qp, from, max_delta, tolerance, DUAL_CHANGES, active);
+                };
                 tried.push(pick);
                 joining.iter().filter(|&&r| r != pick).for_each(|&r| next[r] = false);
                 *active = next;
@@ -191,10 +200,170 @@ impl ActiveSetKkt {
             if next == *active {
                 return None;
             }
-            solved = Some(Solved { set: active.clone(), d, z, tried: Vec::new() });
+            solved = Some(Solved { set: active.clone(), d, z, delta, tried: Vec::new() });
             *active = next;
         }
-        None
+        let from = solved.take()?;
+        self.dual_active_set(qp, from, max_delta, tolerance, DUAL_CHANGES, active)
+    }
+
+    /// Goldfarb & Idnani's dual active-set method on the QP with H + δI, from a set whose EQP
+    /// solved: the negative multipliers leave one at a time, then the most violated row joins,
+    /// its multiplier raised from zero along the direction that keeps the set's rows active
+    /// and stationarity, until the row holds or an active row's multiplier reaches zero (that
+    /// row leaves, and the joining row goes on). Each change keeps the iterate dual feasible,
+    /// so unlike the primal-dual loop it does not cycle, as long as H + δI is positive
+    /// definite on the set's null space; where a row leaving makes the factorisation show it
+    /// is not, δ is raised ×10 (up to `max_delta`) and the method starts again from that
+    /// set's EQP. `active` ends as the last set; `None` after `max_changes` changes, or when
+    /// the QP's rows contradict.
+    fn dual_active_set(
+        &mut self,
+        qp: &StepQp,
+        from: Solved,
+        max_delta: f64,
+        tolerance: f64,
+        max_changes: usize,
+        active: &mut Vec<bool>,
+    ) -> Option<ActiveSetStep> {
+        let (n, rows) = (self.n, self.rows);
+        let Solved { mut set, mut d, mut z, mut delta, .. } = from;
+        let scale = self.data_scale(qp);
+        let a = qp.constraint_matrix();
+        let mut changes = 0;
+        // Each change mends at most one violated row or negative multiplier: a start with more
+        // than half the budget of them seldom gets there (on `changes_4`, 29–175 of them and
+        // every attempt failing after 30 changes; on the bench, most of those below 15 held).
+        let dual_tol = dual_tolerance(tolerance, &z);
+        let wrong = (0..rows)
+            .filter(|&r| {
+                if set[r] { !self.equality[r] && z[r] < -dual_tol } else { self.slack(qp, &d, r) < -tolerance * scale }
+            })
+            .count();
+        if 2 * wrong > max_changes {
+            return None;
+        }
+        let mut factorised = self.factorise(qp, &set, delta);
+        'restart: loop {
+            // The set's EQP at this δ, after a rise of δ.
+            while !factorised {
+                if delta >= max_delta {
+                    return None;
+                }
+                delta = if delta == 0.0 { 1e-4 } else { (delta * 10.0).min(max_delta) };
+                factorised = self.factorise(qp, &set, delta);
+                if factorised {
+                    (d, z) = self.set_step(qp, &set)?;
+                }
+            }
+            // Dual feasibility: the most negative multiplier leaves, one at a time.
+            loop {
+                let tol = dual_tolerance(tolerance, &z);
+                let leaving = (0..rows)
+                    .filter(|&r| set[r] && !self.equality[r] && z[r] < -tol)
+                    .min_by(|&i, &j| z[i].total_cmp(&z[j]));
+                let Some(i) = leaving else { break };
+                changes += 1;
+                if changes > max_changes {
+                    return None;
+                }
+                set[i] = false;
+                factorised = self.factorise(qp, &set, delta);
+                if !factorised {
+                    continue 'restart;
+                }
+                (d, z) = self.set_step(qp, &set)?;
+            }
+            let mut joining: Option<(usize, f64)> = None;
+            loop {
+                let (r, t_r) = match joining {
+                    Some(j) => j,
+                    None => {
+                        let pick = (0..rows)
+                            .filter(|&r| !set[r] && self.slack(qp, &d, r) < -tolerance * scale)
+                            .max_by(|&i, &j| self.violation(qp, &d, i).total_cmp(&self.violation(qp, &d, j)));
+                        match pick {
+                            Some(r) => (r, 0.0),
+                            None => break 'restart,
+                        }
+                    }
+                };
+                changes += 1;
+                if changes > max_changes {
+                    return None;
+                }
+                // How d and the set's multipliers move per unit of the joining row's multiplier.
+                let mut rhs = vec![0.0; n + rows];
+                for &(c, k) in &self.by_row[r] {
+                    rhs[c] -= a.nzval[k];
+                }
+                let direction = self.refined_solve(&rhs, &set).ok()?;
+                let (p, q) = direction.split_at(n);
+                let (ap, row_size) = self.by_row[r]
+                    .iter()
+                    .fold((0.0, 0.0f64), |(ap, size), &(c, k)| (ap + a.nzval[k] * p[c], size.max(a.nzval[k].abs())));
+                // −a_rᵀp is a_r's curvature-weighted norm on the set's null space: (near) zero
+                // when the row depends on the set's rows.
+                let t_full = if -ap > 1e-12 * (1.0 + row_size * row_size) {
+                    (-self.slack(qp, &d, r)).max(0.0) / -ap
+                } else {
+                    f64::INFINITY
+                };
+                let leaving = (0..rows)
+                    .filter(|&i| set[i] && !self.equality[i] && q[i] < 0.0)
+                    .map(|i| (i, z[i].max(0.0) / -q[i]))
+                    .min_by(|x, y| x.1.total_cmp(&y.1));
+                let (t, leaves) = match leaving {
+                    Some((i, t_dual)) if t_dual < t_full => (t_dual, Some(i)),
+                    _ if t_full.is_finite() => (t_full, None),
+                    // The row depends on the set's and no multiplier can make room: the QP's
+                    // rows contradict.
+                    _ => return None,
+                };
+                d.iter_mut().zip(p).for_each(|(x, p)| *x += t * p);
+                (0..rows).filter(|&i| set[i]).for_each(|i| z[i] += t * q[i]);
+                match leaves {
+                    Some(i) => {
+                        set[i] = false;
+                        z[i] = 0.0;
+                        joining = Some((r, t_r + t));
+                    }
+                    None => {
+                        set[r] = true;
+                        z[r] = t_r + t;
+                        joining = None;
+                    }
+                }
+                factorised = self.factorise(qp, &set, delta);
+                if !factorised {
+                    continue 'restart;
+                }
+            }
+        }
+        // The updates accumulate rounding: the set's EQP solved afresh is the step.
+        let (d, z) = self.set_step(qp, &set)?;
+        let held = self.holds(qp, &set, &d, &z, delta, tolerance);
+        *active = set;
+        held.then_some(ActiveSetStep { d, z, delta })
+    }
+
+    /// The EQP's step and QP duals on `set` with the system as last factorised.
+    fn set_step(&mut self, qp: &StepQp, set: &[bool]) -> Option<(Vec<f64>, Vec<f64>)> {
+        let (n, rows) = (self.n, self.rows);
+        let mut rhs = vec![0.0; n + rows];
+        rhs[..n].iter_mut().zip(&qp.q[..n]).for_each(|(r, q)| *r = -q);
+        for row in (0..rows).filter(|&r| set[r]) {
+            rhs[n + row] = qp.b[row];
+        }
+        let solution = self.refined_solve(&rhs, set).ok()?;
+        let (d, z) = solution.split_at(n);
+        Some((d.to_vec(), z.to_vec()))
+    }
+
+    /// b − a·d of QP row `row`: negative where the step violates it.
+    fn slack(&self, qp: &StepQp, d: &[f64], row: usize) -> f64 {
+        let a = qp.constraint_matrix();
+        qp.b[row] - self.by_row[row].iter().map(|&(c, k)| a.nzval[k] * d[c]).sum::<f64>()
     }
 
     /// 1 + the size of the QP's data (q and b), which the tolerances on steps and rows scale by.
@@ -276,8 +445,7 @@ impl ActiveSetKkt {
         }
         let dual_tolerance = dual_tolerance(tolerance, y);
         for row in 0..self.rows {
-            let ad: f64 = self.by_row[row].iter().map(|&(c, k)| a.nzval[k] * d[c]).sum();
-            let slack = qp.b[row] - ad;
+            let slack = self.slack(qp, d, row);
             if active[row] {
                 if slack.abs() > tolerance * scale || (!self.equality[row] && y[row] < -dual_tolerance) {
                     return false;
@@ -328,7 +496,7 @@ impl ActiveSetKkt {
         for _ in 0..REFINEMENTS {
             let mut correction = self.residual(&solution, rhs, active);
             let worst = correction.iter().fold(0.0f64, |m, r| m.max(r.abs()));
-            if worst <= 1e-14 * size {
+            if worst <= 1e-12 * size {
                 return Ok(solution);
             }
             self.system.factor.solve(&mut correction);
@@ -394,6 +562,44 @@ mod tests {
         assert_eq!(active, vec![false]);
         assert!((step.d[0] - 30.0).abs() < 1e-9, "{:?}", step.d);
         assert!(step.z.iter().all(|z| *z == 0.0), "{:?}", step.z);
+    }
+
+    residual!(linear Sum, |x| [x[0] + x[1]]);
+
+    /// min ½‖d − 30‖² over two variables s.t. d₀ ≤ 1, d₀ + d₁ ≤ 3, d₁ ≤ 10 and d₀ ≥ 0, from
+    /// the set {d₀ ≥ 0} with one primal-dual set allowed, so that the dual active-set method
+    /// does the work: d₀ ≥ 0 has a negative multiplier and leaves; then the rows join, most
+    /// violated first, multipliers kept non-negative, until the solution d = (1, 2) with
+    /// multipliers 1 and 28 on the first two rows.
+    #[test]
+    fn the_dual_active_set_method_finds_the_solution_the_primal_dual_loop_did_not_reach() {
+        let mut b = ProblemBuilder::new();
+        let x = b.add_variables("x", &[f64::NEG_INFINITY; 2], &[f64::INFINITY; 2], &[0.0; 2]);
+        b.add_cost("distance0", &[x.at(0)], Distance);
+        b.add_cost("distance1", &[x.at(1)], Distance);
+        b.add_constraint("once", &[x.at(0)], &[f64::NEG_INFINITY], &[1.0], Position);
+        b.add_constraint("sum", &[x.at(0), x.at(1)], &[f64::NEG_INFINITY], &[3.0], Sum);
+        b.add_constraint("cap", &[x.at(1)], &[f64::NEG_INFINITY], &[10.0], Position);
+        b.add_constraint("floor", &[x.at(0)], &[0.0], &[f64::INFINITY], Position);
+        let problem = b.build().expect("problem");
+        let mut qp = StepQp::new(&problem, false, false, 1e-10, 200, false).expect("QP");
+        qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
+        qp.set_jacobian(&[1.0; 5]);
+        qp.set_point(&problem, &[-30.0, -30.0], &[0.0; 4], &[0.0; 2], 0.0);
+        let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
+        let mut active = vec![false, false, false, true];
+        let step = kkt.solve(&qp, &mut active, 0.0, 1e4, 1e-9, 1).expect("the dual method reaches the solution");
+        assert_eq!(active, vec![true, true, false, false]);
+        assert!((step.d[0] - 1.0).abs() < 1e-9 && (step.d[1] - 2.0).abs() < 1e-9, "{:?}", step.d);
+        let expected = [1.0, 28.0, 0.0, 0.0];
+        assert!(step.z.iter().zip(expected).all(|(z, e)| (z - e).abs() < 1e-6), "{:?}", step.z);
+        // With a budget smaller than twice the start's violated rows and negative multipliers
+        // (three), no attempt and no step: the caller goes to Clarabel.
+        let mut active = vec![false, false, false, true];
+        let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
+        let first = kkt.equality_step(&qp, &active, 0.0, 1e4).expect("the first set solves");
+        let from = Solved { set: active.clone(), d: first.0, z: first.1, delta: first.2, tried: Vec::new() };
+        assert!(kkt.dual_active_set(&qp, from, 1e4, 1e-9, 2, &mut active).is_none());
     }
 
     /// min ½d² − 30d s.t. d ≤ 1 and 2d ≤ 2.5: from the empty set both rows are violated and
