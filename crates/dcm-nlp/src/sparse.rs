@@ -13,6 +13,10 @@ pub(crate) struct SymmetricSystem<S> {
     pub sources: Vec<(usize, S)>,
     pub factor: QDLDLFactorisation<f64>,
     all_entries: Vec<usize>,
+    /// The values `factor` holds and what their factorisation returned: the same values again
+    /// (an SQP step's second-order correction on the step's own set and shift) are not
+    /// factorised twice.
+    factored: Option<(Vec<f64>, Option<usize>)>,
 }
 
 impl<S: Copy> SymmetricSystem<S> {
@@ -43,14 +47,29 @@ impl<S: Copy> SymmetricSystem<S> {
             .build()
             .map_err(|e| format!("factorisation settings: {e}"))?;
         let factor = QDLDLFactorisation::new(&matrix, Some(settings)).map_err(|e| format!("KKT pattern: {e}"))?;
-        Ok(Self { matrix, sources, factor, all_entries: (0..nnz).collect() })
+        Ok(Self { matrix, sources, factor, all_entries: (0..nnz).collect(), factored: None })
     }
 
     /// Factorises the values in `matrix`: the number of positive pivots, or `None` when a
     /// pivot is zero or not finite.
     pub fn factorise(&mut self) -> Option<usize> {
+        if let Some((values, positive)) = &self.factored
+            && *values == self.matrix.nzval
+        {
+            return *positive;
+        }
         self.factor.update_values(&self.all_entries, &self.matrix.nzval);
-        self.factor.refactor().ok()?;
-        self.factor.D.iter().all(|d| *d != 0.0 && d.is_finite()).then(|| self.factor.positive_inertia())
+        let positive = match self.factor.refactor() {
+            Ok(()) => self.factor.D.iter().all(|d| *d != 0.0 && d.is_finite()).then(|| self.factor.positive_inertia()),
+            Err(_) => None,
+        };
+        match &mut self.factored {
+            Some((values, last)) => {
+                values.copy_from_slice(&self.matrix.nzval);
+                *last = positive;
+            }
+            None => self.factored = Some((self.matrix.nzval.clone(), positive)),
+        }
+        positive
     }
 }
