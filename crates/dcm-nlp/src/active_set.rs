@@ -512,16 +512,24 @@ impl ActiveSetKkt {
         let mut r = rhs.to_vec();
         let m = &self.system.matrix;
         for col in 0..m.n {
+            let x = solution[col];
+            let mut from_column = 0.0;
             for k in m.colptr[col]..m.colptr[col + 1] {
-                let (row, mut v) = (m.rowval[k], m.nzval[k]);
-                if row == col && row >= self.n && active[row - self.n] {
-                    v = 0.0;
-                }
-                r[row] -= v * solution[col];
-                if row != col {
-                    r[col] -= v * solution[row];
-                }
+                let (row, v) = (m.rowval[k], m.nzval[k]);
+                r[row] -= v * x;
+                from_column += v * solution[row];
             }
+            // The upper triangle's entries of this column, mirrored: all but the diagonal,
+            // which the first pass counted already (the last entry of a sorted column).
+            let diagonal = m.colptr[col + 1] > m.colptr[col] && m.rowval[m.colptr[col + 1] - 1] == col;
+            if diagonal {
+                from_column -= m.nzval[m.colptr[col + 1] - 1] * x;
+            }
+            r[col] -= from_column;
+        }
+        // K holds −δ_c on the active rows' diagonal; the system refined against has none.
+        for (row, _) in active.iter().enumerate().filter(|(_, a)| **a) {
+            r[self.n + row] -= self.row_regularisation * solution[self.n + row];
         }
         r
     }

@@ -235,49 +235,78 @@ fn hessian_layout(
     augmented: bool,
 ) -> HessianLayout {
     let cols = layout.columns();
-    let mut keys: std::collections::BTreeMap<(usize, usize), usize> = std::collections::BTreeMap::new();
-    for (&r, &c) in problem.hess_rows.iter().zip(&problem.hess_cols) {
-        keys.insert((c, r), 0);
-    }
+    // Every source's (column, row): the Hessian's nonzeros first, then the augmentation's.
+    let mut entries: Vec<(usize, usize)> =
+        problem.hess_rows.iter().zip(&problem.hess_cols).map(|(&r, &c)| (c, r)).collect();
+    let hessian_entries = entries.len();
     // Terms of the augmentation: per equality row, every pair of its Jacobian nonzeros; per
     // variable, its diagonal. (Inequality rows stay out of the pattern: every pair they
     // added would make the KKT system denser.) Which rows and variables take part is
     // decided per composition.
-    let mut jtj_pairs: Vec<((usize, usize), usize, usize, Member)> = Vec::new();
+    let mut jtj_terms: Vec<(usize, usize, Member)> = Vec::new();
     if augmented {
         for &i in &layout.eq_rows {
             let row = &by_row[i];
             for &(c1, k1) in row {
                 for &(c2, k2) in row {
                     if c1 <= c2 {
-                        keys.insert((c2, c1), 0);
-                        jtj_pairs.push(((c2, c1), k1, k2, Member::Row(i)));
+                        entries.push((c2, c1));
+                        jtj_terms.push((k1, k2, Member::Row(i)));
                     }
                 }
             }
         }
         for j in 0..layout.n {
-            keys.insert((j, j), 0);
-            jtj_pairs.push(((j, j), usize::MAX, usize::MAX, Member::Variable(j)));
+            entries.push((j, j));
+            jtj_terms.push((usize::MAX, usize::MAX, Member::Variable(j)));
         }
     }
-    let ordered: Vec<(usize, usize)> = keys.keys().copied().collect();
-    for (k, key) in ordered.iter().enumerate() {
-        keys.insert(*key, k);
-    }
-    let mut colptr = vec![0usize; cols + 1];
-    for &(c, _) in &ordered {
-        colptr[c + 1] += 1;
+    // The pattern by columns (a counting sort: the Gram pairs of a transcription number in
+    // the hundred thousands), each column's rows sorted and merged; where each entry lands.
+    let mut start = vec![0usize; cols + 1];
+    for &(c, _) in &entries {
+        start[c + 1] += 1;
     }
     for c in 0..cols {
-        colptr[c + 1] += colptr[c];
+        start[c + 1] += start[c];
     }
-    let rowval: Vec<usize> = ordered.iter().map(|&(_, r)| r).collect();
+    let mut next = start.clone();
+    let mut by_column = vec![0usize; entries.len()];
+    for (e, &(c, _)) in entries.iter().enumerate() {
+        by_column[next[c]] = e;
+        next[c] += 1;
+    }
+    let mut colptr = vec![0usize; cols + 1];
+    let mut rowval = Vec::new();
+    let mut position = vec![0usize; entries.len()];
+    let mut p_diagonal = vec![usize::MAX; layout.n];
+    for c in 0..cols {
+        let column = &mut by_column[start[c]..start[c + 1]];
+        column.sort_unstable_by_key(|&e| entries[e].1);
+        let mut last = None;
+        for &e in column.iter() {
+            let r = entries[e].1;
+            if last != Some(r) {
+                rowval.push(r);
+                last = Some(r);
+                if r == c && c < layout.n {
+                    p_diagonal[c] = rowval.len() - 1;
+                }
+            }
+            position[e] = rowval.len() - 1;
+        }
+        colptr[c + 1] = rowval.len();
+    }
+    let nonzeros = rowval.len();
     HessianLayout {
-        p: CscMatrix::new(cols, cols, colptr, rowval, vec![0.0; ordered.len()]),
-        hess_to_p: problem.hess_rows.iter().zip(&problem.hess_cols).map(|(&r, &c)| keys[&(c, r)]).collect(),
-        jtj: jtj_pairs.into_iter().map(|(key, k1, k2, member)| (keys[&key], k1, k2, member)).collect(),
-        p_diagonal: (0..layout.n).map(|j| keys[&(j, j)]).collect(),
+        hess_to_p: position[..hessian_entries].to_vec(),
+        jtj: jtj_terms
+            .into_iter()
+            .enumerate()
+            .map(|(t, (k1, k2, member))| (position[hessian_entries + t], k1, k2, member))
+            .collect(),
+        p_diagonal,
+        p: CscMatrix::new(cols, cols, colptr, rowval, vec![0.0; nonzeros]),
     }
 }
 
