@@ -215,8 +215,9 @@ impl ActiveSetKkt {
     /// so unlike the primal-dual loop it does not cycle, as long as H + δI is positive
     /// definite on the set's null space; where a row leaving makes the factorisation show it
     /// is not, δ is raised ×10 (up to `max_delta`) and the method starts again from that
-    /// set's EQP. `active` ends as the last set; `None` after `max_changes` changes, or when
-    /// the QP's rows contradict.
+    /// set's EQP. `active` ends as the last set; `None` after `max_changes` changes, when the
+    /// QP's rows contradict, or at once when the start has more than `max_changes / 2`
+    /// violated rows and negative multipliers (each change mends at most one).
     fn dual_active_set(
         &mut self,
         qp: &StepQp,
