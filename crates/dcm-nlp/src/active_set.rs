@@ -179,10 +179,8 @@ impl ActiveSetKkt {
                     .copied()
                     .filter(|r| !tried.contains(r))
                     .max_by(|&a, &b| self.violation(qp, d, a).total_cmp(&self.violation(qp, d, b)));
-                let Some(pick) = pick else {
-                    let from = solved.take()?;
-                    return self.dual_active_set(qp, from, max_delta, tolerance, DUAL_CHANGES, active);
-                };
+                // Every row tried: the dual method takes over, as after a loop that did not settle.
+                let Some(pick) = pick else { break };
                 tried.push(pick);
                 joining.iter().filter(|&&r| r != pick).for_each(|&r| next[r] = false);
                 *active = next;
@@ -300,9 +298,8 @@ impl ActiveSetKkt {
                 }
                 let direction = self.refined_solve(&rhs, &set).ok()?;
                 let (p, q) = direction.split_at(n);
-                let (ap, row_size) = self.by_row[r]
-                    .iter()
-                    .fold((0.0, 0.0f64), |(ap, size), &(c, k)| (ap + a.nzval[k] * p[c], size.max(a.nzval[k].abs())));
+                let ap: f64 = self.by_row[r].iter().map(|&(c, k)| a.nzval[k] * p[c]).sum();
+                let row_size = self.row_size(qp, r);
                 // −a_rᵀp is a_r's curvature-weighted norm on the set's null space: (near) zero
                 // when the row depends on the set's rows.
                 let t_full = if -ap > 1e-12 * (1.0 + row_size * row_size) {
@@ -350,15 +347,21 @@ impl ActiveSetKkt {
 
     /// The EQP's step and QP duals on `set` with the system as last factorised.
     fn set_step(&mut self, qp: &StepQp, set: &[bool]) -> Option<(Vec<f64>, Vec<f64>)> {
-        let (n, rows) = (self.n, self.rows);
-        let mut rhs = vec![0.0; n + rows];
+        let rhs = self.eqp_rhs(qp, set);
+        let solution = self.refined_solve(&rhs, set).ok()?;
+        let (d, z) = solution.split_at(self.n);
+        Some((d.to_vec(), z.to_vec()))
+    }
+
+    /// The EQP's right-hand side on `set`: −q, and b on the set's rows.
+    fn eqp_rhs(&self, qp: &StepQp, set: &[bool]) -> Vec<f64> {
+        let n = self.n;
+        let mut rhs = vec![0.0; n + self.rows];
         rhs[..n].iter_mut().zip(&qp.q[..n]).for_each(|(r, q)| *r = -q);
-        for row in (0..rows).filter(|&r| set[r]) {
+        for row in (0..self.rows).filter(|&r| set[r]) {
             rhs[n + row] = qp.b[row];
         }
-        let solution = self.refined_solve(&rhs, set).ok()?;
-        let (d, z) = solution.split_at(n);
-        Some((d.to_vec(), z.to_vec()))
+        rhs
     }
 
     /// b − a·d of QP row `row`: negative where the step violates it.
@@ -374,11 +377,13 @@ impl ActiveSetKkt {
 
     /// How far QP row `row` is violated by the step `d`, relative to the row's size.
     fn violation(&self, qp: &StepQp, d: &[f64], row: usize) -> f64 {
+        -self.slack(qp, d, row) / self.row_size(qp, row).max(1e-12)
+    }
+
+    /// The largest coefficient of QP row `row`.
+    fn row_size(&self, qp: &StepQp, row: usize) -> f64 {
         let a = qp.constraint_matrix();
-        let (ad, size) = self.by_row[row]
-            .iter()
-            .fold((0.0, 0.0f64), |(ad, size), &(c, k)| (ad + a.nzval[k] * d[c], size.max(a.nzval[k].abs())));
-        (ad - qp.b[row]) / size.max(1e-12)
+        self.by_row[row].iter().fold(0.0f64, |size, &(_, k)| size.max(a.nzval[k].abs()))
     }
 
     /// The EQP's step and QP duals on `active` (zero off it), with the δ that made the system
@@ -392,18 +397,14 @@ impl ActiveSetKkt {
         delta: f64,
         max_delta: f64,
     ) -> Option<(Vec<f64>, Vec<f64>, f64)> {
-        let (n, rows) = (self.n, self.rows);
+        let n = self.n;
         // δ from a third of the last one that was needed (IPOPT's κ_w⁻) when that is more,
         // raised from 1e-4 ×10.
         let mut delta = delta.max(self.last_delta / 3.0).min(max_delta);
         let mut last_residual = f64::INFINITY;
         let solution = loop {
             if self.factorise(qp, active, delta) {
-                let mut rhs = vec![0.0; n + rows];
-                rhs[..n].iter_mut().zip(&qp.q[..n]).for_each(|(r, q)| *r = -q);
-                for row in (0..rows).filter(|&r| active[r]) {
-                    rhs[n + row] = qp.b[row];
-                }
+                let rhs = self.eqp_rhs(qp, active);
                 // A quasi-definite system can still be too ill-conditioned for LDLᵀ without
                 // pivoting: then it counts as failed, and δ goes up while that helps.
                 let residual = match self.refined_solve(&rhs, active) {
