@@ -20,6 +20,12 @@
 //! no difference on the bench or the whole paths — the same iterations for ρ = 0 and 1 — and
 //! makes the system denser: it is left out.)
 //!
+//! Between the sets one `solve` tries (the QP's data unchanged), the rows that changed since
+//! the last factorisation border it (a Schur complement of at most `SCHUR_ROWS` rows) instead of
+//! a factorisation afresh: the same steps, a few per cent fewer instructions on the bench
+//! (QDLDL factorises this system in about seven times a solve's time, and each changed row
+//! costs a solve).
+//!
 //! The solution is used only when it is the QP's: the inactive rows hold, the active
 //! inequalities' multipliers are not negative, and the residuals of the system are small.
 //! Otherwise the caller solves the QP with Clarabel, and that solution names the next
@@ -32,9 +38,15 @@ use crate::sparse::SymmetricSystem;
 /// Iterative refinement steps at most per EQP solve.
 const REFINEMENTS: usize = 10;
 
+/// Rows at most changed from the factorised set before the system is factorised afresh: each
+/// one costs a solve with the factor when it changes and a dense column in every later solve.
+const SCHUR_ROWS: usize = 24;
+
 /// Row changes at most in the dual active-set method that follows a primal-dual loop that did
-/// not settle (each one factorisation; a Clarabel QP costs 15–40 of a larger system).
-const DUAL_CHANGES: usize = 30;
+/// not settle (each one a solve with the last factorisation, and a factorisation every
+/// `SCHUR_ROWS` rows; a Clarabel QP costs 15–40 factorisations of a larger system). 60 against
+/// 30: fewer Clarabel QPs on the bench and `rotate_ball_bimanual` (docs/nlp.md).
+const DUAL_CHANGES: usize = 60;
 
 /// Where a value of the KKT matrix comes from.
 #[derive(Clone, Copy, Debug)]
@@ -67,6 +79,42 @@ struct Solved {
     tried: Vec<usize>,
 }
 
+/// The rows changed since the system was last factorised (on `base`, at `delta`), as a border
+/// of that factorisation: the solution on the current set is the bordered system's, through the
+/// dense Schur complement S = D − Vᵀ K_B⁻¹ V of the border (Gill, Murray, Saunders & Wright's
+/// Schur-complement update for active-set QP). A joining row's border column is its row of A
+/// (its old, decoupled slot held at zero), a leaving row's the unit vector on its slot (its
+/// multiplier held at zero, its equation absorbed). By Haynsworth, the current system's
+/// positive pivots are the base's plus S's, less one per leaving row.
+struct SchurUpdate {
+    base: Vec<bool>,
+    delta: f64,
+    /// The changed rows, in the order they changed, and whether each joins.
+    rows: Vec<(usize, bool)>,
+    /// A joining row's nonzeros (column, value); none for a leaving row.
+    entries: Vec<Vec<(usize, f64)>>,
+    /// K_B⁻¹ v per changed row.
+    columns: Vec<Vec<f64>>,
+    /// S's LDLᵀ without pivoting, in the rows' order: L row-major below the diagonal, and D.
+    l: Vec<f64>,
+    d: Vec<f64>,
+}
+
+impl SchurUpdate {
+    /// No rows changed from `base`, factorised at `delta`.
+    fn fresh(base: &[bool], delta: f64) -> Self {
+        Self {
+            base: base.to_vec(),
+            delta,
+            rows: Vec::new(),
+            entries: Vec::new(),
+            columns: Vec::new(),
+            l: Vec::new(),
+            d: Vec::new(),
+        }
+    }
+}
+
 /// The KKT system of the EQP over every QP row, with the pattern of every row fixed once, so
 /// that a different active set is only different values.
 pub(crate) struct ActiveSetKkt {
@@ -83,6 +131,9 @@ pub(crate) struct ActiveSetKkt {
     hessian_pattern: Vec<(usize, usize)>,
     /// The shift δ of the last system that was quasi-definite.
     last_delta: f64,
+    /// The last factorisation that was quasi-definite and the rows changed since (within one
+    /// `solve`: the QP's data are the same).
+    update: Option<SchurUpdate>,
 }
 
 impl ActiveSetKkt {
@@ -122,6 +173,7 @@ impl ActiveSetKkt {
             row_regularisation: 1e-8,
             hessian_pattern: problem.hess_rows.iter().copied().zip(problem.hess_cols.iter().copied()).collect(),
             last_delta: 0.0,
+            update: None,
         })
     }
 
@@ -166,6 +218,8 @@ impl ActiveSetKkt {
         let mut delta = delta;
         let scale = self.data_scale(qp);
         let mut solved: Option<Solved> = None;
+        // The QP's Hessian and rows may have changed since the last call.
+        self.update = None;
         for _ in 0..max_sets {
             let Some((d, z, shift)) = self.equality_step(qp, active, delta, max_delta) else {
                 // The set holds rows the step cannot meet together: back to the last set that
@@ -484,7 +538,124 @@ impl ActiveSetKkt {
                 Entry::Row(..) => 0.0,
             };
         }
-        self.system.factorise() == Some(self.n)
+        if let Some(update) = &self.update
+            && update.delta == delta
+        {
+            let changed = (0..self.rows).filter(|&r| active[r] != update.base[r]).count();
+            if changed <= SCHUR_ROWS
+                && let Some(quasi_definite) = self.bordered(qp, active)
+            {
+                return quasi_definite;
+            }
+        }
+        let quasi_definite = self.system.factorise() == Some(self.n);
+        self.update = quasi_definite.then(|| SchurUpdate::fresh(active, delta));
+        quasi_definite
+    }
+
+    /// The factorised system bordered by the rows `active` changes from its base: whether the
+    /// system on `active` is quasi-definite, `None` when S has a pivot too small to trust
+    /// (then the system is factorised afresh).
+    fn bordered(&mut self, qp: &StepQp, active: &[bool]) -> Option<bool> {
+        let (n, dim) = (self.n, self.n + self.rows);
+        let a = qp.constraint_matrix();
+        let mut update = self.update.take()?;
+        // Rows back in their base state leave the border; newly changed rows join it.
+        let old = (update.rows.len(), std::mem::take(&mut update.rows), std::mem::take(&mut update.entries));
+        let old_columns = std::mem::take(&mut update.columns);
+        for (((row, joins), entries), column) in old.1.into_iter().zip(old.2).zip(old_columns) {
+            if active[row] != update.base[row] {
+                update.rows.push((row, joins));
+                update.entries.push(entries);
+                update.columns.push(column);
+            }
+        }
+        for row in 0..self.rows {
+            if active[row] != update.base[row] && !update.rows.iter().any(|&(r, _)| r == row) {
+                let joins = active[row];
+                let mut column = vec![0.0; dim];
+                let entries: Vec<(usize, f64)> =
+                    if joins { self.by_row[row].iter().map(|&(c, k)| (c, a.nzval[k])).collect() } else { Vec::new() };
+                if joins {
+                    entries.iter().for_each(|&(c, v)| column[c] = v);
+                } else {
+                    column[n + row] = 1.0;
+                }
+                self.system.factor.solve(&mut column);
+                update.rows.push((row, joins));
+                update.entries.push(entries);
+                update.columns.push(column);
+            }
+        }
+        // S = D − Vᵀ K_B⁻¹ V and its LDLᵀ.
+        let k = update.rows.len();
+        let mut schur = vec![0.0; k * k];
+        for (i, (&(row, joins), entries)) in update.rows.iter().zip(&update.entries).enumerate() {
+            for j in 0..=i {
+                let column = &update.columns[j];
+                let vtu =
+                    if joins { entries.iter().map(|&(c, v)| v * column[c]).sum::<f64>() } else { column[n + row] };
+                let diagonal = if i == j && joins { -self.row_regularisation } else { 0.0 };
+                schur[i * k + j] = diagonal - vtu;
+            }
+        }
+        let size = (0..k).fold(1.0f64, |m, i| m.max(schur[i * k + i].abs()));
+        let (mut l, mut d) = (vec![0.0; k * k], vec![0.0; k]);
+        for i in 0..k {
+            for j in 0..i {
+                let sum: f64 = (0..j).map(|p| l[i * k + p] * l[j * k + p] * d[p]).sum();
+                l[i * k + j] = (schur[i * k + j] - sum) / d[j];
+            }
+            d[i] = schur[i * k + i] - (0..i).map(|p| l[i * k + p] * l[i * k + p] * d[p]).sum::<f64>();
+            if !d[i].is_finite() || d[i].abs() <= 1e-12 * size {
+                return None;
+            }
+        }
+        let positive = d.iter().filter(|v| **v > 0.0).count();
+        let leaving = update.rows.iter().filter(|(_, joins)| !joins).count();
+        (update.l, update.d) = (l, d);
+        self.update = Some(update);
+        // The base was quasi-definite (n positive pivots): so is this system when S's positive
+        // pivots are the leaving rows'.
+        Some(positive == leaving)
+    }
+
+    /// x ← K⁻¹ x for the system on the current set: the factor's solve, through the border of
+    /// the rows changed since it was factorised.
+    fn apply_inverse(&mut self, x: &mut [f64]) {
+        let Some(update) = self.update.as_ref().filter(|u| !u.rows.is_empty()) else {
+            self.system.factor.solve(x);
+            return;
+        };
+        let (n, k) = (self.n, update.rows.len());
+        let rhs: Vec<f64> = update.rows.iter().map(|&(row, _)| x[n + row]).collect();
+        update.rows.iter().for_each(|&(row, _)| x[n + row] = 0.0);
+        self.system.factor.solve(x);
+        // w = S⁻¹ (s − Vᵀ z), s the joining rows' right-hand sides.
+        let mut w: Vec<f64> = update
+            .rows
+            .iter()
+            .zip(&update.entries)
+            .zip(&rhs)
+            .map(
+                |((&(row, joins), entries), &r)| {
+                    if joins { r - entries.iter().map(|&(c, v)| v * x[c]).sum::<f64>() } else { -x[n + row] }
+                },
+            )
+            .collect();
+        for i in 0..k {
+            w[i] -= (0..i).map(|p| update.l[i * k + p] * w[p]).sum::<f64>();
+        }
+        w.iter_mut().zip(&update.d).for_each(|(w, d)| *w /= d);
+        for i in (0..k).rev() {
+            w[i] -= (i + 1..k).map(|p| update.l[p * k + i] * w[p]).sum::<f64>();
+        }
+        for (column, wi) in update.columns.iter().zip(&w) {
+            x.iter_mut().zip(column).for_each(|(x, c)| *x -= c * wi);
+        }
+        for ((&(row, joins), wi), r) in update.rows.iter().zip(&w).zip(&rhs) {
+            x[n + row] = if joins { *wi } else { -r };
+        }
     }
 
     /// The solution of the system as factorised for `rhs`, refined against the system without
@@ -492,8 +663,22 @@ impl ActiveSetKkt {
     /// when the refinement brings the residual down to 1e-10 of the data, else the residual
     /// left (infinite when it is not finite).
     fn refined_solve(&mut self, rhs: &[f64], active: &[bool]) -> Result<Vec<f64>, f64> {
+        let solved = self.refined_solve_once(rhs, active);
+        // A border can lose the accuracy the factorisation of the set itself has.
+        if solved.is_err() && self.update.as_ref().is_some_and(|u| !u.rows.is_empty()) {
+            let delta = self.update.as_ref().map_or(0.0, |u| u.delta);
+            let quasi_definite = self.system.factorise() == Some(self.n);
+            self.update = quasi_definite.then(|| SchurUpdate::fresh(active, delta));
+            if quasi_definite {
+                return self.refined_solve_once(rhs, active);
+            }
+        }
+        solved
+    }
+
+    fn refined_solve_once(&mut self, rhs: &[f64], active: &[bool]) -> Result<Vec<f64>, f64> {
         let mut solution = rhs.to_vec();
-        self.system.factor.solve(&mut solution);
+        self.apply_inverse(&mut solution);
         let size = 1.0 + rhs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for _ in 0..REFINEMENTS {
             let mut correction = self.residual(&solution, rhs, active);
@@ -501,7 +686,7 @@ impl ActiveSetKkt {
             if worst <= 1e-12 * size {
                 return Ok(solution);
             }
-            self.system.factor.solve(&mut correction);
+            self.apply_inverse(&mut correction);
             solution.iter_mut().zip(&correction).for_each(|(s, c)| *s += c);
         }
         let worst = self.residual(&solution, rhs, active).iter().fold(0.0f64, |m, r| m.max(r.abs()));
@@ -610,6 +795,76 @@ mod tests {
         let first = kkt.equality_step(&qp, &active, 0.0, 1e4).expect("the first set solves");
         let from = Solved { set: active.clone(), d: first.0, z: first.1, delta: first.2, tried: Vec::new() };
         assert!(kkt.dual_active_set(&qp, from, 1e4, 1e-9, 2, &mut active).is_none());
+    }
+
+    residual!(Pair, |x| [(x[0] - 1.0) * (x[1] + 2.0)]);
+
+    /// A set that differs from the factorised one by rows joining and leaving borders the
+    /// factorisation: on a QP of three variables and five rows, with H = [2 .5 0; .5 −1 .3;
+    /// 0 .3 2], each set reached from the base {x₁ ≤ 1, x₂ ≥ 0} gives the solve and the verdict
+    /// on quasi-definiteness of that set factorised afresh — including x₁'s row leaving, which
+    /// takes away the curvature the set needs (H on (x₀, x₁) is indefinite).
+    #[test]
+    fn a_bordered_factorisation_solves_as_the_set_factorised_afresh() {
+        let (free, none) = ([f64::NEG_INFINITY], [f64::INFINITY]);
+        let mut b = ProblemBuilder::new();
+        let x = b.add_variables("x", &[f64::NEG_INFINITY; 3], &[f64::INFINITY; 3], &[0.0; 3]);
+        b.add_cost("pair01", &[x.at(0), x.at(1)], Pair);
+        b.add_cost("pair12", &[x.at(1), x.at(2)], Pair);
+        b.add_constraint("x0", &[x.at(0)], &free, &[1.0], Position);
+        b.add_constraint("x1", &[x.at(1)], &free, &[1.0], Position);
+        b.add_constraint("sum01", &[x.at(0), x.at(1)], &free, &[1.0], Sum);
+        b.add_constraint("x2", &[x.at(2)], &[0.0], &none, Position);
+        b.add_constraint("sum12", &[x.at(1), x.at(2)], &free, &[2.0], Sum);
+        let problem = b.build().expect("problem");
+        let mut qp = StepQp::new(&problem, false, false, 1e-10, 200, false).expect("QP");
+        // Each position's value once (the two costs share x₁'s diagonal).
+        let mut seen = Vec::new();
+        for (k, (&r, &c)) in problem.hess_rows.iter().zip(&problem.hess_cols).enumerate() {
+            let at = (r.min(c), r.max(c));
+            let value = match at {
+                (0, 0) | (2, 2) => 2.0,
+                (1, 1) => -1.0,
+                (0, 1) => 0.5,
+                (1, 2) => 0.3,
+                _ => 0.0,
+            };
+            qp.hessian_mut()[k] = if seen.contains(&at) { 0.0 } else { value };
+            seen.push(at);
+        }
+        qp.set_jacobian(&[1.0; 7]);
+        qp.set_point(&problem, &[-1.0, 2.0, -3.0], &[0.0; 5], &[0.0; 3], 0.0);
+        // The QP rows: the four upper bounds (x0, x1, sum01, sum12), then x2's lower one.
+        let base = vec![false, true, false, false, true];
+        let sets = [
+            (vec![false, true, true, false, true], true),
+            (vec![true, true, false, false, false], true),
+            (vec![false, false, false, false, true], false),
+            (vec![false, false, false, true, true], true),
+        ];
+        let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
+        for (set, quasi_definite) in sets {
+            assert!(kkt.factorise(&qp, &base, 0.0), "the base is quasi-definite");
+            assert_eq!(kkt.factorise(&qp, &set, 0.0), quasi_definite, "{set:?} through the border");
+            let changed = set.iter().zip(&base).filter(|(a, b)| a != b).count();
+            assert_eq!(kkt.update.as_ref().map(|u| u.rows.len()), Some(changed), "{set:?} bordered");
+            let mut fresh = ActiveSetKkt::new(&problem, &qp).expect("system");
+            assert_eq!(fresh.factorise(&qp, &set, 0.0), quasi_definite, "{set:?} factorised");
+            if quasi_definite {
+                let worst = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                // One solve each: the same to the accuracy of LDLᵀ on a system whose rows are
+                // regularised by δ_c = 1e-8 (about 1e-8 here); a wrong border is off by O(1).
+                let rhs = kkt.eqp_rhs(&qp, &set);
+                let (mut bordered, mut factorised) = (rhs.clone(), rhs.clone());
+                kkt.apply_inverse(&mut bordered);
+                fresh.apply_inverse(&mut factorised);
+                assert!(worst(&bordered, &factorised) < 1e-6, "{set:?}: {bordered:?} against {factorised:?}");
+                // Refined against the system without δ_c: the same solution.
+                let bordered = kkt.refined_solve_once(&rhs, &set).expect("refined through the border");
+                let factorised = fresh.refined_solve_once(&rhs, &set).expect("refined");
+                assert!(worst(&bordered, &factorised) < 1e-10, "{set:?}: {bordered:?} against {factorised:?}");
+            }
+        }
     }
 
     /// min ½d² − 30d s.t. d ≤ 1 and 2d ≤ 2.5: from the empty set both rows are violated and
