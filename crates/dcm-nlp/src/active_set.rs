@@ -561,9 +561,10 @@ impl ActiveSetKkt {
         let a = qp.constraint_matrix();
         let mut update = self.update.take()?;
         // Rows back in their base state leave the border; newly changed rows join it.
-        let old = (update.rows.len(), std::mem::take(&mut update.rows), std::mem::take(&mut update.entries));
-        let old_columns = std::mem::take(&mut update.columns);
-        for (((row, joins), entries), column) in old.1.into_iter().zip(old.2).zip(old_columns) {
+        let rows = std::mem::take(&mut update.rows);
+        let entries = std::mem::take(&mut update.entries);
+        let columns = std::mem::take(&mut update.columns);
+        for (((row, joins), entries), column) in rows.into_iter().zip(entries).zip(columns) {
             if active[row] != update.base[row] {
                 update.rows.push((row, joins));
                 update.entries.push(entries);
