@@ -541,22 +541,28 @@ impl ActiveSetKkt {
         if let Some(update) = &self.update
             && update.delta == delta
         {
-            let changed = (0..self.rows).filter(|&r| active[r] != update.base[r]).count();
-            if changed <= SCHUR_ROWS
-                && let Some(quasi_definite) = self.bordered(qp, active)
+            let changed: Vec<usize> = (0..self.rows).filter(|&r| active[r] != update.base[r]).collect();
+            if changed.len() <= SCHUR_ROWS
+                && let Some(quasi_definite) = self.bordered(qp, active, &changed)
             {
                 return quasi_definite;
             }
         }
+        self.factorise_afresh(active, delta)
+    }
+
+    /// Factorises the values the matrix holds for `active` at `delta`, which become the base of
+    /// the border when the system is quasi-definite: whether it is.
+    fn factorise_afresh(&mut self, active: &[bool], delta: f64) -> bool {
         let quasi_definite = self.system.factorise() == Some(self.n);
         self.update = quasi_definite.then(|| SchurUpdate::fresh(active, delta));
         quasi_definite
     }
 
-    /// The factorised system bordered by the rows `active` changes from its base: whether the
-    /// system on `active` is quasi-definite, `None` when S has a pivot too small to trust
-    /// (then the system is factorised afresh).
-    fn bordered(&mut self, qp: &StepQp, active: &[bool]) -> Option<bool> {
+    /// The factorised system bordered by the rows `changed`, where `active` differs from its
+    /// base: whether the system on `active` is quasi-definite, `None` when S has a pivot too
+    /// small to trust (then the system is factorised afresh).
+    fn bordered(&mut self, qp: &StepQp, active: &[bool], changed: &[usize]) -> Option<bool> {
         let (n, dim) = (self.n, self.n + self.rows);
         let a = qp.constraint_matrix();
         let mut update = self.update.take()?;
@@ -571,22 +577,23 @@ impl ActiveSetKkt {
                 update.columns.push(column);
             }
         }
-        for row in 0..self.rows {
-            if active[row] != update.base[row] && !update.rows.iter().any(|&(r, _)| r == row) {
-                let joins = active[row];
-                let mut column = vec![0.0; dim];
-                let entries: Vec<(usize, f64)> =
-                    if joins { self.by_row[row].iter().map(|&(c, k)| (c, a.nzval[k])).collect() } else { Vec::new() };
-                if joins {
-                    entries.iter().for_each(|&(c, v)| column[c] = v);
-                } else {
-                    column[n + row] = 1.0;
-                }
-                self.system.factor.solve(&mut column);
-                update.rows.push((row, joins));
-                update.entries.push(entries);
-                update.columns.push(column);
+        for &row in changed {
+            if update.rows.iter().any(|&(r, _)| r == row) {
+                continue;
             }
+            let joins = active[row];
+            let mut column = vec![0.0; dim];
+            let entries: Vec<(usize, f64)> = if joins {
+                self.by_row[row].iter().map(|&(c, k)| (c, a.nzval[k])).collect()
+            } else {
+                column[n + row] = 1.0;
+                Vec::new()
+            };
+            entries.iter().for_each(|&(c, v)| column[c] = v);
+            self.system.factor.solve(&mut column);
+            update.rows.push((row, joins));
+            update.entries.push(entries);
+            update.columns.push(column);
         }
         // S = D − Vᵀ K_B⁻¹ V and its LDLᵀ.
         let k = update.rows.len();
@@ -666,17 +673,16 @@ impl ActiveSetKkt {
     fn refined_solve(&mut self, rhs: &[f64], active: &[bool]) -> Result<Vec<f64>, f64> {
         let solved = self.refined_solve_once(rhs, active);
         // A border can lose the accuracy the factorisation of the set itself has.
-        if solved.is_err() && self.update.as_ref().is_some_and(|u| !u.rows.is_empty()) {
-            let delta = self.update.as_ref().map_or(0.0, |u| u.delta);
-            let quasi_definite = self.system.factorise() == Some(self.n);
-            self.update = quasi_definite.then(|| SchurUpdate::fresh(active, delta));
-            if quasi_definite {
-                return self.refined_solve_once(rhs, active);
-            }
+        if let Some(update) = self.update.as_ref().filter(|u| !u.rows.is_empty())
+            && solved.is_err()
+            && self.factorise_afresh(active, update.delta)
+        {
+            return self.refined_solve_once(rhs, active);
         }
         solved
     }
 
+    /// One solve through the factorisation (and its border), refined.
     fn refined_solve_once(&mut self, rhs: &[f64], active: &[bool]) -> Result<Vec<f64>, f64> {
         let mut solution = rhs.to_vec();
         self.apply_inverse(&mut solution);
