@@ -20,11 +20,12 @@
 //! no difference on the bench or the whole paths — the same iterations for ρ = 0 and 1 — and
 //! makes the system denser: it is left out.)
 //!
-//! Between the sets one `solve` tries (the QP's data unchanged), the rows that changed since
-//! the last factorisation border it (a Schur complement of at most `SCHUR_ROWS` rows) instead of
-//! a factorisation afresh: the same steps, a few per cent fewer instructions on the bench
-//! (QDLDL factorises this system in about seven times a solve's time, and each changed row
-//! costs a solve).
+//! While the QP's Hessian and rows are the same (the sets one `solve` tries, and the calls that
+//! change only the right-hand side: a second-order correction, a retry on another set, the EQP
+//! on Clarabel's set), the rows that changed since the last factorisation border it (a Schur
+//! complement of at most `SCHUR_ROWS` rows) instead of a factorisation afresh: the same steps,
+//! a few per cent fewer instructions on the bench (QDLDL factorises this system in about seven
+//! times a solve's time, and each changed row costs a solve).
 //!
 //! The solution is used only when it is the QP's: the inactive rows hold, the active
 //! inequalities' multipliers are not negative, and the residuals of the system are small.
@@ -89,6 +90,11 @@ struct Solved {
 struct SchurUpdate {
     base: Vec<bool>,
     delta: f64,
+    /// The QP's Hessian and constraint values the base was factorised with: the border holds
+    /// across `solve` calls while they are the same (a second-order correction, a retry on
+    /// another set, the EQP on Clarabel's set change only the right-hand side).
+    hessian: Vec<f64>,
+    constraints: Vec<f64>,
     /// The changed rows, in the order they changed, and whether each joins.
     rows: Vec<(usize, bool)>,
     /// A joining row's nonzeros (column, value); none for a leaving row.
@@ -102,10 +108,12 @@ struct SchurUpdate {
 
 impl SchurUpdate {
     /// No rows changed from `base`, factorised at `delta`.
-    fn fresh(base: &[bool], delta: f64) -> Self {
+    fn fresh(base: &[bool], delta: f64, hessian: &[f64], constraints: &[f64]) -> Self {
         Self {
             base: base.to_vec(),
             delta,
+            hessian: hessian.to_vec(),
+            constraints: constraints.to_vec(),
             rows: Vec::new(),
             entries: Vec::new(),
             columns: Vec::new(),
@@ -131,8 +139,8 @@ pub(crate) struct ActiveSetKkt {
     hessian_pattern: Vec<(usize, usize)>,
     /// The shift δ of the last system that was quasi-definite.
     last_delta: f64,
-    /// The last factorisation that was quasi-definite and the rows changed since (within one
-    /// `solve`: the QP's data are the same).
+    /// The last factorisation that was quasi-definite and the rows changed since (while the
+    /// QP's Hessian and rows are the ones it was factorised with).
     update: Option<SchurUpdate>,
 }
 
@@ -218,8 +226,6 @@ impl ActiveSetKkt {
         let mut delta = delta;
         let scale = self.data_scale(qp);
         let mut solved: Option<Solved> = None;
-        // The QP's Hessian and rows may have changed since the last call.
-        self.update = None;
         for _ in 0..max_sets {
             let Some((d, z, shift)) = self.equality_step(qp, active, delta, max_delta) else {
                 // The set holds rows the step cannot meet together: back to the last set that
@@ -350,7 +356,7 @@ impl ActiveSetKkt {
                 for &(c, k) in &self.by_row[r] {
                     rhs[c] -= a.nzval[k];
                 }
-                let direction = self.refined_solve(&rhs, &set).ok()?;
+                let direction = self.refined_solve(qp, &rhs, &set).ok()?;
                 let (p, q) = direction.split_at(n);
                 let ap: f64 = self.by_row[r].iter().map(|&(c, k)| a.nzval[k] * p[c]).sum();
                 let row_size = self.row_size(qp, r);
@@ -402,7 +408,7 @@ impl ActiveSetKkt {
     /// The EQP's step and QP duals on `set` with the system as last factorised.
     fn set_step(&mut self, qp: &StepQp, set: &[bool]) -> Option<(Vec<f64>, Vec<f64>)> {
         let rhs = self.eqp_rhs(qp, set);
-        let solution = self.refined_solve(&rhs, set).ok()?;
+        let solution = self.refined_solve(qp, &rhs, set).ok()?;
         let (d, z) = solution.split_at(self.n);
         Some((d.to_vec(), z.to_vec()))
     }
@@ -461,7 +467,7 @@ impl ActiveSetKkt {
                 let rhs = self.eqp_rhs(qp, active);
                 // A quasi-definite system can still be too ill-conditioned for LDLᵀ without
                 // pivoting: then it counts as failed, and δ goes up while that helps.
-                let residual = match self.refined_solve(&rhs, active) {
+                let residual = match self.refined_solve(qp, &rhs, active) {
                     Ok(solution) => break solution,
                     Err(residual) => residual,
                 };
@@ -540,6 +546,8 @@ impl ActiveSetKkt {
         }
         if let Some(update) = &self.update
             && update.delta == delta
+            && update.hessian == hess
+            && update.constraints == a.nzval
         {
             let changed: Vec<usize> = (0..self.rows).filter(|&r| active[r] != update.base[r]).collect();
             if changed.len() <= SCHUR_ROWS
@@ -548,14 +556,15 @@ impl ActiveSetKkt {
                 return quasi_definite;
             }
         }
-        self.factorise_afresh(active, delta)
+        self.factorise_afresh(qp, active, delta)
     }
 
     /// Factorises the values the matrix holds for `active` at `delta`, which become the base of
     /// the border when the system is quasi-definite: whether it is.
-    fn factorise_afresh(&mut self, active: &[bool], delta: f64) -> bool {
+    fn factorise_afresh(&mut self, qp: &StepQp, active: &[bool], delta: f64) -> bool {
         let quasi_definite = self.system.factorise() == Some(self.n);
-        self.update = quasi_definite.then(|| SchurUpdate::fresh(active, delta));
+        self.update = quasi_definite
+            .then(|| SchurUpdate::fresh(active, delta, qp.hessian_values(), &qp.constraint_matrix().nzval));
         quasi_definite
     }
 
@@ -670,12 +679,12 @@ impl ActiveSetKkt {
     /// the rows' regularisation δ_c (as Clarabel and OSQP refine their regularised systems),
     /// when the refinement brings the residual down to 1e-10 of the data, else the residual
     /// left (infinite when it is not finite).
-    fn refined_solve(&mut self, rhs: &[f64], active: &[bool]) -> Result<Vec<f64>, f64> {
+    fn refined_solve(&mut self, qp: &StepQp, rhs: &[f64], active: &[bool]) -> Result<Vec<f64>, f64> {
         let solved = self.refined_solve_once(rhs, active);
         // A border can lose the accuracy the factorisation of the set itself has.
         if let Some(update) = self.update.as_ref().filter(|u| !u.rows.is_empty())
             && solved.is_err()
-            && self.factorise_afresh(active, update.delta)
+            && self.factorise_afresh(qp, active, update.delta)
         {
             return self.refined_solve_once(rhs, active);
         }
