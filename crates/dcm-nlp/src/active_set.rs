@@ -43,6 +43,11 @@ const REFINEMENTS: usize = 10;
 /// one costs a solve with the factor when it changes and a dense column in every later solve.
 const SCHUR_ROWS: usize = 24;
 
+/// Rows at most joining the border in one change: each costs a solve with the factor, so a
+/// change of more is factorised afresh (about eight solves' time). 8 against 24: −3 % of the
+/// bench's instructions (docs/nlp.md); 5 and 12 measured as 8 within 0.5 %.
+const NEW_COLUMNS: usize = 8;
+
 /// Row changes at most in the dual active-set method that follows a primal-dual loop that did
 /// not settle (each one a solve with the last factorisation, and a factorisation every
 /// `SCHUR_ROWS` rows; a Clarabel QP costs 15–40 factorisations of a larger system). 60 against
@@ -142,6 +147,13 @@ pub(crate) struct ActiveSetKkt {
     /// The last factorisation that was quasi-definite and the rows changed since (while the
     /// QP's Hessian and rows are the ones it was factorised with).
     update: Option<SchurUpdate>,
+    /// Per QP row, where its entries of A (index into A's values) and its diagonal sit in the
+    /// system's values.
+    row_values: Vec<Vec<(usize, usize)>>,
+    row_diagonal: Vec<usize>,
+    /// The set the system's values were last filled for (at the data and δ of `update`, when
+    /// there is one).
+    filled: Vec<bool>,
 }
 
 impl ActiveSetKkt {
@@ -172,7 +184,19 @@ impl ActiveSetKkt {
             triplets.push((n + row, n + row, Entry::RowDiagonal(row)));
         }
         let system = SymmetricSystem::new(n + rows, triplets).map_err(|e| format!("active-set system: {e}"))?;
+        let mut row_values = vec![Vec::new(); rows];
+        let mut row_diagonal = vec![0; rows];
+        for &(at, entry) in &system.sources {
+            match entry {
+                Entry::Row(row, k) => row_values[row].push((at, k)),
+                Entry::RowDiagonal(row) => row_diagonal[row] = at,
+                Entry::Hessian(_) | Entry::PrimalDiagonal => {}
+            }
+        }
         Ok(Self {
+            row_values,
+            row_diagonal,
+            filled: vec![false; rows],
             n,
             rows,
             by_row,
@@ -527,6 +551,32 @@ impl ActiveSetKkt {
     fn factorise(&mut self, qp: &StepQp, active: &[bool], delta: f64) -> bool {
         let a = qp.constraint_matrix();
         let hess = qp.hessian_values();
+        if let Some(update) = &self.update
+            && update.delta == delta
+            && update.hessian == hess
+            && update.constraints == a.nzval
+        {
+            // The values hold `filled` at these data: only the rows that differ change.
+            let values = &mut self.system.matrix.nzval;
+            for row in (0..self.rows).filter(|&r| self.filled[r] != active[r]) {
+                for &(at, k) in &self.row_values[row] {
+                    // Summed onto zero as the full fill does (A's −0.0 becomes 0.0).
+                    values[at] = if active[row] { 0.0 + a.nzval[k] } else { 0.0 };
+                }
+                values[self.row_diagonal[row]] = if active[row] { -self.row_regularisation } else { -1.0 };
+            }
+            self.filled.copy_from_slice(active);
+            let changed: Vec<usize> = (0..self.rows).filter(|&r| active[r] != update.base[r]).collect();
+            let new = changed.iter().filter(|&&r| !update.rows.iter().any(|&(b, _)| b == r)).count();
+            if changed.len() <= SCHUR_ROWS
+                && new <= NEW_COLUMNS
+                && let Some(quasi_definite) = self.bordered(qp, active, &changed)
+            {
+                return quasi_definite;
+            }
+            return self.factorise_afresh(qp, active, delta);
+        }
+        self.filled.copy_from_slice(active);
         let values = &mut self.system.matrix.nzval;
         values.iter_mut().for_each(|v| *v = 0.0);
         for &(at, entry) in &self.system.sources {
@@ -543,18 +593,6 @@ impl ActiveSetKkt {
                 }
                 Entry::Row(..) => 0.0,
             };
-        }
-        if let Some(update) = &self.update
-            && update.delta == delta
-            && update.hessian == hess
-            && update.constraints == a.nzval
-        {
-            let changed: Vec<usize> = (0..self.rows).filter(|&r| active[r] != update.base[r]).collect();
-            if changed.len() <= SCHUR_ROWS
-                && let Some(quasi_definite) = self.bordered(qp, active, &changed)
-            {
-                return quasi_definite;
-            }
         }
         self.factorise_afresh(qp, active, delta)
     }
@@ -691,22 +729,36 @@ impl ActiveSetKkt {
         solved
     }
 
-    /// One solve through the factorisation (and its border), refined.
+    /// One solve through the factorisation (and its border), refined to 1e-12 of the data, or
+    /// to 1e-10 where the refinement stops; else the residual left. Refinement converges
+    /// geometrically or not at all: it stops where the rate of its last step cannot reach
+    /// 1e-10 in the steps left (a fifth of the bench's solves went to refinements that ran all
+    /// ten steps and failed).
     fn refined_solve_once(&mut self, rhs: &[f64], active: &[bool]) -> Result<Vec<f64>, f64> {
         let mut solution = rhs.to_vec();
         self.apply_inverse(&mut solution);
         let size = 1.0 + rhs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        for _ in 0..REFINEMENTS {
+        let (target, accepted) = (1e-12 * size, 1e-10 * size);
+        let (mut last, mut step) = (f64::INFINITY, 0);
+        loop {
             let mut correction = self.residual(&solution, rhs, active);
             let worst = correction.iter().fold(0.0f64, |m, r| m.max(r.abs()));
-            if worst <= 1e-12 * size {
+            if worst <= target {
                 return Ok(solution);
             }
+            let rate = (worst / last).min(1.0);
+            let reachable = worst * rate.powi((REFINEMENTS - step) as i32) <= accepted;
+            if step == REFINEMENTS || !reachable {
+                return if worst <= accepted {
+                    Ok(solution)
+                } else {
+                    Err(if worst.is_finite() { worst } else { f64::INFINITY })
+                };
+            }
+            (last, step) = (worst, step + 1);
             self.apply_inverse(&mut correction);
             solution.iter_mut().zip(&correction).for_each(|(s, c)| *s += c);
         }
-        let worst = self.residual(&solution, rhs, active).iter().fold(0.0f64, |m, r| m.max(r.abs()));
-        if worst <= 1e-10 * size { Ok(solution) } else { Err(if worst.is_finite() { worst } else { f64::INFINITY }) }
     }
 
     /// rhs − K·solution, with K the symmetric matrix from its upper triangle, without the
@@ -715,18 +767,21 @@ impl ActiveSetKkt {
         let mut r = rhs.to_vec();
         let m = &self.system.matrix;
         for col in 0..m.n {
+            let (start, end) = (m.colptr[col], m.colptr[col + 1]);
+            let (rows, values) = (&m.rowval[start..end], &m.nzval[start..end]);
             let x = solution[col];
-            let mut from_column = 0.0;
-            for k in m.colptr[col]..m.colptr[col + 1] {
-                let (row, v) = (m.rowval[k], m.nzval[k]);
-                r[row] -= v * x;
-                from_column += v * solution[row];
-            }
-            // The upper triangle's entries of this column, mirrored: all but the diagonal,
-            // which the first pass counted already (the last entry of a sorted column).
-            let diagonal = m.colptr[col + 1] > m.colptr[col] && m.rowval[m.colptr[col + 1] - 1] == col;
-            if diagonal {
-                from_column -= m.nzval[m.colptr[col + 1] - 1] * x;
+            // A sorted column of the upper triangle ends with its diagonal, when it has one.
+            let (rows, values, diagonal) = match rows.split_last() {
+                Some((&last, rest)) if last == col => (rest, &values[..rest.len()], values[rest.len()]),
+                _ => (rows, values, 0.0),
+            };
+            let mut from_column = diagonal * x;
+            // An inactive row's column holds zeros but for its diagonal.
+            if col < self.n || active[col - self.n] {
+                for (&row, &v) in rows.iter().zip(values) {
+                    r[row] -= v * x;
+                    from_column += v * solution[row];
+                }
             }
             r[col] -= from_column;
         }
@@ -862,10 +917,13 @@ mod tests {
         for (set, quasi_definite) in sets {
             assert!(kkt.factorise(&qp, &base, 0.0), "the base is quasi-definite");
             assert_eq!(kkt.factorise(&qp, &set, 0.0), quasi_definite, "{set:?} through the border");
+            // The values changed row by row for the border are those of the set filled afresh.
+            let bordered_values = kkt.system.matrix.nzval.clone();
             let changed = set.iter().zip(&base).filter(|(a, b)| a != b).count();
             assert_eq!(kkt.update.as_ref().map(|u| u.rows.len()), Some(changed), "{set:?} bordered");
             let mut fresh = ActiveSetKkt::new(&problem, &qp).expect("system");
             assert_eq!(fresh.factorise(&qp, &set, 0.0), quasi_definite, "{set:?} factorised");
+            assert_eq!(bordered_values, fresh.system.matrix.nzval, "{set:?}: the values");
             if quasi_definite {
                 let worst = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
                 // One solve each: the same to the accuracy of LDLᵀ on a system whose rows are
@@ -905,5 +963,36 @@ mod tests {
         assert_eq!(active, vec![true, false]);
         assert!((step.d[0] - 1.0).abs() < 1e-9, "{:?}", step.d);
         assert!((step.z[0] - 29.0).abs() < 1e-6 && step.z[1] == 0.0, "{:?}", step.z);
+    }
+
+    /// min ½d² − 30d s.t. d = 1, factorised with a row regularisation δ_c and refined against
+    /// the system without it: each refinement step shrinks the error by δ_c / (1 + δ_c) here.
+    /// At δ_c = 0.02 (a rate of 0.02) it reaches the target, and is not cut short by the test
+    /// that stops a refinement that cannot; at δ_c = 1 (0.5 per step, 1e-3 in ten steps) it
+    /// cannot reach 1e-10 and ends with the residual left.
+    #[test]
+    fn refinement_goes_on_while_it_can_reach_the_target_and_stops_where_it_cannot() {
+        let mut b = ProblemBuilder::new();
+        let x = b.add_variables("x", &[f64::NEG_INFINITY], &[f64::INFINITY], &[0.0]);
+        b.add_cost("distance", &[x.at(0)], Distance);
+        b.add_constraint("position", &[x.at(0)], &[1.0], &[1.0], Position);
+        let problem = b.build().expect("problem");
+        let mut qp = StepQp::new(&problem, false, false, 1e-10, 200, false).expect("QP");
+        qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
+        qp.set_jacobian(&[1.0]);
+        qp.set_point(&problem, &[-30.0], &[0.0], &[0.0], 0.0);
+        let active = vec![true];
+        let solve = |regularisation: f64| {
+            let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
+            kkt.row_regularisation = regularisation;
+            assert!(kkt.factorise(&qp, &active, 0.0), "quasi-definite");
+            let rhs = kkt.eqp_rhs(&qp, &active);
+            kkt.refined_solve_once(&rhs, &active)
+        };
+        // d = 1 and the multiplier of the row y = 29 (d − 30 + y = 0).
+        let refined = solve(0.02).expect("refined to the target");
+        assert!((refined[0] - 1.0).abs() < 1e-12 && (refined[1] - 29.0).abs() < 1e-11, "{refined:?}");
+        let left = solve(1.0).expect_err("0.5 per step does not reach 1e-10 in ten steps");
+        assert!(left > 1e-10 * 31.0 && left.is_finite(), "{left}");
     }
 }
