@@ -567,10 +567,11 @@ impl ActiveSetKkt {
             }
             self.filled.copy_from_slice(active);
             let changed: Vec<usize> = (0..self.rows).filter(|&r| active[r] != update.base[r]).collect();
-            let new = changed.iter().filter(|&&r| !update.rows.iter().any(|&(b, _)| b == r)).count();
+            let joining: Vec<usize> =
+                changed.iter().copied().filter(|&r| !update.rows.iter().any(|&(b, _)| b == r)).collect();
             if changed.len() <= SCHUR_ROWS
-                && new <= NEW_COLUMNS
-                && let Some(quasi_definite) = self.bordered(qp, active, &changed)
+                && joining.len() <= NEW_COLUMNS
+                && let Some(quasi_definite) = self.bordered(qp, active, &joining)
             {
                 return quasi_definite;
             }
@@ -606,10 +607,11 @@ impl ActiveSetKkt {
         quasi_definite
     }
 
-    /// The factorised system bordered by the rows `changed`, where `active` differs from its
-    /// base: whether the system on `active` is quasi-definite, `None` when S has a pivot too
-    /// small to trust (then the system is factorised afresh).
-    fn bordered(&mut self, qp: &StepQp, active: &[bool], changed: &[usize]) -> Option<bool> {
+    /// The factorised system bordered by the rows where `active` differs from its base, the
+    /// border's rows kept and `joining` (changed rows not yet in it) added: whether the system
+    /// on `active` is quasi-definite, `None` when S has a pivot too small to trust (then the
+    /// system is factorised afresh).
+    fn bordered(&mut self, qp: &StepQp, active: &[bool], joining: &[usize]) -> Option<bool> {
         let (n, dim) = (self.n, self.n + self.rows);
         let a = qp.constraint_matrix();
         let mut update = self.update.take()?;
@@ -624,10 +626,7 @@ impl ActiveSetKkt {
                 update.columns.push(column);
             }
         }
-        for &row in changed {
-            if update.rows.iter().any(|&(r, _)| r == row) {
-                continue;
-            }
+        for &row in joining {
             let joins = active[row];
             let mut column = vec![0.0; dim];
             let entries: Vec<(usize, f64)> = if joins {
