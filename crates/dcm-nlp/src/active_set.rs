@@ -557,13 +557,14 @@ impl ActiveSetKkt {
             && update.constraints == a.nzval
         {
             // The values hold `filled` at these data: only the rows that differ change.
+            let regularisation = self.row_regularisation;
             let values = &mut self.system.matrix.nzval;
             for row in (0..self.rows).filter(|&r| self.filled[r] != active[r]) {
                 for &(at, k) in &self.row_values[row] {
                     // Summed onto zero as the full fill does (A's −0.0 becomes 0.0).
-                    values[at] = if active[row] { 0.0 + a.nzval[k] } else { 0.0 };
+                    values[at] = 0.0 + row_entry(active[row], a.nzval[k]);
                 }
-                values[self.row_diagonal[row]] = if active[row] { -self.row_regularisation } else { -1.0 };
+                values[self.row_diagonal[row]] = row_diagonal_value(active[row], regularisation);
             }
             self.filled.copy_from_slice(active);
             let changed: Vec<usize> = (0..self.rows).filter(|&r| active[r] != update.base[r]).collect();
@@ -578,21 +579,15 @@ impl ActiveSetKkt {
             return self.factorise_afresh(qp, active, delta);
         }
         self.filled.copy_from_slice(active);
+        let regularisation = self.row_regularisation;
         let values = &mut self.system.matrix.nzval;
         values.iter_mut().for_each(|v| *v = 0.0);
         for &(at, entry) in &self.system.sources {
             values[at] += match entry {
                 Entry::Hessian(k) => hess[k],
                 Entry::PrimalDiagonal => delta,
-                Entry::Row(row, k) if active[row] => a.nzval[k],
-                Entry::RowDiagonal(row) => {
-                    if active[row] {
-                        -self.row_regularisation
-                    } else {
-                        -1.0
-                    }
-                }
-                Entry::Row(..) => 0.0,
+                Entry::Row(row, k) => row_entry(active[row], a.nzval[k]),
+                Entry::RowDiagonal(row) => row_diagonal_value(active[row], regularisation),
             };
         }
         self.factorise_afresh(qp, active, delta)
@@ -790,6 +785,16 @@ impl ActiveSetKkt {
         }
         r
     }
+}
+
+/// A QP row's diagonal in the system: −δ_c when active, −1 (its multiplier zero) when not.
+fn row_diagonal_value(active: bool, regularisation: f64) -> f64 {
+    if active { -regularisation } else { -1.0 }
+}
+
+/// A QP row's entry of A in the system: in it when the row is active, zero when not.
+fn row_entry(active: bool, value: f64) -> f64 {
+    if active { value } else { 0.0 }
 }
 
 /// The tolerance on multipliers `z`: `tolerance` relative to their size.
