@@ -239,7 +239,8 @@ impl ActiveSetKkt {
     /// solves its system) falls back to the last set that solved, the most violated row not
     /// yet tried joining it alone. When the loop does not settle within `max_sets` sets (it
     /// can cycle: H is not convex and every violated row joins at once), the dual active-set
-    /// method goes on from the last set that solved. `active` ends as the last set tried.
+    /// method goes on from the set that solved whose solution asked for the fewest changes.
+    /// `active` ends as the last set tried.
     /// `None` when the first set cannot be solved, or neither finds the QP's solution.
     pub fn solve(
         &mut self,
