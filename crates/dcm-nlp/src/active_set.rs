@@ -75,8 +75,7 @@ pub(crate) struct ActiveSetStep {
     pub delta: f64,
 }
 
-/// A set of an active-set loop whose EQP solved, its solution and shift, the rows its solution
-/// would change (violated rows joining, negative multipliers leaving), and the rows tried
+/// A set of an active-set loop whose EQP solved, its solution and shift, and the rows tried
 /// joining it one at a time.
 #[derive(Clone)]
 struct Solved {
@@ -84,7 +83,6 @@ struct Solved {
     d: Vec<f64>,
     z: Vec<f64>,
     delta: f64,
-    changes: usize,
     tried: Vec<usize>,
 }
 
@@ -254,9 +252,10 @@ impl ActiveSetKkt {
         let mut delta = delta;
         let scale = self.data_scale(qp);
         // The last set that solved (where a set the step cannot meet falls back to), and the
-        // one whose solution asked for the fewest changes (where the dual method starts).
+        // one whose solution asked for the fewest changes, with their number (where the dual
+        // method starts).
         let mut solved: Option<Solved> = None;
-        let mut nearest: Option<Solved> = None;
+        let mut nearest: Option<(usize, Solved)> = None;
         for _ in 0..max_sets {
             let Some((d, z, shift)) = self.equality_step(qp, active, delta, max_delta) else {
                 // The set holds rows the step cannot meet together: back to the last set that
@@ -290,9 +289,9 @@ impl ActiveSetKkt {
                 return None;
             }
             let changes = (0..self.rows).filter(|&r| next[r] != active[r]).count();
-            let this = Solved { set: active.clone(), d, z, delta, changes, tried: Vec::new() };
-            if nearest.as_ref().is_none_or(|s| changes < s.changes) {
-                nearest = Some(this.clone());
+            let this = Solved { set: active.clone(), d, z, delta, tried: Vec::new() };
+            if nearest.as_ref().is_none_or(|(fewest, _)| changes < *fewest) {
+                nearest = Some((changes, this.clone()));
             }
             solved = Some(this);
             *active = next;
@@ -300,7 +299,7 @@ impl ActiveSetKkt {
         // The dual method mends one row per change: from the set nearest the QP's solution, where
         // the loop may have gone on to sets further from it (on `changes_4`, 4, 9, 10, then 15 to
         // 41 changes asked).
-        let from = nearest?;
+        let (_, from) = nearest?;
         self.dual_active_set(qp, from, max_delta, tolerance, DUAL_CHANGES, active)
     }
 
@@ -883,8 +882,7 @@ mod tests {
         let mut active = vec![false, false, false, true];
         let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
         let first = kkt.equality_step(&qp, &active, 0.0, 1e4).expect("the first set solves");
-        let from =
-            Solved { set: active.clone(), d: first.0, z: first.1, delta: first.2, changes: 3, tried: Vec::new() };
+        let from = Solved { set: active.clone(), d: first.0, z: first.1, delta: first.2, tried: Vec::new() };
         assert!(kkt.dual_active_set(&qp, from, 1e4, 1e-9, 2, &mut active).is_none());
     }
 
