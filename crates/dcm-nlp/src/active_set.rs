@@ -484,6 +484,13 @@ impl ActiveSetKkt {
         self.by_row[row].iter().fold(0.0f64, |size, &(_, k)| size.max(a.nzval[k].abs()))
     }
 
+    /// The EQP's step on `active` at `delta`, whether or not it is the QP's solution: a
+    /// second-order correction, on the set and shift of the step it corrects (whose
+    /// factorisation, border included, serves again: only the right-hand side changed).
+    pub fn solve_on(&mut self, qp: &StepQp, active: &[bool], delta: f64) -> Option<Vec<f64>> {
+        self.equality_step(qp, active, delta, delta).map(|(d, _, _)| d)
+    }
+
     /// The EQP's step and QP duals on `active` (zero off it), with the δ that made the system
     /// quasi-definite and the system without δ_c solved. `None` also when the set holds rows
     /// the step cannot meet together (more rows than the step has freedom, or rows that

@@ -14,7 +14,7 @@
 //! - [`Sqp`]: exact Hessian of the Lagrangian; the step from the EQP on the predicted active
 //!   set (one factorisation) where that is the QP's solution, otherwise from a Clarabel QP
 //!   made convex (built once, updated in place; [`Sqp::rebind`] carries it to a problem of the
-//!   same structure); a filter line search with a second-order correction, elastic mode for
+//!   same structure); a filter line search with second-order corrections, elastic mode for
 //!   inconsistent linearisations.
 //! - [`InteriorPoint`]: IPOPT's method, a barrier on the bounds,
 //!   one sparse LDLᵀ (QDLDL, Clarabel's) of the primal-dual system per iteration, inertia

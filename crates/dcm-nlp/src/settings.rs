@@ -87,8 +87,12 @@ pub struct SqpSettings {
     pub armijo: f64,
     /// Smallest step length tried before the line search gives up.
     pub min_step: f64,
-    /// Whether to try a second-order correction when the full step is rejected.
-    pub second_order_correction: bool,
+    /// Second-order corrections at most when the full step is rejected (IPOPT's `max_soc`;
+    /// 0: none). Each is re-linearised at the last corrected point and solved on the step's
+    /// own active set and shift, as IPOPT solves its corrections with the step's factorisation;
+    /// they stop when the violation does not fall by 1 %. 3 against 1: 8–16 % fewer
+    /// iterations on the HOLM bench; 4 left one of its 450 tasks unsolved (docs/nlp.md).
+    pub max_soc: usize,
     /// Initial ℓ1 penalty on constraint violation in the merit function.
     pub initial_penalty: f64,
     /// Largest penalty before the problem is declared locally infeasible.
@@ -151,7 +155,7 @@ impl Default for SqpSettings {
             min_curvature: 1e-8,
             armijo: 1e-4,
             min_step: 1e-10,
-            second_order_correction: true,
+            max_soc: 3,
             initial_penalty: 1.0,
             max_penalty: 1e10,
             unbounded_objective: -1e20,

@@ -662,7 +662,7 @@ impl<'p> Sqp<'p> {
     }
 
     /// The merit penalty raised for the step, a backtracking line search on the ℓ1 merit with
-    /// one second-order correction, the trust shift adapted, and the new point evaluated.
+    /// second-order corrections, the trust shift adapted, and the new point evaluated.
     /// `None`: no acceptable step, retried with more regularisation.
     #[allow(clippy::too_many_arguments)]
     fn advance(
@@ -774,8 +774,9 @@ impl<'p> Sqp<'p> {
         Ok(Some(Point { x: x_new, f: f_new, g, c: c_new, jac }))
     }
 
-    /// Backtracking from the full step until `judge` accepts the trial point, with one
-    /// second-order correction at the full step (where the judge asks for one): the accepted
+    /// Backtracking from the full step until `judge` accepts the trial point, with up to
+    /// `max_soc` second-order corrections at the full step (where the judge asks for one),
+    /// each from the last corrected step (one only after a Clarabel step: each is a QP): the accepted
     /// point (with its objective and constraints), the last step length tried, and the last
     /// non-finite value met.
     #[allow(clippy::type_complexity)]
@@ -791,7 +792,7 @@ impl<'p> Sqp<'p> {
         let alpha_min = judge.min_step().max(self.settings.sqp.min_step);
         let mut alpha = 1.0;
         let mut last_non_finite: Option<NonFinite> = None;
-        let mut soc_tried = !self.settings.sqp.second_order_correction;
+        let mut soc_tried = self.settings.sqp.max_soc == 0;
         while alpha >= alpha_min {
             let trial = step(&point.x, d, alpha, xl, xu);
             match self.values(&trial) {
@@ -802,11 +803,26 @@ impl<'p> Sqp<'p> {
                     }
                     if alpha == 1.0 && !soc_tried && judge.wants_correction(theta_t) {
                         soc_tried = true;
-                        if let Some((x, f, c)) = self.second_order_correction(point, d, &c, it)
-                            && judge.accepts_correction(f, l1_violation(p, &c))
-                        {
-                            it.second_order_correction = true;
-                            return (Some((x, f, c)), alpha, last_non_finite);
+                        // Each correction from the last corrected step, while it cuts the
+                        // violation by 1 % (IPOPT's κ_soc = 0.99).
+                        let (mut corrected, mut c_corrected, mut theta_corrected) = (d.to_vec(), c.clone(), theta_t);
+                        for _ in 0..self.settings.sqp.max_soc {
+                            let Some(Corrected { x, f, c: c_next, d: d_next }) =
+                                self.second_order_correction(point, &corrected, &c_corrected, it)
+                            else {
+                                break;
+                            };
+                            let theta_next = l1_violation(p, &c_next);
+                            if judge.accepts_correction(f, theta_next) {
+                                it.second_order_correction = true;
+                                return (Some((x, f, c_next)), alpha, last_non_finite);
+                            }
+                            // A correction of a step that came from Clarabel is a Clarabel QP:
+                            // only one.
+                            if theta_next >= 0.99 * theta_corrected || self.eqp_delta.is_none() {
+                                break;
+                            }
+                            (corrected, c_corrected, theta_corrected) = (d_next, c_next, theta_next);
                         }
                     }
                 }
@@ -1025,14 +1041,18 @@ impl<'p> Sqp<'p> {
     }
 
     /// One second-order correction: the QP with the constraints re-linearised at `x + d`; the
-    /// corrected trial point with its objective and constraints (the caller judges it).
+    /// corrected trial point with its objective, constraints and step (the caller judges it).
+    /// After an EQP step, the EQP on the step's own active set and shift, solved once with the
+    /// step's factorisation (its right-hand side alone changes), as IPOPT solves its
+    /// corrections: the active-set loop that confirmed the set for the step is not run again
+    /// (it cost 5–9 % of the bench's instructions for the same iterations, docs/nlp.md).
     fn second_order_correction(
         &mut self,
         point: &Point,
         d: &[f64],
         c_trial: &[f64],
         it: &mut IterationStats,
-    ) -> Option<(Vec<f64>, f64, Vec<f64>)> {
+    ) -> Option<Corrected> {
         let p = self.problem;
         let n = p.num_variables();
         // c_soc = c(x + d) − J d, so that the QP asks for c(x + d) + J (d̂ − d) within bounds.
@@ -1040,7 +1060,6 @@ impl<'p> Sqp<'p> {
         for (k, (&r, &col)) in p.jac_rows.iter().zip(&p.jac_cols).enumerate() {
             c_soc[r] -= point.jac[k] * d[col];
         }
-        let tolerance = self.active_set_tolerance();
         let qp = self.qp.as_mut()?;
         qp.set_point(p, &point.g, &c_soc, &point.x, 0.0);
         let t = Instant::now();
@@ -1048,9 +1067,8 @@ impl<'p> Sqp<'p> {
             // The step was an EQP's: so is its correction, on the same active set and shift
             // (Clarabel's P was not composed for this iteration).
             Some(delta) => {
-                let mut active = self.working_set.clone()?;
-                let kkt = self.active_set.as_mut()?;
-                kkt.solve(qp, &mut active, delta, delta, tolerance, ACTIVE_SET_CHANGES).map(|s| s.d)
+                let active = self.working_set.as_ref()?;
+                self.active_set.as_mut()?.solve_on(qp, active, delta)
             }
             None => {
                 let outcome = qp.solve().ok()?;
@@ -1064,7 +1082,7 @@ impl<'p> Sqp<'p> {
         let (xl, xu) = p.variable_bounds();
         let trial = step(&point.x, &corrected, 1.0, xl, xu);
         let (f, c) = self.values(&trial).ok()?;
-        Some((trial, f, c))
+        Some(Corrected { x: trial, f, c, d: corrected })
     }
 
     /// Whether the objective goes below the unboundedness threshold along `direction` without
@@ -1275,6 +1293,14 @@ fn trust_ratio_update(trust: f64, used: f64, alpha: f64, corrected: bool, ratio:
 
 /// How many active sets one EQP solve may go through before Clarabel is asked instead.
 const ACTIVE_SET_CHANGES: usize = 8;
+
+/// A second-order correction's trial point (its objective and constraints) and step.
+struct Corrected {
+    x: Vec<f64>,
+    f: f64,
+    c: Vec<f64>,
+    d: Vec<f64>,
+}
 
 /// What the probe of the unshifted QP found.
 enum Probe {
