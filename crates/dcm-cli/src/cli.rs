@@ -42,7 +42,7 @@ enum Command {
         /// says the same) or `sqp` (SQP over Clarabel); `method=` in Python.
         #[arg(long, default_value = "interior-point", value_parser = ["interior-point", "interior", "sqp"])]
         method: String,
-        /// SQP only: `exact` (the exact Hessian; Clarabel's QP made convex by a shift) or
+        /// SQP only: `exact` (exact Hessian made convex by augmentation and shift) or
         /// `block` (per-block convexified, slower to converge but steadier on whole paths).
         #[arg(long, default_value = "exact", value_parser = ["exact", "block"])]
         hessian: String,

@@ -5,13 +5,12 @@
 /// How the SQP makes the Hessian of the Lagrangian positive semidefinite for its convex QP.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Convexification {
-    /// The exact Hessian of the Lagrangian. Clarabel needs a convex QP, so its P is the exact
-    /// Hessian plus a shift δ·I (from 1e-4, ×10) until a QDLDL factorisation shows P positive
-    /// definite; with `SqpSettings::augmentation`, first plus ρ·J_Eᵀ J_E over the equality
-    /// constraints and fixed variables — constant on the QP's feasible set, so the step is the
-    /// exact-Hessian step (the duals are corrected by ρ·J_E d) — with ρ raised ×10 (from a
-    /// tenth of the last iteration's) up to 1e6 at each δ. An iteration where no δ up to 1e4
-    /// works falls back to `BlockEigenvalues`.
+    /// The exact Hessian of the Lagrangian. Clarabel needs a convex QP, so P is the exact
+    /// Hessian plus ρ·J_Eᵀ J_E over the equality constraints and fixed variables — constant on
+    /// the QP's feasible set, so the step is the exact-Hessian step (the duals are corrected by
+    /// ρ·J_E d) — with ρ raised ×10 (from a tenth of the last iteration's) up to 1e6 and then a
+    /// shift δ·I (from 1e-4, ×10) until a QDLDL factorisation shows P positive definite. An
+    /// iteration where no δ up to 1e4 works falls back to `BlockEigenvalues`.
     Exact,
     /// Per block: eigenvalues of each block's local Hessian are replaced by their absolute
     /// value, floored at `min_curvature`. A block whose local Hessian is already positive
@@ -107,15 +106,8 @@ pub struct SqpSettings {
     /// Clarabel's iterative refinement of its linear solves. Off by default: on the
     /// transcription it costs a third of the QP time without changing the SQP's iterations.
     pub qp_iterative_refinement: bool,
-    /// Whether Clarabel's P is made convex by the augmentation ρ·J_Eᵀ J_E on the equalities
-    /// and fixed variables (which leaves the QP's solution unchanged) before a shift δ of
-    /// every variable. Off by default: the steps are the EQP's on the exact Hessian, and
-    /// Clarabel's QP mostly names their active set. Its pattern made each Clarabel QP (and
-    /// the search for ρ) several times as costly, for the same iterations on the bench and
-    /// the whole paths (docs/nlp.md: measured).
-    pub augmentation: bool,
-    /// With `augmentation`: whether the augmentation ρ acts also on the variables the last
-    /// QP held at a bound (their multiplier beyond `tolerance`), not only on the
+    /// Whether the augmentation ρ that makes the QP convex acts also on the variables the
+    /// last QP held at a bound (their multiplier beyond `tolerance`), not only on the
     /// equalities and fixed variables. The step is the same while they stay at their bound,
     /// and the Lagrangian's missing curvature there (forces at zero, bilinear in force and
     /// angle) no longer needs a shift δ of every variable (docs/nlp.md: measured).
@@ -124,9 +116,7 @@ pub struct SqpSettings {
     /// the active set Clarabel's QP identified (with the Hessian as it is plus the shift its
     /// system needs, instead of the convexified one), and on the last
     /// iteration's active set before any Clarabel solve (one factorisation instead of a
-    /// Clarabel interior point). docs/nlp.md: measured. Without them Clarabel's steps are
-    /// the steps, and they want `augmentation` (without it they are proximal steps: on HS71
-    /// the SQP ends `Acceptable` after 125 iterations).
+    /// Clarabel interior point). docs/nlp.md: measured.
     pub active_set_steps: bool,
     /// How the trust shift (a Levenberg–Marquardt δ that shortens steps) follows the steps.
     pub trust_update: TrustUpdate,
@@ -172,7 +162,6 @@ impl Default for SqpSettings {
             qp_tolerance: 1e-10,
             qp_max_iterations: 200,
             qp_iterative_refinement: false,
-            augmentation: false,
             held_bound_augmentation: true,
             active_set_steps: true,
             trust_update: TrustUpdate::StepLength,

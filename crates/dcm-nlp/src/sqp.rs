@@ -126,11 +126,6 @@ impl Augmented {
         Self { rows: self.rows.clone(), vars, anything }
     }
 
-    /// No augmentation: only δ makes P convex.
-    fn none(p: &Problem) -> Self {
-        Self { rows: vec![false; p.num_constraints()], vars: vec![false; p.num_variables()], anything: false }
-    }
-
     fn of(p: &Problem) -> Self {
         let (c_lo, c_hi) = p.constraint_bounds();
         let (v_lo, v_hi) = p.variable_bounds();
@@ -249,8 +244,7 @@ impl<'p> Sqp<'p> {
             trust_delta: 0.0,
             filter: Filter::new(self.settings.sqp.violation_growth_max),
         };
-        let augmented =
-            if self.settings.sqp.augmentation { Augmented::of(self.problem) } else { Augmented::none(self.problem) };
+        let augmented = Augmented::of(self.problem);
         let mut status = Status::MaxIterations;
         let mut message = format!("iteration limit ({}) reached", self.settings.max_iterations);
         let mut kkt = self.kkt(&point, &lambda, &zeta);
@@ -267,7 +261,7 @@ impl<'p> Sqp<'p> {
             };
             let mut it = IterationStats::start(k, point.f, kkt.primal, kkt, MethodIteration::Sqp(own));
             let held_bounds;
-            let held = if self.settings.sqp.augmentation && self.settings.sqp.held_bound_augmentation {
+            let held = if self.settings.sqp.held_bound_augmentation {
                 held_bounds = augmented.with_held_bounds(self.problem, &point.x, &zeta, self.settings.tolerance);
                 &held_bounds
             } else {
@@ -536,9 +530,8 @@ impl<'p> Sqp<'p> {
     }
 
     /// The Hessian of the Lagrangian into the QP, made convex. `Exact`: the exact Hessian,
-    /// (with `augmentation`) augmented by ρ·J_Eᵀ J_E (which leaves the step unchanged) and, if
-    /// that is not enough, shifted by δ·I, with ρ and δ raised until a factorisation shows P
-    /// positive definite;
+    /// augmented by ρ·J_Eᵀ J_E (which leaves the step unchanged) and, if that is not enough,
+    /// shifted by δ·I, with ρ and δ raised until a factorisation shows P positive definite;
     /// per-block convexification when neither helps. `BlockEigenvalues`: the convexified
     /// Hessian at once. Returns the outcome of the unbounded probe when it found the QP
     /// unbounded as it stands.
@@ -592,9 +585,9 @@ impl<'p> Sqp<'p> {
         Ok(probe)
     }
 
-    /// The smallest shift δ (from the last iteration's, ÷4) for which P is positive definite
-    /// (checked by factorisation) with some augmentation ρ ≤ 1e6 where there is one, and the
-    /// smallest such ρ (from the last iteration's, ÷10). Before the first shift, a probe: is the QP unbounded
+    /// The smallest shift δ (from the last iteration's, ÷4) for which some augmentation
+    /// ρ ≤ 1e6 makes P positive definite (checked by factorisation), and the smallest such ρ
+    /// (from the last iteration's, ÷10). Before the first shift, a probe: is the QP unbounded
     /// as it stands? Then the problem may be, and the shift would only hide it.
     fn exact_shift(
         &mut self,
@@ -662,7 +655,7 @@ impl<'p> Sqp<'p> {
             }
         }
         it.regularization = delta;
-        it.augmentation = if augmented.anything { rho } else { 0.0 };
+        it.augmentation = rho;
         carry.augmentation = (rho / 10.0).max(1e-2);
         carry.exact_delta = if delta > 1e-12 { delta / 4.0 } else { 0.0 };
         Shifted::Convex(probe)
@@ -918,8 +911,7 @@ impl<'p> Sqp<'p> {
             self.qp = Some(StepQp::new(
                 self.problem,
                 false,
-                // The augmentation's pattern in P only where it is used.
-                self.settings.sqp.convexification == Convexification::Exact && self.settings.sqp.augmentation,
+                self.settings.sqp.convexification == Convexification::Exact,
                 self.settings.sqp.qp_tolerance,
                 self.settings.sqp.qp_max_iterations,
                 self.settings.sqp.qp_iterative_refinement,

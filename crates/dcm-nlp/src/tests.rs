@@ -323,12 +323,8 @@ fn variables_with_equal_bounds_stay_fixed() {
 
 #[test]
 fn active_set_steps_change_the_path_not_the_optimum() {
-    // Clarabel's steps alone, as the SQP of the last wave: with the augmentation that makes
-    // its P convex with less shift (the EQP steps do not need it).
-    let without = Settings {
-        sqp: SqpSettings { active_set_steps: false, augmentation: true, ..SqpSettings::default() },
-        ..Settings::default()
-    };
+    let without =
+        Settings { sqp: SqpSettings { active_set_steps: false, ..SqpSettings::default() }, ..Settings::default() };
     let mut predicted = 0;
     for t in collection() {
         let with = solve(&t.problem);
