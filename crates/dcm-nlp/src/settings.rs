@@ -90,8 +90,9 @@ pub struct SqpSettings {
     /// Second-order corrections at most when the full step is rejected (IPOPT's `max_soc`;
     /// 0: none). Each is re-linearised at the last corrected point and solved on the step's
     /// own active set and shift, as IPOPT solves its corrections with the step's factorisation;
-    /// they stop when the violation does not fall by 1 %. 3 against 1: 8–16 % fewer
-    /// iterations on the HOLM bench; 4 left one of its 450 tasks unsolved (docs/nlp.md).
+    /// they stop when the violation does not fall by 1 %. 3 against one correction through
+    /// the active-set loop: 5–14 % fewer iterations on the HOLM bench (mean per primitive);
+    /// 4 left one of its 450 tasks unsolved (docs/nlp.md).
     pub max_soc: usize,
     /// Initial ℓ1 penalty on constraint violation in the merit function.
     pub initial_penalty: f64,
