@@ -776,9 +776,9 @@ impl<'p> Sqp<'p> {
 
     /// Backtracking from the full step until `judge` accepts the trial point, with up to
     /// `max_soc` second-order corrections at the full step (where the judge asks for one),
-    /// each from the last corrected step (one only after a Clarabel step: each is a QP): the accepted
-    /// point (with its objective and constraints), the last step length tried, and the last
-    /// non-finite value met.
+    /// each from the last corrected step (one only after a Clarabel step: each is a QP): the
+    /// accepted point (with its objective and constraints), the last step length tried, and
+    /// the last non-finite value met.
     #[allow(clippy::type_complexity)]
     fn line_search(
         &mut self,
