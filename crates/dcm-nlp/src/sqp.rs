@@ -34,6 +34,10 @@ pub struct Sqp<'p> {
     settings: Settings,
     qp: Option<StepQp>,
     elastic_qp: Option<StepQp>,
+    /// The unshifted QP of the probe, without the augmentation's pattern in P: its solution
+    /// only names an active set (or says the QP is unbounded), and the pattern made it several
+    /// times as costly (built at the first probe).
+    probe_qp: Option<StepQp>,
     /// The EQP's system on an active set (`active_set_steps`), built with the QP.
     active_set: Option<ActiveSetKkt>,
     /// The QP rows the last QP held active: the prediction for the next step.
@@ -184,6 +188,7 @@ impl<'p> Sqp<'p> {
             settings,
             qp: None,
             elastic_qp: None,
+            probe_qp: None,
             active_set: None,
             working_set: None,
             eqp_delta: None,
@@ -204,6 +209,7 @@ impl<'p> Sqp<'p> {
             settings: self.settings,
             qp: self.qp,
             elastic_qp: self.elastic_qp,
+            probe_qp: self.probe_qp,
             active_set: self.active_set,
             working_set: None,
             eqp_delta: None,
@@ -588,7 +594,9 @@ impl<'p> Sqp<'p> {
     /// The smallest shift δ (from the last iteration's, ÷4) for which some augmentation
     /// ρ ≤ 1e6 makes P positive definite (checked by factorisation), and the smallest such ρ
     /// (from the last iteration's, ÷10). Before the first shift, a probe: is the QP unbounded
-    /// as it stands? Then the problem may be, and the shift would only hide it.
+    /// as it stands? Then the problem may be, and the shift would only hide it. The probe's QP
+    /// has no augmentation (a Clarabel solver of its own): −6.8 % of Cnt2Cnt's instructions for
+    /// the same sets (docs/nlp.md).
     fn exact_shift(
         &mut self,
         point: &Point,
@@ -626,10 +634,33 @@ impl<'p> Sqp<'p> {
                 }
             }
             if delta == 0.0 && !probed {
-                qp.compose(rho_start, 0.0, &point.jac, &augmented.rows, &augmented.vars);
+                // The QP as it stands, P = H: on a QP of its own, without the augmentation's
+                // pattern (which leaves the QP's solutions as they are). The point goes into
+                // the main QP too, for the EQP on the set the probe names.
                 qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
+                if self.probe_qp.is_none() {
+                    let sqp = &self.settings.sqp;
+                    self.probe_qp = StepQp::new(
+                        p,
+                        false,
+                        false,
+                        sqp.qp_tolerance,
+                        sqp.qp_max_iterations,
+                        sqp.qp_iterative_refinement,
+                    )
+                    .ok();
+                }
                 let t = Instant::now();
-                let outcome = qp.solve();
+                let outcome = match self.probe_qp.as_mut() {
+                    Some(probe_qp) => {
+                        probe_qp.hessian_mut().copy_from_slice(qp.hessian_values());
+                        probe_qp.set_jacobian(&point.jac);
+                        probe_qp.compose(0.0, 0.0, &point.jac, &[], &[]);
+                        probe_qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
+                        probe_qp.solve()
+                    }
+                    None => Err("the probe's QP could not be set up".to_string()),
+                };
                 it.step_ms += elapsed_ms(t);
                 match outcome {
                     Ok(o) if matches!(o.status, SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible) => {
@@ -903,7 +934,7 @@ impl<'p> Sqp<'p> {
     }
 
     fn qp_builds(&self) -> usize {
-        self.qp.as_ref().map_or(0, |q| q.builds) + self.elastic_qp.as_ref().map_or(0, |q| q.builds)
+        [&self.qp, &self.elastic_qp, &self.probe_qp].iter().map(|q| q.as_ref().map_or(0, |q| q.builds)).sum()
     }
 
     fn ensure_qps(&mut self) -> Result<(), String> {
