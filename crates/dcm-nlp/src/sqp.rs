@@ -20,7 +20,7 @@ use nalgebra::{DMatrix, SymmetricEigen};
 use crate::active_set::{ActiveSetKkt, ActiveSetStep};
 use crate::problem::{NonFinite, Problem, scatter_upper};
 use crate::qp::{QpOutcome, QpRow, StepQp};
-use crate::settings::{Convexification, Globalisation, Settings, TrustUpdate};
+use crate::settings::{Convexification, Globalisation, Settings, SqpSettings, TrustUpdate};
 use crate::solution::{
     IterationStats, KktResiduals, MethodIteration, Multipliers, SolveResult, SqpIteration, Status, StepSource,
     elapsed_ms,
@@ -639,16 +639,7 @@ impl<'p> Sqp<'p> {
                 // the main QP too, for the EQP on the set the probe names.
                 qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
                 if self.probe_qp.is_none() {
-                    let sqp = &self.settings.sqp;
-                    self.probe_qp = StepQp::new(
-                        p,
-                        false,
-                        false,
-                        sqp.qp_tolerance,
-                        sqp.qp_max_iterations,
-                        sqp.qp_iterative_refinement,
-                    )
-                    .ok();
+                    self.probe_qp = step_qp(p, &self.settings.sqp, false, false).ok();
                 }
                 let t = Instant::now();
                 let outcome = match self.probe_qp.as_mut() {
@@ -939,13 +930,11 @@ impl<'p> Sqp<'p> {
 
     fn ensure_qps(&mut self) -> Result<(), String> {
         if self.qp.is_none() {
-            self.qp = Some(StepQp::new(
+            self.qp = Some(step_qp(
                 self.problem,
+                &self.settings.sqp,
                 false,
                 self.settings.sqp.convexification == Convexification::Exact,
-                self.settings.sqp.qp_tolerance,
-                self.settings.sqp.qp_max_iterations,
-                self.settings.sqp.qp_iterative_refinement,
             )?);
         }
         if self.settings.sqp.active_set_steps && self.active_set.is_none() {
@@ -1015,14 +1004,7 @@ impl<'p> Sqp<'p> {
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
         if self.elastic_qp.is_none() {
-            self.elastic_qp = Some(StepQp::new(
-                p,
-                true,
-                false,
-                self.settings.sqp.qp_tolerance,
-                self.settings.sqp.qp_max_iterations,
-                self.settings.sqp.qp_iterative_refinement,
-            )?);
+            self.elastic_qp = Some(step_qp(p, &self.settings.sqp, true, false)?);
         }
         // The elastic QP has no augmentation to rely on: it always gets the convexified Hessian.
         if self.settings.sqp.convexification == Convexification::Exact {
@@ -1324,6 +1306,12 @@ fn trust_ratio_update(trust: f64, used: f64, alpha: f64, corrected: bool, ratio:
 
 /// How many active sets one EQP solve may go through before Clarabel is asked instead.
 const ACTIVE_SET_CHANGES: usize = 8;
+
+/// A Clarabel QP of `problem` with the settings' tolerance, iteration limit and refinement:
+/// elastic or not, with the augmentation's pattern in P or not.
+fn step_qp(problem: &Problem, sqp: &SqpSettings, elastic: bool, augmented: bool) -> Result<StepQp, String> {
+    StepQp::new(problem, elastic, augmented, sqp.qp_tolerance, sqp.qp_max_iterations, sqp.qp_iterative_refinement)
+}
 
 /// A second-order correction's trial point (its objective and constraints) and step.
 struct Corrected {
