@@ -484,6 +484,19 @@ impl ActiveSetKkt {
         self.by_row[row].iter().fold(0.0f64, |size, &(_, k)| size.max(a.nzval[k].abs()))
     }
 
+    /// The δ the next EQP's search starts from (a third of it): what a failed attempt would
+    /// leave behind, to be put back with [`Self::restore`].
+    pub fn history(&self) -> f64 {
+        self.last_delta
+    }
+
+    /// Back to `last_delta`, and no factorisation for a border to extend: as before an attempt
+    /// whose failure should leave no trace on the next solve.
+    pub fn restore(&mut self, last_delta: f64) {
+        self.last_delta = last_delta;
+        self.update = None;
+    }
+
     /// The EQP's step on `active` at `delta`, whether or not it is the QP's solution: a
     /// second-order correction, on the set and shift of the step it corrects (whose
     /// factorisation, border included, serves again: only the right-hand side changed).

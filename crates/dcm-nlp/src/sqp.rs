@@ -447,7 +447,9 @@ impl<'p> Sqp<'p> {
     /// the EQP's solution when it is the QP's. When the last set fails, the set the current
     /// multipliers hold (`lambda`, `zeta`): the last set may hold rows that were active with
     /// no multiplier and that the step cannot meet together with the others at the new point
-    /// (more rows than the step has freedom). `None`: no prediction, or both failed.
+    /// (more rows than the step has freedom). At a cold start, the set of the equalities and
+    /// the rows the start violates, which on the HOLM bench names the first step without a
+    /// Clarabel QP in most tasks (docs/nlp.md). `None`: no prediction, or both failed.
     fn predicted_step(
         &mut self,
         k: usize,
@@ -457,8 +459,13 @@ impl<'p> Sqp<'p> {
         carry: &Carry,
         it: &mut IterationStats,
     ) -> Result<Option<Next>, Stop> {
-        let Some(mut active) = self.working_set.take() else { return Ok(None) };
-        let held = self.held_by(lambda, zeta).filter(|held| *held != active);
+        // A cold start has no set yet: its first EQP is on the equalities and the rows the
+        // start violates (named below, once the QP holds the point), before any Clarabel QP.
+        let cold = k == 0 && self.working_set.is_none() && self.active_set.is_some();
+        let Some(mut active) = self.working_set.take().or_else(|| cold.then(Vec::new)) else { return Ok(None) };
+        // (At a cold start the multipliers are zero: their set is the equalities alone, which
+        // seldom holds and cost a second failed attempt on the two-switch primitives.)
+        let held = if cold { None } else { self.held_by(lambda, zeta).filter(|held| *held != active) };
         let t = Instant::now();
         let exact = self.settings.sqp.convexification == Convexification::Exact;
         let shift = if exact { carry.regularization } else { carry.regularization + carry.trust_delta };
@@ -471,7 +478,13 @@ impl<'p> Sqp<'p> {
         qp.set_jacobian(&point.jac);
         qp.set_point(self.problem, &point.g, &point.c, &point.x, 0.0);
         let kkt = self.active_set.as_mut().expect("built with the QP");
+        if cold {
+            // The rows the zero step violates, with no multipliers: identify's rule at d = 0.
+            let (n, rows) = (self.problem.num_variables(), qp.layout.rows());
+            active = kkt.identify(qp, &vec![0.0; n], &vec![0.0; rows], 0.0);
+        }
         let delta = if exact { carry.trust_delta } else { 0.0 };
+        let history = kkt.history();
         let mut step = kkt.solve(qp, &mut active, delta, 1e4, tolerance, ACTIVE_SET_CHANGES);
         if step.is_none()
             && let Some(mut held) = held
@@ -479,8 +492,24 @@ impl<'p> Sqp<'p> {
             step = kkt.solve(qp, &mut held, delta, 1e4, tolerance, ACTIVE_SET_CHANGES);
             active = held;
         }
+        if cold && step.is_none() {
+            // A failed first attempt leaves no trace: the δ it reached would otherwise start
+            // the next EQP's search, and change the whole path (on `rotate_ball_bimanual`, 35
+            // iterations became 50; on `partner_goal_swing/goal_60`, 81 became 17 to a worse
+            // optimum).
+            kkt.restore(history);
+        }
         it.step_ms += elapsed_ms(t);
         let Some(step) = step else { return Ok(None) };
+        // The probe this step replaces would have said whether the QP as it stands is
+        // unbounded. When the EQP needed a shift it may be, and then the step (long as 1/δ
+        // along the directions without curvature) points where: is the NLP unbounded there?
+        if cold && step.delta > 0.0 && self.unbounded_along(point, &step.d, l1_violation(self.problem, &point.c)) {
+            return Err(Stop::recorded(
+                Status::Unbounded,
+                format!("the objective decreases without bound along a feasible direction (iteration {k})"),
+            ));
+        }
         self.working_set = Some(active);
         Ok(Some(self.active_set_next(step, StepSource::PredictedActiveSet, it)))
     }

@@ -48,14 +48,20 @@ fn hock_schittkowski_problems_converge_to_the_published_optimum() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+/// Settings whose steps all come from Clarabel's QP (no EQP on an active set).
+fn clarabel_steps() -> Settings {
+    Settings { sqp: SqpSettings { active_set_steps: false, ..SqpSettings::default() }, ..Settings::default() }
+}
+
 #[test]
 fn qp_solver_is_built_once_and_updated_in_place() {
     let t = collection().into_iter().find(|t| t.name == "HS71").expect("HS71");
-    let mut sqp = Sqp::new(&t.problem, Settings::default());
+    // Every step from Clarabel (with the EQPs, HS71 needs no Clarabel QP at all).
+    let mut sqp = Sqp::new(&t.problem, clarabel_steps());
     let first = sqp.solve();
     assert_eq!(first.status, Status::Converged);
     assert!(first.iteration_count() > 2);
-    assert_eq!(first.qp_builds, 1, "one Clarabel solver for all iterations");
+    assert_eq!(first.qp_builds, 2, "one Clarabel solver for the steps and one for the probe, for all iterations");
     let again = sqp.solve();
     assert_eq!(again.qp_builds, 0, "a second solve reuses the solver");
     assert_eq!(again.status, Status::Converged);
@@ -323,8 +329,7 @@ fn variables_with_equal_bounds_stay_fixed() {
 
 #[test]
 fn active_set_steps_change_the_path_not_the_optimum() {
-    let without =
-        Settings { sqp: SqpSettings { active_set_steps: false, ..SqpSettings::default() }, ..Settings::default() };
+    let without = clarabel_steps();
     let mut predicted = 0;
     for t in collection() {
         let with = solve(&t.problem);
@@ -379,9 +384,23 @@ fn boxed_distance(hi: f64, sum: f64, free_y: bool) -> Problem {
 }
 
 #[test]
+fn a_cold_start_takes_its_first_step_from_the_eqp_before_any_clarabel_qp() {
+    // From (0, 0) no row is violated: the first EQP is the unconstrained Newton step, whose
+    // solution names the set (the sum row, y at its bound) that the loop then settles on.
+    let problem = boxed_distance(2.5, 4.0, false);
+    let r = Sqp::new(&problem, Settings::default()).solve();
+    assert_eq!(r.status, Status::Converged, "{}", r.message);
+    let first = r.iterations.first().and_then(|it| it.sqp()).expect("an SQP iteration");
+    assert_eq!(first.step_source, StepSource::PredictedActiveSet);
+    assert_eq!(r.qp_builds, 0, "no Clarabel solver was needed");
+    // The projection of (3, 4) onto x + y ≤ 4 within [0, 2.5]²: (1.5, 2.5).
+    assert!((r.x[0] - 1.5).abs() < 1e-7 && (r.x[1] - 2.5).abs() < 1e-7, "{:?}", r.x);
+}
+
+#[test]
 fn a_problem_of_the_same_structure_reuses_the_qps() {
     let first = boxed_distance(2.5, 4.0, false);
-    let mut sqp = Sqp::new(&first, Settings::default());
+    let mut sqp = Sqp::new(&first, clarabel_steps());
     let cold = sqp.solve();
     assert_eq!(cold.status, Status::Converged, "{}", cold.message);
     assert_eq!(cold.qp_builds, 1);
@@ -392,8 +411,9 @@ fn a_problem_of_the_same_structure_reuses_the_qps() {
     let warm = sqp.solve_from(&cold.x, Some(cold.multipliers()));
     assert_eq!(warm.status, Status::Converged, "{}", warm.message);
     assert_eq!(warm.qp_builds, 0, "no new Clarabel solver");
-    // The projection of (3, 4) onto x + y ≤ 5 within [0, 3]²: (2, 3).
-    assert!((warm.x[0] - 2.0).abs() < 1e-7 && (warm.x[1] - 3.0).abs() < 1e-7, "{:?}", warm.x);
+    // The projection of (3, 4) onto x + y ≤ 5 within [0, 3]²: (2, 3). (Clarabel's step ends
+    // 4e-6 inside y ≤ 3 with a multiplier of 8e-6 there: complementarity 6e-11, converged.)
+    assert!((warm.x[0] - 2.0).abs() < 1e-5 && (warm.x[1] - 3.0).abs() < 1e-5, "{:?}", warm.x);
     // A bound that disappears changes the QP's rows: set up again.
     let third = boxed_distance(3.0, 5.0, true);
     assert!(!second.same_structure(&third));
