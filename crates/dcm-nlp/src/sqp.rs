@@ -485,7 +485,8 @@ impl<'p> Sqp<'p> {
         }
         let delta = if exact { carry.trust_delta } else { 0.0 };
         let history = kkt.history();
-        let mut step = kkt.solve(qp, &mut active, delta, 1e4, tolerance, ACTIVE_SET_CHANGES);
+        let sets = if cold { COLD_START_SETS } else { ACTIVE_SET_CHANGES };
+        let mut step = kkt.solve(qp, &mut active, delta, 1e4, tolerance, sets);
         if step.is_none()
             && let Some(mut held) = held
         {
@@ -1335,6 +1336,12 @@ fn trust_ratio_update(trust: f64, used: f64, alpha: f64, corrected: bool, ratio:
 
 /// How many active sets one EQP solve may go through before Clarabel is asked instead.
 const ACTIVE_SET_CHANGES: usize = 8;
+
+/// The same at a cold start, where the first sets on a whole path's large first system seldom
+/// hold and each costs a factorisation: 3 instead of 8 cost the whole paths +1 to +5 %
+/// instructions instead of +3 to +14 % for a failed attempt, and the bench −3.0 to +1.4 %
+/// (docs/nlp.md); with 1, Cnt&Cnt and Cnt&Cnt2Sw went to Clarabel more (+8 %).
+const COLD_START_SETS: usize = 3;
 
 /// A Clarabel QP of `problem` with the settings' tolerance, iteration limit and refinement:
 /// elastic or not, with the augmentation's pattern in P or not.
