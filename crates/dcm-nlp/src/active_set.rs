@@ -856,7 +856,7 @@ mod tests {
         b.add_cost("distance", &[x.at(0)], Distance);
         b.add_constraint("position", &[x.at(0)], &[f64::NEG_INFINITY], &[30.0 + 2e-8], Position);
         let problem = b.build().expect("problem");
-        let mut qp = StepQp::new(&problem, false, false, 1e-10, 200, false).expect("QP");
+        let mut qp = StepQp::new(&problem, false, None, 1e-10, 200, false).expect("QP");
         qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
         qp.set_jacobian(&[1.0]);
         qp.set_point(&problem, &[-30.0], &[0.0], &[0.0], 0.0);
@@ -886,7 +886,7 @@ mod tests {
         b.add_constraint("cap", &[x.at(1)], &[f64::NEG_INFINITY], &[10.0], Position);
         b.add_constraint("floor", &[x.at(0)], &[0.0], &[f64::INFINITY], Position);
         let problem = b.build().expect("problem");
-        let mut qp = StepQp::new(&problem, false, false, 1e-10, 200, false).expect("QP");
+        let mut qp = StepQp::new(&problem, false, None, 1e-10, 200, false).expect("QP");
         qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
         qp.set_jacobian(&[1.0; 5]);
         qp.set_point(&problem, &[-30.0, -30.0], &[0.0; 4], &[0.0; 2], 0.0);
@@ -926,7 +926,7 @@ mod tests {
         b.add_constraint("x2", &[x.at(2)], &[0.0], &none, Position);
         b.add_constraint("sum12", &[x.at(1), x.at(2)], &free, &[2.0], Sum);
         let problem = b.build().expect("problem");
-        let mut qp = StepQp::new(&problem, false, false, 1e-10, 200, false).expect("QP");
+        let mut qp = StepQp::new(&problem, false, None, 1e-10, 200, false).expect("QP");
         // Each position's value once (the two costs share x₁'s diagonal).
         let mut seen = Vec::new();
         for (k, (&r, &c)) in problem.hess_rows.iter().zip(&problem.hess_cols).enumerate() {
@@ -991,7 +991,7 @@ mod tests {
         b.add_constraint("once", &[x.at(0)], &[f64::NEG_INFINITY], &[1.0], Position);
         b.add_constraint("twice", &[x.at(0)], &[f64::NEG_INFINITY], &[2.5], Twice);
         let problem = b.build().expect("problem");
-        let mut qp = StepQp::new(&problem, false, false, 1e-10, 200, false).expect("QP");
+        let mut qp = StepQp::new(&problem, false, None, 1e-10, 200, false).expect("QP");
         qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
         qp.set_jacobian(&[1.0, 2.0]);
         qp.set_point(&problem, &[-30.0], &[0.0, 0.0], &[0.0], 0.0);
@@ -1015,7 +1015,7 @@ mod tests {
         b.add_cost("distance", &[x.at(0)], Distance);
         b.add_constraint("position", &[x.at(0)], &[1.0], &[1.0], Position);
         let problem = b.build().expect("problem");
-        let mut qp = StepQp::new(&problem, false, false, 1e-10, 200, false).expect("QP");
+        let mut qp = StepQp::new(&problem, false, None, 1e-10, 200, false).expect("QP");
         qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
         qp.set_jacobian(&[1.0]);
         qp.set_point(&problem, &[-30.0], &[0.0], &[0.0], 0.0);

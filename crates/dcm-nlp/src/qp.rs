@@ -138,6 +138,8 @@ pub(crate) struct StepQp {
     rho: f64,
     /// Rows and variables in the augmentation last composed.
     augmented_rows: Vec<bool>,
+    /// The equality rows whose pairs are in P's pattern: those the augmentation can act on.
+    augmentable_rows: Vec<bool>,
     augmented_vars: Vec<bool>,
     /// Jacobian nonzeros by constraint row: (column, nonzero index).
     by_row: Vec<Vec<(usize, usize)>>,
@@ -232,20 +234,20 @@ fn hessian_layout(
     problem: &Problem,
     layout: &Layout,
     by_row: &[Vec<(usize, usize)>],
-    augmented: bool,
+    augmentable_rows: Option<&[bool]>,
 ) -> HessianLayout {
     let cols = layout.columns();
     // Every source's (column, row): the Hessian's nonzeros first, then the augmentation's.
     let mut entries: Vec<(usize, usize)> =
         problem.hess_rows.iter().zip(&problem.hess_cols).map(|(&r, &c)| (c, r)).collect();
     let hessian_entries = entries.len();
-    // Terms of the augmentation: per equality row, every pair of its Jacobian nonzeros; per
-    // variable, its diagonal. (Inequality rows stay out of the pattern: every pair they
-    // added would make the KKT system denser.) Which rows and variables take part is
-    // decided per composition.
+    // Terms of the augmentation: per augmentable equality row, every pair of its Jacobian
+    // nonzeros; per variable, its diagonal. (Inequality rows stay out of the pattern: every
+    // pair they added would make the KKT system denser.) Which rows and variables take part
+    // is decided per composition.
     let mut jtj_terms: Vec<(usize, usize, Member)> = Vec::new();
-    if augmented {
-        for &i in &layout.eq_rows {
+    if let Some(augmentable) = augmentable_rows {
+        for &i in layout.eq_rows.iter().filter(|&&i| augmentable[i]) {
             let row = &by_row[i];
             for &(c1, k1) in row {
                 for &(c2, k2) in row {
@@ -311,10 +313,14 @@ fn hessian_layout(
 }
 
 impl StepQp {
+    /// The QP of `problem` (`elastic`: its Sℓ1QP form), with Clarabel's tolerance, iteration
+    /// limit and refinement. `augmentation_entries`: P's pattern holds the augmentation's
+    /// pairs over the equality rows with at most this many Jacobian entries (`None`: no
+    /// augmentation at all).
     pub fn new(
         problem: &Problem,
         elastic: bool,
-        augmented: bool,
+        augmentation_entries: Option<usize>,
         tolerance: f64,
         max_iterations: u32,
         refinement: bool,
@@ -327,7 +333,12 @@ impl StepQp {
             by_row[r].push((c, k));
         }
         let (a, a_sources) = constraint_matrix(&layout, &by_row, elastic);
-        let HessianLayout { p, hess_to_p, jtj, p_diagonal } = hessian_layout(problem, &layout, &by_row, augmented);
+        let mut augmentable_rows = vec![false; problem.num_constraints()];
+        if let Some(most) = augmentation_entries {
+            layout.eq_rows.iter().filter(|&&i| by_row[i].len() <= most).for_each(|&i| augmentable_rows[i] = true);
+        }
+        let HessianLayout { p, hess_to_p, jtj, p_diagonal } =
+            hessian_layout(problem, &layout, &by_row, augmentation_entries.map(|_| augmentable_rows.as_slice()));
         let mut cones = Vec::new();
         if layout.equalities() > 0 {
             cones.push(SupportedConeT::ZeroConeT(layout.equalities()));
@@ -359,6 +370,7 @@ impl StepQp {
             jtj,
             rho: 0.0,
             augmented_rows: vec![false; problem.num_constraints()],
+            augmentable_rows,
             augmented_vars: vec![false; problem.num_variables()],
             by_row,
             p_diagonal,
@@ -397,6 +409,12 @@ impl StepQp {
         &self.a
     }
 
+    /// The constraint rows the augmentation can act on: the equalities whose pairs are in P's
+    /// pattern.
+    pub fn augmentable_rows(&self) -> &[bool] {
+        &self.augmentable_rows
+    }
+
     /// Composes the QP's P from the Hessian, the shift δ·I and, with `rho > 0`, the
     /// augmentation ρ·Σ J_iᵀ J_i over the rows `rows` marks (and ρ·e_jᵀ e_j over the variables
     /// `vars` marks). On the part of the QP's feasible set where those rows and variables stay
@@ -412,7 +430,13 @@ impl StepQp {
             self.p.nzval[at] += delta;
         }
         self.rho = if self.jtj.is_empty() { 0.0 } else { rho };
-        self.augmented_rows.iter_mut().zip(rows).for_each(|(a, r)| *a = *r && self.rho > 0.0);
+        // A row outside P's pattern cannot take part (its pairs have nowhere to go).
+        let rho = self.rho;
+        self.augmented_rows
+            .iter_mut()
+            .zip(rows)
+            .zip(&self.augmentable_rows)
+            .for_each(|((a, r), in_pattern)| *a = *r && *in_pattern && rho > 0.0);
         self.augmented_vars.iter_mut().zip(vars).for_each(|(a, v)| *a = *v && self.rho > 0.0);
         if self.rho > 0.0 {
             for &(at, k1, k2, member) in &self.jtj {

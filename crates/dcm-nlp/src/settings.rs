@@ -113,6 +113,14 @@ pub struct SqpSettings {
     /// and the Lagrangian's missing curvature there (forces at zero, bilinear in force and
     /// angle) no longer needs a shift δ of every variable (docs/nlp.md: measured).
     pub held_bound_augmentation: bool,
+    /// The augmentation acts on the equality rows with at most this many Jacobian entries.
+    /// Any subset of the equalities leaves the QP's solutions as they are; each row adds
+    /// every pair of its entries to P's pattern, and with it to every Clarabel iteration and
+    /// every factorisation of the search for ρ. 16 leaves out the transcription's integration
+    /// rows of the object's motion (19 entries, through the phase's duration; on `changes_4`
+    /// a quarter fewer instructions) and keeps its dynamics rows (12–15), which the bilevel
+    /// planner's Clarabel steps need: at 12, one of its group v tasks fails (docs/nlp.md).
+    pub augmentation_row_entries: usize,
     /// Whether steps come from the EQP on an active set where it is the QP's solution: on
     /// the active set Clarabel's QP identified (with the Hessian as it is plus the shift its
     /// system needs, instead of the convexified one), and on the last
@@ -164,6 +172,7 @@ impl Default for SqpSettings {
             qp_max_iterations: 200,
             qp_iterative_refinement: false,
             held_bound_augmentation: true,
+            augmentation_row_entries: 16,
             active_set_steps: true,
             trust_update: TrustUpdate::StepLength,
             globalisation: Globalisation::Filter,

@@ -130,10 +130,11 @@ impl Augmented {
         Self { rows: self.rows.clone(), vars, anything }
     }
 
-    fn of(p: &Problem) -> Self {
-        let (c_lo, c_hi) = p.constraint_bounds();
+    /// The equalities among `augmentable` rows (those whose pairs are in the QP's pattern) and
+    /// the fixed variables.
+    fn of(p: &Problem, augmentable: &[bool]) -> Self {
         let (v_lo, v_hi) = p.variable_bounds();
-        let rows: Vec<bool> = (0..p.num_constraints()).map(|i| c_lo[i] == c_hi[i]).collect();
+        let rows = augmentable.to_vec();
         let vars: Vec<bool> = (0..p.num_variables()).map(|j| v_lo[j] == v_hi[j]).collect();
         let anything = rows.iter().chain(&vars).any(|a| *a);
         Self { rows, vars, anything }
@@ -250,7 +251,8 @@ impl<'p> Sqp<'p> {
             trust_delta: 0.0,
             filter: Filter::new(self.settings.sqp.violation_growth_max),
         };
-        let augmented = Augmented::of(self.problem);
+        let augmented =
+            Augmented::of(self.problem, self.qp.as_ref().expect("QP built by ensure_qps").augmentable_rows());
         let mut status = Status::MaxIterations;
         let mut message = format!("iteration limit ({}) reached", self.settings.max_iterations);
         let mut kkt = self.kkt(&point, &lambda, &zeta);
@@ -1346,7 +1348,8 @@ const COLD_START_SETS: usize = 3;
 /// A Clarabel QP of `problem` with the settings' tolerance, iteration limit and refinement:
 /// elastic or not, with the augmentation's pattern in P or not.
 fn step_qp(problem: &Problem, sqp: &SqpSettings, elastic: bool, augmented: bool) -> Result<StepQp, String> {
-    StepQp::new(problem, elastic, augmented, sqp.qp_tolerance, sqp.qp_max_iterations, sqp.qp_iterative_refinement)
+    let entries = augmented.then_some(sqp.augmentation_row_entries);
+    StepQp::new(problem, elastic, entries, sqp.qp_tolerance, sqp.qp_max_iterations, sqp.qp_iterative_refinement)
 }
 
 /// A second-order correction's trial point (its objective and constraints) and step.

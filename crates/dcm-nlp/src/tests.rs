@@ -421,3 +421,35 @@ fn a_problem_of_the_same_structure_reuses_the_qps() {
     assert_eq!(again.status, Status::Converged, "{}", again.message);
     assert_eq!(again.qp_builds, 1);
 }
+
+residual!(linear SumXYZ, |x| [x[0] + x[1] + x[2]]);
+
+#[test]
+fn the_augmentation_acts_on_the_equality_rows_of_at_most_the_settings_entries() {
+    // Two equalities, of two and three entries, and an inequality of two.
+    let mut b = ProblemBuilder::new();
+    let v = b.add_free_variables("xyz", 3, 0.0).indices();
+    b.add_cost("distance", &v[..2], Distance34);
+    b.add_equality("difference", &v[..2], &[0.0], Difference);
+    b.add_equality("total", &v, &[6.0], SumXYZ);
+    b.add_constraint("sum", &v[..2], &[f64::NEG_INFINITY], &[10.0], SumXY);
+    let p = b.build().expect("problem");
+    let of = |entries| crate::qp::StepQp::new(&p, false, entries, 1e-10, 200, false).expect("QP");
+    assert_eq!(of(Some(2)).augmentable_rows(), &[true, false, false]);
+    assert_eq!(of(Some(3)).augmentable_rows(), &[true, true, false]);
+    assert_eq!(of(None).augmentable_rows(), &[false, false, false]);
+    // Whichever rows take part, the solution is the same: x = y = 3.5, z = −1.
+    for entries in [0, 2, 16] {
+        let settings = Settings {
+            sqp: SqpSettings { augmentation_row_entries: entries, ..SqpSettings::default() },
+            ..clarabel_steps()
+        };
+        let r = Sqp::new(&p, settings).solve();
+        assert_eq!(r.status, Status::Converged, "{entries}: {}", r.message);
+        assert!(
+            (r.x[0] - 3.5).abs() < 1e-6 && (r.x[1] - 3.5).abs() < 1e-6 && (r.x[2] + 1.0).abs() < 1e-6,
+            "{entries}: {:?}",
+            r.x
+        );
+    }
+}
