@@ -184,6 +184,12 @@ pub fn knot_interval_for(task: &Task) -> f64 {
     if omega > 0.0 { MAX_KNOT_INTERVAL.min(KNOT_PHASE / omega) } else { MAX_KNOT_INTERVAL }
 }
 
+/// The least swing of a seeded flight's landing angle where it has no knot to lift
+/// (`Segment::swing_short_flights`), and its size where the object does not turn in the flight:
+/// any swing gives the clearance a first-order sensitivity (on `box_translate_rotate/knots_2`
+/// both hands at ±0.05 to ±0.6 rad converged, by both methods).
+pub const MIN_SEED_SWING: f64 = 0.1;
+
 /// The least knots per phase for a one-arm agent: a lone pusher's phases are a push and a
 /// glide, which the partner's spring may take a second or more to carry out; at six knots of
 /// at most 50 ms a phase lasted 0.3 s and the pushes ended away from the goal
@@ -528,9 +534,56 @@ impl Segment {
                         }
                     }
                 }
+                self.swing_short_flights(&mut x);
             }
         }
         Ok(x)
+    }
+
+    /// Seeds each flight of two intervals between a break and a make to land away from where it
+    /// took off. With soft switches its radial rate is zero at both ends, so the integration puts
+    /// its middle knot at the mean of the ends' radii: it clears the surface there only by a swing
+    /// Δβ of its landing angle (the chord of r(β) passes outside the surface by about Δβ²·r''/8).
+    /// Seeded at no swing, the clearance row has no first-order sensitivity to the swing and no
+    /// linearisation of the constraints is feasible, so an SQP cannot leave the seed
+    /// (docs/nlp.md, `knots_2`). Such a flight lands where a hand that kept still in the world
+    /// would: at its take-off angle less the object's turn over the flight in the seed, by at
+    /// least [`MIN_SEED_SWING`]; each knot keeps its height above the surface, and the hand's
+    /// later runs move with the landing. For the interpolated seed, whose hands stay at their
+    /// start's angles (the quintic one lands a flight at its target when it has one).
+    fn swing_short_flights(&self, x: &mut [f64]) {
+        if !self.options.soft_switch {
+            return;
+        }
+        let l = &self.layout;
+        let (lo, hi) = self.problem.variable_bounds();
+        for runs in &l.runs {
+            let mut offset = 0.0;
+            for (g, run) in runs.iter().enumerate() {
+                match run {
+                    Run::Contact { beta, .. } => x[*beta] = (x[*beta] + offset).clamp(lo[*beta], hi[*beta]),
+                    Run::Free { knots: (k0, k1), polar, .. } => {
+                        let (first, last) = (polar[0][0], polar[polar.len() - 1][0]);
+                        let short =
+                            polar.len() <= 3 && g > 0 && g + 1 < runs.len() && (x[last] - x[first]).abs() < 1e-9;
+                        let swing = if short {
+                            let turn = x[l.pose[*k1][2]] - x[l.pose[*k0][2]];
+                            if turn.abs() >= MIN_SEED_SWING { -turn } else { MIN_SEED_SWING }
+                        } else {
+                            0.0
+                        };
+                        let n = (polar.len() - 1).max(1) as f64;
+                        for (i, q) in polar.iter().enumerate() {
+                            let height = x[q[1]] - self.spline.radius(x[q[0]]);
+                            let beta = x[q[0]] + offset + swing * i as f64 / n;
+                            x[q[0]] = beta;
+                            x[q[1]] = (self.spline.radius(beta) + height).clamp(lo[q[1]], hi[q[1]]);
+                        }
+                        offset += swing;
+                    }
+                }
+            }
+        }
     }
 
     /// Fills `x` with the quintic outer-level trajectory (durations as they are in `x`).

@@ -531,3 +531,91 @@ fn a_weight_that_is_not_one_is_refused_by_name() {
         );
     }
 }
+
+/// `box_translate_rotate/knots_2` as `dcm solve` sets it up, its goal turned by `turn` (rad)
+/// from the start.
+fn knots_2_box(turn: Option<f64>) -> Segment {
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios/box_translate_rotate.toml");
+    let scenario = crate::Scenario::load(&path).expect("catalogue scenario");
+    let mut task = scenario.variant("knots_2").expect("variant").clone();
+    if let Some(turn) = turn {
+        task.goal.pose.phi = task.start.pose.phi + turn;
+    }
+    let structure = task.structure.clone().expect("structure");
+    let spec = SegmentSpec::from_task(&task, &structure).expect("spec");
+    let options = TranscriptionOptions {
+        knots_per_phase: task.knots_per_phase,
+        max_knot_interval: None,
+        ..TranscriptionOptions::for_task(&task)
+    };
+    Segment::new(spec, options).expect("segment")
+}
+
+/// The landing angle of each hand's flights in the seed, less its take-off angle, and whether
+/// its later runs start where the flight lands.
+fn seeded_swings(segment: &Segment, x: &[f64]) -> Vec<f64> {
+    let mut swings = Vec::new();
+    for runs in &segment.layout().runs {
+        for (g, run) in runs.iter().enumerate() {
+            if let Run::Free { polar, .. } = run {
+                let landing = x[polar[polar.len() - 1][0]];
+                swings.push(landing - x[polar[0][0]]);
+                if let Some(Run::Contact { beta, .. }) = runs.get(g + 1) {
+                    assert_eq!(x[*beta], landing, "the landing contact where the flight lands");
+                }
+                // Every knot off the surface by the seed's height.
+                for q in polar {
+                    let height = x[q[1]] - segment.spline.radius(x[q[0]]);
+                    assert!((height - 2.0 * segment.spec().free_margin).abs() < 1e-12, "height {height}");
+                }
+            }
+        }
+    }
+    swings
+}
+
+/// A flight of two intervals clears the surface only by a swing of its landing angle; seeded
+/// at none, no linearisation is feasible. The interpolated seed lands it where a hand still in
+/// the world would, and the SQP converges from there (it ended `NumericalError` from the
+/// unswung seed), to a plan the checker passes.
+#[test]
+fn a_flight_of_two_intervals_is_seeded_to_land_away_from_its_take_off() {
+    for turn in [None, Some(0.0)] {
+        let segment = knots_2_box(turn);
+        let x = segment.seed(&Seed::Interpolated).expect("seed");
+        let l = segment.layout();
+        let swings = seeded_swings(&segment, &x);
+        assert_eq!(swings.len(), 2, "one flight per hand");
+        for (runs, swing) in l.runs.iter().zip(&swings) {
+            let Some(Run::Free { knots: (k0, k1), .. }) = runs.iter().find(|r| matches!(r, Run::Free { .. })) else {
+                panic!("a flight")
+            };
+            let object_turn = x[l.pose[*k1][2]] - x[l.pose[*k0][2]];
+            let expected = if object_turn.abs() >= MIN_SEED_SWING { -object_turn } else { MIN_SEED_SWING };
+            assert!((swing - expected).abs() < 1e-12, "swing {swing}, expected {expected}");
+        }
+        let settings = Settings::builder().method(crate::nlp::Method::Sqp).build().expect("settings");
+        let solution = segment.solve(&Seed::Interpolated, &settings).expect("solve");
+        assert_eq!(solution.result.status, Status::Converged, "{}", solution.result.message);
+        let plan = solution.plan.expect("plan");
+        let report = check_plan(&plan, segment.spec());
+        assert!(report.passes(1e-6), "{report:?}");
+    }
+}
+
+/// Flights with knots to lift keep the seed they had: the hands at their start's angles.
+#[test]
+fn flights_with_knots_to_lift_keep_their_seed() {
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios/box_translate_rotate.toml");
+    let task = crate::Scenario::load(&path).expect("catalogue scenario").base().clone();
+    let structure = task.structure.clone().expect("structure");
+    let spec = SegmentSpec::from_task(&task, &structure).expect("spec");
+    let segment =
+        Segment::new(spec, TranscriptionOptions { max_knot_interval: None, ..TranscriptionOptions::for_task(&task) })
+            .expect("segment");
+    let x = segment.seed(&Seed::Interpolated).expect("seed");
+    assert!(segment.layout().intervals > 2);
+    assert!(seeded_swings(&segment, &x).iter().all(|&s| s == 0.0));
+}
