@@ -118,7 +118,7 @@ pub struct SqpSettings {
     /// every pair of its entries to P's pattern, and with it to every Clarabel iteration and
     /// every factorisation of the search for ρ. 16 leaves out the transcription's integration
     /// rows of the object's motion (19 entries, through the phase's duration; on `changes_4`
-    /// a quarter fewer instructions) and keeps its dynamics rows (12–15), which the bilevel
+    /// 23 % fewer instructions) and keeps its dynamics rows (12–15), which the bilevel
     /// planner's Clarabel steps need: at 12, one of its group v tasks fails (docs/nlp.md).
     pub augmentation_row_entries: usize,
     /// Whether steps come from the EQP on an active set where it is the QP's solution: on
