@@ -453,3 +453,21 @@ fn the_augmentation_acts_on_the_equality_rows_of_at_most_the_settings_entries() 
         );
     }
 }
+
+/// `max_soc` = 0 turns the second-order corrections off: no iteration reports one, where the
+/// default takes them on some problems of the collection (so the setting is what changed),
+/// and every problem still converges.
+#[test]
+fn no_second_order_correction_is_taken_when_max_soc_is_zero() {
+    let corrected = |r: &SolveResult| r.iterations.iter().filter(|i| i.second_order_correction).count();
+    let without = Settings { sqp: SqpSettings { max_soc: 0, ..SqpSettings::default() }, ..Settings::default() };
+    let mut with_default = 0;
+    for t in collection() {
+        with_default += corrected(&solve(&t.problem));
+        let r = Sqp::new(&t.problem, without.clone()).solve();
+        assert_eq!(corrected(&r), 0, "{}: a correction with max_soc = 0", t.name);
+        // The corrections shorten paths; the collection converges without them too.
+        assert_eq!(r.status, Status::Converged, "{}: {}", t.name, r.message);
+    }
+    assert!(with_default > 0, "the default took no correction on the collection: the test shows nothing");
+}
