@@ -563,10 +563,7 @@ impl Segment {
                 match run {
                     Run::Contact { beta, .. } => x[*beta] = (x[*beta] + offset).clamp(lo[*beta], hi[*beta]),
                     Run::Free { knots: (k0, k1), polar, .. } => {
-                        let (first, last) = (polar[0][0], polar[polar.len() - 1][0]);
-                        let short =
-                            polar.len() <= 3 && g > 0 && g + 1 < runs.len() && (x[last] - x[first]).abs() < 1e-9;
-                        let swing = if short {
+                        let swing = if polar.len() <= 3 && g > 0 && g + 1 < runs.len() {
                             let turn = x[l.pose[*k1][2]] - x[l.pose[*k0][2]];
                             if turn.abs() >= MIN_SEED_SWING { -turn } else { MIN_SEED_SWING }
                         } else {

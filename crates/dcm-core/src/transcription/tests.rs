@@ -532,13 +532,16 @@ fn a_weight_that_is_not_one_is_refused_by_name() {
     }
 }
 
-/// `box_translate_rotate/knots_2` as `dcm solve` sets it up, its goal turned by `turn` (rad)
-/// from the start.
-fn knots_2_box(turn: Option<f64>) -> Segment {
+/// `box_translate_rotate` (or its `variant`) as `dcm solve` sets it up, its goal turned by
+/// `turn` (rad) from the start.
+fn box_segment(variant: Option<&str>, turn: Option<f64>) -> Segment {
     let path =
         std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios/box_translate_rotate.toml");
     let scenario = crate::Scenario::load(&path).expect("catalogue scenario");
-    let mut task = scenario.variant("knots_2").expect("variant").clone();
+    let mut task = match variant {
+        Some(v) => scenario.variant(v).expect("variant").clone(),
+        None => scenario.base().clone(),
+    };
     if let Some(turn) = turn {
         task.goal.pose.phi = task.start.pose.phi + turn;
     }
@@ -552,8 +555,8 @@ fn knots_2_box(turn: Option<f64>) -> Segment {
     Segment::new(spec, options).expect("segment")
 }
 
-/// The landing angle of each hand's flights in the seed, less its take-off angle, and whether
-/// its later runs start where the flight lands.
+/// The landing angle of each hand's flights in the seed, less its take-off angle; asserts that
+/// the landing contact is where the flight lands and that every knot is at the seed's height.
 fn seeded_swings(segment: &Segment, x: &[f64]) -> Vec<f64> {
     let mut swings = Vec::new();
     for runs in &segment.layout().runs {
@@ -582,7 +585,7 @@ fn seeded_swings(segment: &Segment, x: &[f64]) -> Vec<f64> {
 #[test]
 fn a_flight_of_two_intervals_is_seeded_to_land_away_from_its_take_off() {
     for turn in [None, Some(0.0)] {
-        let segment = knots_2_box(turn);
+        let segment = box_segment(Some("knots_2"), turn);
         let x = segment.seed(&Seed::Interpolated).expect("seed");
         let l = segment.layout();
         let swings = seeded_swings(&segment, &x);
@@ -607,14 +610,7 @@ fn a_flight_of_two_intervals_is_seeded_to_land_away_from_its_take_off() {
 /// Flights with knots to lift keep the seed they had: the hands at their start's angles.
 #[test]
 fn flights_with_knots_to_lift_keep_their_seed() {
-    let path =
-        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios/box_translate_rotate.toml");
-    let task = crate::Scenario::load(&path).expect("catalogue scenario").base().clone();
-    let structure = task.structure.clone().expect("structure");
-    let spec = SegmentSpec::from_task(&task, &structure).expect("spec");
-    let segment =
-        Segment::new(spec, TranscriptionOptions { max_knot_interval: None, ..TranscriptionOptions::for_task(&task) })
-            .expect("segment");
+    let segment = box_segment(None, None);
     let x = segment.seed(&Seed::Interpolated).expect("seed");
     assert!(segment.layout().intervals > 2);
     assert!(seeded_swings(&segment, &x).iter().all(|&s| s == 0.0));
