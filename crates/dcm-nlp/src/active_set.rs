@@ -60,7 +60,7 @@ enum Entry {
     /// The Hessian nonzero of that index.
     Hessian(usize),
     /// A primal diagonal: the shift δ.
-    PrimalDiagonal,
+    PrimalDiagonal(usize),
     /// The QP row's nonzero of A (index into A's values): in the system when the row is active.
     Row(usize, usize),
     /// A QP row's diagonal: −δ_c when active, −1 (its multiplier zero) when not.
@@ -145,6 +145,11 @@ pub(crate) struct ActiveSetKkt {
     hessian_pattern: Vec<(usize, usize)>,
     /// The shift δ of the last system that was quasi-definite.
     last_delta: f64,
+    /// Marquardt's scaling of the shift: per variable, max(1, |H_jj|) of the Hessian the
+    /// system was last filled with, so that the shift is δ·D rather than δ·I.
+    shift_scale: Vec<f64>,
+    /// Per variable, its diagonal entry in the Hessian's values, if it has one.
+    hessian_diagonal: Vec<Option<usize>>,
     /// The last factorisation that was quasi-definite and the rows changed since (while the
     /// QP's Hessian and rows are the ones it was factorised with).
     update: Option<SchurUpdate>,
@@ -173,7 +178,7 @@ impl ActiveSetKkt {
         let equality = layout.qp_rows().map(|r| matches!(r, QpRow::Equality(_) | QpRow::Fixed(_))).collect();
         let mut triplets: Vec<(usize, usize, Entry)> = Vec::new();
         for j in 0..n {
-            triplets.push((j, j, Entry::PrimalDiagonal));
+            triplets.push((j, j, Entry::PrimalDiagonal(j)));
         }
         for (k, (&r, &c)) in problem.hess_rows.iter().zip(&problem.hess_cols).enumerate() {
             triplets.push((r.min(c), r.max(c), Entry::Hessian(k)));
@@ -191,7 +196,7 @@ impl ActiveSetKkt {
             match entry {
                 Entry::Row(row, k) => row_values[row].push((at, k)),
                 Entry::RowDiagonal(row) => row_diagonal[row] = at,
-                Entry::Hessian(_) | Entry::PrimalDiagonal => {}
+                Entry::Hessian(_) | Entry::PrimalDiagonal(_) => {}
             }
         }
         Ok(Self {
@@ -206,6 +211,16 @@ impl ActiveSetKkt {
             row_regularisation: 1e-8,
             hessian_pattern: problem.hess_rows.iter().copied().zip(problem.hess_cols.iter().copied()).collect(),
             last_delta: 0.0,
+            shift_scale: vec![1.0; n],
+            hessian_diagonal: {
+                let mut diagonal = vec![None; n];
+                for (k, (&r, &c)) in problem.hess_rows.iter().zip(&problem.hess_cols).enumerate() {
+                    if r == c {
+                        diagonal[r] = Some(k);
+                    }
+                }
+                diagonal
+            },
             update: None,
         })
     }
@@ -497,6 +512,11 @@ impl ActiveSetKkt {
         self.update = None;
     }
 
+    /// The per-variable scaling D of the shift δ·D the last system was filled with.
+    pub fn shift_scale(&self) -> &[f64] {
+        &self.shift_scale
+    }
+
     /// The EQP's step on `active` at `delta`, whether or not it is the QP's solution: a
     /// second-order correction, on the set and shift of the step it corrects (whose
     /// factorisation, border included, serves again: only the right-hand side changed).
@@ -555,7 +575,7 @@ impl ActiveSetKkt {
         let scale = self.data_scale(qp);
         let mut stationarity: Vec<f64> = qp.q[..self.n].to_vec();
         for (j, s) in stationarity.iter_mut().enumerate() {
-            *s += delta * d[j];
+            *s += delta * self.shift_scale[j] * d[j];
         }
         for (k, &(r, c)) in self.hessian_pattern.iter().enumerate() {
             stationarity[r] += hess[k] * d[c];
@@ -613,13 +633,16 @@ impl ActiveSetKkt {
             return self.factorise_afresh(qp, active, delta);
         }
         self.filled.copy_from_slice(active);
+        for (scale, diagonal) in self.shift_scale.iter_mut().zip(&self.hessian_diagonal) {
+            *scale = diagonal.map_or(1.0, |k| hess[k].abs().max(1.0));
+        }
         let regularisation = self.row_regularisation;
         let values = &mut self.system.matrix.nzval;
         values.iter_mut().for_each(|v| *v = 0.0);
         for &(at, entry) in &self.system.sources {
             values[at] += match entry {
                 Entry::Hessian(k) => hess[k],
-                Entry::PrimalDiagonal => delta,
+                Entry::PrimalDiagonal(j) => delta * self.shift_scale[j],
                 Entry::Row(row, k) => row_entry(active[row], a.nzval[k]),
                 Entry::RowDiagonal(row) => row_diagonal_value(active[row], regularisation),
             };
@@ -904,6 +927,38 @@ mod tests {
         let first = kkt.equality_step(&qp, &active, 0.0, 1e4).expect("the first set solves");
         let from = Solved { set: active.clone(), d: first.0, z: first.1, delta: first.2, tried: Vec::new() };
         assert!(kkt.dual_active_set(&qp, from, 1e4, 1e-9, 2, &mut active).is_none());
+    }
+
+    residual!(Bowl, |x| [x[0] * x[0] + x[1] * x[1]]);
+
+    /// H = diag(−50, 2), g = (1, 1), one inactive row: the shift is δ·D with Marquardt's
+    /// D = diag(max(1, |H_jj|)) = diag(50, 2), so the first δ of the ladder that makes the
+    /// system quasi-definite is 10 (δ = 1 leaves a zero pivot), and the second variable's step
+    /// is −1/(2 + 20) rather than the −1/(2 + 100) of a uniform shift the first would need.
+    #[test]
+    fn the_shift_is_scaled_by_each_variables_curvature() {
+        let mut b = ProblemBuilder::new();
+        let x = b.add_variables("x", &[f64::NEG_INFINITY; 2], &[f64::INFINITY; 2], &[0.0; 2]);
+        b.add_cost("bowl", &[x.at(0), x.at(1)], Bowl);
+        b.add_constraint("x0", &[x.at(0)], &[f64::NEG_INFINITY], &[1e3], Position);
+        let problem = b.build().expect("problem");
+        let mut qp = StepQp::new(&problem, false, None, 1e-10, 200, false).expect("QP");
+        for (k, (&r, &c)) in problem.hess_rows.iter().zip(&problem.hess_cols).enumerate() {
+            qp.hessian_mut()[k] = match (r, c) {
+                (0, 0) => -50.0,
+                (1, 1) => 2.0,
+                _ => 0.0,
+            };
+        }
+        qp.set_jacobian(&[1.0]);
+        qp.set_point(&problem, &[1.0, 1.0], &[0.0], &[0.0; 2], 0.0);
+        let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
+        let mut active = vec![false];
+        let step = kkt.solve(&qp, &mut active, 0.0, 1e4, 1e-9, 8).expect("the unconstrained step holds");
+        assert!((step.delta - 10.0).abs() < 1e-12, "δ = {}", step.delta);
+        assert_eq!(kkt.shift_scale(), &[50.0, 2.0]);
+        assert!((step.d[0] + 1.0 / 450.0).abs() < 1e-12, "{:?}", step.d);
+        assert!((step.d[1] + 1.0 / 22.0).abs() < 1e-12, "{:?}", step.d);
     }
 
     residual!(Pair, |x| [(x[0] - 1.0) * (x[1] + 2.0)]);

@@ -303,10 +303,19 @@ impl<'p> Sqp<'p> {
                 }
                 Ok(None) => stats.push(it),
                 Ok(Some((moved, lambda_qp, zeta_qp))) => {
+                    let alpha = it.step_length;
                     stats.push(it);
                     point = moved;
-                    lambda = lambda_qp;
-                    zeta = zeta_qp;
+                    // The multipliers move with the step, λ + α(λ_QP − λ) (the line-search SQP
+                    // of Nocedal & Wright, 18.3): after a shortened step the QP's multipliers
+                    // belong to a point the iterate did not reach, and the next Hessian would
+                    // carry their curvature (`goal_60`: 81 iterations taking them whole, 40 so).
+                    for (l, q) in lambda.iter_mut().zip(&lambda_qp) {
+                        *l += alpha * (q - *l);
+                    }
+                    for (z, q) in zeta.iter_mut().zip(&zeta_qp) {
+                        *z += alpha * (q - *z);
+                    }
                     carry.regularization = if carry.regularization > 1e-12 { carry.regularization / 10.0 } else { 0.0 };
                 }
             }
@@ -551,11 +560,15 @@ impl<'p> Sqp<'p> {
         Next::Step { d: step.d, lambda, zeta, linear_violation: 0.0 }
     }
 
-    /// dᵀ (H + δI) d with the Hessian as the QP last took it (before augmentation).
+    /// dᵀ (H + δD) d with the Hessian as the QP last took it (before augmentation): D is the
+    /// EQP's scaling of its shift after an EQP step, I after a Clarabel step.
     fn curvature(&self, d: &[f64], delta: f64) -> f64 {
         let p = self.problem;
         let hess = self.qp.as_ref().expect("QP built by ensure_qps").hessian_values();
-        let mut total = delta * dot(d, d);
+        let mut total = match (self.eqp_delta, self.active_set.as_ref()) {
+            (Some(_), Some(kkt)) => delta * d.iter().zip(kkt.shift_scale()).map(|(v, w)| w * v * v).sum::<f64>(),
+            _ => delta * dot(d, d),
+        };
         for (k, (&r, &c)) in p.hess_rows.iter().zip(&p.hess_cols).enumerate() {
             total += if r == c { hess[k] * d[r] * d[r] } else { 2.0 * hess[k] * d[r] * d[c] };
         }
