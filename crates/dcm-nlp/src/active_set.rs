@@ -48,6 +48,12 @@ const SCHUR_ROWS: usize = 24;
 /// bench's instructions (docs/nlp.md); 5 and 12 measured as 8 within 0.5 %.
 const NEW_COLUMNS: usize = 8;
 
+/// The curvature below which a variable's shift is δ alone: above it, δ·|H_jj| / 0.03
+/// (Marquardt's scaling, in units of this floor). Measured against 1, 0.1, 0.01, 1e-3 and
+/// 1e-4 (docs/nlp.md): smaller floors take fewer iterations on the bench but stall
+/// `push_box_single_arm` near its solution, where a shift stays needed.
+const SHIFT_SCALE_FLOOR: f64 = 0.03;
+
 /// Row changes at most in the dual active-set method that follows a primal-dual loop that did
 /// not settle (each one a solve with the last factorisation, and a factorisation every
 /// `SCHUR_ROWS` rows; a Clarabel QP costs 15–40 factorisations of a larger system). 60 against
@@ -145,8 +151,8 @@ pub(crate) struct ActiveSetKkt {
     hessian_pattern: Vec<(usize, usize)>,
     /// The shift δ of the last system that was quasi-definite.
     last_delta: f64,
-    /// Marquardt's scaling of the shift: per variable, max(1, |H_jj|) of the Hessian the
-    /// system was last filled with, so that the shift is δ·D rather than δ·I.
+    /// Marquardt's scaling of the shift: per variable, max(1, |H_jj| / SHIFT_SCALE_FLOOR) of
+    /// the Hessian the system was last filled with, so that the shift is δ·D rather than δ·I.
     shift_scale: Vec<f64>,
     /// Per variable, its diagonal entry in the Hessian's values, if it has one.
     hessian_diagonal: Vec<Option<usize>>,
@@ -634,7 +640,7 @@ impl ActiveSetKkt {
         }
         self.filled.copy_from_slice(active);
         for (scale, diagonal) in self.shift_scale.iter_mut().zip(&self.hessian_diagonal) {
-            *scale = diagonal.map_or(1.0, |k| hess[k].abs().max(1.0));
+            *scale = diagonal.map_or(1.0, |k| hess[k].abs().max(SHIFT_SCALE_FLOOR) / SHIFT_SCALE_FLOOR);
         }
         let regularisation = self.row_regularisation;
         let values = &mut self.system.matrix.nzval;
@@ -932,9 +938,10 @@ mod tests {
     residual!(Bowl, |x| [x[0] * x[0] + x[1] * x[1]]);
 
     /// H = diag(−50, 2), g = (1, 1), one inactive row: the shift is δ·D with Marquardt's
-    /// D = diag(max(1, |H_jj|)) = diag(50, 2), so the first δ of the ladder that makes the
-    /// system quasi-definite is 10 (δ = 1 leaves a zero pivot), and the second variable's step
-    /// is −1/(2 + 20) rather than the −1/(2 + 100) of a uniform shift the first would need.
+    /// D = diag(|H_jj| / SHIFT_SCALE_FLOOR), so the first δ of the ladder (1e-4 ×10) that
+    /// makes the system quasi-definite is 0.1, where the first variable's shift is 50 / 0.3,
+    /// and the second variable's step is −1/(2 + 2 / 0.3), not the −1/(2 + 100) of a uniform
+    /// shift large enough for the first.
     #[test]
     fn the_shift_is_scaled_by_each_variables_curvature() {
         let mut b = ProblemBuilder::new();
@@ -955,10 +962,11 @@ mod tests {
         let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
         let mut active = vec![false];
         let step = kkt.solve(&qp, &mut active, 0.0, 1e4, 1e-9, 8).expect("the unconstrained step holds");
-        assert!((step.delta - 10.0).abs() < 1e-12, "δ = {}", step.delta);
-        assert_eq!(kkt.shift_scale(), &[50.0, 2.0]);
-        assert!((step.d[0] + 1.0 / 450.0).abs() < 1e-12, "{:?}", step.d);
-        assert!((step.d[1] + 1.0 / 22.0).abs() < 1e-12, "{:?}", step.d);
+        assert!((step.delta - 0.1).abs() < 1e-12, "δ = {}", step.delta);
+        let scale = [50.0 / SHIFT_SCALE_FLOOR, 2.0 / SHIFT_SCALE_FLOOR];
+        assert_eq!(kkt.shift_scale(), &scale);
+        assert!((step.d[0] + 1.0 / (-50.0 + 0.1 * scale[0])).abs() < 1e-12, "{:?}", step.d);
+        assert!((step.d[1] + 1.0 / (2.0 + 0.1 * scale[1])).abs() < 1e-12, "{:?}", step.d);
     }
 
     residual!(Pair, |x| [(x[0] - 1.0) * (x[1] + 2.0)]);
