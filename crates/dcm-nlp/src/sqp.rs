@@ -169,7 +169,8 @@ impl Solver for Sqp<'_> {
         }
         // A warm start's multipliers name the active set of the first step's EQP.
         self.working_set = multipliers.is_some().then(|| self.held_by(&lambda, &zeta)).flatten();
-        self.iterate(point, lambda, zeta, start)
+        let estimated = multipliers.is_some();
+        self.iterate(point, lambda, zeta, estimated, start)
     }
 }
 
@@ -238,8 +239,16 @@ impl<'p> Sqp<'p> {
         )
     }
 
-    /// The iterations from an evaluated start, to the end of the solve.
-    fn iterate(&mut self, mut point: Point, mut lambda: Vec<f64>, mut zeta: Vec<f64>, start: Instant) -> SolveResult {
+    /// The iterations from an evaluated start, to the end of the solve; `estimated`: whether
+    /// the start's multipliers are an estimate (a warm start's), not zeros.
+    fn iterate(
+        &mut self,
+        mut point: Point,
+        mut lambda: Vec<f64>,
+        mut zeta: Vec<f64>,
+        mut estimated: bool,
+        start: Instant,
+    ) -> SolveResult {
         let mut builds_before = self.qp_builds();
         let mut stats: Vec<IterationStats> = Vec::new();
         let mut carry = Carry {
@@ -303,7 +312,10 @@ impl<'p> Sqp<'p> {
                 }
                 Ok(None) => stats.push(it),
                 Ok(Some((moved, lambda_qp, zeta_qp))) => {
-                    let alpha = it.step_length;
+                    // A cold start's zeros are no estimate to move from: its first step takes
+                    // the QP's multipliers whole (`changes_4`: 49 iterations otherwise, 43 so).
+                    let alpha = if estimated { it.step_length } else { 1.0 };
+                    estimated = true;
                     stats.push(it);
                     point = moved;
                     // The multipliers move with the step, λ + α(λ_QP − λ) (the line-search SQP
