@@ -6,7 +6,7 @@
 //! then the QP's solution is that of one linear system,
 //!
 //! ```text
-//! [ H + δI   A_Wᵀ  ] [ d ]   [ −g  ]
+//! [ H + δD   A_Wᵀ  ] [ d ]   [ −g  ]
 //! [ A_W    −δ_c I ] [ y ] = [ b_W ]
 //! ```
 //!
@@ -14,8 +14,11 @@
 //! prediction names), with the Hessian as it is — not made convex, as Clarabel needs it: this
 //! is the step of the non-convex QP on that set, as in SQP+ (Morales, Nocedal & Wu 2012) and
 //! the EQP phase of SLIQP methods. With the small δ_c the system is quasi-definite when
-//! H + δI is positive definite, so QDLDL's LDLᵀ without pivoting (AMD order from a pattern
-//! built once) is stable and its pivots show whether it is; δ is raised until it is. (An
+//! H + δD is positive definite, so QDLDL's LDLᵀ without pivoting (AMD order from a pattern
+//! built once) is stable and its pivots show whether it is; δ is raised until it is. D scales
+//! the shift per variable as Marquardt scaled Levenberg's, max(1, |H_jj| / SHIFT_SCALE_FLOOR):
+//! a contact angle with a curvature of −5.5e3 (a box's corner) is held by its own shift rather
+//! than one that damps every variable as much (docs/nlp.md). (An
 //! augmentation ρ A_WᵀA_W, which would ask for curvature only on the null space of A_W, made
 //! no difference on the bench or the whole paths — the same iterations for ρ = 0 and 1 — and
 //! makes the system denser: it is left out.)
@@ -324,12 +327,12 @@ impl ActiveSetKkt {
         self.dual_active_set(qp, from, max_delta, tolerance, DUAL_CHANGES, active)
     }
 
-    /// Goldfarb & Idnani's dual active-set method on the QP with H + δI, from a set whose EQP
+    /// Goldfarb & Idnani's dual active-set method on the QP with H + δD, from a set whose EQP
     /// solved: the negative multipliers leave one at a time, then the most violated row joins,
     /// its multiplier raised from zero along the direction that keeps the set's rows active
     /// and stationarity, until the row holds or an active row's multiplier reaches zero (that
     /// row leaves, and the joining row goes on). Each change keeps the iterate dual feasible,
-    /// so unlike the primal-dual loop it does not cycle, as long as H + δI is positive
+    /// so unlike the primal-dual loop it does not cycle, as long as H + δD is positive
     /// definite on the set's null space; where a row leaving makes the factorisation show it
     /// is not, δ is raised ×10 (up to `max_delta`) and the method starts again from that
     /// set's EQP. `active` ends as the last set; `None` after `max_changes` changes, when the
@@ -572,7 +575,7 @@ impl ActiveSetKkt {
         Some((d.to_vec(), z.to_vec(), delta))
     }
 
-    /// Whether `d`, `y` solve the QP (with H + δI): stationarity and the active rows
+    /// Whether `d`, `y` solve the QP (with H + δD): stationarity and the active rows
     /// within `tolerance` (relative to the data's size), the inactive rows satisfied, the
     /// active inequalities' multipliers not negative.
     fn holds(&self, qp: &StepQp, active: &[bool], d: &[f64], y: &[f64], delta: f64, tolerance: f64) -> bool {
