@@ -68,7 +68,7 @@ const DUAL_CHANGES: usize = 60;
 enum Entry {
     /// The Hessian nonzero of that index.
     Hessian(usize),
-    /// A primal diagonal: the shift δ.
+    /// Variable j's primal diagonal: its shift δ·D_jj.
     PrimalDiagonal(usize),
     /// The QP row's nonzero of A (index into A's values): in the system when the row is active.
     Row(usize, usize),
