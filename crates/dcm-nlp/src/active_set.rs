@@ -70,9 +70,10 @@ enum Entry {
     Hessian(usize),
     /// Variable j's primal diagonal: its shift δ·D_jj.
     PrimalDiagonal(usize),
-    /// The QP row's nonzero of A (index into A's values): in the system when the row is active.
+    /// The system row's nonzero of A (index into A's values): in the system when the row is
+    /// active.
     Row(usize, usize),
-    /// A QP row's diagonal: −δ_c when active, −1 (its multiplier zero) when not.
+    /// A system row's diagonal: −δ_c when active, −1 (its multiplier zero) when not.
     RowDiagonal(usize),
 }
 
@@ -162,11 +163,21 @@ pub(crate) struct ActiveSetKkt {
     /// The last factorisation that was quasi-definite and the rows changed since (while the
     /// QP's Hessian and rows are the ones it was factorised with).
     update: Option<SchurUpdate>,
-    /// Per QP row, where its entries of A (index into A's values) and its diagonal sit in the
-    /// system's values.
+    /// The system's rows: the two sides of a two-sided row, or of a variable bounded on both
+    /// sides, share one (they are never active together), so that the system is not twice
+    /// their pattern and fill. Per QP row, its system row and the sign of its entries against
+    /// the system row's (−1 for a lower side in its upper side's row: the same equation, its
+    /// right-hand side and multiplier negated; a switch of sides changes no matrix value).
+    system_row: Vec<usize>,
+    system_sign: Vec<f64>,
+    system_rows: usize,
+    /// Per system row, its nonzeros of A (column, index into A's values): its first side's.
+    system_by_row: Vec<Vec<(usize, usize)>>,
+    /// Per system row, where its entries of A (index into A's values) and its diagonal sit in
+    /// the system's values.
     row_values: Vec<Vec<(usize, usize)>>,
     row_diagonal: Vec<usize>,
-    /// The set the system's values were last filled for (at the data and δ of `update`, when
+    /// The system rows the values were last filled for (at the data and δ of `update`, when
     /// there is one).
     filled: Vec<bool>,
 }
@@ -185,6 +196,30 @@ impl ActiveSetKkt {
             }
         }
         let equality = layout.qp_rows().map(|r| matches!(r, QpRow::Equality(_) | QpRow::Fixed(_))).collect();
+        // The layout puts every upper side before the lower sides.
+        let (mut system_row, mut system_sign) = (vec![0; rows], vec![1.0; rows]);
+        let mut members: Vec<usize> = Vec::new();
+        let (mut upper_of_row, mut upper_of_variable) = (vec![None; problem.num_constraints()], vec![None; n]);
+        for (r, kind) in layout.qp_rows().enumerate() {
+            let shared = match kind {
+                QpRow::Lower(i) => upper_of_row[i],
+                QpRow::VariableLower(j) => upper_of_variable[j],
+                _ => None,
+            };
+            if let Some(at) = shared {
+                (system_row[r], system_sign[r]) = (at, -1.0);
+                continue;
+            }
+            system_row[r] = members.len();
+            match kind {
+                QpRow::Upper(i) => upper_of_row[i] = Some(members.len()),
+                QpRow::VariableUpper(j) => upper_of_variable[j] = Some(members.len()),
+                _ => {}
+            }
+            members.push(r);
+        }
+        let system_rows = members.len();
+        let system_by_row: Vec<Vec<(usize, usize)>> = members.iter().map(|&r| by_row[r].clone()).collect();
         let mut triplets: Vec<(usize, usize, Entry)> = Vec::new();
         for j in 0..n {
             triplets.push((j, j, Entry::PrimalDiagonal(j)));
@@ -192,15 +227,15 @@ impl ActiveSetKkt {
         for (k, (&r, &c)) in problem.hess_rows.iter().zip(&problem.hess_cols).enumerate() {
             triplets.push((r.min(c), r.max(c), Entry::Hessian(k)));
         }
-        for (row, entries) in by_row.iter().enumerate() {
+        for (row, entries) in system_by_row.iter().enumerate() {
             for &(c, k) in entries {
                 triplets.push((c, n + row, Entry::Row(row, k)));
             }
             triplets.push((n + row, n + row, Entry::RowDiagonal(row)));
         }
-        let system = SymmetricSystem::new(n + rows, triplets).map_err(|e| format!("active-set system: {e}"))?;
-        let mut row_values = vec![Vec::new(); rows];
-        let mut row_diagonal = vec![0; rows];
+        let system = SymmetricSystem::new(n + system_rows, triplets).map_err(|e| format!("active-set system: {e}"))?;
+        let mut row_values = vec![Vec::new(); system_rows];
+        let mut row_diagonal = vec![0; system_rows];
         for &(at, entry) in &system.sources {
             match entry {
                 Entry::Row(row, k) => row_values[row].push((at, k)),
@@ -209,9 +244,13 @@ impl ActiveSetKkt {
             }
         }
         Ok(Self {
+            system_row,
+            system_sign,
+            system_rows,
+            system_by_row,
             row_values,
             row_diagonal,
-            filled: vec![false; rows],
+            filled: vec![false; system_rows],
             n,
             rows,
             by_row,
@@ -545,6 +584,8 @@ impl ActiveSetKkt {
         max_delta: f64,
     ) -> Option<(Vec<f64>, Vec<f64>, f64)> {
         let n = self.n;
+        // Both sides of a row: in contradiction (a side's bounds that meet make an equality).
+        self.system_set(active)?;
         // δ from a third of the last one that was needed (IPOPT's κ_w⁻) when that is more,
         // raised from 1e-4 ×10.
         let mut delta = delta.max(self.last_delta / 3.0).min(max_delta);
@@ -612,6 +653,8 @@ impl ActiveSetKkt {
     /// Fills the values for the active set and δ and factorises: whether the system is
     /// quasi-definite (n positive pivots, the rest negative).
     fn factorise(&mut self, qp: &StepQp, active: &[bool], delta: f64) -> bool {
+        let Some(active) = self.system_set(active) else { return false };
+        let active = active.as_slice();
         let a = qp.constraint_matrix();
         let hess = qp.hessian_values();
         if let Some(update) = &self.update
@@ -622,7 +665,7 @@ impl ActiveSetKkt {
             // The values hold `filled` at these data: only the rows that differ change.
             let regularisation = self.row_regularisation;
             let values = &mut self.system.matrix.nzval;
-            for row in (0..self.rows).filter(|&r| self.filled[r] != active[r]) {
+            for row in (0..self.system_rows).filter(|&r| self.filled[r] != active[r]) {
                 for &(at, k) in &self.row_values[row] {
                     // Summed onto zero as the full fill does (A's −0.0 becomes 0.0).
                     values[at] = 0.0 + row_entry(active[row], a.nzval[k]);
@@ -630,7 +673,7 @@ impl ActiveSetKkt {
                 values[self.row_diagonal[row]] = row_diagonal_value(active[row], regularisation);
             }
             self.filled.copy_from_slice(active);
-            let changed: Vec<usize> = (0..self.rows).filter(|&r| active[r] != update.base[r]).collect();
+            let changed: Vec<usize> = (0..self.system_rows).filter(|&r| active[r] != update.base[r]).collect();
             let joining: Vec<usize> =
                 changed.iter().copied().filter(|&r| !update.rows.iter().any(|&(b, _)| b == r)).collect();
             if changed.len() <= SCHUR_ROWS
@@ -659,8 +702,8 @@ impl ActiveSetKkt {
         self.factorise_afresh(qp, active, delta)
     }
 
-    /// Factorises the values the matrix holds for `active` at `delta`, which become the base of
-    /// the border when the system is quasi-definite: whether it is.
+    /// Factorises the values the matrix holds for the system rows `active` at `delta`, which
+    /// become the base of the border when the system is quasi-definite: whether it is.
     fn factorise_afresh(&mut self, qp: &StepQp, active: &[bool], delta: f64) -> bool {
         let quasi_definite = self.system.factorise() == Some(self.n);
         self.update = quasi_definite
@@ -673,7 +716,7 @@ impl ActiveSetKkt {
     /// on `active` is quasi-definite, `None` when S has a pivot too small to trust (then the
     /// system is factorised afresh).
     fn bordered(&mut self, qp: &StepQp, active: &[bool], joining: &[usize]) -> Option<bool> {
-        let (n, dim) = (self.n, self.n + self.rows);
+        let (n, dim) = (self.n, self.n + self.system_rows);
         let a = qp.constraint_matrix();
         let mut update = self.update.take()?;
         // Rows back in their base state leave the border; newly changed rows join it.
@@ -691,7 +734,7 @@ impl ActiveSetKkt {
             let joins = active[row];
             let mut column = vec![0.0; dim];
             let entries: Vec<(usize, f64)> = if joins {
-                self.by_row[row].iter().map(|&(c, k)| (c, a.nzval[k])).collect()
+                self.system_by_row[row].iter().map(|&(c, k)| (c, a.nzval[k])).collect()
             } else {
                 column[n + row] = 1.0;
                 Vec::new()
@@ -778,18 +821,56 @@ impl ActiveSetKkt {
     /// when the refinement brings the residual down to 1e-10 of the data, else the residual
     /// left (infinite when it is not finite).
     fn refined_solve(&mut self, qp: &StepQp, rhs: &[f64], active: &[bool]) -> Result<Vec<f64>, f64> {
-        let solved = self.refined_solve_once(rhs, active);
+        let set = self.system_set(active).ok_or(f64::INFINITY)?;
+        let rhs = self.over_system_rows(rhs, active);
+        let mut solved = self.refined_solve_once(&rhs, &set);
         // A border can lose the accuracy the factorisation of the set itself has.
         if let Some(update) = self.update.as_ref().filter(|u| !u.rows.is_empty())
             && solved.is_err()
-            && self.factorise_afresh(qp, active, update.delta)
+            && self.factorise_afresh(qp, &set, update.delta)
         {
-            return self.refined_solve_once(rhs, active);
+            solved = self.refined_solve_once(&rhs, &set);
         }
-        solved
+        solved.map(|solution| self.over_qp_rows(&solution, active))
     }
 
-    /// One solve through the factorisation (and its border), refined to 1e-12 of the data, or
+    /// The system rows `active` holds; `None` when it holds both sides of one.
+    fn system_set(&self, active: &[bool]) -> Option<Vec<bool>> {
+        let mut set = vec![false; self.system_rows];
+        for row in (0..self.rows).filter(|&r| active[r]) {
+            let at = self.system_row[row];
+            if set[at] {
+                return None;
+            }
+            set[at] = true;
+        }
+        Some(set)
+    }
+
+    /// A vector over the variables and the QP rows `active` holds, over the system's rows.
+    fn over_system_rows(&self, x: &[f64], active: &[bool]) -> Vec<f64> {
+        let n = self.n;
+        let mut y = vec![0.0; n + self.system_rows];
+        y[..n].copy_from_slice(&x[..n]);
+        for row in (0..self.rows).filter(|&r| active[r]) {
+            y[n + self.system_row[row]] = self.system_sign[row] * x[n + row];
+        }
+        y
+    }
+
+    /// The system's solution over the variables and the QP rows (zero off `active`).
+    fn over_qp_rows(&self, y: &[f64], active: &[bool]) -> Vec<f64> {
+        let n = self.n;
+        let mut x = vec![0.0; n + self.rows];
+        x[..n].copy_from_slice(&y[..n]);
+        for row in (0..self.rows).filter(|&r| active[r]) {
+            x[n + row] = self.system_sign[row] * y[n + self.system_row[row]];
+        }
+        x
+    }
+
+    /// One solve through the factorisation (and its border), over the system rows (`active`
+    /// those held), refined to 1e-12 of the data, or
     /// to 1e-10 where the refinement stops; else the residual left. Refinement converges
     /// geometrically or not at all: it stops where the rate of its last step cannot reach
     /// 1e-10 in the steps left (a fifth of the bench's solves went to refinements that ran all
@@ -936,6 +1017,39 @@ mod tests {
         let first = kkt.equality_step(&qp, &active, 0.0, 1e4).expect("the first set solves");
         let from = Solved { set: active.clone(), d: first.0, z: first.1, delta: first.2, tried: Vec::new() };
         assert!(kkt.dual_active_set(&qp, from, 1e4, 1e-9, 2, &mut active).is_none());
+    }
+
+    /// min ½d² + g·d on one variable with −1 ≤ d ≤ 2 as a two-sided row and −5 ≤ d ≤ 5 as
+    /// its bounds: four QP rows, two system rows (each pair shares one). With g = −30 the
+    /// loop ends on the upper side (d = 2, multiplier 28); with g = 30 on the lower side, the
+    /// same system row with its right-hand side and multiplier negated (d = −1, multiplier
+    /// 29); both sides of the row at once are refused.
+    #[test]
+    fn the_two_sides_of_a_row_share_one_system_row() {
+        let mut b = ProblemBuilder::new();
+        let x = b.add_variables("x", &[-5.0], &[5.0], &[0.0]);
+        b.add_cost("distance", &[x.at(0)], Distance);
+        b.add_constraint("position", &[x.at(0)], &[-1.0], &[2.0], Position);
+        let problem = b.build().expect("problem");
+        let mut qp = StepQp::new(&problem, false, None, 1e-10, 200, false).expect("QP");
+        qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
+        qp.set_jacobian(&[1.0]);
+        let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
+        assert_eq!((kkt.rows, kkt.system_rows), (4, 2));
+        // The QP rows: the row's upper and lower sides, then the variable's.
+        for (g, d, multipliers) in [(-30.0, 2.0, [28.0, 0.0]), (30.0, -1.0, [0.0, 29.0])] {
+            qp.set_point(&problem, &[g], &[0.0], &[0.0], 0.0);
+            let mut active = vec![false; 4];
+            let step = kkt.solve(&qp, &mut active, 0.0, 1e4, 1e-9, 8).expect("the loop ends on one side");
+            assert!((step.d[0] - d).abs() < 1e-9, "g = {g}: {:?}", step.d);
+            assert!(
+                (step.z[0] - multipliers[0]).abs() < 1e-9 && (step.z[1] - multipliers[1]).abs() < 1e-9,
+                "{:?}",
+                step.z
+            );
+            assert_eq!(active, vec![multipliers[0] > 0.0, multipliers[1] > 0.0, false, false]);
+        }
+        assert!(kkt.equality_step(&qp, &[true, true, false, false], 0.0, 1e4).is_none());
     }
 
     residual!(Bowl, |x| [x[0] * x[0] + x[1] * x[1]]);
