@@ -11,7 +11,8 @@
 //! ```
 //!
 //! over the QP's rows W held active (equalities, and the inequality rows and bounds the
-//! prediction names), with the Hessian as it is — not made convex, as Clarabel needs it: this
+//! prediction names; the two sides of a two-sided row share one row of the system), with the
+//! Hessian as it is — not made convex, as Clarabel needs it: this
 //! is the step of the non-convex QP on that set, as in SQP+ (Morales, Nocedal & Wu 2012) and
 //! the EQP phase of SLIQP methods. With the small δ_c the system is quasi-definite when
 //! H + δD is positive definite, so QDLDL's LDLᵀ without pivoting (AMD order from a pattern
