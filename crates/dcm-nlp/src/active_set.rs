@@ -53,8 +53,8 @@ const SCHUR_ROWS: usize = 24;
 const NEW_COLUMNS: usize = 8;
 
 /// The curvature below which a variable's shift is δ alone: above it, δ·|H_jj| / 0.03
-/// (Marquardt's scaling, in units of this floor). Measured against 1, 0.1, 0.01, 1e-3 and
-/// 1e-4 (docs/nlp.md): smaller floors take fewer iterations on the bench but stall
+/// (Marquardt's scaling, in units of this floor). Measured against 10, 1, 0.1, 0.01, 1e-3
+/// and 1e-4 (docs/nlp.md): smaller floors take fewer iterations on the bench but stall
 /// `push_box_single_arm` near its solution, where a shift stays needed.
 const SHIFT_SCALE_FLOOR: f64 = 0.03;
 
@@ -199,7 +199,7 @@ impl ActiveSetKkt {
         let equality = layout.qp_rows().map(|r| matches!(r, QpRow::Equality(_) | QpRow::Fixed(_))).collect();
         // The layout puts every upper side before the lower sides.
         let (mut system_row, mut system_sign) = (vec![0; rows], vec![1.0; rows]);
-        let mut members: Vec<usize> = Vec::new();
+        let mut system_by_row: Vec<Vec<(usize, usize)>> = Vec::new();
         let (mut upper_of_row, mut upper_of_variable) = (vec![None; problem.num_constraints()], vec![None; n]);
         for (r, kind) in layout.qp_rows().enumerate() {
             let shared = match kind {
@@ -211,16 +211,15 @@ impl ActiveSetKkt {
                 (system_row[r], system_sign[r]) = (at, -1.0);
                 continue;
             }
-            system_row[r] = members.len();
+            system_row[r] = system_by_row.len();
             match kind {
-                QpRow::Upper(i) => upper_of_row[i] = Some(members.len()),
-                QpRow::VariableUpper(j) => upper_of_variable[j] = Some(members.len()),
+                QpRow::Upper(i) => upper_of_row[i] = Some(system_row[r]),
+                QpRow::VariableUpper(j) => upper_of_variable[j] = Some(system_row[r]),
                 _ => {}
             }
-            members.push(r);
+            system_by_row.push(by_row[r].clone());
         }
-        let system_rows = members.len();
-        let system_by_row: Vec<Vec<(usize, usize)>> = members.iter().map(|&r| by_row[r].clone()).collect();
+        let system_rows = system_by_row.len();
         let mut triplets: Vec<(usize, usize, Entry)> = Vec::new();
         for j in 0..n {
             triplets.push((j, j, Entry::PrimalDiagonal(j)));
