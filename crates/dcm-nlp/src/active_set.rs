@@ -1019,6 +1019,35 @@ mod tests {
         assert!(kkt.dual_active_set(&qp, from, 1e4, 1e-9, 2, &mut active).is_none());
     }
 
+    /// Clarabel's tolerance changed in place between solves of one QP (the SQP's forcing
+    /// term): a looser one stops sooner, the solver is not built again, and the tight one set
+    /// back solves as at first.
+    #[test]
+    fn the_qp_tolerance_changes_in_place() {
+        let mut b = ProblemBuilder::new();
+        let x = b.add_variables("x", &[f64::NEG_INFINITY; 2], &[f64::INFINITY; 2], &[0.0; 2]);
+        b.add_cost("distance0", &[x.at(0)], Distance);
+        b.add_cost("distance1", &[x.at(1)], Distance);
+        b.add_constraint("once", &[x.at(0)], &[f64::NEG_INFINITY], &[1.0], Position);
+        b.add_constraint("sum", &[x.at(0), x.at(1)], &[f64::NEG_INFINITY], &[3.0], Sum);
+        let problem = b.build().expect("problem");
+        let mut qp = StepQp::new(&problem, false, None, 1e-10, 200, false).expect("QP");
+        qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
+        qp.set_jacobian(&[1.0; 3]);
+        qp.compose(0.0, 0.0, &[1.0; 3], &[], &[]);
+        qp.set_point(&problem, &[-30.0, -30.0], &[0.0; 2], &[0.0; 2], 0.0);
+        let tight = qp.solve().expect("tight");
+        qp.set_tolerance(1e-2).expect("loose");
+        let loose = qp.solve().expect("loose");
+        qp.set_tolerance(1e-10).expect("tight again");
+        let again = qp.solve().expect("tight again");
+        assert!(loose.iterations < tight.iterations, "{} against {}", loose.iterations, tight.iterations);
+        assert_eq!(again.iterations, tight.iterations);
+        assert!((tight.x[0] - 1.0).abs() < 1e-8 && (tight.x[1] - 2.0).abs() < 1e-8, "{:?}", tight.x);
+        assert_eq!(again.x, tight.x);
+        assert_eq!(qp.builds, 1);
+    }
+
     /// min ½d² + g·d on one variable with −1 ≤ d ≤ 2 as a two-sided row and −5 ≤ d ≤ 5 as
     /// its bounds: four QP rows, two system rows (each pair shares one). With g = −30 the
     /// loop ends on the upper side (d = 2, multiplier 28); with g = 30 on the lower side, the

@@ -493,6 +493,21 @@ impl StepQp {
 
     /// Solves with the current data: builds the Clarabel solver the first time, updates it in
     /// place afterwards.
+    /// Clarabel's tolerance on the duality gap and feasibility from the next solve on, the
+    /// solver updated in place.
+    pub fn set_tolerance(&mut self, tolerance: f64) -> Result<(), String> {
+        if self.settings.tol_feas == tolerance {
+            return Ok(());
+        }
+        let s = &mut self.settings;
+        (s.tol_gap_abs, s.tol_gap_rel, s.tol_feas, s.tol_ktratio) =
+            (tolerance, tolerance, tolerance, tolerance.max(1e-10));
+        if let Some(solver) = self.solver.as_mut() {
+            solver.update_settings(self.settings.clone()).map_err(|e| format!("QP settings: {e}"))?;
+        }
+        Ok(())
+    }
+
     pub fn solve(&mut self) -> Result<QpOutcome, String> {
         match self.solver.as_mut() {
             Some(solver) => {

@@ -45,6 +45,9 @@ pub struct Sqp<'p> {
     /// The shift δ of this iteration's step when it is an EQP's (its second-order correction
     /// is then an EQP too), `None` when it is Clarabel's.
     eqp_delta: Option<f64>,
+    /// This iteration's tolerance for Clarabel's QPs whose solution may only name an active
+    /// set (the probe and the main QP): see [`QP_FORCING`].
+    qp_tolerance: f64,
     diagonal: Vec<usize>,
 }
 
@@ -187,6 +190,7 @@ impl<'p> Sqp<'p> {
             .collect();
         Self {
             problem,
+            qp_tolerance: settings.sqp.qp_tolerance,
             settings,
             qp: None,
             elastic_qp: None,
@@ -215,6 +219,7 @@ impl<'p> Sqp<'p> {
             active_set: self.active_set,
             working_set: None,
             eqp_delta: None,
+            qp_tolerance: self.qp_tolerance,
             diagonal: self.diagonal,
         }
     }
@@ -378,6 +383,8 @@ impl<'p> Sqp<'p> {
         let p = self.problem;
         let (n, m) = (p.num_variables(), p.num_constraints());
         self.eqp_delta = None;
+        let tight = self.settings.sqp.qp_tolerance;
+        self.qp_tolerance = (QP_FORCING * kkt.max()).clamp(tight, LOOSEST_QP_TOLERANCE.max(tight));
         if let Some(next) = self.predicted_step(k, point, lambda, zeta, carry, it)? {
             return Ok(next);
         }
@@ -396,6 +403,7 @@ impl<'p> Sqp<'p> {
             Probe::Solved(_) | Probe::None => {
                 qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
                 let t = Instant::now();
+                qp.set_tolerance(self.qp_tolerance).map_err(|e| Stop::new(Status::NumericalError, e))?;
                 let outcome = qp.solve().map_err(|e| Stop::new(Status::NumericalError, e))?;
                 it.step_ms += elapsed_ms(t);
                 it.sqp_mut().qp_iterations += outcome.iterations;
@@ -705,7 +713,7 @@ impl<'p> Sqp<'p> {
                         probe_qp.set_jacobian(&point.jac);
                         probe_qp.compose(0.0, 0.0, &point.jac, &[], &[]);
                         probe_qp.set_point(p, &point.g, &point.c, &point.x, 0.0);
-                        probe_qp.solve()
+                        probe_qp.set_tolerance(self.qp_tolerance).and_then(|()| probe_qp.solve())
                     }
                     None => Err("the probe's QP could not be set up".to_string()),
                 };
@@ -1369,6 +1377,18 @@ const ACTIVE_SET_CHANGES: usize = 8;
 /// instructions instead of +3 to +14 % for a failed attempt, and the bench −3.0 to +1.4 %
 /// (docs/nlp.md); with 1, Cnt&Cnt and Cnt&Cnt2Sw went to Clarabel more (+8 %).
 const COLD_START_SETS: usize = 3;
+
+/// Clarabel's QPs (the probe and the main QP) are solved to this fraction of the iterate's
+/// KKT error, between `qp_tolerance` and [`LOOSEST_QP_TOLERANCE`]: an inexact Newton step's
+/// forcing term (Dembo, Eisenstat & Steihaug). Far from the solution the QP's solution mostly
+/// names the active set of the EQP that refines it; near it the QP is solved as tightly as
+/// the settings ask.
+const QP_FORCING: f64 = 1e-3;
+
+/// The loosest tolerance a QP is solved to: 1e-6 against 1e-10 throughout, the same iterations
+/// on every whole path and the bench, −1 to −5 % of the paths' instructions; 1e-5 a further
+/// −1 %, but 1e-4 takes `changes_4` from 43 to 55 iterations (docs/nlp.md).
+const LOOSEST_QP_TOLERANCE: f64 = 1e-6;
 
 /// A Clarabel QP of `problem` with the settings' tolerance, iteration limit and refinement:
 /// elastic or not, with the augmentation's pattern in P or not.
