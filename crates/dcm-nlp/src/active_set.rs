@@ -61,8 +61,11 @@ const SHIFT_SCALE_FLOOR: f64 = 0.03;
 /// Row changes at most in the dual active-set method that follows a primal-dual loop that did
 /// not settle (each one a solve with the last factorisation, and a factorisation every
 /// `SCHUR_ROWS` rows; a Clarabel QP costs 15–40 factorisations of a larger system). 60 against
-/// 30: fewer Clarabel QPs on the bench and `rotate_ball_bimanual` (docs/nlp.md).
-const DUAL_CHANGES: usize = 60;
+/// 30: fewer Clarabel QPs on the bench and `rotate_ball_bimanual`; 120 against 60 (with the
+/// multipliers moved with the step): no Clarabel QP left in the bench's cold solves, the same
+/// iterations, `changes_4` −10 % instructions, the other paths −6 to +5 %; 200 as 120
+/// (docs/nlp.md).
+const DUAL_CHANGES: usize = 120;
 
 /// Where a value of the KKT matrix comes from.
 #[derive(Clone, Copy, Debug)]
