@@ -491,8 +491,6 @@ impl StepQp {
         }
     }
 
-    /// Solves with the current data: builds the Clarabel solver the first time, updates it in
-    /// place afterwards.
     /// Clarabel's tolerance on the duality gap and feasibility from the next solve on, the
     /// solver updated in place.
     pub fn set_tolerance(&mut self, tolerance: f64) -> Result<(), String> {
@@ -508,6 +506,8 @@ impl StepQp {
         Ok(())
     }
 
+    /// Solves with the current data: builds the Clarabel solver the first time, updates it in
+    /// place afterwards.
     pub fn solve(&mut self) -> Result<QpOutcome, String> {
         match self.solver.as_mut() {
             Some(solver) => {
