@@ -986,13 +986,9 @@ mod tests {
 
     residual!(linear Sum, |x| [x[0] + x[1]]);
 
-    /// min ½‖d − 30‖² over two variables s.t. d₀ ≤ 1, d₀ + d₁ ≤ 3, d₁ ≤ 10 and d₀ ≥ 0, from
-    /// the set {d₀ ≥ 0} with one primal-dual set allowed, so that the dual active-set method
-    /// does the work: d₀ ≥ 0 has a negative multiplier and leaves; then the rows join, most
-    /// violated first, multipliers kept non-negative, until the solution d = (1, 2) with
-    /// multipliers 1 and 28 on the first two rows.
-    #[test]
-    fn the_dual_active_set_method_finds_the_solution_the_primal_dual_loop_did_not_reach() {
+    /// The QP min ½‖d − 30‖² over two variables s.t. d₀ ≤ 1, d₀ + d₁ ≤ 3, d₁ ≤ 10 and d₀ ≥ 0
+    /// (the problem, and its step QP at d = 0 with H = I): its solution is d = (1, 2).
+    fn two_variables_four_rows() -> (Problem, StepQp) {
         let mut b = ProblemBuilder::new();
         let x = b.add_variables("x", &[f64::NEG_INFINITY; 2], &[f64::INFINITY; 2], &[0.0; 2]);
         b.add_cost("distance0", &[x.at(0)], Distance);
@@ -1006,6 +1002,16 @@ mod tests {
         qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
         qp.set_jacobian(&[1.0; 5]);
         qp.set_point(&problem, &[-30.0, -30.0], &[0.0; 4], &[0.0; 2], 0.0);
+        (problem, qp)
+    }
+
+    /// That QP from the set {d₀ ≥ 0} with one primal-dual set allowed, so that the dual
+    /// active-set method does the work: d₀ ≥ 0 has a negative multiplier and leaves; then the
+    /// rows join, most violated first, multipliers kept non-negative, until the solution
+    /// d = (1, 2) with multipliers 1 and 28 on the first two rows.
+    #[test]
+    fn the_dual_active_set_method_finds_the_solution_the_primal_dual_loop_did_not_reach() {
+        let (problem, qp) = two_variables_four_rows();
         let mut kkt = ActiveSetKkt::new(&problem, &qp).expect("system");
         let mut active = vec![false, false, false, true];
         let step = kkt.solve(&qp, &mut active, 0.0, 1e4, 1e-9, 1).expect("the dual method reaches the solution");
@@ -1022,23 +1028,13 @@ mod tests {
         assert!(kkt.dual_active_set(&qp, from, 1e4, 1e-9, 2, &mut active).is_none());
     }
 
-    /// Clarabel's tolerance changed in place between solves of one QP (the SQP's forcing
+    /// Clarabel's tolerance changed in place between solves of that QP (the SQP's forcing
     /// term): a looser one stops sooner, the solver is not built again, and the tight one set
     /// back solves as at first.
     #[test]
     fn the_qp_tolerance_changes_in_place() {
-        let mut b = ProblemBuilder::new();
-        let x = b.add_variables("x", &[f64::NEG_INFINITY; 2], &[f64::INFINITY; 2], &[0.0; 2]);
-        b.add_cost("distance0", &[x.at(0)], Distance);
-        b.add_cost("distance1", &[x.at(1)], Distance);
-        b.add_constraint("once", &[x.at(0)], &[f64::NEG_INFINITY], &[1.0], Position);
-        b.add_constraint("sum", &[x.at(0), x.at(1)], &[f64::NEG_INFINITY], &[3.0], Sum);
-        let problem = b.build().expect("problem");
-        let mut qp = StepQp::new(&problem, false, None, 1e-10, 200, false).expect("QP");
-        qp.hessian_mut().iter_mut().for_each(|h| *h = 1.0);
-        qp.set_jacobian(&[1.0; 3]);
-        qp.compose(0.0, 0.0, &[1.0; 3], &[], &[]);
-        qp.set_point(&problem, &[-30.0, -30.0], &[0.0; 2], &[0.0; 2], 0.0);
+        let (_, mut qp) = two_variables_four_rows();
+        qp.compose(0.0, 0.0, &[1.0; 5], &[], &[]);
         let tight = qp.solve().expect("tight");
         qp.set_tolerance(1e-2).expect("loose");
         let loose = qp.solve().expect("loose");
