@@ -214,3 +214,51 @@ fn the_sqp_solves_a_whole_path_to_the_interior_points_optimum() {
         assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < within), "{key}: {a:?} against {b:?}");
     }
 }
+
+/// `dcm bench paths`: each task solved by both methods in turn, its row naming both methods'
+/// status, iterations and median time, and the ratio of the two; the summary over the rows.
+#[test]
+fn bench_paths_solves_each_task_by_both_methods() {
+    let only = "partner_goal_swing/goal_90,push_box_single_arm";
+    let out = dcm(&["bench", "paths", "--only", only, "--repeats", "1", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let rows = report["paths"].as_array().expect("paths");
+    let names: Vec<String> = rows
+        .iter()
+        .map(|r| match r["variant"].as_str() {
+            Some(v) => format!("{}/{v}", r["scenario"].as_str().expect("scenario")),
+            None => r["scenario"].as_str().expect("scenario").to_string(),
+        })
+        .collect();
+    assert_eq!(names, ["partner_goal_swing/goal_90", "push_box_single_arm"]);
+    for row in rows {
+        for method in ["interior", "sqp"] {
+            let run = &row[method];
+            assert_eq!(run["status"], "Converged", "{method}: {row}");
+            assert!(run["iterations"].as_u64().is_some_and(|i| i > 0), "{row}");
+            assert!(run["checker_worst"].as_f64().is_some_and(|v| v <= 1e-6), "{method}: {row}");
+        }
+        let (interior, sqp) =
+            (row["interior"]["median_ms"].as_f64().expect("ms"), row["sqp"]["median_ms"].as_f64().expect("ms"));
+        let ratio = row["time_ratio"].as_f64().expect("ratio");
+        assert!(interior > 0.0 && (ratio - sqp / interior).abs() <= 1e-12 * ratio, "{row}");
+    }
+    let summary = &report["summary"];
+    assert_eq!(summary["paths"], 2);
+    assert_eq!(summary["sqp_converged_rate"], 1.0);
+    let largest = rows.iter().map(|r| r["time_ratio"].as_f64().expect("ratio")).fold(0.0, f64::max);
+    assert_eq!(summary["max_time_ratio"].as_f64(), Some(largest));
+}
+
+#[test]
+fn bench_paths_refuses_a_task_it_does_not_have() {
+    let out = dcm(&["bench", "paths", "--only", "partner_goal_swing/goal_45"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--only") && stderr.contains("partner_goal_swing/goal_45"), "{stderr}");
+    // A scenario without a structure is not a whole-path task.
+    let out = dcm(&["bench", "paths", "examples/scenarios/dyadic_box_rotate_180.toml"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("[structure]"));
+}

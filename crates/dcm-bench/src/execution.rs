@@ -85,7 +85,7 @@ pub struct ExecutionReport {
 }
 
 /// The catalogue's scenario files in `dir` (sorted), or the files given.
-fn scenario_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
+pub(crate) fn scenario_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
     let mut files = Vec::new();
     for path in paths {
         if path.is_dir() {

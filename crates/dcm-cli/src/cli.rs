@@ -256,6 +256,26 @@ enum BenchCommand {
         #[arg(long)]
         carrying: bool,
     },
+    /// Every catalogue task `dcm solve` takes (a structure, no impact) and its variants, solved
+    /// whole-path by the interior point and by the SQP in turn: medians, iterations,
+    /// objectives and the SQP's time over the interior point's.
+    Paths {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Scenario files, or directories of them.
+        #[arg(default_value = "examples/scenarios")]
+        scenarios: Vec<PathBuf>,
+        /// Only these tasks, `scenario` or `scenario/variant` (comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Solves per method and task for the medians.
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        repeats: u32,
+        /// Iteration limit of each solve.
+        #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+        max_iterations: u32,
+    },
     /// SPEC §2's accuracy table: box_translate_rotate at 2, 4 and 8 knots per phase, played
     /// back open loop in rapier, RMSE per DoF next to the reference's.
     Accuracy {
@@ -433,6 +453,10 @@ pub fn run() -> ExitCode {
         Command::Bench { command: BenchCommand::Execution { json, scenarios, only, carrying } } => {
             let report = dcm_bench::execution::run(&scenarios, &only, carrying);
             print_report(report, json, dcm_bench::execution::table)
+        }
+        Command::Bench { command: BenchCommand::Paths { json, scenarios, only, repeats, max_iterations } } => {
+            let report = dcm_bench::paths::run(&scenarios, &only, repeats as usize, max_iterations as usize);
+            print_report(report, json, dcm_bench::paths::table)
         }
         Command::Bench { command: BenchCommand::Accuracy { json, scenario, backend } } => {
             let backends = match backend.as_str() {
