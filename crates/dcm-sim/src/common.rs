@@ -287,8 +287,8 @@ impl SimPartner {
         let mut w = self.partner.params_at(t).wrench(pose.to_array(), velocity.to_array());
         if let Some(n) = self.noise {
             if t >= self.held_until {
-                let (a, b) = (self.gaussian(), self.gaussian());
-                self.held = [n.force_std * a, n.force_std * b, n.torque_std * self.gaussian()];
+                let (a, b) = (gaussian(&mut self.rng), gaussian(&mut self.rng));
+                self.held = [n.force_std * a, n.force_std * b, n.torque_std * gaussian(&mut self.rng)];
                 self.held_until = t + n.hold;
             }
             for (wi, hi) in w.iter_mut().zip(self.held) {
@@ -297,10 +297,10 @@ impl SimPartner {
         }
         w
     }
+}
 
-    // Box–Muller on SplitMix64: reproducible across platforms.
-    fn gaussian(&mut self) -> f64 {
-        let (u, v) = (self.rng.open_unit(), self.rng.open_unit());
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-    }
+/// A standard normal sample: Box–Muller on SplitMix64, reproducible across platforms.
+pub(crate) fn gaussian(rng: &mut SplitMix64) -> f64 {
+    let (u, v) = (rng.open_unit(), rng.open_unit());
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
 }

@@ -4,9 +4,10 @@
 
 use dcm_core::{FrictionCone, Object, Plan, PlanSample, Pose, State, Vec2};
 
-use crate::common::{Backend, HandCommand, HandSetup, SimError, SimPartner, WorldSetup, wrap_angle};
+use crate::closed_loop::Sensors;
+use crate::common::{Backend, HandCommand, SimError, SimPartner, wrap_angle};
 use crate::grip;
-use crate::playback::{PlaybackTrace, Recorder, admit, check_step};
+use crate::playback::{PlaybackTrace, admit, check_step};
 
 /// A gain over time: constant, or piecewise linear through `(t, value)` points (held before
 /// the first and after the last).
@@ -607,7 +608,9 @@ impl Correction<'_> {
     }
 }
 
-/// Executes `plan` on `object` with impedance-controlled hands and real contacts.
+/// Executes `plan` on `object` with impedance-controlled hands and real contacts: the
+/// [`PlanTracker`] in the step-wise [closed loop](crate::run_closed_loop), with no model error
+/// or disturbance.
 pub fn execute(
     plan: &Plan,
     object: &Object,
@@ -615,79 +618,75 @@ pub fn execute(
     partner: Option<SimPartner>,
     settings: &ExecuteSettings,
 ) -> Result<ExecutionTrace, SimError> {
-    let (t0, t_end) = admit(plan, object)?;
-    settings.validate()?;
-    let correction = settings.object_impedance.as_ref().map(|impedance| Correction {
-        object,
-        impedance,
-        settings,
-        radius: object.shape.spline().max_radius(),
-    });
-    let at = |t: f64| plan.at(t.clamp(t0, t_end)).map_err(|e| SimError::Plan(e.to_string()));
-    let first = at(t0)?;
-    let k = plan.end_effectors.len();
-    let (r, m) = (settings.hand_radius, settings.hand_mass);
-    let setup = WorldSetup {
-        object: object.clone(),
-        gravity,
-        start: State { pose: first.pose, velocity: first.velocity },
-        start_time: t0,
-        step: settings.step,
-        partner,
-        hands: (0..k)
-            .map(|i| HandSetup {
-                start: hand_target(object, &first, i, r, settings.free_clearance),
-                radius: r,
-                mass: m,
-                inertia: settings.hand_inertia,
-            })
-            .collect(),
-        depth: settings.depth,
-    };
-    let mut world = settings.backend.world(&setup)?;
-    let dt = settings.step;
-    let steps = ((t_end - t0) / dt).round() as usize;
-    let settle_steps = (settings.settle / dt).round() as usize;
-    let mut touch = Touch::new(k);
-    // Which hands touched the object in the last step (a force sensor's reading).
-    let mut touching = vec![false; k];
-    let mut made = ContactsMade::new(k);
-    let mut recorder = Recorder::new(plan, settings.record_every);
-    let mut contacts = Vec::new();
-    let mut next_record = t0;
-    let (mut peak, mut planned_steps, mut kept_steps, mut force_sq) = (0.0f64, 0usize, 0usize, 0.0f64);
-    let mut peak_at = (t0, 0);
-    // The last `window` steps' forces per hand, and their sum.
-    let window = ((settings.force_window / dt).round() as usize).max(1);
-    let mut recent: Vec<std::collections::VecDeque<Vec2>> =
-        vec![std::collections::VecDeque::with_capacity(window + 1); k];
-    let mut recent_sum = vec![Vec2::default(); k];
-    let mut peak_step = 0.0f64;
-    // The plan's own stiffness and damping per end-effector, where it sets them.
-    let planned_gain = |t: f64, i: usize, damping: bool| -> Option<f64> {
-        let j = plan.knots.partition_point(|kn| kn.t <= t).saturating_sub(1);
-        let e = &plan.knots[j].end_effectors[i];
+    let mut tracker = PlanTracker::new(plan, object, settings)?;
+    crate::run_closed_loop(plan, object, gravity, partner, settings, &mut tracker, &crate::Disturbances::default())
+}
+
+/// The robot's side of open-loop execution: the plan's end-effector motion tracked by
+/// impedance-controlled hands, its forces fed forward, and (with [`ObjectImpedance`]) the
+/// object's measured error corrected through the hands that hold it. It sees only the
+/// [`Sensors`] and its own model of the object (the plan's), never the simulated truth.
+pub struct PlanTracker<'a> {
+    plan: &'a Plan,
+    object: &'a Object,
+    settings: &'a ExecuteSettings,
+    correction: Option<Correction<'a>>,
+    span: (f64, f64),
+    /// The plan at its start: the wrists turn from its orientation.
+    first: PlanSample,
+    made: ContactsMade,
+}
+
+impl<'a> PlanTracker<'a> {
+    /// A tracker of `plan` for `object` (the controller's model of it) with `settings`.
+    pub fn new(plan: &'a Plan, object: &'a Object, settings: &'a ExecuteSettings) -> Result<Self, SimError> {
+        let span = admit(plan, object)?;
+        settings.validate()?;
+        let correction = settings.object_impedance.as_ref().map(|impedance| Correction {
+            object,
+            impedance,
+            settings,
+            radius: object.shape.spline().max_radius(),
+        });
+        let first = plan.at(span.0).map_err(|e| SimError::Plan(e.to_string()))?;
+        let made = ContactsMade::new(plan.end_effectors.len());
+        Ok(Self { plan, object, settings, correction, span, first, made })
+    }
+
+    /// The plan at `t`, held at its ends.
+    fn at(&self, t: f64) -> Result<PlanSample, SimError> {
+        self.plan.at(t.clamp(self.span.0, self.span.1)).map_err(|e| SimError::Plan(e.to_string()))
+    }
+
+    /// The plan's own stiffness or damping of end-effector `i` at `t`, where it sets one.
+    fn planned_gain(&self, t: f64, i: usize, damping: bool) -> Option<f64> {
+        let j = self.plan.knots.partition_point(|kn| kn.t <= t).saturating_sub(1);
+        let e = &self.plan.knots[j].end_effectors[i];
         if damping { e.damping } else { e.stiffness }
-    };
-    for step in 0..=steps + settle_steps {
-        let t = t0 + step as f64 * dt;
-        // The knots are all observed by the plan's end; the trajectory goes on through the
-        // settling.
-        recorder.observe(t, dt, world.pose());
-        if step == steps + settle_steps {
-            break;
-        }
-        let (mut now, mut ahead, mut behind) = (at(t)?, at(t + dt)?, at(t - dt)?);
-        let measured_state = State { pose: world.pose(), velocity: world.velocity() };
+    }
+}
+
+impl crate::HandController for PlanTracker<'_> {
+    fn command(&mut self, sensors: &Sensors) -> Result<Vec<HandCommand>, SimError> {
+        let (plan, object, settings) = (self.plan, self.object, self.settings);
+        let (t, dt) = (sensors.t, settings.step);
+        let k = plan.end_effectors.len();
+        let (r, m) = (settings.hand_radius, settings.hand_mass);
+        // Which hands touched the object in the last step (the force sensor's reading).
+        let touching: Vec<bool> =
+            sensors.contact_forces.iter().map(|f| f.norm() > settings.contact_threshold).collect();
+        let (mut now, mut ahead, mut behind) = (self.at(t)?, self.at(t + dt)?, self.at(t - dt)?);
+        let measured_state = sensors.object;
         let mut held = vec![None; k];
-        if let Some(correction) = &correction {
+        if let Some(correction) = &self.correction {
             // Hands the plan has holding by the executor's own law (not on the plan's gains).
-            let own: Vec<bool> = (0..k).map(|i| now.in_contact[i] && planned_gain(t, i, false).is_none()).collect();
-            let hands: Vec<Vec2> = (0..k).map(|i| world.hand(i).position).collect();
+            let own: Vec<bool> =
+                (0..k).map(|i| now.in_contact[i] && self.planned_gain(t, i, false).is_none()).collect();
+            let hands: Vec<Vec2> = sensors.hands.iter().map(|h| h.position).collect();
             let planned = now.clone();
-            made.update(object, &now, measured_state.pose, &hands, &own, &touching);
+            self.made.update(object, &now, measured_state.pose, &hands, &own, &touching);
             for sample in [&mut now, &mut ahead, &mut behind] {
-                made.apply(object, sample);
+                self.made.apply(object, sample);
             }
             let wrench = correction.wrench(State { pose: planned.pose, velocity: planned.velocity }, measured_state);
             let holding: Vec<bool> = (0..k).map(|i| own[i] && touching[i]).collect();
@@ -709,7 +708,7 @@ pub fn execute(
             );
             let mut velocity = (next - previous) * (0.5 / dt);
             let acceleration = (next - centre * 2.0 + previous) * (1.0 / (dt * dt));
-            if correction.is_some() && now.in_contact[i] && squeeze_of(settings, &now) == 0.0 {
+            if self.correction.is_some() && now.in_contact[i] && squeeze_of(settings, &now) == 0.0 {
                 // A hand that holds alone (no squeeze presses it on) stays on the surface it
                 // pushes, where the object is and as it moves: along the normal, the target and
                 // its velocity are the measured surface's wherever the planned ones would take
@@ -733,13 +732,13 @@ pub fn execute(
                     velocity = velocity - n.scale(away);
                 }
             }
-            let planned_stiffness = planned_gain(t, i, false);
+            let planned_stiffness = self.planned_gain(t, i, false);
             let stiffness = planned_stiffness.unwrap_or_else(|| settings.stiffness.at(t));
-            let damping = planned_gain(t, i, true).unwrap_or_else(|| match &settings.damping {
+            let damping = self.planned_gain(t, i, true).unwrap_or_else(|| match &settings.damping {
                 Some(d) => d.at(t),
                 None => 2.0 * (stiffness * m).sqrt(),
             });
-            let hand = world.hand(i);
+            let hand = sensors.hands[i];
             // Feed-forward: the planned contact force (the hand pushes with it) and the hand's
             // own inertia along the planned path; feedback: the spring-damper.
             let (e, de) = (target - hand.position, velocity - hand.velocity);
@@ -767,62 +766,10 @@ pub fn execute(
             };
             // The wrist turns the hand with the planned object (from the start's orientation).
             let (w, inertia) = (settings.wrist_frequency, settings.hand_inertia);
-            let angle_error = wrap_angle(now.pose.phi - first.pose.phi - hand.angle);
+            let angle_error = wrap_angle(now.pose.phi - self.first.pose.phi - hand.angle);
             let torque = inertia * w * w * angle_error + 2.0 * inertia * w * (now.velocity.phi - hand.angular_velocity);
             commands.push(HandCommand { force, torque });
         }
-        let measured = world.step(&[], &commands);
-        for (touches, f) in touching.iter_mut().zip(&measured) {
-            *touches = f.norm() > settings.contact_threshold;
-        }
-        touch.observe(t + dt, dt, &measured, settings.contact_threshold);
-        for (i, &f) in measured.iter().enumerate() {
-            peak_step = peak_step.max(f.norm());
-            recent[i].push_back(f);
-            recent_sum[i] = recent_sum[i] + f;
-            if recent[i].len() > window
-                && let Some(old) = recent[i].pop_front()
-            {
-                recent_sum[i] = recent_sum[i] - old;
-            }
-            let mean = recent_sum[i].scale(1.0 / recent[i].len() as f64).norm();
-            if mean > peak {
-                (peak, peak_at) = (mean, (t + dt, i));
-            }
-            // Contact is expected where the plan pushes (not at make and break knots, where
-            // its force is zero by design).
-            if step < steps && now.in_contact[i] && now.forces[i].norm() > settings.contact_threshold {
-                planned_steps += 1;
-                if f.norm() > settings.contact_threshold {
-                    kept_steps += 1;
-                }
-                let e = f - now.forces[i];
-                force_sq += e.dot(e);
-            }
-        }
-        if t + 0.5 * dt >= next_record {
-            contacts.push(ContactSample {
-                t,
-                measured: measured.clone(),
-                planned: now.forces.clone(),
-                hands: (0..k).map(|i| world.hand(i).position).collect(),
-                object: world.pose(),
-            });
-            next_record += settings.record_every;
-        }
+        Ok(commands)
     }
-    touch.final_state = State { pose: world.pose(), velocity: world.velocity() };
-    let motion = recorder.finish(world.pose());
-    let contact_kept = if planned_steps == 0 { 1.0 } else { kept_steps as f64 / planned_steps as f64 };
-    let force_rmse = if planned_steps == 0 { 0.0 } else { (force_sq / planned_steps as f64).sqrt() };
-    Ok(ExecutionTrace {
-        motion,
-        contacts,
-        peak_contact_force: peak,
-        peak_step_force: peak_step,
-        peak_at,
-        contact_kept,
-        force_rmse,
-        touch,
-    })
 }

@@ -11,6 +11,11 @@
 //!   contacts with friction μ, contact forces measured from the solver's impulses; the
 //!   object's own impedance ([`ObjectImpedance`]) corrects its measured error through the hands
 //!   that hold it, each inside its friction cone (a QP per step, on Clarabel).
+//! - [`run_closed_loop`]: the step-wise closed loop — a [`HandController`] called every step
+//!   with the [`Sensors`] (the object's measured pose and velocity, its own hands, its contact
+//!   forces), returning the hands' commands, in a world that [`Disturbances`] make differ from
+//!   the controller's model (mass, inertia, friction and partner errors, pushes, sensor noise)
+//!   without telling it. [`execute`] is the [`PlanTracker`] in it, undisturbed.
 //! - [`comply`]: pure compliance control, a hand held still under a constant impedance that
 //!   the object runs into (the baseline of the impact comparison, SPEC §6).
 //! - [`SimPartner`]: SPEC §1's spring-damper partner with switches of goal or gains and
@@ -19,6 +24,7 @@
 //! Every entry point refuses a broken plan, a plan for another object and settings out of
 //! range with a [`SimError`] naming the field.
 
+mod closed_loop;
 mod common;
 mod comply;
 pub mod d2;
@@ -29,10 +35,13 @@ mod playback;
 #[cfg(test)]
 mod tests;
 
+pub use closed_loop::{Disturbances, HandController, Push, SensorNoise, Sensors, run_closed_loop};
 pub use common::{
     Backend, BodyForce, HandCommand, HandSetup, HandState, ObjectWorld, PartnerNoise, SimError, SimPartner, WorldSetup,
     convex_outline, wrap_angle,
 };
 pub use comply::{Compliance, ComplianceTrace, comply};
-pub use execute::{ContactSample, ExecuteSettings, ExecutionTrace, ObjectImpedance, Profile, Touch, execute};
+pub use execute::{
+    ContactSample, ExecuteSettings, ExecutionTrace, ObjectImpedance, PlanTracker, Profile, Touch, execute,
+};
 pub use playback::{PlaybackSettings, PlaybackTrace, Rmse, playback};
