@@ -189,3 +189,44 @@ fn a_plan_simulated_against_another_task_says_so() {
     assert!(warning.contains("box_translate_rotate") && warning.contains("knots_8"), "{warning}");
     assert!(stderr.contains("warning:") && stderr.contains("knots_8"), "{stderr}");
 }
+
+/// `dcm sim --mode execute` with the world differing from the plan's model: a heavier box
+/// pushed aside strays from the plan, the summary says what was hidden from the controller;
+/// disturbances that are not, or on a playback, are refused naming the option.
+#[test]
+fn execution_under_model_errors_and_a_push_strays_and_says_why() {
+    let plan = box_plan();
+    let plan = plan.to_str().expect("path");
+    let run = |extra: &[&str]| {
+        let mut args = vec!["sim", plan, "--scenario", BOX, "--mode", "execute", "--json"];
+        args.extend_from_slice(extra);
+        json(&dcm(&args))
+    };
+    let nominal = run(&[]);
+    let disturbed = run(&["--mass-error", "0.3", "--push", "20,0.5,0.2"]);
+    assert!(nominal["disturbances"].is_null(), "{}", nominal["disturbances"]);
+    let d = &disturbed["disturbances"];
+    assert_eq!(d["mass_error"], 0.3);
+    assert_eq!(d["pushes"][0]["force"]["x"], 20.0);
+    assert_eq!((d["pushes"][0]["start"].as_f64(), d["pushes"][0]["duration"].as_f64()), (Some(0.5), Some(0.2)));
+    // Measured: final position error 0.5 mm undisturbed, 0.38 m disturbed.
+    let error = |s: &serde_json::Value| s["final_pose_error"]["position"].as_f64().expect("error");
+    assert!(error(&disturbed) > 0.05 && error(&nominal) < 0.01, "{} against {}", error(&disturbed), error(&nominal));
+    for (args, expected) in [
+        (vec!["--mode", "execute", "--mass-error", "-1"], "--mass-error: must be a finite ratio above −1"),
+        (vec!["--mode", "execute", "--push", "20,0.5"], "--push: three numbers"),
+        (vec!["--mode", "execute", "--push", "-20,0.5,0"], "--push: must be a positive time"),
+        (vec!["--mode", "execute", "--sensor-noise", "2,0.001,nan"], "--sensor-noise: "),
+        (
+            vec!["--friction-error", "-0.2"],
+            "--friction-error: model errors, pushes and sensor noise act on an execution",
+        ),
+    ] {
+        let mut all = vec!["sim", plan, "--scenario", BOX];
+        all.extend_from_slice(&args);
+        let out = dcm(&all);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    }
+}

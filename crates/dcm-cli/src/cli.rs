@@ -191,13 +191,36 @@ enum Command {
         /// Noise on the partner's wrench: `FORCE_STD[,TORQUE_STD]` (N, N·m; held 50 ms).
         #[arg(long, value_name = "N[,N·m]", value_delimiter = ',', num_args = 1..=2)]
         partner_noise: Vec<f64>,
-        /// Seed of the partner noise.
+        /// Seed of the partner noise and of the sensor noise.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Execution: the hands track the planned pose alone, without correcting the object's
         /// measured error through the grasp (the object's own impedance, docs/sim.md).
         #[arg(long)]
         no_object_impedance: bool,
+        /// Execution: the simulated object's mass over the plan's model, less one (0.3: 30 %
+        /// heavier; its inertia scales with it). The controller is not told.
+        #[arg(long, value_name = "F", allow_negative_numbers = true)]
+        mass_error: Option<f64>,
+        /// Execution: a further error on the simulated inertia alone (a ratio less one).
+        #[arg(long, value_name = "F", allow_negative_numbers = true)]
+        inertia_error: Option<f64>,
+        /// Execution: the simulated friction coefficient over the model's, less one (−0.2: 20 %
+        /// more slippery).
+        #[arg(long, value_name = "F", allow_negative_numbers = true)]
+        friction_error: Option<f64>,
+        /// Execution: the simulated partner's stiffness and damping over the model's, less one.
+        #[arg(long, value_name = "F", allow_negative_numbers = true)]
+        partner_error: Option<f64>,
+        /// Execution: a horizontal push on the object's centre of mass, `N,T,DURATION`: N
+        /// newtons along x (negative: along −x) from T seconds for DURATION seconds.
+        #[arg(long, value_name = "N,T,DURATION", value_delimiter = ',', allow_hyphen_values = true)]
+        push: Vec<f64>,
+        /// Execution: noise on the robot's sensors, `N,M,DEG`: standard deviations of each
+        /// contact-force component (N), of the object's measured position (m) and orientation
+        /// (degrees); seeded by --seed.
+        #[arg(long, value_name = "N,M,DEG", value_delimiter = ',')]
+        sensor_noise: Vec<f64>,
         /// Print JSON instead of a summary.
         #[arg(long)]
         json: bool,
@@ -586,6 +609,12 @@ pub fn run() -> ExitCode {
             partner_noise,
             seed,
             no_object_impedance,
+            mass_error,
+            inertia_error,
+            friction_error,
+            partner_error,
+            push,
+            sensor_noise,
             json,
             plot,
         } => {
@@ -595,6 +624,15 @@ pub fn run() -> ExitCode {
                 [f, t] => Some((*f, *t)),
                 _ => unreachable!("clap takes one or two values"),
             };
+            for (values, field, form) in [
+                (&push, dcm_server::error::Field::Push, "N,T,DURATION"),
+                (&sensor_noise, dcm_server::error::Field::SensorNoise, "N,M,DEG"),
+            ] {
+                if !values.is_empty() && values.len() != 3 {
+                    let problem = format!("three numbers, {form}, got {}", values.len());
+                    return failure(dcm_server::error::AppError::option(field, problem));
+                }
+            }
             let options = dcm_server::sim::SimOptions {
                 scenario,
                 variant,
@@ -605,6 +643,29 @@ pub fn run() -> ExitCode {
                 partner_noise,
                 seed,
                 object_impedance: !no_object_impedance,
+                disturbances: dcm_sim::Disturbances {
+                    mass_error: mass_error.unwrap_or(0.0),
+                    inertia_error: inertia_error.unwrap_or(0.0),
+                    friction_error: friction_error.unwrap_or(0.0),
+                    partner_error: partner_error.unwrap_or(0.0),
+                    pushes: match push.as_slice() {
+                        [force, start, duration] => vec![dcm_sim::Push {
+                            force: dcm_core::Vec2::new(*force, 0.0),
+                            start: *start,
+                            duration: *duration,
+                        }],
+                        _ => Vec::new(),
+                    },
+                    sensor_noise: match sensor_noise.as_slice() {
+                        [force_std, position_std, angle_deg] => Some(dcm_sim::SensorNoise {
+                            force_std: *force_std,
+                            position_std: *position_std,
+                            angle_std: angle_deg.to_radians(),
+                            seed,
+                        }),
+                        _ => None,
+                    },
+                },
                 solve: dcm_server::solve::SolveOptions { max_iterations: 300, ..Default::default() },
             };
             sim(&input, &options, json, plot.as_deref())

@@ -4,14 +4,15 @@
 
 use dcm_core::{Plan, Task};
 use dcm_sim::{
-    Backend, ContactSample, ExecuteSettings, PartnerNoise, PlaybackSettings, PlaybackTrace, Profile, SimPartner,
+    Backend, ContactSample, Disturbances, ExecuteSettings, PartnerNoise, PlaybackSettings, PlaybackTrace, Profile,
+    Push, SensorNoise, SimPartner,
 };
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::errors::invalid;
+use crate::errors::{app_error, invalid};
 use crate::plan::PyPlan;
 use crate::scenario::resolve;
 
@@ -219,12 +220,16 @@ pub fn sim_playback(
 /// partner, optionally noisy (`partner_noise=(force_std N, torque_std N·m)`, or the force's
 /// alone as one number, as `dcm sim --partner-noise`; seeded, `seed` 1 as in the CLI); with
 /// `object_impedance=False` the hands track the planned pose alone (no correction of the
-/// object's measured error through the grasp). `step`
+/// object's measured error through the grasp). The simulated world may differ from the
+/// task's model without the hands' controller being told, as `dcm sim` lets it:
+/// `mass_error`, `inertia_error`, `friction_error`, `partner_error` (ratios less one: 0.3 is
+/// 30 % more), `push=(N, t, duration)` (a horizontal push on the centre of mass, or a list of
+/// them) and `sensor_noise=(force N, position m, angle degrees)` (seeded by `seed`). `step`
 /// and `stiffness` left out: 1 ms and 2000 N/m, or for an impact task the settings of the
 /// impact comparison (0.25 ms, its stiff gains where the plan sets none, 1.5 s simulated after
 /// the plan).
 #[pyfunction]
-#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 1, object_impedance = true))]
+#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 1, object_impedance = true, mass_error = 0.0, inertia_error = 0.0, friction_error = 0.0, partner_error = 0.0, push = None, sensor_noise = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn sim_execute(
     py: Python<'_>,
@@ -236,7 +241,37 @@ pub fn sim_execute(
     partner_noise: Option<&Bound<'_, PyAny>>,
     seed: u64,
     object_impedance: bool,
+    mass_error: f64,
+    inertia_error: f64,
+    friction_error: f64,
+    partner_error: f64,
+    push: Option<&Bound<'_, PyAny>>,
+    sensor_noise: Option<(f64, f64, f64)>,
 ) -> PyResult<PySimTrace> {
+    let pushes = match push {
+        None => Vec::new(),
+        Some(p) => p
+            .extract::<(f64, f64, f64)>()
+            .map(|one| vec![one])
+            .or_else(|_| p.extract::<Vec<(f64, f64, f64)>>())
+            .map_err(|_| invalid(py, "push: (N, t, duration), or a list of them"))?,
+    };
+    let disturbances = Disturbances {
+        mass_error,
+        inertia_error,
+        friction_error,
+        partner_error,
+        pushes: pushes
+            .into_iter()
+            .map(|(force, start, duration)| Push { force: dcm_core::Vec2::new(force, 0.0), start, duration })
+            .collect(),
+        sensor_noise: sensor_noise.map(|(force_std, position_std, angle_deg)| SensorNoise {
+            force_std,
+            position_std,
+            angle_std: angle_deg.to_radians(),
+            seed,
+        }),
+    };
     let (plan, task) = plan_and_task(py, plan, task)?;
     let partner_noise = partner_noise
         .map(|n| {
@@ -275,8 +310,8 @@ pub fn sim_execute(
     }
     let hands = plan.end_effectors.len();
     let trace = py
-        .detach(|| dcm_sim::execute(&plan, &task.object, task.gravity.acceleration(), partner, &settings))
-        .map_err(|e| invalid(py, e.to_string()))?;
+        .detach(|| dcm_server::sim::execute_plan(&plan, &task, partner, &settings, &disturbances))
+        .map_err(|e| app_error(py, &e))?;
     Ok(PySimTrace {
         mode: "execute",
         planned: planned_poses(&plan, &trace.motion),

@@ -96,3 +96,29 @@ def test_an_impact_plan_executes_with_the_impact_settings() -> None:
     # Coarser steps and a given stiffness are the caller's to choose.
     coarse = dcm.sim.execute(plan, step=0.001, stiffness=500.0)
     assert coarse.peak_contact_force > 0.0
+
+
+def test_the_simulated_world_can_differ_from_the_plans_model(turn: dcm.Plan) -> None:
+    # The hands' controller is not told: 30 % more mass, or a 20 N push for 0.2 s, and the
+    # plan executed open loop strays (measured on the command line: φ RMSE 0.12° undisturbed,
+    # 9.0° heavier, 57° pushed).
+    nominal = dcm.sim.execute(turn)
+    heavier = dcm.sim.execute(turn, mass_error=0.3)
+    pushed = dcm.sim.execute(turn, push=(20.0, 0.3, 0.2))
+    assert heavier.rmse["phi_deg"] > 10.0 * nominal.rmse["phi_deg"], (heavier.rmse, nominal.rmse)
+    assert pushed.rmse["phi_deg"] > 10.0 * nominal.rmse["phi_deg"], (pushed.rmse, nominal.rmse)
+    # A list of pushes is the same as one when it holds one.
+    np.testing.assert_array_equal(dcm.sim.execute(turn, push=[(20.0, 0.3, 0.2)]).pose, pushed.pose)
+    # Sensor noise is seeded.
+    a = dcm.sim.execute(turn, sensor_noise=(2.0, 0.001, 0.2), seed=3)
+    b = dcm.sim.execute(turn, sensor_noise=(2.0, 0.001, 0.2), seed=3)
+    np.testing.assert_array_equal(a.pose, b.pose)
+    assert not np.array_equal(a.pose, nominal.pose)
+    with pytest.raises(dcm.InvalidArgument, match="^mass_error: "):
+        dcm.sim.execute(turn, mass_error=-1.0)
+    with pytest.raises(dcm.InvalidArgument, match="^push: "):
+        dcm.sim.execute(turn, push=(20.0, 0.3, 0.0))
+    with pytest.raises(dcm.InvalidArgument, match="^push: "):
+        dcm.sim.execute(turn, push="hard")
+    with pytest.raises(dcm.InvalidArgument, match="^sensor_noise: "):
+        dcm.sim.execute(turn, sensor_noise=(-1.0, 0.0, 0.0))

@@ -36,6 +36,18 @@ pub enum Field {
     PartnerNoise,
     /// The plan given to simulate or execute.
     Plan,
+    /// The simulated object's mass against the model's.
+    MassError,
+    /// The simulated object's inertia against what its mass error makes it.
+    InertiaError,
+    /// The simulated friction against the model's.
+    FrictionError,
+    /// The simulated partner's gains against the model's.
+    PartnerError,
+    /// A push on the simulated object.
+    Push,
+    /// Noise on the simulated sensors.
+    SensorNoise,
 }
 
 impl Field {
@@ -51,6 +63,12 @@ impl Field {
             Field::Hessian => ("--hessian", "hessian"),
             Field::PartnerNoise => ("--partner-noise", "partner_noise"),
             Field::Plan => ("--plan", "plan"),
+            Field::MassError => ("--mass-error", "mass_error"),
+            Field::InertiaError => ("--inertia-error", "inertia_error"),
+            Field::FrictionError => ("--friction-error", "friction_error"),
+            Field::PartnerError => ("--partner-error", "partner_error"),
+            Field::Push => ("--push", "push"),
+            Field::SensorNoise => ("--sensor-noise", "sensor_noise"),
         };
         match front {
             FrontEnd::Cli => cli,

@@ -7,7 +7,10 @@ use std::time::Instant;
 
 use dcm_core::impact::{Approach, ImpactMethod, ImpactPlan, ImpactSettings, plan_impact};
 use dcm_core::{Plan, Scenario, Task};
-use dcm_sim::{Backend, ExecuteSettings, PartnerNoise, PlaybackSettings, PlaybackTrace, Profile, Rmse, SimPartner};
+use dcm_sim::{
+    Backend, Disturbances, ExecuteSettings, ExecutionTrace, PartnerNoise, PlanTracker, PlaybackSettings, PlaybackTrace,
+    Profile, Rmse, SimError, SimPartner,
+};
 use serde::Serialize;
 
 use crate::error::{AppError, Field};
@@ -99,6 +102,64 @@ pub struct SimOptions {
     pub object_impedance: bool,
     /// How the plan is solved when a scenario is given.
     pub solve: SolveOptions,
+    /// Execution: how the simulated world differs from the task's model (mass, inertia,
+    /// friction, partner), pushes on the object and sensor noise, all hidden from the hands'
+    /// controller; none by default.
+    pub disturbances: Disturbances,
+}
+
+/// The option of the first disturbance set (the one a playback refuses).
+fn field_of(disturbances: &Disturbances) -> Field {
+    let d = disturbances;
+    if d.mass_error != 0.0 {
+        Field::MassError
+    } else if d.inertia_error != 0.0 {
+        Field::InertiaError
+    } else if d.friction_error != 0.0 {
+        Field::FrictionError
+    } else if d.partner_error != 0.0 {
+        Field::PartnerError
+    } else if !d.pushes.is_empty() {
+        Field::Push
+    } else {
+        Field::SensorNoise
+    }
+}
+
+/// Refuses a disturbance that is not one, naming its option.
+pub fn check_disturbances(disturbances: &Disturbances) -> Result<(), AppError> {
+    match disturbances.validate() {
+        Ok(()) => Ok(()),
+        Err(SimError::Setting { field, problem }) => {
+            let option = match field {
+                "disturbances.mass_error" => Field::MassError,
+                "disturbances.inertia_error" => Field::InertiaError,
+                "disturbances.friction_error" => Field::FrictionError,
+                "disturbances.partner_error" => Field::PartnerError,
+                f if f.starts_with("disturbances.pushes") => Field::Push,
+                _ => Field::SensorNoise,
+            };
+            Err(AppError::option(option, problem))
+        }
+        Err(other) => Err(AppError::Simulation(other.to_string())),
+    }
+}
+
+/// Executes `plan` for `task` with the open-loop tracker (impedance hands, the object's own
+/// impedance as `settings` say) in dcm-sim's step-wise closed loop, the world made from the
+/// task's model as `disturbances` change it.
+pub fn execute_plan(
+    plan: &Plan,
+    task: &Task,
+    partner: Option<SimPartner>,
+    settings: &ExecuteSettings,
+    disturbances: &Disturbances,
+) -> Result<ExecutionTrace, AppError> {
+    check_disturbances(disturbances)?;
+    let gravity = task.gravity.acceleration();
+    let mut tracker = PlanTracker::new(plan, &task.object, settings).map_err(simulation)?;
+    dcm_sim::run_closed_loop(plan, &task.object, gravity, partner, settings, &mut tracker, disturbances)
+        .map_err(simulation)
 }
 
 /// The final pose error.
@@ -157,6 +218,9 @@ pub struct SimSummary {
     pub trace: Vec<TraceSample>,
     /// Execution only: measured and planned contact forces and hand positions every 10 ms.
     pub contacts: Vec<dcm_sim::ContactSample>,
+    /// Execution only: how the world differed from the task's model (`--mass-error`, `--push`,
+    /// …), when it did.
+    pub disturbances: Option<Disturbances>,
     /// What the simulation ran with that the plan was not made for (a plan of another task
     /// simulated against this scenario's partner, goal and gravity); empty when none.
     pub warnings: Vec<String>,
@@ -249,6 +313,12 @@ fn simulate(
                 backend: options.backend,
                 ..Default::default()
             };
+            if !options.disturbances.is_none() {
+                return Err(AppError::option(
+                    field_of(&options.disturbances),
+                    "model errors, pushes and sensor noise act on an execution: add --mode execute",
+                ));
+            }
             let trace = dcm_sim::playback(&plan, &task.object, gravity, partner, &settings).map_err(simulation)?;
             (trace, plan_peak(&plan), None, None)
         }
@@ -263,7 +333,7 @@ fn simulate(
             if !options.object_impedance {
                 settings.object_impedance = None;
             }
-            let trace = dcm_sim::execute(&plan, &task.object, gravity, partner, &settings).map_err(simulation)?;
+            let trace = execute_plan(&plan, task, partner, &settings, &options.disturbances)?;
             contacts = trace.contacts;
             (trace.motion, trace.peak_contact_force, Some(trace.contact_kept), Some(trace.force_rmse))
         }
@@ -273,6 +343,7 @@ fn simulate(
         .map_err(AppError::Simulation)?;
     summary.solve = solve;
     summary.contacts = contacts;
+    summary.disturbances = (!options.disturbances.is_none()).then(|| options.disturbances.clone());
     Ok(summary)
 }
 
@@ -319,6 +390,7 @@ fn summarise(
         sim_ms,
         trace,
         contacts: Vec::new(),
+        disturbances: None,
     })
 }
 
@@ -336,6 +408,37 @@ pub fn describe(s: &SimSummary) -> String {
     if let (Some(kept), Some(rmse)) = (s.contact_kept, s.force_rmse) {
         out += &format!("; contact kept {:.1} % of the planned contact time; force RMSE {:.2} N", 100.0 * kept, rmse);
     }
+    if let Some(d) = &s.disturbances {
+        out += &format!("\nhidden from the controller: {}", describe_disturbances(d));
+    }
     out += &format!("\nsimulated in {:.1} ms\n", s.sim_ms);
     out
+}
+
+/// The disturbances in a line: `mass +30 %, push 20 N along x at 0.10 s for 0.20 s`.
+fn describe_disturbances(d: &Disturbances) -> String {
+    let mut parts = Vec::new();
+    for (name, error) in [
+        ("mass", d.mass_error),
+        ("inertia", d.inertia_error),
+        ("friction", d.friction_error),
+        ("partner gains", d.partner_error),
+    ] {
+        if error != 0.0 {
+            parts.push(format!("{name} {:+.0} %", 100.0 * error));
+        }
+    }
+    for p in &d.pushes {
+        parts.push(format!("push ({:.1}, {:.1}) N at {:.2} s for {:.2} s", p.force.x, p.force.z, p.start, p.duration));
+    }
+    if let Some(n) = d.sensor_noise {
+        parts.push(format!(
+            "sensor noise {} N, {} m, {}° (seed {})",
+            n.force_std,
+            n.position_std,
+            n.angle_std.to_degrees(),
+            n.seed
+        ));
+    }
+    parts.join(", ")
 }

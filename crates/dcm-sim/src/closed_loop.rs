@@ -31,7 +31,7 @@ pub trait HandController {
 }
 
 /// A push on the object at its centre of mass, in the world frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Push {
     /// The force (N, world frame).
     pub force: Vec2,
@@ -43,7 +43,7 @@ pub struct Push {
 
 /// Noise on what the robot's sensors read: Gaussian, independent per step and component,
 /// from a seeded generator.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct SensorNoise {
     /// On each component of each hand's contact force (N).
     pub force_std: f64,
@@ -57,7 +57,7 @@ pub struct SensorNoise {
 
 /// How the simulated world differs from the controller's model, and what else happens to it.
 /// The default: nothing (the world is the model).
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Disturbances {
     /// The simulated object's mass over the model's, less one (0.3: 30 % heavier); the inertia
     /// scales with it (the same shape, denser).
@@ -75,6 +75,11 @@ pub struct Disturbances {
 }
 
 impl Disturbances {
+    /// Whether the world is the model: no error, push or noise.
+    pub fn is_none(&self) -> bool {
+        *self == Disturbances::default()
+    }
+
     /// Refuses a disturbance that is not one, by name.
     pub fn validate(&self) -> Result<(), SimError> {
         let bad = |field, problem: String| Err(SimError::Setting { field, problem });

@@ -292,4 +292,10 @@ def sim_execute(
     partner_noise: Optional[Union[float, Tuple[float, float]]] = None,
     seed: int = 1,
     object_impedance: bool = True,
+    mass_error: float = 0.0,
+    inertia_error: float = 0.0,
+    friction_error: float = 0.0,
+    partner_error: float = 0.0,
+    push: Optional[Union[Tuple[float, float, float], Sequence[Tuple[float, float, float]]]] = None,
+    sensor_noise: Optional[Tuple[float, float, float]] = None,
 ) -> SimTrace: ...
