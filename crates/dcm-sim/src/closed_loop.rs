@@ -307,23 +307,12 @@ pub fn run_closed_loop(
 #[cfg(test)]
 mod tests {
     use dcm_core::model::PartnerParams;
-    use dcm_core::transcription::{Seed, Segment, SegmentSpec, TranscriptionOptions};
-    use dcm_core::{Pose, Scenario, Twist};
+    use dcm_core::transcription::SegmentSpec;
+    use dcm_core::{Pose, Twist};
 
     use super::*;
     use crate::PlanTracker;
-
-    /// The solved plan of a test scenario, and its spec.
-    fn solved(scenario: &str) -> (Plan, SegmentSpec) {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(scenario);
-        let scenario = Scenario::load(&path).expect("scenario");
-        let task = scenario.base();
-        let spec = SegmentSpec::from_task(task, task.structure.as_ref().expect("structure")).expect("spec");
-        let options = TranscriptionOptions { knots_per_phase: task.knots_per_phase, ..Default::default() };
-        let segment = Segment::new(spec.clone(), options).expect("segment");
-        let solution = segment.solve(&Seed::Interpolated, &dcm_core::nlp::Settings::default()).expect("solve");
-        (solution.plan.expect("converged"), spec)
-    }
+    use crate::tests::solved;
 
     /// The bimanual turn: both hands hold the 1 kg box, 0.36 × 0.64 m, μ = 0.5, and turn it 30°
     /// while lifting it 0.1 m diagonally in 0.4 s, against gravity.

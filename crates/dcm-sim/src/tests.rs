@@ -166,7 +166,8 @@ fn playback_of_box_translate_rotate_is_within_the_reference_accuracy() {
     assert!(matches!(refused, Err(SimError::OtherObject { .. })), "{refused:?}");
 }
 
-fn solved(scenario: &str) -> (dcm_core::Plan, SegmentSpec) {
+/// The solved plan of a scenario (a path from the repository's root), and its spec.
+pub(crate) fn solved(scenario: &str) -> (dcm_core::Plan, SegmentSpec) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(scenario);
     let scenario = Scenario::load(&path).expect("scenario");
     let task = scenario.base();
