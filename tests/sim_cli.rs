@@ -205,6 +205,9 @@ fn execution_under_model_errors_and_a_push_strays_and_says_why() {
     let nominal = run(&[]);
     let disturbed = run(&["--mass-error", "0.3", "--push", "20,0.5,0.2"]);
     assert!(nominal["disturbances"].is_null(), "{}", nominal["disturbances"]);
+    // The collider is the hull of the planner's spline, within a tenth of a millimetre of it.
+    let deviation = nominal["collider_deviation_m"].as_f64().expect("execution reports it");
+    assert!((0.0..1e-4).contains(&deviation), "{deviation}");
     let d = &disturbed["disturbances"];
     assert_eq!(d["mass_error"], 0.3);
     assert_eq!(d["pushes"][0]["force"]["x"], 20.0);

@@ -27,6 +27,7 @@ pub struct PySimTrace {
     peak_contact_force: f64,
     contact_kept: Option<f64>,
     force_rmse: Option<f64>,
+    collider_deviation: Option<f64>,
     hands: usize,
 }
 
@@ -116,6 +117,13 @@ impl PySimTrace {
     #[getter]
     fn force_rmse(&self) -> Option<f64> {
         self.force_rmse
+    }
+
+    /// Execution: how far (m) the planner's surface lies inside the collider the hands
+    /// touched, at most (the collider is the convex hull of the planner's spline).
+    #[getter]
+    fn collider_deviation(&self) -> Option<f64> {
+        self.collider_deviation
     }
 
     /// Execution: times of the contact samples (s), shape (C,).
@@ -210,6 +218,7 @@ pub fn sim_playback(
         contacts: Vec::new(),
         peak_contact_force: peak,
         contact_kept: None,
+        collider_deviation: None,
         force_rmse: None,
         hands,
     })
@@ -319,6 +328,7 @@ pub fn sim_execute(
         contacts: trace.contacts,
         peak_contact_force: trace.peak_contact_force,
         contact_kept: Some(trace.contact_kept),
+        collider_deviation: Some(trace.collider_deviation),
         force_rmse: Some(trace.force_rmse),
         hands,
     })

@@ -212,6 +212,9 @@ pub struct SimSummary {
     pub contact_kept: Option<f64>,
     /// Execution only: RMSE of measured against planned contact force (N).
     pub force_rmse: Option<f64>,
+    /// Execution only: how far (m) the planner's surface lies inside the collider the hands
+    /// touched, at most (the convex hull of the planner's spline).
+    pub collider_deviation_m: Option<f64>,
     /// Wall time of the simulation (ms).
     pub sim_ms: f64,
     /// Planned and simulated poses every 10 ms.
@@ -306,6 +309,7 @@ fn simulate(
     }
     let started = Instant::now();
     let mut contacts = Vec::new();
+    let mut collider_deviation = None;
     let (motion, peak, kept, force_rmse) = match options.mode {
         Mode::Playback => {
             let settings = PlaybackSettings {
@@ -334,6 +338,7 @@ fn simulate(
                 settings.object_impedance = None;
             }
             let trace = execute_plan(&plan, task, partner, &settings, &options.disturbances)?;
+            collider_deviation = Some(trace.collider_deviation);
             contacts = trace.contacts;
             (trace.motion, trace.peak_contact_force, Some(trace.contact_kept), Some(trace.force_rmse))
         }
@@ -344,6 +349,7 @@ fn simulate(
     summary.solve = solve;
     summary.contacts = contacts;
     summary.disturbances = (!options.disturbances.is_none()).then(|| options.disturbances.clone());
+    summary.collider_deviation_m = collider_deviation;
     Ok(summary)
 }
 
@@ -391,6 +397,7 @@ fn summarise(
         trace,
         contacts: Vec::new(),
         disturbances: None,
+        collider_deviation_m: None,
     })
 }
 

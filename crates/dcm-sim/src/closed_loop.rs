@@ -207,6 +207,7 @@ pub fn run_closed_loop(
             .collect(),
         depth: settings.depth,
     };
+    let collider_deviation = crate::convex_outline(object)?.deviation;
     let mut world = settings.backend.world(&setup)?;
     let mut noise = disturbances.sensor_noise.map(|spec| Noise { spec, rng: SplitMix64::new(spec.seed) });
     let dt = settings.step;
@@ -301,6 +302,7 @@ pub fn run_closed_loop(
         contact_kept,
         force_rmse,
         touch,
+        collider_deviation,
     })
 }
 

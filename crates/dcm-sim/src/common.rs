@@ -187,22 +187,63 @@ impl WorldSetup {
     }
 }
 
-/// The object's outline (the planner's polar spline, sampled) when it is convex: the collider
-/// the hands touch is the surface the plan's contacts are on.
-pub fn convex_outline(object: &Object) -> Result<Vec<Vec2>, SimError> {
-    let outline = object.shape.spline().sample(256);
-    let n = outline.len();
-    let turns_left = (0..n).all(|i| {
-        let (a, b, c) = (outline[i], outline[(i + 1) % n], outline[(i + 2) % n]);
-        (b - a).cross(c - b) >= -1e-9
-    });
-    if !turns_left {
+/// Samples of the planner's surface the collider is built from.
+const OUTLINE_SAMPLES: usize = 256;
+
+/// The largest distance (m) the collider may leave between itself and the planner's surface:
+/// a tenth of a millimetre, a two-hundredth of the hands' 2 cm radius. A polar spline through
+/// a convex outline wiggles inwards near its corners by less (measured: at most 21 µm on
+/// rectangles of eight proportions and rounded 3- to 8-gons, docs/sim.md); a concave outline
+/// leaves centimetres.
+pub const MAX_COLLIDER_DEVIATION: f64 = 1e-4;
+
+/// The collider the hands touch: the convex hull of the planner's polar spline sampled, and how
+/// far (m) the spline lies inside it at most.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ColliderOutline {
+    /// The hull's vertices, counter-clockwise (object frame).
+    pub outline: Vec<Vec2>,
+    /// The largest distance of a sample of the spline from the hull's boundary (m): where the
+    /// hands touch the collider and the plan has them on the spline, at most this apart.
+    pub deviation: f64,
+}
+
+/// The collider of `object`: the convex hull of its spline's samples, refused when the spline
+/// lies more than [`MAX_COLLIDER_DEVIATION`] inside it (a concave object, which the hands
+/// would touch where the plan has no surface).
+pub fn convex_outline(object: &Object) -> Result<ColliderOutline, SimError> {
+    let samples = object.shape.spline().sample(OUTLINE_SAMPLES);
+    let points: Vec<rapier2d_f64::math::Vector> =
+        samples.iter().map(|p| rapier2d_f64::math::Vector::new(p.x, p.z)).collect();
+    let hull: Vec<Vec2> =
+        rapier2d_f64::parry::transformation::convex_hull_idx(&points).into_iter().map(|i| samples[i]).collect();
+    if hull.len() < 3 {
+        return Err(SimError::Setting { field: "object", problem: "its outline has no area".into() });
+    }
+    let deviation = samples.iter().map(|&p| distance_to_outline(&hull, p)).fold(0.0, f64::max);
+    if deviation > MAX_COLLIDER_DEVIATION {
         return Err(SimError::Setting {
             field: "object",
-            problem: "execution with contacts needs a convex object (this one is not)".into(),
+            problem: format!(
+                "execution with contacts needs a convex object: this one's surface lies up to {:.1} mm inside its convex hull",
+                deviation * 1e3
+            ),
         });
     }
-    Ok(outline)
+    Ok(ColliderOutline { outline: hull, deviation })
+}
+
+/// The distance from `p` to the closed polygon `outline`'s boundary.
+fn distance_to_outline(outline: &[Vec2], p: Vec2) -> f64 {
+    let n = outline.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (outline[i], outline[(i + 1) % n]);
+            let ab = b - a;
+            let t = ((p - a).dot(ab) / ab.dot(ab).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+            (p - (a + ab * t)).norm()
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// An angle difference brought into (−π, π].

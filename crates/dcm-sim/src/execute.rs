@@ -332,6 +332,9 @@ pub struct ExecutionTrace {
     /// When each hand first touched the object, how long it touched it, and whether it still
     /// does at the end; the object's final state.
     pub touch: Touch,
+    /// How far (m) the planner's surface lies inside the collider the hands touched, at most
+    /// ([`crate::ColliderOutline::deviation`]).
+    pub collider_deviation: f64,
 }
 
 /// Contact as measured, whatever the plan said: per hand, when it first touched the object,

@@ -37,8 +37,8 @@ mod tests;
 
 pub use closed_loop::{Disturbances, HandController, Push, SensorNoise, Sensors, run_closed_loop};
 pub use common::{
-    Backend, BodyForce, HandCommand, HandSetup, HandState, ObjectWorld, PartnerNoise, SimError, SimPartner, WorldSetup,
-    convex_outline, wrap_angle,
+    Backend, BodyForce, ColliderOutline, HandCommand, HandSetup, HandState, MAX_COLLIDER_DEVIATION, ObjectWorld,
+    PartnerNoise, SimError, SimPartner, WorldSetup, convex_outline, wrap_angle,
 };
 pub use comply::{Compliance, ComplianceTrace, comply};
 pub use execute::{

@@ -527,3 +527,63 @@ fn the_place_a_contact_is_made_is_under_the_hands_centre() {
     let on_the_ray = spline.boundary(centre.z.atan2(centre.x)).point;
     assert!((on_the_ray - Vec2::new(-0.18, 0.25)).norm() > 5e-3, "{on_the_ray:?}");
 }
+
+/// Every convex shape the planner takes can be executed: rectangles of any proportion, with
+/// and without fillets, and rounded polygons, whose sampled splines wiggle near their corners
+/// by up to some twenty micrometres (before, a wiggle of any depth refused them as not convex);
+/// the collider is their hull, and how far the spline lies inside it is measured. A concave
+/// outline is refused with that distance.
+#[test]
+fn every_convex_shape_gets_a_collider_within_a_tenth_of_a_millimetre() {
+    use dcm_core::Shape;
+    let mut worst = 0.0f64;
+    let mut shapes = Vec::new();
+    for (w, h) in [(0.36, 0.64), (0.5, 0.5), (0.2, 0.8), (0.1, 0.9), (0.3, 1.2), (0.4, 0.6), (0.25, 0.75), (1.0, 0.05)]
+    {
+        for corner in [None, Some(0.01), Some(0.02)] {
+            shapes.push((
+                format!("rectangle {w} × {h}, corner {corner:?}"),
+                Shape::rectangle(w, h, corner).expect("shape"),
+            ));
+        }
+    }
+    for sides in [3, 5, 6, 8] {
+        let vertices: Vec<Vec2> =
+            (0..sides).map(|i| Vec2::polar(0.3 + i as f64 * std::f64::consts::TAU / sides as f64).scale(0.3)).collect();
+        for corner in [None, Some(0.02)] {
+            shapes.push((format!("{sides}-gon, corner {corner:?}"), Shape::polygon(&vertices, corner).expect("shape")));
+        }
+    }
+    for (name, shape) in shapes {
+        let object = Object::new(shape, 1.0, 0.5, None);
+        let collider = convex_outline(&object).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(collider.outline.len() >= 3, "{name}");
+        worst = worst.max(collider.deviation);
+        // The world builds with it, and a hand can be put beside it.
+        let setup = WorldSetup {
+            object,
+            gravity: 0.0,
+            start: State::default(),
+            start_time: 0.0,
+            step: STEP,
+            partner: None,
+            hands: vec![HandSetup { start: Vec2::new(2.0, 0.0), radius: 0.02, mass: 0.5, inertia: 2e-3 }],
+            depth: 0.2,
+        };
+        assert!(Backend::TwoD.world(&setup).is_ok(), "{name}");
+    }
+    // Measured: 2.1e-5 m at most (a 0.5 m square with 1 cm fillets), half the bound.
+    println!("largest deviation of a spline from its collider: {worst:.2e} m");
+    assert!(worst < 0.5 * MAX_COLLIDER_DEVIATION, "{worst}");
+    // A four-pointed star: star-shaped, so the planner takes it, but concave.
+    let star: Vec<Vec2> = (0..8)
+        .map(|i| Vec2::polar(i as f64 * std::f64::consts::TAU / 8.0).scale(if i % 2 == 0 { 0.4 } else { 0.15 }))
+        .collect();
+    let object = Object::new(dcm_core::Shape::polygon(&star, None).expect("a star-shaped polygon"), 1.0, 0.5, None);
+    match convex_outline(&object) {
+        Err(SimError::Setting { field: "object", problem }) => {
+            assert!(problem.contains("convex") && problem.contains("mm inside its convex hull"), "{problem}")
+        }
+        other => panic!("{other:?}"),
+    }
+}

@@ -44,7 +44,7 @@ impl World {
         let object = world.bodies.insert(body);
         let mut hands = Vec::with_capacity(setup.hands.len());
         if !setup.hands.is_empty() {
-            let outline = convex_outline(&setup.object)?;
+            let outline = convex_outline(&setup.object)?.outline;
             let collider = object_collider(&outline, setup.depth)
                 .ok_or_else(|| SimError::Setting { field: "object", problem: "no collider from its outline".into() })?
                 .density(0.0)
