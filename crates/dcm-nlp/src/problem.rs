@@ -540,6 +540,30 @@ fn gather(x: &[f64], vars: &[usize], local: &mut Vec<f64>) {
 }
 
 impl Problem {
+    /// Moves fixed variable `j` (its two bounds equal) to `value`: a segment started elsewhere,
+    /// say. The structure stays the same ([`Problem::same_structure`]), so a solver set up for
+    /// this problem serves it still (`Sqp::rebind`). Refused for a variable that is not fixed
+    /// (other bounds could change the structure) or a value that is not finite.
+    pub fn set_fixed(&mut self, j: usize, value: f64) -> Result<(), ProblemError> {
+        let (name, index) = self
+            .sets
+            .iter()
+            .find(|(_, r)| (r.start..r.start + r.len).contains(&j))
+            .map_or(("?".to_string(), j), |(name, r)| (name.clone(), j - r.start));
+        let refuse = |problem: String| ProblemError::BadBound { what: "variable", name: name.clone(), index, problem };
+        if j >= self.n {
+            return Err(refuse(format!("no variable {j} in a problem of {}", self.n)));
+        }
+        if self.x_lower[j] != self.x_upper[j] {
+            return Err(refuse(format!("is not fixed (bounds {} and {})", self.x_lower[j], self.x_upper[j])));
+        }
+        if !value.is_finite() {
+            return Err(refuse(format!("cannot be fixed at {value}")));
+        }
+        (self.x_lower[j], self.x_upper[j]) = (value, value);
+        Ok(())
+    }
+
     /// Number of variables.
     pub fn num_variables(&self) -> usize {
         self.n

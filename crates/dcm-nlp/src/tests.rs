@@ -471,3 +471,50 @@ fn no_second_order_correction_is_taken_when_max_soc_is_zero() {
     }
     assert!(with_default > 0, "the default took no correction on the collection: the test shows nothing");
 }
+
+/// The distance to (3, 4) with x fixed at `x` and y in [0, 10].
+fn fixed_x_distance(x: f64) -> Problem {
+    let mut b = ProblemBuilder::new();
+    let v = b.add_variables("xy", &[x, 0.0], &[x, 10.0], &[x, 0.0]).indices();
+    b.add_cost("distance", &v, Distance34);
+    b.add_constraint("sum", &v, &[f64::NEG_INFINITY], &[10.0], SumXY);
+    b.build().expect("problem")
+}
+
+/// A fixed variable moved in place (a segment started where it was measured, tick after
+/// tick): the structure stays, so the solver moves between two such problems in turn with its
+/// QPs (Rust lets a problem change only while no solver holds it), and each solve reaches the
+/// solution of the problem built afresh at that value.
+#[test]
+fn a_fixed_variable_moves_in_place_and_the_solver_follows() {
+    let (mut first, mut second) = (fixed_x_distance(1.0), fixed_x_distance(1.0));
+    let mut sqp = Sqp::new(&first, clarabel_steps());
+    let cold = sqp.solve();
+    assert_eq!(cold.status, Status::Converged, "{}", cold.message);
+    second.set_fixed(0, 2.0).expect("x is fixed");
+    assert!(second.same_structure(&first));
+    assert_eq!(second.variable_bounds(), fixed_x_distance(2.0).variable_bounds());
+    let mut sqp = sqp.rebind(&second);
+    let warm = sqp.solve_from(&cold.x, Some(cold.multipliers()));
+    let fresh = Sqp::new(&fixed_x_distance(2.0), clarabel_steps()).solve_from(&cold.x, Some(cold.multipliers()));
+    assert_eq!(warm.status, Status::Converged, "{}", warm.message);
+    assert_eq!(warm.qp_builds, 0, "the QPs moved with the solver");
+    assert!((warm.x[0] - 2.0).abs() < 1e-12 && (warm.x[1] - 4.0).abs() < 1e-7, "{:?}", warm.x);
+    // The same solution as the problem built afresh at 2 (which sets up its Clarabel QP anew).
+    assert!(warm.x.iter().zip(&fresh.x).all(|(a, b)| (a - b).abs() < 1e-7), "{:?} against {:?}", warm.x, fresh.x);
+    // The first problem is free again once the solver has moved on: the next tick's.
+    first.set_fixed(0, 3.0).expect("x is fixed");
+    let again = sqp.rebind(&first).solve_from(&warm.x, Some(warm.multipliers()));
+    assert_eq!((again.status, again.qp_builds), (Status::Converged, 0), "{}", again.message);
+    assert!((again.x[0] - 3.0).abs() < 1e-12 && (again.x[1] - 4.0).abs() < 1e-7, "{:?}", again.x);
+    // Only a fixed variable moves, only to a finite value, only one that exists.
+    for (j, value, expected) in
+        [(1, 2.0, "is not fixed"), (0, f64::NAN, "cannot be fixed at NaN"), (2, 1.0, "no variable 2")]
+    {
+        match first.set_fixed(j, value) {
+            Err(ProblemError::BadBound { problem, .. }) => assert!(problem.contains(expected), "{problem}"),
+            other => panic!("{j} {value}: {other:?}"),
+        }
+    }
+    assert_eq!(first.variable_bounds(), fixed_x_distance(3.0).variable_bounds(), "a refusal changes nothing");
+}

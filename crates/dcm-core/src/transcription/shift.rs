@@ -39,6 +39,25 @@ impl Between {
 }
 
 impl Segment {
+    /// This segment started from the object's `state` instead, in place: the NLP keeps its
+    /// structure (only the start's fixed bounds move), so that a solver set up for it serves
+    /// it still (`Sqp::rebind`) — a controller's tick from the measured state, without
+    /// building the NLP again. The corridor and the object-tracking cost keep the segment's
+    /// first start as their reference, as the task's way rather than the tick's. A state that
+    /// is not finite is refused, and the segment is left as it was.
+    pub fn restart(&mut self, state: State) -> Result<(), TranscriptionError> {
+        if !(state.pose.is_finite() && state.velocity.is_finite()) {
+            return Err(TranscriptionError::Start(format!("a measured state must be finite, not {state:?}")));
+        }
+        let (pose, velocity) = (state.pose.to_array(), state.velocity.to_array());
+        for d in 0..3 {
+            self.problem.set_fixed(self.layout.pose[0][d], pose[d])?;
+            self.problem.set_fixed(self.layout.velocity[0][d], velocity[d])?;
+        }
+        self.spec.start.state = state;
+        Ok(())
+    }
+
     /// This segment started `dt` later along its solution `x`: the object's state and each
     /// free end-effector where `x` has them at `dt` (contacts keep their angles), the goal
     /// and everything else unchanged — with the seed for it, `x` resampled at the new knot

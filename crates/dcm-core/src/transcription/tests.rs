@@ -382,17 +382,43 @@ fn check_every_block(segment: &Segment, shift: &[f64], weights: &[f64]) -> Resul
     let (lo, hi) = p.variable_bounds();
     let off_the_knots = |j: usize| 1e-4 * (1.0 + (j as f64 * 0.618_033_988_749_895).fract());
     let inside = |j: usize| if hi[j] - lo[j] > 1e-2 { (lo[j] + 1e-3, hi[j] - 1e-3) } else { (lo[j], hi[j]) };
-    let x: Vec<f64> = (0..seed.len())
+    let mut x: Vec<f64> = (0..seed.len())
         .map(|j| {
             let (a, b) = inside(j);
             (seed[j] + shift[j % shift.len()] + off_the_knots(j)).clamp(a, b)
         })
         .collect();
+    // A shift can still put an angle (a contact's, or a free hand's polar one) on another knot
+    // of the spline: about one run in 25 did (a Hessian error of 2e-3 on Cnt&Sw2Cnt's dynamics
+    // on the box, the case kept in proptest-regressions), so every angle is moved 2e-4 rad
+    // (two hundred difference steps) clear of the knots.
+    let knots = segment.spec().object.shape.spline().knots();
+    let angles = segment.layout().runs.iter().flatten().flat_map(|run| match run {
+        Run::Contact { beta, .. } => vec![*beta],
+        Run::Free { polar, .. } => polar.iter().map(|q| q[0]).collect(),
+    });
+    for j in angles.collect::<Vec<_>>() {
+        x[j] = clear_of_knots(x[j], knots, 2e-4);
+    }
     let w: Vec<f64> = (0..p.num_constraints()).map(|i| weights[i % weights.len()]).collect();
     let checks = check_blocks(p, &x, &w, 1e-6).map_err(|e| e.to_string())?;
     match checks.iter().find(|c| c.jacobian_error > 1e-5 || c.hessian_error > 1e-4) {
         Some(bad) => Err(format!("{}: {bad:?}", segment.spec().task)),
         None => Ok(checks.len()),
+    }
+}
+
+/// `beta` moved to at least `margin` from every knot angle (modulo a turn), the way it is off
+/// the nearest one.
+fn clear_of_knots(beta: f64, knots: &[f64], margin: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    let offset = |k: f64| {
+        let d = (beta - k).rem_euclid(tau);
+        if d > 0.5 * tau { d - tau } else { d }
+    };
+    match knots.iter().map(|&k| offset(k)).min_by(|a, b| a.abs().total_cmp(&b.abs())) {
+        Some(d) if d.abs() < margin => beta + if d >= 0.0 { margin - d } else { -margin - d },
+        _ => beta,
     }
 }
 
@@ -614,4 +640,51 @@ fn flights_with_knots_to_lift_keep_their_seed() {
     let x = segment.seed(&Seed::Interpolated).expect("seed");
     assert!(segment.layout().intervals > 2);
     assert!(seeded_swings(&segment, &x).iter().all(|&s| s == 0.0));
+}
+
+/// A controller's tick: the segment restarted in place from a measured state is the segment
+/// built from that state (the same bounds on every variable and row), and the SQP that solved
+/// the segment as planned moves to it with its QPs and solves it warm.
+#[test]
+fn a_segment_restarts_in_place_as_if_built_from_the_measured_state() {
+    use crate::nlp::Solver;
+    let goal = Pose::new(0.1, 0.05, 0.4);
+    let spec = spec_for(Primitive::parse("Cnt&Cnt").expect("primitive"), ReferenceObject::Box, goal);
+    let measured = State { pose: Pose::new(0.004, -0.003, 0.02), velocity: Twist::new(0.05, -0.02, 0.1) };
+    let options = TranscriptionOptions::default();
+    let planned = Segment::new(spec.clone(), options.clone()).expect("segment");
+    let mut restarted = Segment::new(spec.clone(), options.clone()).expect("segment");
+    let built =
+        Segment::new(SegmentSpec { start: SegmentStart { state: measured, ..spec.start.clone() }, ..spec }, options)
+            .expect("segment");
+    let settings = Settings::builder().method(crate::nlp::Method::Sqp).build().expect("settings");
+    let mut sqp = crate::nlp::Sqp::new(planned.problem(), settings.clone());
+    let cold = sqp.solve_from(&planned.seed(&Seed::Interpolated).expect("seed"), None);
+    assert!(cold.status.is_success(), "{}", cold.message);
+    restarted.restart(measured).expect("a finite state");
+    assert_eq!(restarted.spec().start.state, measured);
+    assert_eq!(restarted.problem().variable_bounds(), built.problem().variable_bounds());
+    assert_eq!(restarted.problem().constraint_bounds(), built.problem().constraint_bounds());
+    assert!(restarted.problem().same_structure(planned.problem()));
+    let warm = sqp.rebind(restarted.problem()).solve_from(&cold.x, Some(cold.multipliers()));
+    assert!(warm.status.is_success(), "{}", warm.message);
+    assert_eq!(warm.qp_builds, 0, "the QPs moved with the solver");
+    let l = restarted.layout();
+    for d in 0..3 {
+        assert_eq!(warm.x[l.pose[0][d]], measured.pose.to_array()[d]);
+        assert_eq!(warm.x[l.velocity[0][d]], measured.velocity.to_array()[d]);
+    }
+    // The same optimum as the segment built there, solved afresh from the same point.
+    let fresh = crate::nlp::Sqp::new(built.problem(), settings).solve_from(&cold.x, Some(cold.multipliers()));
+    assert!(fresh.status.is_success(), "{}", fresh.message);
+    assert!(
+        (warm.objective - fresh.objective).abs() <= 1e-6 * (1.0 + fresh.objective.abs()),
+        "{} against {}",
+        warm.objective,
+        fresh.objective
+    );
+    // A state that is not finite is refused, and changes nothing.
+    let bad = State { pose: Pose::new(f64::NAN, 0.0, 0.0), velocity: Twist::default() };
+    assert!(matches!(restarted.restart(bad), Err(TranscriptionError::Start(_))));
+    assert_eq!(restarted.problem().variable_bounds(), built.problem().variable_bounds());
 }
