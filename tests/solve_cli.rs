@@ -224,14 +224,10 @@ fn bench_paths_solves_each_task_by_both_methods() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     let rows = report["paths"].as_array().expect("paths");
-    let names: Vec<String> = rows
-        .iter()
-        .map(|r| match r["variant"].as_str() {
-            Some(v) => format!("{}/{v}", r["scenario"].as_str().expect("scenario")),
-            None => r["scenario"].as_str().expect("scenario").to_string(),
-        })
-        .collect();
+    let names: Vec<&str> = rows.iter().map(|r| r["task"].as_str().expect("task")).collect();
     assert_eq!(names, ["partner_goal_swing/goal_90", "push_box_single_arm"]);
+    assert_eq!((&rows[0]["scenario"], &rows[0]["variant"]), (&"partner_goal_swing".into(), &"goal_90".into()));
+    assert!(rows[1]["variant"].is_null());
     for row in rows {
         for method in ["interior", "sqp"] {
             let run = &row[method];

@@ -34,6 +34,8 @@ pub struct MethodRun {
 /// One task: both methods.
 #[derive(Clone, Debug, Serialize)]
 pub struct PathRow {
+    /// The task, `scenario` or `scenario/variant` (as `--only` names it).
+    pub task: String,
     /// Scenario name.
     pub scenario: String,
     /// Variant, if not the base task.
@@ -115,6 +117,7 @@ pub fn run(
         let (variables, constraints) = (interior[0].variables, interior[0].constraints);
         let (interior, sqp) = (method_run(&interior), method_run(&sqp));
         rows.push(PathRow {
+            task: task.full_name(),
             scenario: task.name.clone(),
             variant: task.variant.clone(),
             variables,
@@ -134,7 +137,7 @@ pub fn run(
         sqp_converged_rate: converged(|r| &r.sqp),
         interior_converged_rate: converged(|r| &r.interior),
         max_time_ratio: worst.time_ratio,
-        max_time_ratio_path: path_name(worst),
+        max_time_ratio_path: worst.task.clone(),
         median_time_ratio: median(rows.iter().map(|r| r.time_ratio).collect()),
     };
     Ok(PathsReport { paths: rows, summary })
@@ -149,13 +152,6 @@ fn method_run(solves: &[SolveSummary]) -> MethodRun {
         median_ms: median(solves.iter().map(|s| s.solve_ms).collect()),
         checker_worst: first.checker_worst.as_ref().map(|(_, v)| *v),
         statuses_differ: solves.iter().any(|s| s.status != first.status || s.iterations != first.iterations),
-    }
-}
-
-fn path_name(row: &PathRow) -> String {
-    match &row.variant {
-        Some(v) => format!("{}/{v}", row.scenario),
-        None => row.scenario.clone(),
     }
 }
 
@@ -180,7 +176,7 @@ pub fn table(report: &PathsReport) -> String {
         let (i, s) = (&row.interior, &row.sqp);
         out += &format!(
             "{:<32} {:>5} | {:<10} {:>4} {:>9.1} {:>10.6} | {:<10} {:>4} {:>9.1} {:>10.6} | {:>5.2}×\n",
-            path_name(row),
+            row.task,
             row.variables,
             i.status,
             i.iterations,

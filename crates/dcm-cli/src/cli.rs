@@ -643,29 +643,18 @@ pub fn run() -> ExitCode {
                 partner_noise,
                 seed,
                 object_impedance: !no_object_impedance,
-                disturbances: dcm_sim::Disturbances {
-                    mass_error: mass_error.unwrap_or(0.0),
-                    inertia_error: inertia_error.unwrap_or(0.0),
-                    friction_error: friction_error.unwrap_or(0.0),
-                    partner_error: partner_error.unwrap_or(0.0),
-                    pushes: match push.as_slice() {
-                        [force, start, duration] => vec![dcm_sim::Push {
-                            force: dcm_core::Vec2::new(*force, 0.0),
-                            start: *start,
-                            duration: *duration,
-                        }],
+                disturbances: dcm_server::sim::disturbances_of(
+                    [mass_error, inertia_error, friction_error, partner_error].map(|e| e.unwrap_or(0.0)),
+                    &match push.as_slice() {
+                        [force, start, duration] => vec![(*force, *start, *duration)],
                         _ => Vec::new(),
                     },
-                    sensor_noise: match sensor_noise.as_slice() {
-                        [force_std, position_std, angle_deg] => Some(dcm_sim::SensorNoise {
-                            force_std: *force_std,
-                            position_std: *position_std,
-                            angle_std: angle_deg.to_radians(),
-                            seed,
-                        }),
+                    match sensor_noise.as_slice() {
+                        [force, position, angle_deg] => Some((*force, *position, *angle_deg)),
                         _ => None,
                     },
-                },
+                    seed,
+                ),
                 solve: dcm_server::solve::SolveOptions { max_iterations: 300, ..Default::default() },
             };
             sim(&input, &options, json, plot.as_deref())

@@ -4,8 +4,7 @@
 
 use dcm_core::{Plan, Task};
 use dcm_sim::{
-    Backend, ContactSample, Disturbances, ExecuteSettings, PartnerNoise, PlaybackSettings, PlaybackTrace, Profile,
-    Push, SensorNoise, SimPartner,
+    Backend, ContactSample, ExecuteSettings, PartnerNoise, PlaybackSettings, PlaybackTrace, Profile, SimPartner,
 };
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
@@ -265,22 +264,12 @@ pub fn sim_execute(
             .or_else(|_| p.extract::<Vec<(f64, f64, f64)>>())
             .map_err(|_| invalid(py, "push: (N, t, duration), or a list of them"))?,
     };
-    let disturbances = Disturbances {
-        mass_error,
-        inertia_error,
-        friction_error,
-        partner_error,
-        pushes: pushes
-            .into_iter()
-            .map(|(force, start, duration)| Push { force: dcm_core::Vec2::new(force, 0.0), start, duration })
-            .collect(),
-        sensor_noise: sensor_noise.map(|(force_std, position_std, angle_deg)| SensorNoise {
-            force_std,
-            position_std,
-            angle_std: angle_deg.to_radians(),
-            seed,
-        }),
-    };
+    let disturbances = dcm_server::sim::disturbances_of(
+        [mass_error, inertia_error, friction_error, partner_error],
+        &pushes,
+        sensor_noise,
+        seed,
+    );
     let (plan, task) = plan_and_task(py, plan, task)?;
     let partner_noise = partner_noise
         .map(|n| {

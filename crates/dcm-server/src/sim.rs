@@ -126,6 +126,33 @@ fn field_of(disturbances: &Disturbances) -> Field {
     }
 }
 
+/// The disturbances as `dcm sim` and `dcm.sim.execute` take them: the errors as ratios less
+/// one, each push `(N, t, duration)` along x on the centre of mass, and the sensor noise
+/// `(N, m, degrees)` seeded by `seed`. Checked when executed ([`check_disturbances`]).
+pub fn disturbances_of(
+    [mass_error, inertia_error, friction_error, partner_error]: [f64; 4],
+    pushes: &[(f64, f64, f64)],
+    sensor_noise: Option<(f64, f64, f64)>,
+    seed: u64,
+) -> Disturbances {
+    Disturbances {
+        mass_error,
+        inertia_error,
+        friction_error,
+        partner_error,
+        pushes: pushes
+            .iter()
+            .map(|&(force, start, duration)| dcm_sim::Push { force: dcm_core::Vec2::new(force, 0.0), start, duration })
+            .collect(),
+        sensor_noise: sensor_noise.map(|(force_std, position_std, angle_deg)| dcm_sim::SensorNoise {
+            force_std,
+            position_std,
+            angle_std: angle_deg.to_radians(),
+            seed,
+        }),
+    }
+}
+
 /// Refuses a disturbance that is not one, naming its option.
 pub fn check_disturbances(disturbances: &Disturbances) -> Result<(), AppError> {
     match disturbances.validate() {
@@ -137,7 +164,8 @@ pub fn check_disturbances(disturbances: &Disturbances) -> Result<(), AppError> {
                 "disturbances.friction_error" => Field::FrictionError,
                 "disturbances.partner_error" => Field::PartnerError,
                 f if f.starts_with("disturbances.pushes") => Field::Push,
-                _ => Field::SensorNoise,
+                f if f.starts_with("disturbances.sensor_noise") => Field::SensorNoise,
+                f => return Err(AppError::Simulation(format!("{f}: {problem}"))),
             };
             Err(AppError::option(option, problem))
         }
@@ -422,7 +450,7 @@ pub fn describe(s: &SimSummary) -> String {
     out
 }
 
-/// The disturbances in a line: `mass +30 %, push 20 N along x at 0.10 s for 0.20 s`.
+/// The disturbances in a line: `mass +30 %, push (20.0, 0.0) N at 0.50 s for 0.20 s`.
 fn describe_disturbances(d: &Disturbances) -> String {
     let mut parts = Vec::new();
     for (name, error) in [
