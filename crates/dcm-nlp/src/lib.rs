@@ -84,7 +84,7 @@ pub use solution::{
     Status, StepSource,
 };
 pub use solver::{Solver, solver_for};
-pub use sqp::Sqp;
+pub use sqp::{Sqp, SqpWorkspace};
 
 /// Defines a unit struct implementing [`Residual`] from an array of expressions in the local
 /// variables: `residual!(Name, |x| [expr, …])`, or `residual!(linear Name, |x| [...])` for an

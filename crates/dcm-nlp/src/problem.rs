@@ -534,6 +534,22 @@ pub struct NonFinite {
     pub what: &'static str,
 }
 
+/// Refuses new bounds `to` of another kind than `from` ([`Problem::same_structure`]'s: equal,
+/// and each side finite or not), crossed, or NaN.
+fn check_same_kind(from: (f64, f64), to: (f64, f64)) -> Result<(), String> {
+    let kind = |(lo, hi): (f64, f64)| (lo == hi, lo.is_finite(), hi.is_finite());
+    if to.0.is_nan() || to.1.is_nan() || to.0 > to.1 {
+        return Err(format!("bounds [{}, {}] are not an interval", to.0, to.1));
+    }
+    if kind(from) != kind(to) {
+        return Err(format!(
+            "bounds [{}, {}] are of another kind than [{}, {}] (equal, or finite on each side, as they were)",
+            to.0, to.1, from.0, from.1
+        ));
+    }
+    Ok(())
+}
+
 fn gather(x: &[f64], vars: &[usize], local: &mut Vec<f64>) {
     local.clear();
     local.extend(vars.iter().map(|&v| x[v]));
@@ -545,11 +561,7 @@ impl Problem {
     /// this problem serves it still (`Sqp::rebind`). Refused for a variable that is not fixed
     /// (other bounds could change the structure) or a value that is not finite.
     pub fn set_fixed(&mut self, j: usize, value: f64) -> Result<(), ProblemError> {
-        let (name, index) = self
-            .sets
-            .iter()
-            .find(|(_, r)| (r.start..r.start + r.len).contains(&j))
-            .map_or(("?".to_string(), j), |(name, r)| (name.clone(), j - r.start));
+        let (name, index) = self.name_of_variable(j);
         let refuse = |problem: String| ProblemError::BadBound { what: "variable", name: name.clone(), index, problem };
         if j >= self.n {
             return Err(refuse(format!("no variable {j} in a problem of {}", self.n)));
@@ -562,6 +574,50 @@ impl Problem {
         }
         (self.x_lower[j], self.x_upper[j]) = (value, value);
         Ok(())
+    }
+
+    /// Moves the bounds of variable `j` to `[lower, upper]` of the same kind (each side finite
+    /// or infinite as it was, neither equal where they were not): a phase that has already
+    /// lasted a while may end sooner, say. The structure stays the same
+    /// ([`Problem::same_structure`]). Refused for bounds of another kind, crossed or NaN.
+    pub fn set_variable_bounds(&mut self, j: usize, lower: f64, upper: f64) -> Result<(), ProblemError> {
+        let (name, index) = self.name_of_variable(j);
+        let refuse = |problem: String| ProblemError::BadBound { what: "variable", name: name.clone(), index, problem };
+        if j >= self.n {
+            return Err(refuse(format!("no variable {j} in a problem of {}", self.n)));
+        }
+        check_same_kind((self.x_lower[j], self.x_upper[j]), (lower, upper)).map_err(refuse)?;
+        (self.x_lower[j], self.x_upper[j]) = (lower, upper);
+        Ok(())
+    }
+
+    /// Moves the bounds of constraint row `i` to `[lower, upper]` of the same kind, as
+    /// [`Problem::set_variable_bounds`] does a variable's.
+    pub fn set_constraint_bounds(&mut self, i: usize, lower: f64, upper: f64) -> Result<(), ProblemError> {
+        let m = self.c_lower.len();
+        // The block holding row i: the last whose first row is at or before it.
+        let (name, index) = self
+            .constraints
+            .iter()
+            .zip(&self.row_offset)
+            .rfind(|(_, r)| **r <= i)
+            .map_or(("?".to_string(), i), |(b, r)| (b.name().to_string(), i - r));
+        let refuse =
+            |problem: String| ProblemError::BadBound { what: "constraint", name: name.clone(), index, problem };
+        if i >= m {
+            return Err(refuse(format!("no constraint row {i} in a problem of {m}")));
+        }
+        check_same_kind((self.c_lower[i], self.c_upper[i]), (lower, upper)).map_err(refuse)?;
+        (self.c_lower[i], self.c_upper[i]) = (lower, upper);
+        Ok(())
+    }
+
+    /// The variable set holding variable `j`, and `j`'s index in it.
+    fn name_of_variable(&self, j: usize) -> (String, usize) {
+        self.sets
+            .iter()
+            .find(|(_, r)| (r.start..r.start + r.len).contains(&j))
+            .map_or(("?".to_string(), j), |(name, r)| (name.clone(), j - r.start))
     }
 
     /// Number of variables.
@@ -633,6 +689,27 @@ impl Problem {
             && self.hess_cols == other.hess_cols
             && same_kinds(self.variable_bounds(), other.variable_bounds())
             && same_kinds(self.constraint_bounds(), other.constraint_bounds())
+    }
+
+    /// A hash of what [`Problem::same_structure`] compares: equal for problems of the same
+    /// structure (and, but for a collision, different for others).
+    pub fn structure_key(&self) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        let kinds = |lo: &[f64], hi: &[f64], h: &mut std::collections::hash_map::DefaultHasher| {
+            lo.len().hash(h);
+            for (a, b) in lo.iter().zip(hi) {
+                (a == b, a.is_finite(), b.is_finite()).hash(h);
+            }
+        };
+        self.n.hash(&mut h);
+        self.jac_rows.hash(&mut h);
+        self.jac_cols.hash(&mut h);
+        self.hess_rows.hash(&mut h);
+        self.hess_cols.hash(&mut h);
+        kinds(&self.x_lower, &self.x_upper, &mut h);
+        kinds(&self.c_lower, &self.c_upper, &mut h);
+        h.finish()
     }
 
     /// The names of the constraint blocks, with the first row of each, and of the cost terms.

@@ -51,6 +51,53 @@ pub struct Sqp<'p> {
     diagonal: Vec<usize>,
 }
 
+/// An SQP solver's set-up kept without its problem ([`Sqp::into_workspace`]).
+pub struct SqpWorkspace {
+    structure: u64,
+    settings: Settings,
+    qp: Option<StepQp>,
+    elastic_qp: Option<StepQp>,
+    probe_qp: Option<StepQp>,
+    active_set: Option<ActiveSetKkt>,
+    qp_tolerance: f64,
+    diagonal: Vec<usize>,
+}
+
+impl SqpWorkspace {
+    /// The solver again, for `problem`: with its QPs when `problem` has the structure of the
+    /// one it was set up for ([`Problem::same_structure`]), else set up anew at the next solve.
+    pub fn resume(self, problem: &Problem) -> Sqp<'_> {
+        if problem.structure_key() != self.structure {
+            return Sqp::new(problem, self.settings);
+        }
+        Sqp {
+            problem,
+            settings: self.settings,
+            qp: self.qp,
+            elastic_qp: self.elastic_qp,
+            probe_qp: self.probe_qp,
+            active_set: self.active_set,
+            working_set: None,
+            eqp_delta: None,
+            qp_tolerance: self.qp_tolerance,
+            diagonal: self.diagonal,
+        }
+    }
+
+    /// The settings the solver runs with.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// This workspace with other settings (an iteration limit per tick after a first solve to
+    /// convergence, say); its QPs are kept.
+    pub fn with_settings(mut self, settings: Settings) -> Self {
+        self.qp_tolerance = settings.sqp.qp_tolerance;
+        self.settings = settings;
+        self
+    }
+}
+
 /// Evaluated problem functions at a point.
 struct Point {
     x: Vec<f64>,
@@ -219,6 +266,23 @@ impl<'p> Sqp<'p> {
             active_set: self.active_set,
             working_set: None,
             eqp_delta: None,
+            qp_tolerance: self.qp_tolerance,
+            diagonal: self.diagonal,
+        }
+    }
+
+    /// This solver's set-up without its problem (its Clarabel QPs and active-set system), to
+    /// be kept while the problem changes in place and [resumed](SqpWorkspace::resume) on it or
+    /// on another of the same structure: what a controller keeps between ticks (a solver
+    /// borrows its problem, and Rust lets a problem change only while none does).
+    pub fn into_workspace(self) -> SqpWorkspace {
+        SqpWorkspace {
+            structure: self.problem.structure_key(),
+            settings: self.settings,
+            qp: self.qp,
+            elastic_qp: self.elastic_qp,
+            probe_qp: self.probe_qp,
+            active_set: self.active_set,
             qp_tolerance: self.qp_tolerance,
             diagonal: self.diagonal,
         }

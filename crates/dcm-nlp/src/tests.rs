@@ -518,3 +518,47 @@ fn a_fixed_variable_moves_in_place_and_the_solver_follows() {
     }
     assert_eq!(first.variable_bounds(), fixed_x_distance(3.0).variable_bounds(), "a refusal changes nothing");
 }
+
+/// A solver parked while its problem's bounds move in place (a phase that has lasted a while
+/// may end sooner) and resumed on it keeps its QPs and reaches the solution of the problem
+/// built afresh with those bounds; bounds of another kind are refused by name, and a workspace
+/// resumed on a problem of another structure sets its QPs up again.
+#[test]
+fn bounds_move_in_place_and_a_parked_solver_resumes_on_them() {
+    let mut problem = fixed_x_distance(1.0);
+    let mut sqp = Sqp::new(&problem, clarabel_steps());
+    let cold = sqp.solve();
+    assert_eq!(cold.status, Status::Converged, "{}", cold.message);
+    let parked = sqp.into_workspace();
+    // y may now be at most 3 (it was 10), and x + y at most 3.5: the optimum moves to y = 2.5.
+    problem.set_variable_bounds(1, 0.0, 3.0).expect("same kind");
+    problem.set_constraint_bounds(0, f64::NEG_INFINITY, 3.5).expect("same kind");
+    let warm = parked.resume(&problem).solve_from(&cold.x, Some(cold.multipliers()));
+    assert_eq!((warm.status, warm.qp_builds), (Status::Converged, 0), "{}", warm.message);
+    assert!((warm.x[1] - 2.5).abs() < 1e-7, "{:?}", warm.x);
+    for (refused, expected) in [
+        (problem.set_variable_bounds(1, 0.0, f64::INFINITY), "another kind"),
+        (problem.set_variable_bounds(1, 2.0, 2.0), "another kind"),
+        (problem.set_variable_bounds(1, 3.0, 1.0), "not an interval"),
+        (problem.set_variable_bounds(0, 1.0, 1.5), "another kind"),
+        (problem.set_constraint_bounds(0, 0.0, 3.5), "another kind"),
+        (problem.set_constraint_bounds(0, f64::NEG_INFINITY, f64::NAN), "not an interval"),
+        (problem.set_variable_bounds(5, 0.0, 1.0), "no variable 5"),
+        (problem.set_constraint_bounds(1, 0.0, 1.0), "no constraint row 1"),
+    ] {
+        match refused {
+            Err(ProblemError::BadBound { problem, .. }) => assert!(problem.contains(expected), "{problem}"),
+            other => panic!("{expected}: {other:?}"),
+        }
+    }
+    // Another structure: the workspace does not carry its QPs over.
+    let mut b = ProblemBuilder::new();
+    let v = b.add_variables("xy", &[0.0, 0.0], &[10.0, 10.0], &[0.0, 0.0]).indices();
+    b.add_cost("distance", &v, Distance34);
+    let other = b.build().expect("problem");
+    let mut sqp = Sqp::new(&problem, clarabel_steps());
+    let _ = sqp.solve();
+    let fresh = sqp.into_workspace().resume(&other).solve();
+    assert_eq!(fresh.status, Status::Converged, "{}", fresh.message);
+    assert!(fresh.qp_builds > 0, "a problem of another structure has its QPs set up anew");
+}
