@@ -441,6 +441,129 @@ impl Plan {
         }
     }
 
+    /// This plan until `t`, then `tail` (same object and end-effectors, its times absolute and
+    /// starting at `t`): a receding horizon's new prediction from a tick at `t` put in place
+    /// of what the plan had from then on, with what came before kept (a controller reads the
+    /// contact states around `t`: whether a free hand has just let go, say). The knots before
+    /// `t` are kept, and the phase holding `t` ends there, as does the segment holding it.
+    /// Refused for a tail of another object or end-effectors, or one that does not start at `t`.
+    pub fn spliced(&self, t: f64, tail: Plan) -> Result<Plan, PlanError> {
+        if tail.object != self.object || tail.end_effectors != self.end_effectors {
+            return Err(PlanError::Inconsistent("a spliced tail is for another object or other end-effectors".into()));
+        }
+        match tail.span() {
+            Some((start, _)) if (start - t).abs() <= 1e-9 => {}
+            other => {
+                return Err(PlanError::Inconsistent(format!("a tail spliced at {t} s starts at {other:?}")));
+            }
+        }
+        // Knots closer to t than this are dropped: the tail's first knot is at t.
+        let eps = 1e-9;
+        let mut knots: Vec<Knot> = self.knots.iter().take_while(|k| k.t < t - eps).cloned().collect();
+        knots.extend(tail.knots);
+        let before: Vec<usize> = (0..self.phases.len()).filter(|&i| self.phases[i].start < t - eps).collect();
+        let mut phases: Vec<PhaseTiming> = before.iter().map(|&i| self.phases[i].clone()).collect();
+        if let Some(last) = phases.last_mut() {
+            last.duration = last.duration.min(t - last.start);
+        }
+        phases.extend(tail.phases);
+        let structure = Structure {
+            rows: self
+                .structure
+                .rows
+                .iter()
+                .zip(&tail.structure.rows)
+                .map(|(r, extra)| StructureRow {
+                    end_effector: r.end_effector,
+                    in_contact: before
+                        .iter()
+                        .filter_map(|&i| r.in_contact.get(i).copied())
+                        .chain(extra.in_contact.iter().copied())
+                        .collect(),
+                })
+                .collect(),
+        };
+        let mut segments: Vec<Segment> = self.segments.iter().filter(|s| s.start < t - eps).cloned().collect();
+        if let Some(last) = segments.last_mut() {
+            last.end = last.end.min(t);
+        }
+        segments.extend(tail.segments);
+        Ok(Plan {
+            format_version: self.format_version,
+            task: self.task.clone(),
+            object: self.object.clone(),
+            end_effectors: self.end_effectors.clone(),
+            knots,
+            phases,
+            structure,
+            segments,
+        })
+    }
+
+    /// Forgets what ended before `t`: the knots before the last one at or before it, and the
+    /// phases and segments that ended before it (a receding horizon's reference, spliced tick
+    /// after tick, would otherwise grow by its history).
+    pub fn forget_before(&mut self, t: f64) {
+        let keep_from = self.knots.partition_point(|k| k.t <= t).saturating_sub(1);
+        self.knots.drain(..keep_from);
+        let gone = self.phases.iter().take_while(|p| p.start + p.duration < t).count();
+        // A plan keeps at least its last phase.
+        let gone = gone.min(self.phases.len().saturating_sub(1));
+        self.phases.drain(..gone);
+        for row in &mut self.structure.rows {
+            row.in_contact.drain(..gone.min(row.in_contact.len()));
+        }
+        let gone = self.segments.iter().take_while(|s| s.end < t).count().min(self.segments.len().saturating_sub(1));
+        self.segments.drain(..gone);
+    }
+
+    /// The plan from its knot `k` on, its times shifted by `dt`: the part of a plan a receding
+    /// horizon has not re-solved yet, moved to follow its prediction. Phases and segments that
+    /// end after knot `k`'s time are kept (the first of them from there).
+    pub fn from_knot(&self, k: usize, dt: f64) -> Plan {
+        let t = self.knots.get(k).map_or(f64::INFINITY, |kn| kn.t);
+        let eps = 1e-9;
+        let keep: Vec<usize> =
+            (0..self.phases.len()).filter(|&i| self.phases[i].start + self.phases[i].duration > t + eps).collect();
+        let phases = keep
+            .iter()
+            .map(|&i| {
+                let p = &self.phases[i];
+                let start = p.start.max(t);
+                PhaseTiming {
+                    start: start + dt,
+                    duration: p.start + p.duration - start,
+                    in_contact: p.in_contact.clone(),
+                }
+            })
+            .collect();
+        Plan {
+            format_version: self.format_version,
+            task: self.task.clone(),
+            object: self.object.clone(),
+            end_effectors: self.end_effectors.clone(),
+            knots: self.knots.iter().skip(k).map(|kn| Knot { t: kn.t + dt, ..kn.clone() }).collect(),
+            phases,
+            structure: Structure {
+                rows: self
+                    .structure
+                    .rows
+                    .iter()
+                    .map(|r| StructureRow {
+                        end_effector: r.end_effector,
+                        in_contact: keep.iter().filter_map(|&i| r.in_contact.get(i).copied()).collect(),
+                    })
+                    .collect(),
+            },
+            segments: self
+                .segments
+                .iter()
+                .filter(|s| s.end > t + eps)
+                .map(|s| Segment { start: s.start.max(t) + dt, end: s.end + dt, ..s.clone() })
+                .collect(),
+        }
+    }
+
     /// Parses and validates a plan from JSON.
     pub fn from_json(text: &str) -> Result<Self, PlanError> {
         let plan: Plan = serde_json::from_str(text).map_err(|e| PlanError::Json(e.to_string()))?;
@@ -839,5 +962,40 @@ mod tests {
         assert!(matches!(inf.validate(), Err(PlanError::NotFinite(f)) if f == "knots[1].end_effectors[0].force.x"));
         let unknown = sample_plan(1.0).to_json().replacen("\"task\"", "\"tsak\"", 1);
         assert!(matches!(Plan::from_json(&unknown), Err(PlanError::Json(m)) if m.contains("tsak")));
+    }
+
+    /// A receding horizon's reference: the plan up to a tick at t, then a new tail from t on
+    /// (here the plan itself from a knot, moved to start at t). What came before t stays — the
+    /// phase holding t ends there — the tail follows, and the result is a valid plan; a tail of
+    /// other end-effectors, or one that does not start at t, is refused.
+    #[test]
+    fn a_tail_is_spliced_in_at_a_tick_and_the_past_is_kept() {
+        let plan = sample_plan(0.0);
+        let t = 2.0;
+        let later = plan.from_knot(6, t - plan.knots[6].t);
+        assert_eq!(later.knots[0].t, t);
+        assert_eq!(later.phases.len(), 1, "the phase holding knot 6, from there");
+        assert_eq!(later.phases[0].start, t);
+        later.validate().expect("a valid plan");
+        let spliced = plan.spliced(t, later.clone()).expect("spliced");
+        spliced.validate().expect("a valid plan");
+        assert!(spliced.knots.iter().filter(|k| k.t < t).count() == plan.knots.iter().filter(|k| k.t < t).count());
+        assert_eq!(spliced.at(t).expect("t").pose, later.knots[0].pose);
+        // The phase holding t (the second, from 1.48 s) ends at t; the tail's follows.
+        assert_eq!(spliced.phases.len(), 3);
+        assert!((spliced.phases[1].start + spliced.phases[1].duration - t).abs() < 1e-12);
+        assert_eq!(spliced.structure.rows[0].in_contact, vec![true, false, false]);
+        assert_eq!(spliced.at(t - 0.1).expect("before t").in_contact, plan.at(t - 0.1).expect("before t").in_contact);
+        // Forgetting what ended before 1.6 s keeps a knot before it and the phase holding it.
+        let mut forgot = spliced.clone();
+        forgot.forget_before(1.6);
+        forgot.validate().expect("a valid plan");
+        assert!(forgot.knots[0].t <= 1.6 && forgot.knots[1].t > 1.6);
+        assert_eq!(forgot.phases.len(), 2);
+        assert_eq!(forgot.at(1.7).expect("1.7 s"), spliced.at(1.7).expect("1.7 s"));
+        let mut other = later.clone();
+        other.end_effectors.pop();
+        assert!(matches!(plan.spliced(t, other), Err(PlanError::Inconsistent(_))));
+        assert!(matches!(plan.spliced(t + 0.1, later), Err(PlanError::Inconsistent(_))));
     }
 }

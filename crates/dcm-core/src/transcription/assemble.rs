@@ -121,6 +121,9 @@ fn validate_options(options: &TranscriptionOptions) -> Result<(), TranscriptionE
         ("contact_target", w.contact_target),
         ("object_tracking", w.object_tracking),
         ("object_smoothness", w.object_smoothness),
+        ("plan_tracking", w.plan_tracking),
+        ("plan_timing", w.plan_timing),
+        ("plan_tracking_velocity", w.plan_tracking_velocity),
     ] {
         if !(v.is_finite() && v >= 0.0) {
             return structure(format!("weights.{name} must be finite and not negative, got {v}"));
@@ -137,6 +140,14 @@ fn validate_options(options: &TranscriptionOptions) -> Result<(), TranscriptionE
     Ok(())
 }
 
+/// The references of the plan-tracking costs, which a segment moves in place: per knot but
+/// the first its state, per phase its duration (empty where not weighted).
+#[derive(Debug, Default)]
+pub(super) struct PlanReferences {
+    pub states: Vec<Arc<SharedState>>,
+    pub durations: Vec<Arc<SharedValues<1>>>,
+}
+
 /// The problem under construction, with what every set needs to know.
 pub(super) struct Assembly<'s> {
     b: ProblemBuilder,
@@ -148,10 +159,17 @@ pub(super) struct Assembly<'s> {
     n: usize,
     /// Largest radius of the boundary (m): the scale of angles in the costs.
     r_bar: f64,
+    /// The external wrench in the dynamics, when the options ask for one.
+    external: Option<Arc<SharedValues<3>>>,
 }
 
 impl<'s> Assembly<'s> {
-    pub fn new(spec: &'s SegmentSpec, options: &'s TranscriptionOptions, spline: Arc<PolarSpline>) -> Self {
+    pub fn new(
+        spec: &'s SegmentSpec,
+        options: &'s TranscriptionOptions,
+        spline: Arc<PolarSpline>,
+        external: Option<Arc<SharedValues<3>>>,
+    ) -> Self {
         let r_bar = spline.max_radius();
         Self {
             b: ProblemBuilder::new(),
@@ -161,11 +179,12 @@ impl<'s> Assembly<'s> {
             cone: planning_cone(spec, options),
             n: options.knots_per_phase,
             r_bar,
+            external,
         }
     }
 
     /// Every variable set, then every constraint set and cost term; the problem and its layout.
-    pub fn build(mut self) -> Result<(Problem, Layout), TranscriptionError> {
+    pub fn build(mut self) -> Result<(Problem, Layout, PlanReferences), TranscriptionError> {
         let layout = self.variables()?;
         self.object_motion(&layout);
         for e in 0..self.spec.sides.len() {
@@ -176,7 +195,8 @@ impl<'s> Assembly<'s> {
         self.corridor(&layout);
         self.goal(&layout);
         self.contact_targets(&layout)?;
-        Ok((self.b.build()?, layout))
+        let references = self.plan_tracking(&layout);
+        Ok((self.b.build()?, layout, references))
     }
 
     /// The variable sets: durations, the object's states, each end-effector's runs.
@@ -369,6 +389,7 @@ impl<'s> Assembly<'s> {
                 phi,
                 acceleration,
                 contacts,
+                external: self.external.clone(),
             };
             self.b.add_equality(&format!("dynamics/{kk}"), locals.vars(), &[0.0; 3], block);
         }
@@ -492,6 +513,51 @@ impl<'s> Assembly<'s> {
                 b.add_cost(&format!("object_tracking/{kk}"), &layout.pose[kk], cost);
             }
         }
+    }
+
+    /// Each knot's pose but the first drawn to a reference of its own, where weighted (at
+    /// first the straight way from the start to the goal), and each phase's duration (at first
+    /// zero), until [`super::Segment::set_plan_reference`] moves them.
+    fn plan_tracking(&mut self, layout: &Layout) -> PlanReferences {
+        let w = self.options.weights.plan_tracking;
+        if w <= 0.0 {
+            return PlanReferences::default();
+        }
+        let wt = self.options.weights.plan_timing;
+        let durations = if wt > 0.0 {
+            layout
+                .durations
+                .iter()
+                .enumerate()
+                .map(|(p, &d)| {
+                    let reference = Arc::new(SharedValues::new([0.0]));
+                    let cost = PlannedDurationCost { reference: reference.clone(), weight: wt };
+                    self.b.add_cost(&format!("plan_timing/{p}"), &[d], cost);
+                    reference
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let (a, g) = (self.spec.start.state.pose.to_array(), self.spec.goal.pose.to_array());
+        let wv = self.options.weights.plan_tracking_velocity;
+        let r2 = self.r_bar * self.r_bar;
+        let last = layout.knots() - 1;
+        let states = (1..=last)
+            .map(|kk| {
+                let s = kk as f64 / last as f64;
+                let reference =
+                    Arc::new(SharedState::new(std::array::from_fn(
+                        |d| if d < 3 { a[d] + s * (g[d] - a[d]) } else { 0.0 },
+                    )));
+                let cost = PlannedStateCost { reference: reference.clone(), weights: [w, w, w * r2, wv, wv, wv * r2] };
+                let mut vars = layout.pose[kk].to_vec();
+                vars.extend(layout.velocity[kk]);
+                self.b.add_cost(&format!("plan_tracking/{kk}"), &vars, cost);
+                reference
+            })
+            .collect();
+        PlanReferences { states, durations }
     }
 
     /// The object inside its corridor at every knot but the fixed first.

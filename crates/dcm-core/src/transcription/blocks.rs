@@ -119,6 +119,8 @@ pub(crate) struct Dynamics {
     pub phi: usize,
     pub acceleration: [usize; 3],
     pub contacts: Vec<ContactAt>,
+    /// A constant external wrench, world frame (`TranscriptionOptions::external_wrench`).
+    pub external: Option<Arc<SharedValues<3>>>,
 }
 
 impl Residual for Dynamics {
@@ -142,6 +144,12 @@ impl Residual for Dynamics {
             fx += w[0];
             fz += w[1];
             torque += w[2];
+        }
+        if let Some(external) = &self.external {
+            let [ex, ez, et] = external.get();
+            fx += T::from(ex);
+            fz += T::from(ez);
+            torque += T::from(et);
         }
         let [ax, az, aphi] = self.acceleration.map(|v| x[v]);
         out[0] = ax * self.mass - fx;
@@ -349,6 +357,72 @@ impl Residual for PoseTrackingCost {
     }
     fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
         Some((0..3).map(|d| (d, d)).collect())
+    }
+}
+
+/// Values shared between a cost block and the segment that moves them: `f64`s as atomic
+/// bits, so that a block of a built problem (which is `Send + Sync`, and not to be reached
+/// into) reads the reference its segment last set.
+pub struct SharedValues<const N: usize>([std::sync::atomic::AtomicU64; N]);
+
+/// A shared state `[x, z, φ, ẋ, ż, φ̇]`.
+pub type SharedState = SharedValues<6>;
+
+impl<const N: usize> SharedValues<N> {
+    pub(crate) fn new(values: [f64; N]) -> Self {
+        Self(values.map(|v| std::sync::atomic::AtomicU64::new(v.to_bits())))
+    }
+
+    pub(crate) fn set(&self, values: [f64; N]) {
+        for (cell, v) in self.0.iter().zip(values) {
+            cell.store(v.to_bits(), std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+
+    pub(crate) fn get(&self) -> [f64; N] {
+        std::array::from_fn(|d| f64::from_bits(self.0[d].load(std::sync::atomic::Ordering::Relaxed)))
+    }
+}
+
+impl<const N: usize> std::fmt::Debug for SharedValues<N> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "SharedValues({:?})", self.get())
+    }
+}
+
+/// `w (T − r)²` on a phase's duration, to a reference the segment moves.
+pub(crate) struct PlannedDurationCost {
+    pub reference: std::sync::Arc<SharedValues<1>>,
+    pub weight: f64,
+}
+
+impl Residual for PlannedDurationCost {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        out[0] = (x[0] - self.reference.get()[0]).powi(2) * self.weight;
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        Some(vec![(0, 0)])
+    }
+}
+
+/// `Σ w_d (y_d − r_d)²` over a knot's state `[x, z, φ, ẋ, ż, φ̇]`, to a reference the segment
+/// moves.
+pub(crate) struct PlannedStateCost {
+    pub reference: std::sync::Arc<SharedState>,
+    pub weights: [f64; 6],
+}
+
+impl Residual for PlannedStateCost {
+    fn eval<T: Scalar>(&self, x: &[T], out: &mut [T]) {
+        let reference = self.reference.get();
+        let mut total = T::from(0.0);
+        for ((y, r), w) in x.iter().zip(reference).zip(self.weights) {
+            total += (*y - r).powi(2) * w;
+        }
+        out[0] = total;
+    }
+    fn hessian_pairs(&self) -> Option<Vec<(usize, usize)>> {
+        Some((0..6).map(|d| (d, d)).collect())
     }
 }
 

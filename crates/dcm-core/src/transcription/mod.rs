@@ -13,6 +13,7 @@
 mod assemble;
 mod blocks;
 mod checker;
+mod from_plan;
 mod primitive;
 mod shift;
 #[cfg(test)]
@@ -23,7 +24,9 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 pub use checker::{CheckReport, CheckTolerances, check_plan};
+pub use from_plan::solved_segments;
 pub use primitive::{ArmPhases, Primitive};
+pub use shift::MIN_REMAINING_PHASE;
 
 use crate::friction::FrictionCone;
 use crate::geometry::{PolarSpline, Vec2};
@@ -102,6 +105,23 @@ pub struct CostWeights {
     /// on every primitive (docs/nlp.md).
     #[serde(default)]
     pub object_smoothness: f64,
+    /// Distance of each knot's pose but the first to a reference pose of its own that can be
+    /// moved without building the NLP again ([`Segment::set_plan_reference`]), per m² (and per
+    /// rad² times the object's radius squared): a receding horizon kept on the plan it
+    /// executes rather than free to wander off along the many nearly-as-cheap ways to its goal.
+    /// 0 (no such cost) by default; the MPC sets it.
+    #[serde(default)]
+    pub plan_tracking: f64,
+    /// Distance of each phase's duration to a reference of its own, moved with the poses' (per
+    /// s²; only with `plan_tracking`): the plan's timing kept unless keeping it costs more,
+    /// since a phase drawn out or cut short is the plan at another time. 0 by default.
+    #[serde(default)]
+    pub plan_timing: f64,
+    /// Distance of each knot's velocity but the first's to its reference's, moved with the
+    /// poses' (per (m/s)², per (rad/s)² times the object's radius squared; only with
+    /// `plan_tracking`). 0 by default.
+    #[serde(default)]
+    pub plan_tracking_velocity: f64,
 }
 
 impl Default for CostWeights {
@@ -116,6 +136,9 @@ impl Default for CostWeights {
             contact_target: 10.0,
             object_tracking: 0.0,
             object_smoothness: 0.0,
+            plan_tracking: 0.0,
+            plan_timing: 0.0,
+            plan_tracking_velocity: 0.0,
         }
     }
 }
@@ -169,6 +192,10 @@ pub struct TranscriptionOptions {
     /// tens of centimetres off with kilonewton peaks). `None`: the reference formulation,
     /// bounded by the task's phase durations only.
     pub max_knot_interval: Option<f64>,
+    /// Whether the object's dynamics take a constant external wrench on it, world frame
+    /// `[f_x, f_z, τ]`, moved in place ([`Segment::set_external_wrench`]; zero until then):
+    /// what a controller estimates the model is missing (a push, a heavier object).
+    pub external_wrench: bool,
 }
 
 /// The knot interval dcm plans a task with: [`MAX_KNOT_INTERVAL`], or less where the partner's
@@ -247,6 +274,7 @@ impl Default for TranscriptionOptions {
             corridor_way: None,
             carrying: None,
             max_knot_interval: None,
+            external_wrench: false,
         }
     }
 }
@@ -414,6 +442,22 @@ pub enum Run {
     },
 }
 
+impl Run {
+    /// First and last phase.
+    pub fn phases(&self) -> (usize, usize) {
+        match self {
+            Run::Contact { phases, .. } | Run::Free { phases, .. } => *phases,
+        }
+    }
+
+    /// First and last knot.
+    pub fn knots(&self) -> (usize, usize) {
+        match self {
+            Run::Contact { knots, .. } | Run::Free { knots, .. } => *knots,
+        }
+    }
+}
+
 impl Layout {
     /// Knots.
     pub fn knots(&self) -> usize {
@@ -451,6 +495,35 @@ pub struct Segment {
     spline: Arc<PolarSpline>,
     problem: Problem,
     layout: Layout,
+    /// The first phase's duration bounds as built, before any time elapsed in it
+    /// ([`Segment::set_elapsed`]).
+    first_phase_bounds: (f64, f64),
+    /// The row of the bound on the total time.
+    total_time_row: Option<usize>,
+    /// The references of the plan-tracking costs (when weighted).
+    plan_references: assemble::PlanReferences,
+    /// The clearance rows at the first phase's knots of each free run that starts the
+    /// segment (a flight under way): the row and the run's `[β, ρ]` variables there.
+    first_clearances: Vec<(usize, [usize; 2])>,
+    /// The rate variables `[β̇, ρ̇]` at knot 0 of each free run that starts the segment, with
+    /// their bounds as built.
+    first_rates: Vec<(usize, (f64, f64))>,
+    /// The external wrench the dynamics take (with `TranscriptionOptions::external_wrench`).
+    external: Option<Arc<blocks::SharedValues<3>>>,
+}
+
+/// A segment as the planner solved it, with what it takes to solve it again: what a
+/// receding-horizon controller re-solves from measured states while the plan is executed.
+#[derive(Clone, Debug)]
+pub struct SolvedSegment {
+    /// Its data.
+    pub spec: SegmentSpec,
+    /// Its transcription's options.
+    pub options: TranscriptionOptions,
+    /// The solution vector.
+    pub x: Vec<f64>,
+    /// When it starts in the plan (s).
+    pub start: f64,
 }
 
 /// A solved (or failed) segment.
@@ -469,8 +542,41 @@ impl Segment {
     pub fn new(spec: SegmentSpec, options: TranscriptionOptions) -> Result<Self, TranscriptionError> {
         assemble::validate(&spec, &options)?;
         let spline = Arc::new(spec.object.shape.spline().clone());
-        let (problem, layout) = assemble::Assembly::new(&spec, &options, spline.clone()).build()?;
-        Ok(Self { spec, options, spline, problem, layout })
+        let external = options.external_wrench.then(|| Arc::new(blocks::SharedValues::new([0.0; 3])));
+        let (problem, layout, plan_references) =
+            assemble::Assembly::new(&spec, &options, spline.clone(), external.clone()).build()?;
+        let (lo, hi) = problem.variable_bounds();
+        let first_phase_bounds = (lo[layout.durations[0]], hi[layout.durations[0]]);
+        let total_time_row = problem.block_names().0.iter().find(|(name, _)| *name == "total_time").map(|(_, r)| *r);
+        let rows: std::collections::HashMap<&str, usize> = problem.block_names().0.into_iter().collect();
+        let mut first_clearances = Vec::new();
+        let mut first_rates = Vec::new();
+        let (lo, hi) = problem.variable_bounds();
+        for (e, runs) in layout.runs.iter().enumerate() {
+            if let Some(Run::Free { knots, polar, .. }) = runs.iter().find(|r| r.knots().0 == 0) {
+                for j in [polar[0][2], polar[0][3]] {
+                    first_rates.push((j, (lo[j], hi[j])));
+                }
+                for (k, q) in polar.iter().enumerate().take(layout.intervals.min(knots.1) + 1).skip(1) {
+                    if let Some(&row) = rows.get(format!("{}/clearance/{k}", spec.sides[e]).as_str()) {
+                        first_clearances.push((row, [q[0], q[1]]));
+                    }
+                }
+            }
+        }
+        Ok(Self {
+            spec,
+            options,
+            spline,
+            problem,
+            layout,
+            first_phase_bounds,
+            total_time_row,
+            plan_references,
+            first_clearances,
+            first_rates,
+            external,
+        })
     }
 
     /// The NLP.
@@ -684,7 +790,8 @@ impl Segment {
         t
     }
 
-    fn end_state(&self, x: &[f64]) -> SegmentStart {
+    /// Where solution `x` ends the segment: the object's state and each end-effector's.
+    pub fn end_state(&self, x: &[f64]) -> SegmentStart {
         let l = &self.layout;
         let last = l.knots() - 1;
         let get = |v: [usize; 3]| [x[v[0]], x[v[1]], x[v[2]]];
@@ -701,9 +808,15 @@ impl Segment {
     }
 
     fn plan(&self, result: &SolveResult) -> Plan {
-        let x = &result.x;
+        let stats = SolverStats::of(result, self.problem.num_variables());
+        self.plan_of(&result.x, 0.0, SegmentOrigin::Solved { stats })
+    }
+
+    /// The plan of solution vector `x`, its knot times from `t0`, its one segment obtained as
+    /// `origin` says.
+    pub(crate) fn plan_of(&self, x: &[f64], t0: f64, origin: SegmentOrigin) -> Plan {
         let l = &self.layout;
-        let times = self.knot_times(x);
+        let times: Vec<f64> = self.knot_times(x).into_iter().map(|t| t0 + t).collect();
         let cone = planning_cone(&self.spec, &self.options);
         let get = |v: [usize; 3]| [x[v[0]], x[v[1]], x[v[2]]];
         let knots = (0..l.knots())
@@ -757,7 +870,6 @@ impl Segment {
             })
             .collect();
         let end = times[times.len() - 1];
-        let stats = SolverStats::of(result, self.problem.num_variables());
         Plan {
             format_version: PLAN_FORMAT_VERSION,
             task: self.spec.task.clone(),
@@ -766,12 +878,7 @@ impl Segment {
             knots,
             phases,
             structure: self.spec.structure.clone(),
-            segments: vec![PlanSegment {
-                primitive: self.kind(),
-                start: 0.0,
-                end,
-                origin: SegmentOrigin::Solved { stats },
-            }],
+            segments: vec![PlanSegment { primitive: self.kind(), start: t0, end, origin }],
         }
     }
 }

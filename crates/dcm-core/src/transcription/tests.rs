@@ -688,3 +688,193 @@ fn a_segment_restarts_in_place_as_if_built_from_the_measured_state() {
     assert!(matches!(restarted.restart(bad), Err(TranscriptionError::Start(_))));
     assert_eq!(restarted.problem().variable_bounds(), built.problem().variable_bounds());
 }
+
+/// `Cnt&Sw2Cnt` solved: the left hand holds, the right one lands during the segment.
+fn solved_landing() -> (Segment, Vec<f64>) {
+    let spec =
+        spec_for(Primitive::parse("Cnt&Sw2Cnt").expect("primitive"), ReferenceObject::Box, Pose::new(0.2, 0.05, 0.3));
+    let segment = Segment::new(spec, TranscriptionOptions::default()).expect("segment");
+    let settings = Settings::builder().method(crate::nlp::Method::Sqp).max_iterations(400).build().expect("settings");
+    let solution = segment.solve(&Seed::Rest, &settings).expect("solve");
+    assert!(solution.result.status.is_success(), "{}", solution.result.message);
+    (segment, solution.result.x)
+}
+
+/// A tick's whole start in place: the object, the holding hand's angle and the flying hand's
+/// polar position move to the given start exactly as the segment built there has them, and a
+/// start of the other kind, size or not finite is refused without changing anything.
+#[test]
+fn a_segment_restarts_its_end_effectors_in_place() {
+    let (planned, _) = solved_landing();
+    let spec = planned.spec().clone();
+    let start = SegmentStart {
+        state: State { pose: Pose::new(0.01, 0.0, 0.05), velocity: Twist::new(0.1, 0.0, 0.2) },
+        end_effectors: vec![EndEffectorStart::Contact { beta: 3.0 }, EndEffectorStart::Free { beta: 0.2, rho: 0.3 }],
+    };
+    let mut restarted = Segment::new(spec.clone(), TranscriptionOptions::default()).expect("segment");
+    restarted.restart_from(&start).expect("a start of the structure's kind");
+    let built =
+        Segment::new(SegmentSpec { start: start.clone(), ..spec }, TranscriptionOptions::default()).expect("segment");
+    assert_eq!(restarted.problem().variable_bounds(), built.problem().variable_bounds());
+    assert!(restarted.problem().same_structure(planned.problem()));
+    assert_eq!(restarted.spec().start, start);
+    let before = restarted.problem().variable_bounds().0.to_vec();
+    for bad in [
+        SegmentStart { end_effectors: vec![EndEffectorStart::Free { beta: 3.0, rho: 0.3 }; 2], ..start.clone() },
+        SegmentStart { end_effectors: vec![EndEffectorStart::Contact { beta: 3.0 }], ..start.clone() },
+        SegmentStart {
+            end_effectors: vec![
+                EndEffectorStart::Contact { beta: f64::NAN },
+                EndEffectorStart::Free { beta: 0.2, rho: 0.3 },
+            ],
+            ..start.clone()
+        },
+    ] {
+        assert!(matches!(restarted.restart_from(&bad), Err(TranscriptionError::Start(_))), "{bad:?}");
+        assert_eq!(restarted.problem().variable_bounds().0, &before[..], "a refusal changes nothing");
+    }
+}
+
+/// Time spent in the first phase comes off its duration bounds and the total's, the phase kept
+/// at least a millisecond, and the structure stays; negative or crossed times are refused.
+#[test]
+fn elapsed_time_moves_the_first_phase_bounds_in_place() {
+    let (mut segment, _) = solved_landing();
+    let l = segment.layout().clone();
+    let (lo, hi) = segment.problem().variable_bounds();
+    let (lo0, hi0) = (lo[l.durations[0]], hi[l.durations[0]]);
+    let other = (lo[l.durations[1]], hi[l.durations[1]]);
+    let structure = segment.problem().structure_key();
+    segment.set_elapsed(0.02, 0.02).expect("elapsed");
+    let (lo, hi) = segment.problem().variable_bounds();
+    assert!((lo[l.durations[0]] - (lo0 - 0.02).max(MIN_REMAINING_PHASE)).abs() < 1e-15);
+    assert!((hi[l.durations[0]] - (hi0 - 0.02)).abs() < 1e-15);
+    assert_eq!((lo[l.durations[1]], hi[l.durations[1]]), other, "later phases keep theirs");
+    assert_eq!(segment.problem().structure_key(), structure);
+    // Past its longest, the phase may still last a little.
+    segment.set_elapsed(hi0 + 1.0, hi0 + 1.0).expect("elapsed");
+    let (lo, hi) = segment.problem().variable_bounds();
+    assert!(lo[l.durations[0]] >= MIN_REMAINING_PHASE && hi[l.durations[0]] > lo[l.durations[0]]);
+    for (phase, total) in [(-0.1, 0.0), (0.2, 0.1), (f64::NAN, 1.0)] {
+        assert!(matches!(segment.set_elapsed(phase, total), Err(TranscriptionError::Start(_))), "{phase} {total}");
+    }
+}
+
+/// A window of a solved segment: phases from..to with the solution's values as its seed (knot
+/// for knot), starting where the solution is at `from` and drawn to where it is at `to`; the
+/// tail the same up to the segment's own goal. `map_seed` writes only what two windows share.
+#[test]
+fn a_window_of_a_solved_segment_is_seeded_by_it() {
+    let (segment, x) = solved_landing();
+    let l = segment.layout();
+    let n = l.intervals;
+    let (first, first_seed) = segment.window(&x, 0, 1).expect("the first phase alone");
+    let seed = first_seed.clone();
+    assert_eq!(first.layout().phases, 1);
+    let end = segment.start_of_phase(&x, 1).expect("phase 1");
+    assert_eq!(first.spec().goal.pose, end.state.pose);
+    assert!(!first.spec().goal.as_constraint);
+    for k in 0..=n {
+        assert_eq!(seed[first.layout().pose[k][2]], x[l.pose[k][2]]);
+    }
+    let (tail, seed) = segment.tail(&x, 1).expect("the second phase on");
+    assert_eq!(tail.spec().goal, segment.spec().goal);
+    assert_eq!(tail.spec().start, end);
+    for k in 0..=n {
+        assert_eq!(seed[tail.layout().pose[k][0]], x[l.pose[k + n][0]]);
+        assert_eq!(seed[tail.layout().velocity[k][1]], x[l.velocity[k + n][1]]);
+    }
+    assert_eq!(seed[tail.layout().durations[0]], x[l.durations[1]]);
+    // The tail's seed satisfies its constraints as the solution did the segment's.
+    let mut c = vec![0.0; tail.problem().num_constraints()];
+    tail.problem().constraints(&seed, &mut c).expect("finite");
+    let (lo, hi) = tail.problem().constraint_bounds();
+    let worst = (0..c.len()).map(|i| (lo[i] - c[i]).max(c[i] - hi[i]).max(0.0)).fold(0.0, f64::max);
+    assert!(worst < 1e-6, "the tail's seed violates its constraints by {worst}");
+    // What the first window and the tail do not share stays as it was: they share the knot
+    // where one ends and the other begins.
+    let mut partial = vec![-7.0; tail.variables()];
+    first.map_seed(&first_seed, 1, &tail, &mut partial).expect("map");
+    let t = tail.layout();
+    assert_eq!(partial[t.pose[0][2]], first_seed[first.layout().pose[n][2]]);
+    assert_eq!(partial[t.pose[1][2]], -7.0);
+    assert_eq!(partial[t.durations[0]], -7.0);
+    for (from, to) in [(1, 1), (0, 3), (2, 3)] {
+        assert!(matches!(segment.window(&x, from, to), Err(TranscriptionError::Structure(_))), "{from}..{to}");
+    }
+}
+
+/// The plan-tracking costs' references move in place and the next solve is drawn to them; the
+/// external wrench moves the dynamics. Without the weights (or option) they are refused.
+#[test]
+fn plan_references_and_the_external_wrench_move_in_place() {
+    let spec =
+        spec_for(Primitive::parse("Cnt&Cnt").expect("primitive"), ReferenceObject::Box, Pose::new(0.1, 0.0, 0.2));
+    let mut options = TranscriptionOptions { external_wrench: true, ..Default::default() };
+    options.weights.plan_tracking = 1e4;
+    options.weights.plan_timing = 1e3;
+    let segment = Segment::new(spec.clone(), options).expect("segment");
+    let l = segment.layout().clone();
+    let settings = Settings::builder().method(crate::nlp::Method::Sqp).max_iterations(200).build().expect("settings");
+    let aim = Pose::new(0.05, 0.02, 0.1);
+    let states = vec![State { pose: aim, velocity: Twist::default() }; l.knots() - 1];
+    segment.set_plan_reference(&states, &vec![0.5; l.phases]).expect("references");
+    let solved = segment.solve(&Seed::Rest, &settings).expect("solve");
+    assert!(solved.result.status.is_success(), "{}", solved.result.message);
+    let x = &solved.result.x;
+    let mid = l.knots() / 2;
+    assert!((x[l.pose[mid][0]] - aim.x).abs() < 0.02, "{} against {}", x[l.pose[mid][0]], aim.x);
+    // A steady push along x the dynamics now take: the hands' forces make up for it.
+    segment.set_external_wrench([5.0, 0.0, 0.0]).expect("wrench");
+    let pushed = segment.solve(&Seed::Vector(x.clone()), &settings).expect("solve");
+    assert!(pushed.result.status.is_success(), "{}", pushed.result.message);
+    let push_x: f64 = pushed.plan.as_ref().expect("plan").knots[mid].end_effectors.iter().map(|e| e.force.x).sum();
+    let free_x: f64 = solved.plan.as_ref().expect("plan").knots[mid].end_effectors.iter().map(|e| e.force.x).sum();
+    assert!((free_x - push_x - 5.0).abs() < 0.5, "hands' x force {push_x} against {free_x}");
+    assert!(matches!(segment.set_external_wrench([f64::NAN, 0.0, 0.0]), Err(TranscriptionError::Start(_))));
+    assert!(segment.set_plan_reference(&states[1..], &[0.5; 1]).is_err());
+    let plain = Segment::new(spec, TranscriptionOptions::default()).expect("segment");
+    assert!(matches!(plain.set_plan_reference(&states, &[]), Err(TranscriptionError::Structure(_))));
+    assert!(matches!(plain.set_external_wrench([0.0; 3]), Err(TranscriptionError::Structure(_))));
+}
+
+/// A flight under way at the start: its first rates held at the seed's, and its clearance at
+/// the first phase's knots no more than the seed has.
+#[test]
+fn a_flight_under_way_goes_on_as_seeded() {
+    let (segment, x) = solved_landing();
+    let (mut tail, seed) = segment.window(&x, 0, 1).expect("window");
+    let l = tail.layout().clone();
+    let Some(Run::Free { polar, .. }) = l.runs[1].iter().find(|r| r.knots().0 == 0) else { panic!("a flight") };
+    let polar = polar.clone();
+    // The seed's flight, a little lower at knot 1 than the margin.
+    let mut low = seed.clone();
+    low[polar[1][1]] = tail.spline.radius(low[polar[1][0]]) + 0.5 * tail.spec().free_margin;
+    tail.continue_flights(&low).expect("flights");
+    let (lo, hi) = tail.problem().variable_bounds();
+    for j in [polar[0][2], polar[0][3]] {
+        assert!(lo[j] <= low[j] && low[j] <= hi[j] && hi[j] - lo[j] < 1e-8, "rate held: [{}, {}]", lo[j], hi[j]);
+    }
+    let mut c = vec![0.0; tail.problem().num_constraints()];
+    tail.problem().constraints(&low, &mut c).expect("finite");
+    let (clo, _) = tail.problem().constraint_bounds();
+    let row = tail.problem().block_names().0.iter().find(|(n, _)| *n == "right/clearance/1").map(|(_, r)| *r);
+    let row = row.expect("a clearance row at knot 1");
+    assert!(c[row] >= clo[row] - 1e-12, "the seed's own clearance is allowed: {} ≥ {}", c[row], clo[row]);
+    assert!(clo[row] < tail.spec().free_margin);
+}
+
+/// The plan's knots, read back into the segment it was solved as, give the solution vector
+/// again (the accelerations from the dynamics, the rates from the knots), within 1e-6.
+#[test]
+fn a_plan_gives_back_the_solution_of_its_segment() {
+    let segment = box_segment(None, None);
+    let settings = Settings::builder().method(crate::nlp::Method::Sqp).max_iterations(300).build().expect("settings");
+    let solution = segment.solve(&Seed::Interpolated, &settings).expect("solve");
+    assert!(solution.result.status.is_success(), "{}", solution.result.message);
+    let plan = solution.plan.expect("plan");
+    let x = segment.seed_from_plan(&plan, 0.0).expect("seed");
+    let worst = x.iter().zip(&solution.result.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(worst < 1e-6, "the plan's values differ from the solution's by {worst}");
+    assert!(segment.seed_from_plan(&plan, 0.5).is_err(), "a segment that runs past the plan");
+}
