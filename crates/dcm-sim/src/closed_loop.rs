@@ -434,6 +434,43 @@ mod tests {
         assert!(matches!(refused, Err(SimError::Setting { field: "controller", .. })), "{refused:?}");
     }
 
+    /// A reference set again every 10 ms (a controller's ticks) to the plan itself tracks as
+    /// the plan does: the feed-forward's differences taken on one side of each setting do not
+    /// disturb the hands (measured: the same RMSE within 0.1 mm and 0.05°); a reference that
+    /// does not hold the time it is set at is refused.
+    #[test]
+    fn a_reference_set_tick_after_tick_tracks_as_the_plan() {
+        struct Ticking<'a> {
+            tracker: PlanTracker<'a>,
+            plan: &'a Plan,
+            steps: usize,
+        }
+        impl HandController for Ticking<'_> {
+            fn command(&mut self, sensors: &Sensors) -> Result<Vec<HandCommand>, SimError> {
+                if self.steps.is_multiple_of(10) {
+                    self.tracker.set_reference(self.plan.clone(), sensors.t)?;
+                }
+                self.steps += 1;
+                self.tracker.command(sensors)
+            }
+        }
+        let (plan, spec) = bimanual_turn();
+        let settings = ExecuteSettings::default();
+        let once = tracked(&plan, &spec, &Disturbances::default()).expect("runs");
+        let tracker = PlanTracker::new(&plan, &spec.object, &settings).expect("tracker");
+        let mut ticking = Ticking { tracker, plan: &plan, steps: 0 };
+        let again =
+            run_closed_loop(&plan, &spec.object, spec.gravity, None, &settings, &mut ticking, &Disturbances::default())
+                .expect("runs");
+        let (a, b) = (once.motion.rmse, again.motion.rmse);
+        assert!(
+            (a.x - b.x).abs() < 1e-4 && (a.z - b.z).abs() < 1e-4 && (a.phi_deg - b.phi_deg).abs() < 0.05,
+            "{a:?} against {b:?}"
+        );
+        let mut tracker = PlanTracker::new(&plan, &spec.object, &settings).expect("tracker");
+        assert!(matches!(tracker.set_reference(plan.clone(), 99.0), Err(SimError::Plan(_))));
+    }
+
     /// The partner's error scales its stiffness and damping, before and after its switches;
     /// its goals stay.
     #[test]

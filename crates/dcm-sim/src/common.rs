@@ -18,6 +18,9 @@ pub enum SimError {
         /// The simulation's.
         object: String,
     },
+    /// The robot's controller could not command the hands (its own error, in words).
+    #[error("controller: {0}")]
+    Controller(String),
     /// A setting out of range.
     #[error("{field}: {problem}")]
     Setting {

@@ -630,7 +630,10 @@ pub fn execute(
 /// object's measured error corrected through the hands that hold it. It sees only the
 /// [`Sensors`] and its own model of the object (the plan's), never the simulated truth.
 pub struct PlanTracker<'a> {
-    plan: &'a Plan,
+    plan: Plan,
+    /// Since when the reference holds ([`PlanTracker::set_reference`]): the feed-forward's
+    /// differences are not taken across an earlier time, where the reference may jump.
+    valid_from: f64,
     object: &'a Object,
     settings: &'a ExecuteSettings,
     correction: Option<Correction<'a>>,
@@ -653,7 +656,40 @@ impl<'a> PlanTracker<'a> {
         });
         let first = plan.at(span.0).map_err(|e| SimError::Plan(e.to_string()))?;
         let made = ContactsMade::new(plan.end_effectors.len());
-        Ok(Self { plan, object, settings, correction, span, first, made })
+        Ok(Self { plan: plan.clone(), valid_from: span.0, object, settings, correction, span, first, made })
+    }
+
+    /// Tracks `plan` from now on instead, valid from `t` (a controller's new prediction from
+    /// a tick at `t`, spliced into what it tracked before: [`Plan::spliced`]). The hands'
+    /// feed-forward velocity and acceleration are differences of the reference from `t` on
+    /// only; where the hands made their contacts and how the wrists turn carry over.
+    pub fn set_reference(&mut self, plan: Plan, t: f64) -> Result<(), SimError> {
+        let span = plan.span().ok_or_else(|| SimError::Plan("an empty reference".into()))?;
+        if !(span.0 <= t && t <= span.1) || plan.end_effectors.len() != self.plan.end_effectors.len() {
+            return Err(SimError::Plan(format!(
+                "a reference valid from {t} s must hold it (it spans {span:?}) and have {} end-effectors",
+                self.plan.end_effectors.len()
+            )));
+        }
+        (self.plan, self.span, self.valid_from) = (plan, span, t);
+        Ok(())
+    }
+
+    /// The reference tracked now.
+    pub fn reference(&self) -> &Plan {
+        &self.plan
+    }
+
+    /// The settings it tracks with.
+    pub fn settings(&self) -> &ExecuteSettings {
+        self.settings
+    }
+
+    /// Per hand, the polar angle (object frame) where it made the contact it holds, as
+    /// measured when it first touched; `None` for a hand that does not hold (or without the
+    /// object's impedance, which keeps them).
+    pub fn contacts_made(&self) -> &[Option<f64>] {
+        &self.made.angle
     }
 
     /// The plan at `t`, held at its ends.
@@ -671,14 +707,23 @@ impl<'a> PlanTracker<'a> {
 
 impl crate::HandController for PlanTracker<'_> {
     fn command(&mut self, sensors: &Sensors) -> Result<Vec<HandCommand>, SimError> {
-        let (plan, object, settings) = (self.plan, self.object, self.settings);
+        let (object, settings) = (self.object, self.settings);
         let (t, dt) = (sensors.t, settings.step);
-        let k = plan.end_effectors.len();
+        let k = self.plan.end_effectors.len();
         let (r, m) = (settings.hand_radius, settings.hand_mass);
         // Which hands touched the object in the last step (the force sensor's reading).
         let touching: Vec<bool> =
             sensors.contact_forces.iter().map(|f| f.norm() > settings.contact_threshold).collect();
-        let (mut now, mut ahead, mut behind) = (self.at(t)?, self.at(t + dt)?, self.at(t - dt)?);
+        // The samples the feed-forward differences: about now, or ahead of it where a step
+        // back would cross into what the reference was before it was last set (one-sided
+        // second-order differences then).
+        let forward = t - dt < self.valid_from - 1e-12;
+        let (mut now, mut ahead, mut behind) = if forward {
+            (self.at(t)?, self.at(t + dt)?, self.at(t + 2.0 * dt)?)
+        } else {
+            (self.at(t)?, self.at(t + dt)?, self.at(t - dt)?)
+        };
+        let plan = &self.plan;
         let measured_state = sensors.object;
         let mut held = vec![None; k];
         if let Some(correction) = &self.correction {
@@ -709,8 +754,17 @@ impl crate::HandController for PlanTracker<'_> {
                 hand_target(object, &ahead, i, r, 0.0),
                 hand_target(object, &behind, i, r, 0.0),
             );
-            let mut velocity = (next - previous) * (0.5 / dt);
-            let acceleration = (next - centre * 2.0 + previous) * (1.0 / (dt * dt));
+            // (With `forward`, `previous` is the sample two steps ahead.)
+            let mut velocity = if forward {
+                (next * 4.0 - centre * 3.0 - previous) * (0.5 / dt)
+            } else {
+                (next - previous) * (0.5 / dt)
+            };
+            let acceleration = if forward {
+                (centre - next * 2.0 + previous) * (1.0 / (dt * dt))
+            } else {
+                (next - centre * 2.0 + previous) * (1.0 / (dt * dt))
+            };
             if self.correction.is_some() && now.in_contact[i] && squeeze_of(settings, &now) == 0.0 {
                 // A hand that holds alone (no squeeze presses it on) stays on the surface it
                 // pushes, where the object is and as it moves: along the normal, the target and
