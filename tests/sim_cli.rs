@@ -233,3 +233,51 @@ fn execution_under_model_errors_and_a_push_strays_and_says_why() {
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
     }
 }
+
+/// `--control mpc`: the plan's segments re-solved every tick from the measured state. Under
+/// the same hidden mass error and push the open-loop tracker ends 0.38 m off, the MPC ends
+/// within centimetres (measured: 2.8 cm, 2.0°; undisturbed 1.4 mm), and says how its ticks
+/// went; the MPC drives an execution only, and names `--control` when refused.
+#[test]
+fn the_mpc_brings_the_disturbed_execution_back_to_the_plan() {
+    let plan = box_plan();
+    let plan = plan.to_str().expect("path");
+    let run = |extra: &[&str]| {
+        let mut args = vec!["sim", plan, "--scenario", BOX, "--mode", "execute", "--json"];
+        args.extend_from_slice(extra);
+        json(&dcm(&args))
+    };
+    let disturbance = ["--mass-error", "0.3", "--push", "20,0.5,0.2"];
+    let open_loop = run(&disturbance);
+    let mut args = disturbance.to_vec();
+    args.extend(["--control", "mpc"]);
+    let mpc = run(&args);
+    assert_eq!((open_loop["control"].as_str(), mpc["control"].as_str()), (Some("open-loop"), Some("mpc")));
+    assert!(open_loop["mpc"].is_null());
+    let error = |s: &serde_json::Value| s["final_pose_error"]["position"].as_f64().expect("error");
+    assert!(
+        error(&mpc) < 0.05 && error(&open_loop) > 0.2,
+        "MPC {} against open loop {}",
+        error(&mpc),
+        error(&open_loop)
+    );
+    let stats = &mpc["mpc"]["stats"];
+    let ticks = stats["ticks"].as_u64().expect("ticks");
+    // A tick every 10 ms over the 0.85 s plan, but the last phase's end.
+    assert!((70..=86).contains(&ticks), "{ticks} ticks");
+    assert_eq!(stats["handovers"], 4, "five phases, handed over one by one");
+    assert!(mpc["mpc"]["tick_p50_ms"].as_f64().is_some_and(|ms| ms > 0.0));
+    let nominal = run(&["--control", "mpc"]);
+    assert!(error(&nominal) < 0.01, "{}", error(&nominal));
+    for (args, expected) in [
+        (vec!["--control", "mpc"], "--control: the MPC drives the hands of an execution"),
+        (vec!["--mode", "execute", "--control", "mpc", "--control-rate", "0"], "--control-rate: "),
+    ] {
+        let mut all = vec!["sim", plan, "--scenario", BOX];
+        all.extend_from_slice(&args);
+        let out = dcm(&all);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    }
+}

@@ -71,6 +71,8 @@ pub fn run(scenario: &Path, backends: &[Backend]) -> Result<AccuracyReport, Stri
                 object_impedance: true,
                 solve: SolveOptions { max_iterations: 500, ..Default::default() },
                 disturbances: Default::default(),
+                control: Default::default(),
+                mpc: Default::default(),
             };
             let summary = sim_task(&super::reference_table_task(pick_task(&loaded, variant.as_deref())?), &options)?;
             let (iterations, ms) = summary.solve.unwrap_or((0, 0.0));

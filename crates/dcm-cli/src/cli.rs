@@ -221,6 +221,14 @@ enum Command {
         /// (degrees); seeded by --seed.
         #[arg(long, value_name = "N,M,DEG", value_delimiter = ',')]
         sensor_noise: Vec<f64>,
+        /// Execution: who drives the hands — `open-loop` (the plan tracked, its forces fed
+        /// forward, the object's error corrected through the grasp) or `mpc` (the running
+        /// segment re-solved every tick from the measured state, docs/mpc.md).
+        #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "mpc"])]
+        control: String,
+        /// Under --control mpc: the control rate (Hz).
+        #[arg(long, value_name = "HZ", default_value_t = 100.0)]
+        control_rate: f64,
         /// Print JSON instead of a summary.
         #[arg(long)]
         json: bool,
@@ -615,6 +623,8 @@ pub fn run() -> ExitCode {
             partner_error,
             push,
             sensor_noise,
+            control,
+            control_rate,
             json,
             plot,
         } => {
@@ -656,6 +666,14 @@ pub fn run() -> ExitCode {
                     seed,
                 ),
                 solve: dcm_server::solve::SolveOptions { max_iterations: 300, ..Default::default() },
+                control: match dcm_server::control::Control::parse(&control) {
+                    Ok(c) => c,
+                    Err(e) => return failure(e),
+                },
+                mpc: match dcm_server::control::mpc_settings(control_rate) {
+                    Ok(m) => m,
+                    Err(e) => return failure(e),
+                },
             };
             sim(&input, &options, json, plot.as_deref())
         }

@@ -28,6 +28,10 @@ pub struct PySimTrace {
     force_rmse: Option<f64>,
     collider_deviation: Option<f64>,
     hands: usize,
+    /// Execution: `open-loop` or `mpc`.
+    control: Option<&'static str>,
+    /// Under the MPC: its summary as JSON text.
+    mpc: Option<String>,
 }
 
 fn matrix<'py>(py: Python<'py>, rows: usize, values: Vec<f64>) -> Bound<'py, PyArray2<f64>> {
@@ -125,6 +129,20 @@ impl PySimTrace {
         self.collider_deviation
     }
 
+    /// Execution: who drove the hands, `"open-loop"` or `"mpc"`; `None` for a playback.
+    #[getter]
+    fn control(&self) -> Option<&'static str> {
+        self.control
+    }
+
+    /// Under the MPC: its settings, counts (`ticks`, `solved`, `iterated`, `failed`,
+    /// `overruns`, `handovers`, `lost`) and tick times (`tick_p50_ms`, `tick_p99_ms`, …) as
+    /// `dcm sim --json` has them under `mpc`; `None` otherwise.
+    #[getter]
+    fn mpc<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.mpc.as_ref().map(|text| py.import("json")?.call_method1("loads", (text.as_str(),))).transpose()
+    }
+
     /// Execution: times of the contact samples (s), shape (C,).
     #[getter]
     fn contact_time<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -220,6 +238,8 @@ pub fn sim_playback(
         collider_deviation: None,
         force_rmse: None,
         hands,
+        control: None,
+        mpc: None,
     })
 }
 
@@ -235,9 +255,11 @@ pub fn sim_playback(
 /// them) and `sensor_noise=(force N, position m, angle degrees)` (seeded by `seed`). `step`
 /// and `stiffness` left out: 1 ms and 2000 N/m, or for an impact task the settings of the
 /// impact comparison (0.25 ms, its stiff gains where the plan sets none, 1.5 s simulated after
-/// the plan).
+/// the plan). `control="mpc"` drives the hands by the hybrid MPC instead of tracking the plan
+/// open loop: the plan's solved segments re-solved every tick (`control_rate` Hz) from the
+/// measured state (docs/mpc.md); the trace's `mpc` says how its ticks went.
 #[pyfunction]
-#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 1, object_impedance = true, mass_error = 0.0, inertia_error = 0.0, friction_error = 0.0, partner_error = 0.0, push = None, sensor_noise = None))]
+#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 1, object_impedance = true, mass_error = 0.0, inertia_error = 0.0, friction_error = 0.0, partner_error = 0.0, push = None, sensor_noise = None, control = "open-loop", control_rate = 100.0))]
 #[allow(clippy::too_many_arguments)]
 pub fn sim_execute(
     py: Python<'_>,
@@ -255,7 +277,11 @@ pub fn sim_execute(
     partner_error: f64,
     push: Option<&Bound<'_, PyAny>>,
     sensor_noise: Option<(f64, f64, f64)>,
+    control: &str,
+    control_rate: f64,
 ) -> PyResult<PySimTrace> {
+    let control = dcm_server::control::Control::parse(control).map_err(|e| app_error(py, &e))?;
+    let mpc_settings = dcm_server::control::mpc_settings(control_rate).map_err(|e| app_error(py, &e))?;
     let pushes = match push {
         None => Vec::new(),
         Some(p) => p
@@ -307,8 +333,16 @@ pub fn sim_execute(
         settings.object_impedance = None;
     }
     let hands = plan.end_effectors.len();
-    let trace = py
-        .detach(|| dcm_server::sim::execute_plan(&plan, &task, partner, &settings, &disturbances))
+    let (trace, mpc) = py
+        .detach(|| match control {
+            dcm_server::control::Control::OpenLoop => {
+                dcm_server::sim::execute_plan(&plan, &task, partner, &settings, &disturbances).map(|t| (t, None))
+            }
+            dcm_server::control::Control::Mpc => {
+                dcm_server::control::execute_mpc(&plan, &task, partner, &settings, &disturbances, &mpc_settings, None)
+                    .map(|run| (run.trace, serde_json::to_string(&run.summary).ok()))
+            }
+        })
         .map_err(|e| app_error(py, &e))?;
     Ok(PySimTrace {
         mode: "execute",
@@ -320,5 +354,7 @@ pub fn sim_execute(
         collider_deviation: Some(trace.collider_deviation),
         force_rmse: Some(trace.force_rmse),
         hands,
+        control: Some(control.name()),
+        mpc,
     })
 }

@@ -122,3 +122,23 @@ def test_the_simulated_world_can_differ_from_the_plans_model(turn: dcm.Plan) -> 
         dcm.sim.execute(turn, push="hard")
     with pytest.raises(dcm.InvalidArgument, match="^sensor_noise: "):
         dcm.sim.execute(turn, sensor_noise=(-1.0, 0.0, 0.0))
+
+
+def test_the_mpc_holds_the_plan_where_open_loop_loses_it(turn: dcm.Plan) -> None:
+    # A 20 N push for 0.2 s mid-turn: open loop ends 70° off (measured on the command line:
+    # 13.7 cm, 70.7°), the MPC re-solving the running segment every 10 ms within a degree
+    # (0.3 cm, 0.1°).
+    push = (20.0, 1.5, 0.2)
+    open_loop = dcm.sim.execute(turn, push=push)
+    mpc = dcm.sim.execute(turn, push=push, control="mpc")
+    assert open_loop.control == "open-loop" and open_loop.mpc is None
+    assert mpc.control == "mpc"
+    assert mpc.rmse["phi_deg"] < 0.2 * open_loop.rmse["phi_deg"], (mpc.rmse, open_loop.rmse)
+    stats = mpc.mpc["stats"]
+    assert stats["ticks"] > 250 and stats["handovers"] == 5, stats
+    assert mpc.mpc["tick_p50_ms"] > 0.0 and mpc.mpc["settings"]["period"] == pytest.approx(0.01)
+    assert dcm.sim.execute(turn, control="mpc", control_rate=50.0).mpc["settings"]["period"] == pytest.approx(0.02)
+    with pytest.raises(dcm.InvalidArgument, match="^control: "):
+        dcm.sim.execute(turn, control="closed")
+    with pytest.raises(dcm.InvalidArgument, match="^control_rate: "):
+        dcm.sim.execute(turn, control="mpc", control_rate=0.0)

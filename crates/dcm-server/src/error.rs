@@ -48,6 +48,10 @@ pub enum Field {
     Push,
     /// Noise on the simulated sensors.
     SensorNoise,
+    /// Who drives the hands in execution (`open-loop` or `mpc`).
+    Control,
+    /// The MPC's control rate (Hz).
+    ControlRate,
 }
 
 impl Field {
@@ -69,6 +73,8 @@ impl Field {
             Field::PartnerError => ("--partner-error", "partner_error"),
             Field::Push => ("--push", "push"),
             Field::SensorNoise => ("--sensor-noise", "sensor_noise"),
+            Field::Control => ("--control", "control"),
+            Field::ControlRate => ("--control-rate", "control_rate"),
         };
         match front {
             FrontEnd::Cli => cli,

@@ -17,6 +17,7 @@
 //! It parses no arguments, draws no plots and runs no benchmarks: those live in dcm-cli and
 //! dcm-bench, above it.
 
+pub mod control;
 pub mod daemon;
 pub mod error;
 pub mod planning;

@@ -106,6 +106,12 @@ pub struct SimOptions {
     /// friction, partner), pushes on the object and sensor noise, all hidden from the hands'
     /// controller; none by default.
     pub disturbances: Disturbances,
+    /// Execution: who drives the hands — the plan tracked open loop, or the hybrid MPC
+    /// re-solving the running segment every tick (a scenario's plan only: the MPC re-solves
+    /// the segment as it was solved).
+    pub control: crate::control::Control,
+    /// The MPC's settings, under `control: mpc`.
+    pub mpc: dcm_control::MpcSettings,
 }
 
 /// The option of the first disturbance set (the one a playback refuses).
@@ -252,6 +258,10 @@ pub struct SimSummary {
     /// Execution only: how the world differed from the task's model (`--mass-error`, `--push`,
     /// …), when it did.
     pub disturbances: Option<Disturbances>,
+    /// Execution only: `open-loop` or `mpc`.
+    pub control: Option<String>,
+    /// Under the MPC: its counts and tick times.
+    pub mpc: Option<crate::control::MpcSummary>,
     /// What the simulation ran with that the plan was not made for (a plan of another task
     /// simulated against this scenario's partner, goal and gravity); empty when none.
     pub warnings: Vec<String>,
@@ -304,6 +314,15 @@ pub fn sim_task(task: &Task, options: &SimOptions) -> Result<SimSummary, AppErro
         let r = &planned.result;
         let status = format!("planned (impact-aware): {} after {} iterations", r.status.name(), r.iteration_count());
         let solve = Some((r.iteration_count(), r.solve_ms));
+        if options.control == crate::control::Control::Mpc {
+            return Err(AppError::option(
+                Field::Control,
+                format!(
+                    "{} is an impact task: the MPC re-solves HOLM segments, not the impact transcription",
+                    task.full_name()
+                ),
+            ));
+        }
         return simulate(planned.plan, task, options, status, solve);
     }
     let summary = crate::solve::solve_task(task, &options.solve)?;
@@ -328,6 +347,9 @@ fn simulate(
     solve: Option<(usize, f64)>,
 ) -> Result<SimSummary, AppError> {
     let gravity = task.gravity.acceleration();
+    if options.control == crate::control::Control::Mpc && options.mode != Mode::Execute {
+        return Err(AppError::option(Field::Control, "the MPC drives the hands of an execution: add --mode execute"));
+    }
     let mut partner = task.partner.clone().map(SimPartner::new);
     if let Some((force_std, torque_std)) = options.partner_noise {
         let p = partner
@@ -338,6 +360,7 @@ fn simulate(
     let started = Instant::now();
     let mut contacts = Vec::new();
     let mut collider_deviation = None;
+    let mut mpc = None;
     let (motion, peak, kept, force_rmse) = match options.mode {
         Mode::Playback => {
             let settings = PlaybackSettings {
@@ -365,7 +388,24 @@ fn simulate(
             if !options.object_impedance {
                 settings.object_impedance = None;
             }
-            let trace = execute_plan(&plan, task, partner, &settings, &options.disturbances)?;
+            let trace = match options.control {
+                crate::control::Control::OpenLoop => {
+                    execute_plan(&plan, task, partner, &settings, &options.disturbances)?
+                }
+                crate::control::Control::Mpc => {
+                    let run = crate::control::execute_mpc(
+                        &plan,
+                        task,
+                        partner,
+                        &settings,
+                        &options.disturbances,
+                        &options.mpc,
+                        None,
+                    )?;
+                    mpc = Some(run.summary);
+                    run.trace
+                }
+            };
             collider_deviation = Some(trace.collider_deviation);
             contacts = trace.contacts;
             (trace.motion, trace.peak_contact_force, Some(trace.contact_kept), Some(trace.force_rmse))
@@ -378,6 +418,10 @@ fn simulate(
     summary.contacts = contacts;
     summary.disturbances = (!options.disturbances.is_none()).then(|| options.disturbances.clone());
     summary.collider_deviation_m = collider_deviation;
+    if options.mode == Mode::Execute {
+        summary.control = Some(options.control.name().into());
+    }
+    summary.mpc = mpc;
     Ok(summary)
 }
 
@@ -426,6 +470,8 @@ fn summarise(
         contacts: Vec::new(),
         disturbances: None,
         collider_deviation_m: None,
+        control: None,
+        mpc: None,
     })
 }
 
@@ -445,6 +491,22 @@ pub fn describe(s: &SimSummary) -> String {
     }
     if let Some(d) = &s.disturbances {
         out += &format!("\nhidden from the controller: {}", describe_disturbances(d));
+    }
+    if let Some(m) = &s.mpc {
+        let c = &m.stats;
+        out += &format!(
+            "\nunder the MPC at {:.0} Hz: {} ticks ({} converged, {} used unconverged, {} failed, {} overran), {} handovers, the plan counted lost on {} ticks; tick p50 {:.2} ms, p99 {:.2} ms",
+            1.0 / m.settings.period,
+            c.ticks,
+            c.solved,
+            c.iterated,
+            c.failed,
+            c.overruns,
+            c.handovers,
+            c.lost,
+            m.tick_p50_ms,
+            m.tick_p99_ms
+        );
     }
     out += &format!("\nsimulated in {:.1} ms\n", s.sim_ms);
     out

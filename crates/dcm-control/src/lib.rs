@@ -1,0 +1,15 @@
+//! dcm-control: what runs on the robot's side at control rate.
+//!
+//! [`Mpc`] is the hybrid model-predictive controller over a plan's segments: at every tick it
+//! re-solves the segment in execution from the measured state — the contact schedule the
+//! planner chose fixed, the phase durations, forces and contact angles free — warm-started from
+//! its last solution shifted in time, with a fixed small number of SQP iterations on QPs kept
+//! and updated in place (real-time iteration). Its [`Mpc::reference`] is what the hands track
+//! until the next tick. It reports a plan it finds lost; asking the planner for another is the
+//! application layer's (dcm-server's) part. See `docs/mpc.md`.
+
+mod mpc;
+#[cfg(test)]
+mod tests;
+
+pub use mpc::{Mpc, MpcError, MpcSettings, MpcStats, StageSummary, TickReport, TickStatus};
