@@ -1,8 +1,8 @@
 //! The hybrid MPC over a plan's segments (docs/mpc.md).
 //!
-//! Each planned segment is cut into stages, one per phase: stage `p` is the segment from its
-//! phase `p` on ([`Segment::tail`]), so that the running phase is always the first of the NLP
-//! a tick solves and the contact switches still ahead in the segment stay in its horizon.
+//! Each planned segment is cut into stages, one per phase: stage `p` is the window of its
+//! phases `p..p + horizon` ([`Segment::window`]), so that the running phase is always the first
+//! of the NLP a tick solves and the next contact switch stays in its horizon.
 //! Every stage holds two copies of its NLP: a tick restarts the idle one at the measured state
 //! in place ([`Segment::restart_from`], [`Segment::set_elapsed`]) while the other still holds
 //! the last solution, and the SQP moves between them with its QPs ([`SqpWorkspace`]); the
@@ -39,12 +39,12 @@ pub struct MpcSettings {
     pub deadline: f64,
     /// The largest constraint violation (max norm) of an iterate used before it has converged.
     pub max_violation: f64,
-    /// How far (m) the prediction may end from the planned segment's end before the plan
-    /// counts as lost.
+    /// How far (m) the prediction may end from the plan at the end of its window before the
+    /// plan counts as lost.
     pub lost_position: f64,
     /// How far (rad) in orientation, likewise.
     pub lost_angle: f64,
-    /// How many ticks in a row may fail before the plan counts as lost.
+    /// How many ticks in a row may fail or overrun before the plan counts as lost.
     pub lost_after: usize,
     /// How much of the reference's past (s) is kept behind the tick (the hands' controller
     /// reads the contact states around now: a hand that has just let go, say).
@@ -87,9 +87,10 @@ pub struct MpcSettings {
 }
 
 impl Default for MpcSettings {
-    /// 100 Hz; a horizon of 2 phases of 4 intervals; at most 10 iterations or 4 ms a tick, a 5 ms deadline
-    /// (half the period), a violation of 10⁻² at most; lost beyond 5 cm or 5° or after 10 failed ticks; 0.2 s of
-    /// history; the tracking and observer weights measured on `dcm bench mpc` (docs/mpc.md).
+    /// 100 Hz; a horizon of 2 phases of 4 intervals; at most 10 iterations or 4 ms a tick, a
+    /// 5 ms deadline (half the period), a violation of 10⁻² at most; lost beyond 5 cm or 5°, or
+    /// after 10 ticks in a row that failed or overran; 0.2 s of history; the tracking and
+    /// observer weights as measured on the catalogue's tasks (docs/mpc.md).
     fn default() -> Self {
         Self {
             period: 0.01,
@@ -123,8 +124,8 @@ impl MpcSettings {
         if !positive(self.period) {
             return bad("mpc.period", format!("must be a positive time (s), got {}", self.period));
         }
-        if self.knots_per_phase == Some(0) {
-            return bad("mpc.knots_per_phase", "must be at least 1 interval".into());
+        if self.knots_per_phase.is_some_and(|k| k < 2) {
+            return bad("mpc.knots_per_phase", "must be at least 2 intervals a phase".into());
         }
         if self.horizon == 0 {
             return bad("mpc.horizon", "must be at least 1 phase".into());
@@ -225,7 +226,8 @@ pub enum TickStatus {
     /// The solve took longer than the deadline: the previous prediction goes on.
     Overrun,
     /// A hold or fallback of the plan is under way (no solved segment to solve again): the
-    /// plan goes on as planned.
+    /// reference goes on with it, as long as the plan has it, from where the last prediction
+    /// ended.
     Waiting,
     /// The plan's last phase is over: nothing left to solve.
     Done,
@@ -254,11 +256,11 @@ pub struct TickReport {
     pub objective: f64,
     /// Its constraint violation there (max norm).
     pub violation: f64,
-    /// How far the prediction ends from the planned segment's end: position (m) and angle
-    /// (rad); zero when nothing was predicted.
+    /// How far the prediction ends from where the plan is at the end of the window solved:
+    /// position (m) and angle (rad); zero when nothing was predicted.
     pub end_error: (f64, f64),
     /// Whether the plan counts as lost after this tick: the prediction ends too far from the
-    /// planned segment's end, or too many ticks in a row failed.
+    /// plan at the window's end, or too many ticks in a row failed or overran.
     pub lost: bool,
     /// Whether this tick handed over to the next phase or segment.
     pub handover: bool,
@@ -333,8 +335,14 @@ struct PlannedEnd {
 
 /// What a tick does ([`Mpc::where_at`]).
 enum Where {
-    Solve { stage: usize, seed: Vec<f64>, same: bool, spent: f64 },
-    Wait,
+    Solve {
+        stage: usize,
+        seed: Vec<f64>,
+        same: bool,
+        spent: f64,
+    },
+    /// Until the plan begins the stage given (after a hold or fallback).
+    Wait(usize),
     Done,
 }
 
@@ -508,8 +516,9 @@ impl Mpc {
     }
 
     /// What the hands track now: the plan as planned until the first tick, then the last used
-    /// tick's prediction spliced in (from its time to the end of its segment), followed by the
-    /// next planned segment as planned.
+    /// tick's prediction spliced in (from its time to the end of its window), followed by the
+    /// plan from there to the end of the segment that holds it, moved in time to follow the
+    /// prediction.
     pub fn reference(&self) -> &Plan {
         &self.reference
     }
@@ -546,6 +555,9 @@ impl Mpc {
     /// The disturbance observer (`MpcSettings::disturbance_gain`): from the measured
     /// velocities at the last tick and at `t`, and the hands' mean wrench in between.
     fn observe(&mut self, t: f64, measured: State, hands: Option<[f64; 3]>) {
+        if self.last_measured.is_some_and(|(t0, _)| t <= t0) {
+            return;
+        }
         let previous = self.last_measured.replace((t, measured));
         let (gain, Some(hands), Some((t0, before))) = (self.settings.disturbance_gain, hands, previous) else {
             return;
@@ -599,7 +611,7 @@ impl Mpc {
             None => (0, self.stages[0].planned.clone(), t - self.stages[0].planned_phases[0].0, false),
         };
         if elapsed < 0.0 && self.last.is_none() {
-            return Ok(Where::Wait);
+            return Ok(Where::Wait(0));
         }
         // While the stage's first phase ends before t, on to the next stage (a phase shorter
         // than a period is passed in one tick).
@@ -626,10 +638,11 @@ impl Mpc {
             let (window_end, next_start) =
                 (stage.planned_phases.last().map_or(0.0, |(a, d)| a + d), next.planned_phases[0].0);
             if next.segment != stage.segment && next_start > window_end + MIN_REMAINING_PHASE {
-                // A hold or fallback in between: the next segment begins when the plan has it.
-                elapsed = t - next_start;
+                // A hold or fallback in between, as long as the plan has it: the reference has
+                // it from where the prediction ended, and the next segment begins after it.
+                elapsed -= next_start - window_end;
                 if elapsed < 0.0 {
-                    return Ok(Where::Wait);
+                    return Ok(Where::Wait(s + 1));
                 }
             }
             x = if next.segment == stage.segment {
@@ -658,10 +671,11 @@ impl Mpc {
         {
             return Err(MpcError::Tick(format!("a tick at {t} s comes before the last one at {} s", last.t)));
         }
-        let idle_report = |s: &Self, status| TickReport {
+        // A tick that solves nothing, reported at the stage it waits for (the last when done).
+        let idle_report = |s: &Self, stage: usize, status| TickReport {
             t,
-            segment: s.stages.last().map_or(0, |st| st.segment),
-            phase: s.stages.last().map_or(0, |st| st.phase),
+            segment: s.stages.get(stage).map_or(0, |st| st.segment),
+            phase: s.stages.get(stage).map_or(0, |st| st.phase),
             status,
             solver_status: None,
             iterations: 0,
@@ -675,8 +689,9 @@ impl Mpc {
             prediction_error: [0.0; 3],
             estimated_wrench: s.wrench,
         };
+        let last_stage = self.stages.len() - 1;
         if self.done {
-            return Ok(idle_report(self, TickStatus::Done));
+            return Ok(idle_report(self, last_stage, TickStatus::Done));
         }
         let started = Instant::now();
         if let Some(w) = hands
@@ -687,10 +702,10 @@ impl Mpc {
         self.observe(t, measured, hands);
         let (s, seed, same, elapsed) = match self.where_at(t)? {
             Where::Solve { stage, seed, same, spent } => (stage, seed, same, spent),
-            Where::Wait => return Ok(idle_report(self, TickStatus::Waiting)),
+            Where::Wait(stage) => return Ok(idle_report(self, stage, TickStatus::Waiting)),
             Where::Done => {
                 self.done = true;
-                return Ok(idle_report(self, TickStatus::Done));
+                return Ok(idle_report(self, last_stage, TickStatus::Done));
             }
         };
         let tick = |e: TranscriptionError| MpcError::Tick(e.to_string());
@@ -795,10 +810,14 @@ impl Mpc {
             self.reference.forget_before(t - self.settings.history);
             self.reference = self.reference.spliced(t, ahead).map_err(|e| MpcError::Tick(e.to_string()))?;
             self.prediction = Some(prediction);
+            if !same {
+                // A stage begun since the last used tick (or the first one used): its phase
+                // began `elapsed` ago.
+                self.stage_start = t - elapsed;
+            }
             if handover {
                 self.stats.handovers += 1;
                 report.handover = true;
-                self.stage_start = t - elapsed;
             }
             self.last = Some(Last { t, stage: s, copy, result: r });
             self.failures_in_a_row = 0;

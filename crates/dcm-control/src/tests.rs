@@ -124,6 +124,7 @@ fn settings_and_ticks_that_are_not_are_refused_by_name() {
     for (settings, field) in [
         (MpcSettings { period: 0.0, ..MpcSettings::default() }, "mpc.period"),
         (MpcSettings { horizon: 0, ..MpcSettings::default() }, "mpc.horizon"),
+        (MpcSettings { knots_per_phase: Some(1), ..MpcSettings::default() }, "mpc.knots_per_phase"),
         (MpcSettings { iterations: 0, ..MpcSettings::default() }, "mpc.iterations"),
         (MpcSettings { budget: f64::NAN, ..MpcSettings::default() }, "mpc.budget"),
         (MpcSettings { disturbance_gain: 1.5, ..MpcSettings::default() }, "mpc.disturbance_gain"),

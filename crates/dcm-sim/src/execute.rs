@@ -716,7 +716,7 @@ impl crate::HandController for PlanTracker<'_> {
             sensors.contact_forces.iter().map(|f| f.norm() > settings.contact_threshold).collect();
         // The samples the feed-forward differences: about now, or ahead of it where a step
         // back would cross into what the reference was before it was last set (one-sided
-        // second-order differences then).
+        // differences then: the velocity's of second order, the acceleration's of first).
         let forward = t - dt < self.valid_from - 1e-12;
         let (mut now, mut ahead, mut behind) = if forward {
             (self.at(t)?, self.at(t + dt)?, self.at(t + 2.0 * dt)?)

@@ -53,6 +53,9 @@ fn solved_segment(task: &Task, plan: &Plan, start: f64, end: f64) -> Result<Solv
     }
     let knots: Vec<&crate::plan::Knot> =
         plan.knots.iter().filter(|k| k.t >= start - ON_KNOT && k.t <= end + ON_KNOT).collect();
+    if knots.len() < 2 {
+        return Err(refuse(format!("{} knots between {start} and {end} s: a segment needs two at least", knots.len())));
+    }
     let intervals = (knots.len() - 1) / phases.len();
     if intervals == 0 || intervals * phases.len() + 1 != knots.len() {
         return Err(refuse(format!("{} knots do not make {} phases of equal intervals", knots.len(), phases.len())));

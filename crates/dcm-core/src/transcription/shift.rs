@@ -321,8 +321,11 @@ impl Segment {
     pub fn map_seed(&self, x: &[f64], p: usize, into: &Segment, seed: &mut [f64]) -> Result<(), TranscriptionError> {
         let l = &self.layout;
         let t = &into.layout;
-        if x.len() != self.problem.num_variables() || seed.len() != into.problem.num_variables() {
+        if x.len() != self.problem.num_variables() {
             return Err(TranscriptionError::SeedSize { found: x.len(), expected: self.problem.num_variables() });
+        }
+        if seed.len() != into.problem.num_variables() {
+            return Err(TranscriptionError::SeedSize { found: seed.len(), expected: into.problem.num_variables() });
         }
         if t.intervals != l.intervals || into.spec.sides != self.spec.sides || p > l.phases {
             return Err(TranscriptionError::Structure(format!(

@@ -877,4 +877,13 @@ fn a_plan_gives_back_the_solution_of_its_segment() {
     let worst = x.iter().zip(&solution.result.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(worst < 1e-6, "the plan's values differ from the solution's by {worst}");
     assert!(segment.seed_from_plan(&plan, 0.5).is_err(), "a segment that runs past the plan");
+    // A plan whose segment lies off its knots is refused, not indexed past.
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios/box_translate_rotate.toml");
+    let task = crate::Scenario::load(&path).expect("catalogue scenario").base().clone();
+    assert_eq!(solved_segments(&task, &plan).expect("segments").len(), 1);
+    let mut off = plan.clone();
+    off.segments[0].start = 10.0;
+    off.segments[0].end = 11.0;
+    assert!(matches!(solved_segments(&task, &off), Err(TranscriptionError::Start(_))));
 }
