@@ -12,6 +12,7 @@ pub mod holm;
 pub mod holm_export;
 pub mod impact;
 pub mod ipc;
+pub mod mpc;
 pub mod paths;
 pub mod plan;
 pub mod scaling;

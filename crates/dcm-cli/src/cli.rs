@@ -307,6 +307,31 @@ enum BenchCommand {
         #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..=100_000))]
         max_iterations: u32,
     },
+    /// The hybrid MPC against open loop: the catalogue's two-hand tasks, other shapes and
+    /// partners from a follower to a firm leader, each executed in dcm-sim under model errors,
+    /// a push and sensor noise hidden from the controller; success, RMSE, peak force and the
+    /// MPC's tick times per case.
+    Mpc {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// The catalogue's directory (the bench's tasks are its scenarios and variations of them).
+        #[arg(long, default_value = "examples/scenarios")]
+        scenarios: PathBuf,
+        /// Only these tasks, by full name (`scenario` or `scenario/variant`; comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Only these disturbances (comma-separated): nominal, mass+30%, mass-30%, friction-20%,
+        /// push, partner+50%, sensor-noise.
+        #[arg(long, value_delimiter = ',')]
+        disturbance: Vec<String>,
+        /// The MPC's control rate (Hz).
+        #[arg(long, default_value_t = 100.0)]
+        control_rate: f64,
+        /// Seed of the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// SPEC §2's accuracy table: box_translate_rotate at 2, 4 and 8 knots per phase, played
     /// back open loop in rapier, RMSE per DoF next to the reference's.
     Accuracy {
@@ -488,6 +513,20 @@ pub fn run() -> ExitCode {
         Command::Bench { command: BenchCommand::Paths { json, scenarios, only, repeats, max_iterations } } => {
             let report = dcm_bench::paths::run(&scenarios, &only, repeats as usize, max_iterations as usize);
             print_report(report, json, dcm_bench::paths::table)
+        }
+        Command::Bench { command: BenchCommand::Mpc { json, scenarios, only, disturbance, control_rate, seed } } => {
+            let disturbances: Result<Vec<_>, String> =
+                disturbance.iter().map(|d| dcm_bench::mpc::Disturbance::parse(d)).collect();
+            let report = disturbances.and_then(|disturbances| {
+                dcm_bench::mpc::run(&dcm_bench::mpc::MpcBenchOptions {
+                    scenarios,
+                    only,
+                    disturbances,
+                    control_rate,
+                    seed,
+                })
+            });
+            print_report(report, json, dcm_bench::mpc::table)
         }
         Command::Bench { command: BenchCommand::Accuracy { json, scenario, backend } } => {
             let backends = match backend.as_str() {

@@ -180,13 +180,24 @@ fn solved(t: &TickReport) -> bool {
     !matches!(t.status, TickStatus::Waiting | TickStatus::Done)
 }
 
+/// The solve times of the ticks that solved (not those that waited or found the plan over),
+/// in tick order (ms).
+pub fn solving_tick_ms(ticks: &[TickReport]) -> Vec<f64> {
+    ticks.iter().filter(|t| solved(t)).map(|t| t.solve_ms).collect()
+}
+
 /// The ticks' solve times: median and 99th percentile (ms), over the ticks that solved.
 pub fn tick_percentiles(ticks: &[TickReport]) -> (f64, f64) {
-    let mut ms: Vec<f64> = ticks.iter().filter(|t| solved(t)).map(|t| t.solve_ms).collect();
+    let mut ms = solving_tick_ms(ticks);
+    ms.sort_by(f64::total_cmp);
+    sorted_percentiles(&ms)
+}
+
+/// Median and 99th percentile of sorted times; zeros for none.
+fn sorted_percentiles(ms: &[f64]) -> (f64, f64) {
     if ms.is_empty() {
         return (0.0, 0.0);
     }
-    ms.sort_by(f64::total_cmp);
     let at = |q: f64| ms[((q * (ms.len() - 1) as f64).round() as usize).min(ms.len() - 1)];
     (at(0.5), at(0.99))
 }
@@ -211,16 +222,17 @@ pub struct MpcSummary {
 impl MpcSummary {
     /// The summary of `ticks` run with `settings`.
     pub fn of(settings: &MpcSettings, stats: &MpcStats, ticks: &[TickReport]) -> Self {
-        let (p50, p99) = tick_percentiles(ticks);
-        let solving: Vec<&TickReport> = ticks.iter().filter(|t| solved(t)).collect();
-        let mut iterations: Vec<f64> = solving.iter().map(|t| t.iterations as f64).collect();
+        let mut ms = solving_tick_ms(ticks);
+        ms.sort_by(f64::total_cmp);
+        let (p50, p99) = sorted_percentiles(&ms);
+        let mut iterations: Vec<f64> = ticks.iter().filter(|t| solved(t)).map(|t| t.iterations as f64).collect();
         iterations.sort_by(f64::total_cmp);
         Self {
             settings: settings.clone(),
             stats: stats.clone(),
             tick_p50_ms: p50,
             tick_p99_ms: p99,
-            tick_max_ms: solving.iter().map(|t| t.solve_ms).fold(0.0, f64::max),
+            tick_max_ms: ms.last().copied().unwrap_or(0.0),
             tick_iterations_p50: iterations.get(iterations.len() / 2).copied().unwrap_or(0.0),
         }
     }
