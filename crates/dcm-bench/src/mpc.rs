@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use dcm_core::{Partner, PartnerParams, Plan, Scenario, Shape, Task, Vec2};
-use dcm_server::control::{MpcSettings, MpcSummary, execute_mpc, mpc_settings, solving_tick_ms};
+use dcm_server::control::{CommandedContacts, MpcSettings, MpcSummary, execute_mpc, mpc_settings, solving_tick_ms};
 use dcm_server::sim::{disturbances_of, execute_plan, execution_settings_for};
 use dcm_sim::{Disturbances, ExecuteSettings, ExecutionTrace, Rmse, SimPartner};
 use serde::Serialize;
@@ -157,6 +157,8 @@ pub struct MpcCase {
     /// The longest time from a planned make to the hand's first measured contact (s): not a
     /// lost contact, reported beside it.
     pub latest_make_s: Option<f64>,
+    /// Where the longest lost contact was: when it ended (s) and whose hand (`left`, …).
+    pub longest_contact_gap_at: Option<(f64, String)>,
     /// Under the MPC: median solve time of a tick (ms).
     pub tick_p50_ms: Option<f64>,
     /// Under the MPC: 99th percentile (ms).
@@ -342,15 +344,36 @@ struct ContactGaps {
     /// The longest time the plan had a hand in contact carrying at least the carrying force
     /// while no contact was measured, on end (s).
     lost: f64,
+    /// When that run of `lost` ended (s), and whose hand it was (index in the plan's
+    /// end-effectors).
+    lost_at: Option<(f64, usize)>,
     /// The longest time from a planned make to the first measured contact (s).
     late: f64,
 }
 
 /// [`ContactGaps`] of an execution, from its recorded instants (each standing for the
 /// recording interval before it).
-fn contact_gaps(plan: &Plan, trace: &ExecutionTrace, threshold: f64, carrying: f64, interval: f64) -> ContactGaps {
+fn contact_gaps(
+    plan: &Plan,
+    commanded: Option<&[CommandedContacts]>,
+    trace: &ExecutionTrace,
+    threshold: f64,
+    carrying: f64,
+    interval: f64,
+) -> ContactGaps {
     let Some((start, end)) = plan.span() else { return ContactGaps::default() };
     let hands = plan.end_effectors.len();
+    // What the hands were told at t: the controller's reference as last recorded by then (its
+    // instants are the trace's), or the plan.
+    let told = |t: f64| -> Option<(Vec<bool>, Vec<Vec2>)> {
+        match commanded {
+            Some(c) => {
+                let i = c.partition_point(|r| r.t <= t + 1e-6);
+                i.checked_sub(1).map(|i| (c[i].in_contact.clone(), c[i].forces.clone()))
+            }
+            None => plan.at(t.clamp(start, end)).ok().map(|s| (s.in_contact, s.forces)),
+        }
+    };
     // Per hand, in the current planned contact phase: whether it was planned in contact at
     // the last instant, whether a contact was measured since the phase began, the time since
     // the planned make while none was, and the current run without a measured contact where
@@ -361,10 +384,10 @@ fn contact_gaps(plan: &Plan, trace: &ExecutionTrace, threshold: f64, carrying: f
     let mut run = vec![0.0; hands];
     let mut gaps = ContactGaps::default();
     for sample in trace.contacts.iter().filter(|s| s.t <= end) {
-        let Ok(planned) = plan.at(sample.t.clamp(start, end)) else { continue };
+        let Some((in_contact, forces)) = told(sample.t) else { continue };
         for h in 0..hands {
             let touching = sample.measured.get(h).is_some_and(|f| f.norm() > threshold);
-            let in_contact = planned.in_contact[h];
+            let in_contact = in_contact[h];
             if in_contact != planned_before[h] {
                 (made[h], unmade[h], run[h]) = (false, 0.0, 0.0);
             }
@@ -377,10 +400,12 @@ fn contact_gaps(plan: &Plan, trace: &ExecutionTrace, threshold: f64, carrying: f
                 unmade[h] += interval;
                 gaps.late = gaps.late.max(unmade[h]);
             }
-            run[h] = if touching || planned.forces[h].norm() < carrying { 0.0 } else { run[h] + interval };
+            run[h] = if touching || forces[h].norm() < carrying { 0.0 } else { run[h] + interval };
             // A run before the first make counts too: the plan had the hand carry, and it was
             // not there.
-            gaps.lost = gaps.lost.max(run[h]);
+            if run[h] > gaps.lost {
+                (gaps.lost, gaps.lost_at) = (run[h], Some((sample.t, h)));
+            }
         }
     }
     gaps
@@ -405,7 +430,7 @@ fn run_case(
     let outcome = match mpc {
         None => execute_plan(plan, task, partner, &execute, disturbances).map(|t| (t, None)),
         Some(settings) => execute_mpc(plan, task, partner, &execute, disturbances, settings, None)
-            .map(|r| (r.trace, Some((r.summary, solving_tick_ms(&r.ticks))))),
+            .map(|r| (r.trace, Some((r.summary, solving_tick_ms(&r.ticks), r.commanded)))),
     };
     let sim_ms = started.elapsed().as_secs_f64() * 1e3;
     let mut case = MpcCase {
@@ -421,6 +446,7 @@ fn run_case(
         final_angle_error_deg: None,
         longest_contact_gap_s: None,
         latest_make_s: None,
+        longest_contact_gap_at: None,
         tick_p50_ms: None,
         tick_p99_ms: None,
         mpc: None,
@@ -438,14 +464,17 @@ fn run_case(
     let goal = final_goal(task);
     let position = ((end.x - goal.x).powi(2) + (end.z - goal.z).powi(2)).sqrt();
     let angle = dcm_sim::wrap_angle(end.phi - goal.phi).abs().to_degrees();
-    let gaps = contact_gaps(plan, &trace, execute.contact_threshold, success.carrying_force, execute.record_every);
+    let commanded = summary.as_ref().map(|(_, _, c)| c.as_slice());
+    let gaps =
+        contact_gaps(plan, commanded, &trace, execute.contact_threshold, success.carrying_force, execute.record_every);
     case.rmse = Some(trace.motion.rmse);
     case.peak_force = Some(trace.peak_contact_force);
     case.final_position_error_m = Some(position);
     case.final_angle_error_deg = Some(angle);
     case.longest_contact_gap_s = Some(gaps.lost);
     case.latest_make_s = Some(gaps.late);
-    if let Some((s, ms)) = summary {
+    case.longest_contact_gap_at = gaps.lost_at.map(|(t, h)| (t, plan.end_effectors[h].to_string()));
+    if let Some((s, ms, _)) = summary {
         (case.tick_p50_ms, case.tick_p99_ms) = (Some(s.tick_p50_ms), Some(s.tick_p99_ms));
         case.mpc = Some(s);
         case.tick_ms = ms;
@@ -459,7 +488,12 @@ fn run_case(
     }
     // A gap counts by whole recording intervals; a little slack keeps 50 ms from reading 60.
     if gaps.lost > success.contact_gap_s + 1e-6 {
-        why.push(format!("a contact was lost for {:.0} ms", 1e3 * gaps.lost));
+        let (t, h) = gaps.lost_at.unwrap_or((0.0, 0));
+        why.push(format!(
+            "the {} hand's contact was lost for {:.0} ms until {t:.2} s",
+            plan.end_effectors[h],
+            1e3 * gaps.lost
+        ));
     }
     case.success = why.is_empty();
     case.reason = (!why.is_empty()).then(|| why.join("; "));
@@ -468,7 +502,30 @@ fn run_case(
 
 /// Runs the bench.
 pub fn run(options: &MpcBenchOptions) -> Result<MpcBenchReport, String> {
-    let settings = mpc_settings(options.control_rate).map_err(|e| e.to_string())?;
+    let mut settings = mpc_settings(options.control_rate).map_err(|e| e.to_string())?;
+    // TMP-EXPLORE
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+    if let Some(v) = env("X_TRACK") {
+        settings.plan_tracking = v;
+    }
+    if let Some(v) = env("X_VTRACK") {
+        settings.plan_tracking_velocity = v;
+    }
+    if let Some(v) = env("X_TIMING") {
+        settings.plan_timing = v;
+    }
+    if let Some(v) = env("X_H") {
+        settings.horizon = v as usize;
+    }
+    if let Some(v) = env("X_K") {
+        settings.knots_per_phase = Some(v as usize);
+    }
+    if let Some(v) = env("X_DG") {
+        settings.disturbance_gain = v;
+    }
+    if let Some(v) = env("X_SMOOTH") {
+        settings.smoothness = v;
+    }
     let success = Success::default();
     let mut all = tasks(&options.scenarios)?;
     if !options.only.is_empty() {
@@ -520,6 +577,7 @@ fn unplanned(task: &Task, disturbance: Disturbance, controller: &str, status: &s
         final_angle_error_deg: None,
         longest_contact_gap_s: None,
         latest_make_s: None,
+        longest_contact_gap_at: None,
         tick_p50_ms: None,
         tick_p99_ms: None,
         mpc: None,

@@ -5,7 +5,9 @@
 //! planner chose fixed, the phase durations, forces and contact angles free — warm-started from
 //! its last solution shifted in time, with a fixed small number of SQP iterations on QPs kept
 //! and updated in place (real-time iteration). Its [`Mpc::reference`] is what the hands track
-//! until the next tick. It reports a plan it finds lost; asking the planner for another is the
+//! until the next tick. Given a plan's runs of segments
+//! (`dcm_core::transcription::solved_runs`), its window runs on across the planner's segment
+//! boundaries instead of shrinking at the end of each. It reports a plan it finds lost; asking the planner for another is the
 //! application layer's (dcm-server's) part. See `docs/mpc.md`.
 
 mod mpc;

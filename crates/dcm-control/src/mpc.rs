@@ -238,7 +238,8 @@ pub enum TickStatus {
 pub struct TickReport {
     /// Time of the tick (s).
     pub t: f64,
-    /// The planned segment in execution, and its phase.
+    /// The segment in execution: its index among those the MPC was given (dcm-server gives it
+    /// the plan's runs of segments, `dcm_core::transcription::solved_runs`).
     pub segment: usize,
     /// The phase of that segment.
     pub phase: usize,

@@ -4,7 +4,7 @@
 
 pub use dcm_control::{Mpc, MpcSettings, MpcStats, StageSummary, TickReport, TickStatus};
 use dcm_core::nlp::{Method, Settings};
-use dcm_core::transcription::solved_segments;
+use dcm_core::transcription::solved_runs;
 use dcm_core::{Plan, Task};
 use dcm_sim::{
     Disturbances, ExecuteSettings, ExecutionTrace, HandCommand, HandController, PlanTracker, Sensors, SimError,
@@ -77,6 +77,22 @@ pub struct MpcController<'a> {
     /// The hands' wrench on the object summed over the steps since the last tick, and the
     /// steps.
     hands_wrench: ([f64; 3], usize),
+    /// What the hands were told, every `record_every` (the execution's recording interval).
+    commanded: Vec<CommandedContacts>,
+    record_every: f64,
+    next_record: f64,
+}
+
+/// The contacts the hands were told to make at one instant: the reference the tracker had then
+/// (the MPC's, with its own timings and forces, or the plan).
+#[derive(Clone, Debug, Serialize)]
+pub struct CommandedContacts {
+    /// Time (s).
+    pub t: f64,
+    /// Per end-effector: in contact by the reference.
+    pub in_contact: Vec<bool>,
+    /// Per end-effector: the reference's force on the object (N, world frame).
+    pub forces: Vec<dcm_core::Vec2>,
 }
 
 impl<'a> MpcController<'a> {
@@ -88,7 +104,7 @@ impl<'a> MpcController<'a> {
         execute: &'a ExecuteSettings,
         settings: MpcSettings,
     ) -> Result<Self, AppError> {
-        let segments = solved_segments(task, plan)
+        let segments = solved_runs(task, plan)
             .map_err(|e| AppError::Task(format!("{}: the MPC cannot re-solve the plan: {e}", task.full_name())))?;
         if segments.is_empty() {
             return Err(AppError::option(
@@ -108,6 +124,9 @@ impl<'a> MpcController<'a> {
             predictions_every: None,
             used: 0,
             hands_wrench: ([0.0; 3], 0),
+            commanded: Vec::new(),
+            record_every: execute.record_every,
+            next_record: next_tick,
         })
     }
 
@@ -134,6 +153,11 @@ impl<'a> MpcController<'a> {
     /// The MPC's stages as they were set up.
     pub fn stages(&self) -> Vec<StageSummary> {
         self.mpc.stages()
+    }
+
+    /// What the hands were told to touch, every recording interval.
+    pub fn commanded(&self) -> &[CommandedContacts] {
+        &self.commanded
     }
 }
 
@@ -170,6 +194,15 @@ impl HandController for MpcController<'_> {
             }
             self.ticks.push(report);
             self.next_tick += self.mpc.settings().period;
+        }
+        if sensors.t + 1e-9 >= self.next_record {
+            let reference = self.tracker.reference();
+            if let Some((a, b)) = reference.span()
+                && let Ok(now) = reference.at(sensors.t.clamp(a, b))
+            {
+                self.commanded.push(CommandedContacts { t: sensors.t, in_contact: now.in_contact, forces: now.forces });
+            }
+            self.next_record += self.record_every;
         }
         self.tracker.command(sensors)
     }
@@ -250,6 +283,8 @@ pub struct MpcRun {
     pub predictions: Vec<Plan>,
     /// The stages as they were set up.
     pub stages: Vec<StageSummary>,
+    /// What the hands were told to touch, every recording interval.
+    pub commanded: Vec<CommandedContacts>,
 }
 
 /// Executes `plan` for `task` under the MPC (re-solving the plan's solved segments), in
@@ -275,7 +310,14 @@ pub fn execute_mpc(
         .map_err(|e| AppError::Simulation(e.to_string()))?;
     let summary = MpcSummary::of(settings, controller.stats(), controller.ticks());
     let stages = controller.stages();
-    Ok(MpcRun { trace, ticks: controller.ticks, summary, predictions: controller.predictions, stages })
+    Ok(MpcRun {
+        trace,
+        ticks: controller.ticks,
+        summary,
+        predictions: controller.predictions,
+        stages,
+        commanded: controller.commanded,
+    })
 }
 
 /// An MPC error as the application layer's: a setting by name, else the simulation's.

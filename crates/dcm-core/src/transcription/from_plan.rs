@@ -22,6 +22,48 @@ const ON_KNOT: f64 = 1e-6;
 /// of another object or end-effectors, or one whose segments do not fall on its knots and
 /// phases.
 pub fn solved_segments(task: &Task, plan: &Plan) -> Result<Vec<SolvedSegment>, TranscriptionError> {
+    check_plan(task, plan)?;
+    plan.segments
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| matches!(s.origin, SegmentOrigin::Solved { .. }))
+        .map(|(i, s)| {
+            solved_segment(task, plan, s.start, s.end)
+                .map_err(|e| TranscriptionError::Start(format!("segment {i} ({}): {e}", s.primitive)))
+        })
+        .collect()
+}
+
+/// Every maximal run of `plan`'s solved segments with no hold or fallback between them and
+/// one partner throughout, as one [`SolvedSegment`] for `task` (as [`solved_segments`] makes
+/// each): a controller's receding window then runs on across a contact change the planner
+/// solved as two segments, instead of shrinking to nothing at the end of each. A run ends where
+/// the plan holds, falls back or the partner switches (its goal or gains).
+pub fn solved_runs(task: &Task, plan: &Plan) -> Result<Vec<SolvedSegment>, TranscriptionError> {
+    check_plan(task, plan)?;
+    // (start, end, index of its first segment) of each run.
+    let mut runs: Vec<(f64, f64, usize)> = Vec::new();
+    for (i, s) in plan.segments.iter().enumerate().filter(|(_, s)| matches!(s.origin, SegmentOrigin::Solved { .. })) {
+        match runs.last_mut() {
+            Some(run)
+                if (s.start - run.1).abs() < ON_KNOT
+                    && task.partner_at(s.start - ON_KNOT) == task.partner_at(s.start + ON_KNOT) =>
+            {
+                run.1 = s.end
+            }
+            _ => runs.push((s.start, s.end, i)),
+        }
+    }
+    runs.into_iter()
+        .map(|(start, end, i)| {
+            solved_segment(task, plan, start, end)
+                .map_err(|e| TranscriptionError::Start(format!("the run of segments from segment {i}: {e}")))
+        })
+        .collect()
+}
+
+/// Refuses a plan that is not valid, or is for another object or end-effectors than `task`'s.
+fn check_plan(task: &Task, plan: &Plan) -> Result<(), TranscriptionError> {
     plan.validate().map_err(|e| TranscriptionError::Start(format!("the plan: {e}")))?;
     if plan.object != task.object.fingerprint() || plan.end_effectors != task.agent.sides() {
         return Err(TranscriptionError::Start(format!(
@@ -32,15 +74,7 @@ pub fn solved_segments(task: &Task, plan: &Plan) -> Result<Vec<SolvedSegment>, T
             task.agent.sides()
         )));
     }
-    plan.segments
-        .iter()
-        .enumerate()
-        .filter(|(_, s)| matches!(s.origin, SegmentOrigin::Solved { .. }))
-        .map(|(i, s)| {
-            solved_segment(task, plan, s.start, s.end)
-                .map_err(|e| TranscriptionError::Start(format!("segment {i} ({}): {e}", s.primitive)))
-        })
-        .collect()
+    Ok(())
 }
 
 /// The segment of `plan` from `start` to `end`, for `task`.

@@ -24,7 +24,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 pub use checker::{CheckReport, CheckTolerances, check_plan};
-pub use from_plan::solved_segments;
+pub use from_plan::{solved_runs, solved_segments};
 pub use primitive::{ArmPhases, Primitive};
 pub use shift::MIN_REMAINING_PHASE;
 

@@ -887,3 +887,40 @@ fn a_plan_gives_back_the_solution_of_its_segment() {
     off.segments[0].end = 11.0;
     assert!(matches!(solved_segments(&task, &off), Err(TranscriptionError::Start(_))));
 }
+
+/// A plan's segments that meet with nothing between them make one run: the segment they were
+/// cut from, with its solution again; a fallback between two cuts the run there.
+#[test]
+fn runs_of_a_plans_segments_join_where_they_meet() {
+    let segment = box_segment(None, None);
+    let settings = Settings::builder().method(crate::nlp::Method::Sqp).max_iterations(300).build().expect("settings");
+    let solution = segment.solve(&Seed::Interpolated, &settings).expect("solve");
+    assert!(solution.result.status.is_success(), "{}", solution.result.message);
+    let plan = solution.plan.expect("plan");
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios/box_translate_rotate.toml");
+    let task = crate::Scenario::load(&path).expect("catalogue scenario").base().clone();
+    // The one segment recorded as three, cut at phase boundaries.
+    let starts: Vec<f64> = plan.phases.iter().map(|p| p.start).collect();
+    let (a, b) = (starts[1], starts[3]);
+    let whole = plan.segments[0].clone();
+    let mut cut = plan.clone();
+    cut.segments = vec![
+        crate::plan::Segment { end: a, ..whole.clone() },
+        crate::plan::Segment { start: a, end: b, ..whole.clone() },
+        crate::plan::Segment { start: b, ..whole.clone() },
+    ];
+    assert_eq!(solved_segments(&task, &cut).expect("segments").len(), 3);
+    let runs = solved_runs(&task, &cut).expect("runs");
+    assert_eq!(runs.len(), 1, "three segments that meet are one run");
+    let worst = runs[0].x.iter().zip(&solution.result.x).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+    assert!(worst < 1e-6, "the run's values differ from the segment's solution by {worst}");
+    assert_eq!(runs[0].spec.structure, segment.spec().structure);
+    // The middle one a fallback: two runs, either side of it.
+    cut.segments[1].origin = crate::plan::SegmentOrigin::Fallback { reason: "test".into(), stats: None };
+    let runs = solved_runs(&task, &cut).expect("runs");
+    assert_eq!(runs.len(), 2);
+    assert_eq!((runs[0].start, runs[1].start), (0.0, b));
+    assert_eq!(runs[0].spec.structure.rows[0].in_contact.len(), 1);
+    assert_eq!(runs[1].spec.structure.rows[0].in_contact.len(), starts.len() - 3);
+}
