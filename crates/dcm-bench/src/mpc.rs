@@ -244,6 +244,9 @@ pub struct MpcBenchOptions {
     pub control_rate: f64,
     /// Seed of the sensor noise.
     pub seed: u64,
+    /// The MPC's settings, when not those of `control_rate` (`mpc_settings`): for tuning from
+    /// code; their period is then the control rate.
+    pub settings: Option<MpcSettings>,
 }
 
 /// The bench's tasks: the catalogue's four, the shapes and the partners (see the module's
@@ -502,30 +505,10 @@ fn run_case(
 
 /// Runs the bench.
 pub fn run(options: &MpcBenchOptions) -> Result<MpcBenchReport, String> {
-    let mut settings = mpc_settings(options.control_rate).map_err(|e| e.to_string())?;
-    // TMP-EXPLORE
-    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
-    if let Some(v) = env("X_TRACK") {
-        settings.plan_tracking = v;
-    }
-    if let Some(v) = env("X_VTRACK") {
-        settings.plan_tracking_velocity = v;
-    }
-    if let Some(v) = env("X_TIMING") {
-        settings.plan_timing = v;
-    }
-    if let Some(v) = env("X_H") {
-        settings.horizon = v as usize;
-    }
-    if let Some(v) = env("X_K") {
-        settings.knots_per_phase = Some(v as usize);
-    }
-    if let Some(v) = env("X_DG") {
-        settings.disturbance_gain = v;
-    }
-    if let Some(v) = env("X_SMOOTH") {
-        settings.smoothness = v;
-    }
+    let settings = match &options.settings {
+        Some(settings) => settings.clone(),
+        None => mpc_settings(options.control_rate).map_err(|e| e.to_string())?,
+    };
     let success = Success::default();
     let mut all = tasks(&options.scenarios)?;
     if !options.only.is_empty() {

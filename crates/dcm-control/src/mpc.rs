@@ -28,6 +28,11 @@ pub struct MpcSettings {
     /// its segment (the rest of the segment where fewer are left), drawn at the end to where
     /// the plan is then; a HOLM primitive's two phases are one horizon of 2.
     pub horizon: usize,
+    /// The KKT tolerance at which a tick's SQP stops (scaled residuals, as
+    /// `Settings::tolerance`): a tick needs a step towards a moving optimum, not the optimum to
+    /// 10⁻⁸. At the solver's default 10⁻⁸ most slow ticks ran all their iterations to no use;
+    /// at 10⁻⁵ the bench's tick p99 went from 1.9–3.0 ms to 1.4–1.5 ms, its successes the same.
+    pub tolerance: f64,
     /// SQP iterations per tick at most (real-time iteration: the iterate after them is used,
     /// converged or not, when its constraints hold to `max_violation`).
     pub iterations: usize,
@@ -80,6 +85,11 @@ pub struct MpcSettings {
     /// The most the estimated wrench may be, per component (N; for the torque, this times
     /// the object's bounding radius, N·m).
     pub disturbance_limit: f64,
+    /// The least weight of the velocity at a window's end against its goal's (the plan's
+    /// there; `CostWeights::goal_velocity`, per (m/s)²): the segments' own weight (1) let a
+    /// window that ends the plan end it early with the object still moving at 0.3 m/s; 10
+    /// took the bench from 55 to 58 of its 60 cases (100 lost some of those again).
+    pub end_velocity: f64,
     /// The least weight of the object's smoothness (`CostWeights::object_smoothness`) the
     /// MPC's NLPs keep: without it a segment's knot accelerations chatter, and the same segment
     /// a tick later is another problem (docs/nlp.md).
@@ -96,6 +106,7 @@ impl Default for MpcSettings {
             period: 0.01,
             knots_per_phase: Some(4),
             horizon: 2,
+            tolerance: 1e-5,
             iterations: 10,
             budget: 4e-3,
             deadline: 0.005,
@@ -109,6 +120,7 @@ impl Default for MpcSettings {
             plan_timing: 1e4,
             plan_tracking_velocity: 1.0,
             smoothness: 1e-3,
+            end_velocity: 10.0,
             tube: [0.0; 6],
             disturbance_gain: 0.5,
             disturbance_limit: 50.0,
@@ -129,6 +141,9 @@ impl MpcSettings {
         }
         if self.horizon == 0 {
             return bad("mpc.horizon", "must be at least 1 phase".into());
+        }
+        if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
+            return bad("mpc.tolerance", format!("must be in (0, 1), got {}", self.tolerance));
         }
         if self.iterations == 0 {
             return bad("mpc.iterations", "must be at least 1".into());
@@ -165,6 +180,9 @@ impl MpcSettings {
                 "mpc.plan_tracking_velocity",
                 format!("must be a weight ≥ 0, got {}", self.plan_tracking_velocity),
             );
+        }
+        if !(self.end_velocity >= 0.0 && self.end_velocity.is_finite()) {
+            return bad("mpc.end_velocity", format!("must be a weight ≥ 0, got {}", self.end_velocity));
         }
         if !(self.smoothness >= 0.0 && self.smoothness.is_finite()) {
             return bad("mpc.smoothness", format!("must be a weight ≥ 0, got {}", self.smoothness));
@@ -253,6 +271,10 @@ pub struct TickReport {
     pub solve_ms: f64,
     /// Of it, the SQP's own (ms).
     pub sqp_ms: f64,
+    /// Of the SQP's, in QP solves (Clarabel) (ms).
+    pub qp_ms: f64,
+    /// Of the SQP's, making the QPs convex (factorisations searching the Hessian's shift) (ms).
+    pub convexification_ms: f64,
     /// The NLP's objective where the solve ended.
     pub objective: f64,
     /// Its constraint violation there (max norm).
@@ -399,8 +421,13 @@ impl Mpc {
             method: Method::Sqp,
             max_iterations: settings.iterations,
             max_time: settings.budget,
+            tolerance: settings.tolerance,
+            acceptable_tolerance: solver.acceptable_tolerance.max(100.0 * settings.tolerance),
             ..solver.clone()
         };
+        // The stages' first solves, from the plan, to the ticks' tolerance: their solutions
+        // seed the first ticks, and their QPs are the ticks' (the solver's own 10⁻⁸ there left
+        // the first ticks of a stage failing in a row on dyadic_box_rotate_180).
         let warm_up = Settings {
             max_iterations: settings.warm_up_iterations,
             max_time: solver.max_time,
@@ -416,6 +443,7 @@ impl Mpc {
             options.weights.plan_timing = settings.plan_timing;
             options.weights.plan_tracking_velocity = settings.plan_tracking_velocity;
             options.weights.object_smoothness = options.weights.object_smoothness.max(settings.smoothness);
+            options.weights.goal_velocity = options.weights.goal_velocity.max(settings.end_velocity);
             let knots = settings.knots_per_phase.unwrap_or(options.knots_per_phase);
             let resampled = knots != options.knots_per_phase;
             options.knots_per_phase = knots;
@@ -682,6 +710,8 @@ impl Mpc {
             iterations: 0,
             solve_ms: 0.0,
             sqp_ms: 0.0,
+            qp_ms: 0.0,
+            convexification_ms: 0.0,
             objective: 0.0,
             violation: 0.0,
             end_error: (0.0, 0.0),
@@ -775,6 +805,8 @@ impl Mpc {
             iterations: r.iteration_count(),
             solve_ms,
             sqp_ms: r.solve_ms,
+            qp_ms: r.step_ms(),
+            convexification_ms: r.convexification_ms(),
             objective: r.objective,
             violation: r.kkt.primal,
             end_error: (0.0, 0.0),

@@ -130,6 +130,8 @@ fn settings_and_ticks_that_are_not_are_refused_by_name() {
         (MpcSettings { disturbance_gain: 1.5, ..MpcSettings::default() }, "mpc.disturbance_gain"),
         (MpcSettings { tube: [-1.0; 6], ..MpcSettings::default() }, "mpc.tube"),
         (MpcSettings { plan_tracking: f64::INFINITY, ..MpcSettings::default() }, "mpc.plan_tracking"),
+        (MpcSettings { tolerance: 0.0, ..MpcSettings::default() }, "mpc.tolerance"),
+        (MpcSettings { end_velocity: -1.0, ..MpcSettings::default() }, "mpc.end_velocity"),
     ] {
         match settings.validate() {
             Err(MpcError::Setting { field: named, .. }) => assert_eq!(named, field),

@@ -32,5 +32,5 @@ pub use astar::{SearchLimits, SearchOutcome, SearchProblem, SearchResult, astar}
 pub use bilevel::{
     PlanOutcome, PlanStatus, Planner, PlannerError, PlannerSettings, SegmentReport, SegmentStatus, Stop,
 };
-pub use session::{Replan, Session, plan_reaches, plan_with_switches};
+pub use session::{Replan, Session, holding_forces_at_end, plan_reaches, plan_with_switches};
 pub use space::{DiscreteState, GridSettings, SpaceError, StateSpace, Transition};

@@ -222,7 +222,7 @@ const HOLD_SQUEEZE: f64 = 2.0;
 /// there against its weight and the partner's spring (the parameters in force at `t`), inside
 /// the friction cone the inner level plans in (`friction_margin` held in reserve) and under the
 /// force bound; `None` if they cannot (or no hand is in contact).
-fn holding_forces_at_end(task: &Task, plan: &Plan, t: f64, friction_margin: f64) -> Option<Vec<dcm_core::Vec2>> {
+pub fn holding_forces_at_end(task: &Task, plan: &Plan, t: f64, friction_margin: f64) -> Option<Vec<dcm_core::Vec2>> {
     use dcm_core::Vec2;
     let last = plan.knots.last()?;
     let spline = task.object.shape.spline();

@@ -58,7 +58,8 @@ pub fn mpc_settings(rate_hz: f64) -> Result<MpcSettings, AppError> {
     Ok(MpcSettings { period, deadline: 0.5 * period, budget: defaults.budget.min(0.4 * period), ..defaults })
 }
 
-/// The SQP settings the MPC iterates with: the defaults.
+/// The SQP settings the MPC starts from: the defaults (its ticks' tolerance and limits are the
+/// MPC's own, `MpcSettings::tolerance`, `iterations`, `budget`).
 pub fn mpc_solver_settings() -> Settings {
     Settings { method: Method::Sqp, ..Settings::default() }
 }
@@ -68,6 +69,9 @@ pub fn mpc_solver_settings() -> Settings {
 pub struct MpcController<'a> {
     mpc: Mpc,
     tracker: PlanTracker<'a>,
+    task: &'a Task,
+    /// Whether the hands hold the object where the MPC's last prediction left it.
+    holding: bool,
     next_tick: f64,
     ticks: Vec<TickReport>,
     /// Every `predictions_every`-th used tick's prediction, when recorded.
@@ -118,6 +122,8 @@ impl<'a> MpcController<'a> {
         Ok(Self {
             mpc,
             tracker,
+            task,
+            holding: false,
             next_tick,
             ticks: Vec::new(),
             predictions: Vec::new(),
@@ -159,7 +165,33 @@ impl<'a> MpcController<'a> {
     pub fn commanded(&self) -> &[CommandedContacts] {
         &self.commanded
     }
+
+    /// Once the MPC is done: the hands hold the object at rest where the last prediction ends,
+    /// with the least forces that hold it there against its weight and the partner (the
+    /// prediction's last forces need not: nothing after its last knot asks them to). Without
+    /// them, a hand that ended a pushed box's motion on 1.2 N let go while the other held it.
+    /// Where no forces hold it (or the prediction ends in motion), the reference stays.
+    fn hold_at_end(&mut self, t: f64) -> Result<(), SimError> {
+        self.holding = true;
+        let reference = self.tracker.reference().clone();
+        let Some((_, end)) = reference.span() else { return Ok(()) };
+        let margin = dcm_core::transcription::TranscriptionOptions::for_task(self.task).friction_margin;
+        let Some(forces) = dcm_search::holding_forces_at_end(self.task, &reference, end, margin) else {
+            return Ok(());
+        };
+        // Held for as long as anything may still be simulated after it.
+        let Ok(hold) = reference.held_until(end.max(t) + HOLD_AFTER_END, &forces) else { return Ok(()) };
+        let mut held = reference;
+        if held.append(hold).is_ok() {
+            self.tracker.set_reference(held, t)?;
+        }
+        Ok(())
+    }
 }
+
+/// How long the hands hold the object after the MPC's last prediction (s): longer than any
+/// settling a simulation runs after a plan.
+const HOLD_AFTER_END: f64 = 60.0;
 
 impl HandController for MpcController<'_> {
     fn command(&mut self, sensors: &Sensors) -> Result<Vec<HandCommand>, SimError> {
@@ -194,6 +226,9 @@ impl HandController for MpcController<'_> {
             }
             self.ticks.push(report);
             self.next_tick += self.mpc.settings().period;
+            if self.mpc.is_done() && !self.holding {
+                self.hold_at_end(sensors.t)?;
+            }
         }
         if sensors.t + 1e-9 >= self.next_record {
             let reference = self.tracker.reference();
