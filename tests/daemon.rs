@@ -648,6 +648,24 @@ fn dcm_demo_runs_the_whole_service_and_says_where_its_files_are() {
         assert!(out_dir.join(name).is_file(), "{name}: {text}");
         assert!(text.contains(name), "{text}");
     }
+    // Executed again open loop and under the MPC, as modelled and in three worlds the model
+    // gets wrong: the MPC's figures beside open loop's, and the MPC's ticks recorded.
+    // Measured: with the partner's gains 50 % off, open loop ends 14.5° off, the MPC 0.1°.
+    let rows = |who: &str| text.lines().filter(|l| l.contains(&format!("{who}:")) && l.contains(" ends ")).count();
+    assert_eq!((rows("open loop"), rows("MPC")), (4, 4), "{text}");
+    let mpc_ends: Vec<f64> = text
+        .lines()
+        .filter(|l| l.contains("MPC:       ends"))
+        .filter_map(|l| l.split("cm, ").nth(1)?.split('°').next()?.trim().parse().ok())
+        .collect();
+    assert!(mpc_ends.len() == 4 && mpc_ends.iter().all(|deg| *deg < 5.0), "{text}");
+    let out = dcm(&["inspect", out_dir.join("simulation.mcap").to_str().expect("path"), "--json"]);
+    let inspected: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let topics: Vec<&str> =
+        inspected["channels"].as_array().expect("channels").iter().filter_map(|c| c["topic"].as_str()).collect();
+    for topic in ["/dcm/object", "/dcm/sim/object", "/dcm/mpc/prediction", "/dcm/mpc/ticks"] {
+        assert!(topics.contains(&topic), "{topic}: {inspected}");
+    }
     let recording = std::fs::read_dir(&out_dir)
         .expect("out")
         .map(|e| e.expect("entry").path())

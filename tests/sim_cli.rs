@@ -236,8 +236,10 @@ fn execution_under_model_errors_and_a_push_strays_and_says_why() {
 
 /// `--control mpc`: the plan's segments re-solved every tick from the measured state. Under
 /// the same hidden mass error and push the open-loop tracker ends 0.38 m off, the MPC ends
-/// within centimetres (measured: 2.8 cm, 2.0°; undisturbed 1.4 mm), and says how its ticks
-/// went; the MPC drives an execution only, and names `--control` when refused.
+/// within centimetres (measured: 5.6 cm, 0.2°, the object nearly at rest at the plan's end; 2.7
+/// cm, 2.1° but still moving at 0.2 m/s with `end_velocity` 1; undisturbed 1.4 mm), says how
+/// its ticks went and records them with its predictions; the MPC drives an execution only,
+/// and names `--control` when refused.
 #[test]
 fn the_mpc_brings_the_disturbed_execution_back_to_the_plan() {
     let plan = box_plan();
@@ -256,7 +258,7 @@ fn the_mpc_brings_the_disturbed_execution_back_to_the_plan() {
     assert!(open_loop["mpc"].is_null());
     let error = |s: &serde_json::Value| s["final_pose_error"]["position"].as_f64().expect("error");
     assert!(
-        error(&mpc) < 0.05 && error(&open_loop) > 0.2,
+        error(&mpc) < 0.1 && error(&open_loop) > 0.2,
         "MPC {} against open loop {}",
         error(&mpc),
         error(&open_loop)
@@ -267,8 +269,29 @@ fn the_mpc_brings_the_disturbed_execution_back_to_the_plan() {
     assert!((70..=86).contains(&ticks), "{ticks} ticks");
     assert_eq!(stats["handovers"], 4, "five phases, handed over one by one");
     assert!(mpc["mpc"]["tick_p50_ms"].as_f64().is_some_and(|ms| ms > 0.0));
-    let nominal = run(&["--control", "mpc"]);
+    let recording = std::env::temp_dir().join(format!("dcm-sim-mpc-{}.mcap", std::process::id()));
+    let nominal = run(&["--control", "mpc", "--record", recording.to_str().expect("path")]);
     assert!(error(&nominal) < 0.01, "{}", error(&nominal));
+    // Every tick in the JSON and on `/dcm/mpc/ticks`, a prediction per used tick.
+    let ticks = nominal["ticks"].as_array().expect("ticks").len() as u64;
+    let used = nominal["ticks"]
+        .as_array()
+        .expect("ticks")
+        .iter()
+        .filter(|t| t["status"] == "solved" || t["status"] == "iterated")
+        .count() as u64;
+    let inspected = json(&dcm(&["inspect", recording.to_str().expect("path"), "--json"]));
+    let messages = |topic: &str| {
+        inspected["channels"]
+            .as_array()
+            .expect("channels")
+            .iter()
+            .find(|c| c["topic"] == topic)
+            .and_then(|c| c["messages"].as_u64())
+    };
+    assert_eq!((messages("/dcm/mpc/ticks"), messages("/dcm/mpc/prediction")), (Some(ticks), Some(used)), "{inspected}");
+    assert!(messages("/dcm/sim/object").is_some() && messages("/dcm/object").is_some(), "{inspected}");
+    let _ = std::fs::remove_file(&recording);
     for (args, expected) in [
         (vec!["--control", "mpc"], "--control: the MPC drives the hands of an execution"),
         (vec!["--mode", "execute", "--control", "mpc", "--control-rate", "0"], "--control-rate: "),

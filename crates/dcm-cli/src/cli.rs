@@ -235,6 +235,10 @@ enum Command {
         /// Draw planned against simulated trajectories into this PNG file.
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
+        /// Record the plan and the simulation into this MCAP file (Foxglove; `dcm inspect`);
+        /// under --control mpc also the MPC's predictions and every tick's solve statistics.
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<PathBuf>,
     },
     /// Benchmarks: medians and ratios.
     Bench {
@@ -524,6 +528,7 @@ pub fn run() -> ExitCode {
                     disturbances,
                     control_rate,
                     seed,
+                    settings: None,
                 })
             });
             print_report(report, json, dcm_bench::mpc::table)
@@ -552,7 +557,10 @@ pub fn run() -> ExitCode {
                             r.display()
                         );
                     }
-                    println!("  {}  the executed motion (MCAP, Foxglove)", s.simulation.display());
+                    println!(
+                        "  {}  the plan and its execution under the MPC, with its predictions and ticks (MCAP, Foxglove)",
+                        s.simulation.display()
+                    );
                     println!("  {}  the replanned plan's figure", s.plot.display());
                     println!("  {}  the replanned plan (JSON, for `dcm sim`)", s.plan.display());
                     ExitCode::SUCCESS
@@ -666,6 +674,7 @@ pub fn run() -> ExitCode {
             control_rate,
             json,
             plot,
+            record,
         } => {
             let partner_noise = match partner_noise.as_slice() {
                 [] => None,
@@ -713,6 +722,7 @@ pub fn run() -> ExitCode {
                     Ok(m) => m,
                     Err(e) => return failure(e),
                 },
+                record,
             };
             sim(&input, &options, json, plot.as_deref())
         }

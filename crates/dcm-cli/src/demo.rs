@@ -2,7 +2,10 @@
 //! MCAP), catalogue plans are requested from it with their segments shown as they stream in,
 //! then a task whose partner changes their mind: planned, executed in dcm-sim against a
 //! simulated partner whose goal switches mid-run, replanned through the daemon at the switch,
-//! and the plan that results executed; the plan is drawn and the simulated motion recorded.
+//! and the plan that results executed; then executed again, open loop and under the hybrid MPC,
+//! as modelled and with the object's mass, friction or the partner's gains other than the
+//! model's (hidden from the controllers), the figures side by side; the plan is drawn and the
+//! simulated motion (with the MPC's predictions and ticks) recorded.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -220,15 +223,62 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
             new_goal.phi.to_degrees()
         ));
 
+        // The same plan under the hybrid MPC beside open loop, in the world as modelled and in
+        // worlds the model gets wrong (hidden from both controllers; the plan is not changed).
+        say("execute it again, open loop and under the hybrid MPC at 100 Hz, with the world as modelled and as it is not (hidden from the controllers; the plan unchanged):".into());
+        let execute = dcm_server::sim::execution_settings_for(&task);
+        let mpc_settings = dcm_server::control::mpc_settings(100.0).map_err(|e| e.to_string())?;
+        let partner = || task.partner.clone().map(SimPartner::new);
+        let mut recorded = None;
+        for (name, errors) in [
+            ("as modelled", [0.0; 4]),
+            ("mass +30 %", [0.3, 0.0, 0.0, 0.0]),
+            ("friction −20 %", [0.0, 0.0, -0.2, 0.0]),
+            ("partner gains +50 %", [0.0, 0.0, 0.0, 0.5]),
+        ] {
+            let hidden = dcm_server::sim::disturbances_of(errors, &[], None, 1);
+            let open =
+                dcm_server::sim::execute_plan(&plan, &task, partner(), &execute, &hidden).map_err(|e| e.to_string())?;
+            let run =
+                dcm_server::control::execute_mpc(&plan, &task, partner(), &execute, &hidden, &mpc_settings, Some(1))
+                    .map_err(|e| e.to_string())?;
+            let figures = |t: &dcm_sim::ExecutionTrace| {
+                format!(
+                    "ends {:.1} cm, {:.1}° off; RMSE φ {:.2}°; contact kept {:.0} %",
+                    t.motion.final_error.0 * 1e2,
+                    t.motion.final_error.1.abs(),
+                    t.motion.rmse.phi_deg,
+                    t.contact_kept * 100.0
+                )
+            };
+            say(format!("  {name:<20} open loop: {}", figures(&open)));
+            say(format!(
+                "  {:<20} MPC:       {}; {} ticks, p50 {:.2} ms, p99 {:.2} ms, {} overran",
+                "",
+                figures(&run.trace),
+                run.summary.stats.ticks,
+                run.summary.tick_p50_ms,
+                run.summary.tick_p99_ms,
+                run.summary.stats.overruns
+            ));
+            recorded.get_or_insert(run);
+        }
+
         let plot = options.out.join("replanned_plan.png");
         crate::plot::hybrid_plan(&plan, &task.object, &plot)?;
         let plan_path = options.out.join("replanned_plan.json");
         std::fs::write(&plan_path, plan.to_json()).map_err(|e| format!("{}: {e}", plan_path.display()))?;
         let sim_path = options.out.join("simulation.mcap");
         let mut recorder = Recorder::create_at(&sim_path).map_err(|e| e.to_string())?;
-        recorder
-            .trajectory(&trace.motion.trajectory, now_ns(), &task.object.shape.spline().sample(96))
-            .map_err(|e| e.to_string())?;
+        let (start, outline) = (now_ns(), task.object.shape.spline().sample(96));
+        // The plan, and its execution under the MPC as modelled: the motion, the predictions
+        // and the ticks (as `dcm sim --control mpc --record` writes them).
+        recorder.plan(&plan, start, &outline).map_err(|e| e.to_string())?;
+        if let Some(run) = &recorded {
+            let t0 = plan.span().map_or(0.0, |(s, _)| s);
+            recorder.simulation(&run.trace, start, &outline).map_err(|e| e.to_string())?;
+            recorder.mpc(&run.predictions, &run.ticks, start, t0, &outline).map_err(|e| e.to_string())?;
+        }
         recorder.finish().map_err(|e| e.to_string())?;
         Ok((sim_path, plot, plan_path))
     })();

@@ -52,6 +52,8 @@ pub enum Field {
     Control,
     /// The MPC's control rate (Hz).
     ControlRate,
+    /// The MCAP file a simulation is recorded into.
+    Record,
 }
 
 impl Field {
@@ -75,6 +77,7 @@ impl Field {
             Field::SensorNoise => ("--sensor-noise", "sensor_noise"),
             Field::Control => ("--control", "control"),
             Field::ControlRate => ("--control-rate", "control_rate"),
+            Field::Record => ("--record", "record"),
         };
         match front {
             FrontEnd::Cli => cli,

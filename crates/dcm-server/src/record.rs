@@ -12,7 +12,13 @@
 //!   knots are stamped from the time its reply was sent on;
 //! - `/dcm/sim/object` and `/dcm/sim/scene`: likewise for a plan the request asked to execute
 //!   in dcm-sim, the simulated object (frame `simulated_object`) with the hands and the contact
-//!   forces measured, every 10 ms of the simulation.
+//!   forces measured, every 10 ms of the simulation;
+//! - `/dcm/mpc/prediction` (`foxglove.SceneUpdate`) and `/dcm/mpc/ticks` (`dcm.mpc.Tick`, JSON):
+//!   an execution under the hybrid MPC (`dcm sim --control mpc --record FILE.mcap`, `dcm
+//!   demo`): at every used tick the predicted path of the object's centre and its outline where
+//!   the prediction ends, and every tick's solve statistics (dcm-control's `TickReport`: status,
+//!   iterations, solve, SQP and QP times, objective, violation, the observer's wrench, …), each
+//!   stamped at its tick.
 //!
 //! A channel is declared when its first message is written: a file lists only the channels it
 //! has messages on.
@@ -40,6 +46,9 @@ pub enum RecordError {
     /// The MCAP writer or reader.
     #[error("{0}: {1}")]
     Mcap(String, mcap::McapError),
+    /// A message that could not be written as JSON.
+    #[error("{0}: {1}")]
+    Json(String, serde_json::Error),
     /// A file that does not start as an MCAP file does.
     #[error("{0}: not an MCAP file (it does not start with the MCAP magic bytes)")]
     NotMcap(String),
@@ -61,7 +70,32 @@ enum Topic {
     Scene,
     SimObject,
     SimScene,
+    MpcPrediction,
+    MpcTicks,
 }
+
+/// The fields of a `/dcm/mpc/ticks` message: a `TickReport`'s (a test holds them to it) and
+/// the Foxglove timestamp.
+const TICK_FIELDS: [&str; 18] = [
+    "timestamp",
+    "t",
+    "segment",
+    "phase",
+    "status",
+    "solver_status",
+    "iterations",
+    "solve_ms",
+    "sqp_ms",
+    "qp_ms",
+    "convexification_ms",
+    "objective",
+    "violation",
+    "end_error",
+    "lost",
+    "handover",
+    "prediction_error",
+    "estimated_wrench",
+];
 
 impl Topic {
     fn name(self) -> &'static str {
@@ -73,6 +107,8 @@ impl Topic {
             Topic::Scene => "/dcm/scene",
             Topic::SimObject => "/dcm/sim/object",
             Topic::SimScene => "/dcm/sim/scene",
+            Topic::MpcPrediction => "/dcm/mpc/prediction",
+            Topic::MpcTicks => "/dcm/mpc/ticks",
         }
     }
 
@@ -83,7 +119,8 @@ impl Topic {
             Topic::Responses => ("dcm.planner.v1.Response", "protobuf", "protobuf"),
             Topic::Solver => ("dcm.planner.v1.SolverStatistics", "protobuf", "protobuf"),
             Topic::Object | Topic::SimObject => ("foxglove.FrameTransform", "jsonschema", "json"),
-            Topic::Scene | Topic::SimScene => ("foxglove.SceneUpdate", "jsonschema", "json"),
+            Topic::Scene | Topic::SimScene | Topic::MpcPrediction => ("foxglove.SceneUpdate", "jsonschema", "json"),
+            Topic::MpcTicks => ("dcm.mpc.Tick", "jsonschema", "json"),
         }
     }
 
@@ -93,7 +130,8 @@ impl Topic {
             Topic::Object | Topic::SimObject => {
                 json_schema(&["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"])
             }
-            Topic::Scene | Topic::SimScene => json_schema(&["deletions", "entities"]),
+            Topic::Scene | Topic::SimScene | Topic::MpcPrediction => json_schema(&["deletions", "entities"]),
+            Topic::MpcTicks => json_schema(&TICK_FIELDS),
         }
     }
 }
@@ -213,6 +251,27 @@ impl Recorder {
         Ok(())
     }
 
+    /// A simulated motion without contacts (a playback): the simulated object's frame and
+    /// outline (`/dcm/sim/*`), from `start_ns` on.
+    pub fn simulated_motion(
+        &mut self,
+        motion: &[(f64, dcm_core::Pose)],
+        start_ns: u64,
+        outline: &[dcm_core::Vec2],
+    ) -> Result<(), RecordError> {
+        let points = outline_points(outline);
+        let t0 = motion.first().map_or(0.0, |(t, _)| *t);
+        for (t, pose) in motion {
+            let time = start_ns + ((t - t0).max(0.0) * 1e9) as u64;
+            let transform = frame_transform(time, pose, "simulated_object").to_string();
+            let outline = outline_entity(time, &points, "simulated_object", rgba(0.6, 0.3, 0.8, 1.0));
+            let scene = json!({ "deletions": [], "entities": [outline] }).to_string();
+            self.write(Topic::SimObject, time, transform.as_bytes())?;
+            self.write(Topic::SimScene, time, scene.as_bytes())?;
+        }
+        Ok(())
+    }
+
     /// A plan as Foxglove messages: the object's frame and the scene at every knot, from
     /// `start_ns` on; `outline` is the object's boundary in its own frame.
     pub fn plan(&mut self, plan: &Plan, start_ns: u64, outline: &[dcm_core::Vec2]) -> Result<(), RecordError> {
@@ -255,6 +314,53 @@ impl Recorder {
             let transform = frame_transform(time, pose, "simulated_object").to_string();
             self.write(Topic::SimObject, time, transform.as_bytes())?;
             self.write(Topic::SimScene, time, scene.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// An execution under the MPC, its clock starting at `start_ns` at the plan's time `t0`:
+    /// each prediction (the predicted path of the object's centre, and its outline where the
+    /// prediction ends, in the world frame) at the tick that made it, and every tick's report.
+    pub fn mpc(
+        &mut self,
+        predictions: &[Plan],
+        ticks: &[dcm_control::TickReport],
+        start_ns: u64,
+        t0: f64,
+        outline: &[dcm_core::Vec2],
+    ) -> Result<(), RecordError> {
+        let at = |t: f64| start_ns + ((t - t0).max(0.0) * 1e9) as u64;
+        let points = outline_points(outline);
+        for prediction in predictions {
+            let (Some(first), Some(last)) = (prediction.knots.first(), prediction.knots.last()) else { continue };
+            let time = at(first.t);
+            let path: Vec<serde_json::Value> =
+                prediction.knots.iter().map(|k| json!({ "x": k.pose.x, "y": 0.0, "z": k.pose.z })).collect();
+            let colour = rgba(0.1, 0.7, 0.7, 1.0);
+            let path = entity(
+                time,
+                "mpc_prediction",
+                "world",
+                json!({ "lines": [line_strip(path, quaternion(0.0), colour.clone())] }),
+            );
+            // The outline where the prediction ends, placed there in the world frame.
+            let end = entity(
+                time,
+                "mpc_prediction_end",
+                "world",
+                json!({ "lines": [line_strip_at(&points, &last.pose, colour)] }),
+            );
+            let scene = json!({ "deletions": [], "entities": [path, end] }).to_string();
+            self.write(Topic::MpcPrediction, time, scene.as_bytes())?;
+        }
+        for tick in ticks {
+            let time = at(tick.t);
+            let mut message =
+                serde_json::to_value(tick).map_err(|e| RecordError::Json(self.path.display().to_string(), e))?;
+            if let Some(m) = message.as_object_mut() {
+                m.insert("timestamp".into(), stamp(time));
+            }
+            self.write(Topic::MpcTicks, time, message.to_string().as_bytes())?;
         }
         Ok(())
     }
@@ -397,6 +503,38 @@ fn outline_entity(
             "indices": [],
         }] }),
     )
+}
+
+/// A line strip through `points`, placed with `orientation` at the origin.
+fn line_strip(
+    points: Vec<serde_json::Value>,
+    orientation: serde_json::Value,
+    colour: serde_json::Value,
+) -> serde_json::Value {
+    line_strip_placed(points, json!({ "x": 0.0, "y": 0.0, "z": 0.0 }), orientation, colour)
+}
+
+/// The object's outline (`points`, in its frame) as a line strip placed at `pose`.
+fn line_strip_at(points: &[serde_json::Value], pose: &dcm_core::Pose, colour: serde_json::Value) -> serde_json::Value {
+    line_strip_placed(points.to_vec(), json!({ "x": pose.x, "y": 0.0, "z": pose.z }), quaternion(pose.phi), colour)
+}
+
+fn line_strip_placed(
+    points: Vec<serde_json::Value>,
+    position: serde_json::Value,
+    orientation: serde_json::Value,
+    colour: serde_json::Value,
+) -> serde_json::Value {
+    json!({
+        "type": 0,
+        "pose": { "position": position, "orientation": orientation },
+        "thickness": 0.005,
+        "scale_invariant": false,
+        "points": points,
+        "color": colour,
+        "colors": [],
+        "indices": [],
+    })
 }
 
 /// One channel of a recording, as `dcm inspect` shows it.
@@ -546,6 +684,68 @@ mod tests {
         r.trajectory(&poses, 0, &[dcm_core::Vec2::new(0.1, 0.0), dcm_core::Vec2::new(0.0, 0.1)]).expect("trajectory");
         r.finish().expect("finish");
         assert_eq!(topics(&motion), ["/dcm/object", "/dcm/scene"]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// `/dcm/mpc/ticks` declares the fields its messages have: a `TickReport`'s, and the
+    /// timestamp; the predictions and ticks land on their own channels, one message each.
+    #[test]
+    fn an_mpc_recording_has_a_message_per_prediction_and_per_tick_with_its_schema_fields() {
+        let tick = dcm_control::TickReport {
+            t: 0.1,
+            segment: 0,
+            phase: 1,
+            status: dcm_control::TickStatus::Solved,
+            solver_status: Some(dcm_core::nlp::Status::Converged),
+            iterations: 3,
+            solve_ms: 0.5,
+            sqp_ms: 0.4,
+            qp_ms: 0.3,
+            convexification_ms: 0.05,
+            objective: 1.0,
+            violation: 1e-9,
+            end_error: (0.0, 0.0),
+            lost: false,
+            handover: false,
+            prediction_error: [0.0; 3],
+            estimated_wrench: [0.0; 3],
+        };
+        let mut fields: Vec<String> = match serde_json::to_value(&tick).expect("json") {
+            serde_json::Value::Object(m) => m.keys().cloned().collect(),
+            other => panic!("{other}"),
+        };
+        fields.push("timestamp".into());
+        fields.sort();
+        let mut declared: Vec<String> = TICK_FIELDS.iter().map(|f| f.to_string()).collect();
+        declared.sort();
+        assert_eq!(fields, declared);
+
+        let dir = std::env::temp_dir().join(format!("dcm-record-mpc-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("mpc.mcap");
+        let mut r = Recorder::create_at(&path).expect("recorder");
+        let knot = |t: f64| dcm_core::plan::Knot {
+            t,
+            pose: dcm_core::Pose::new(t, 0.0, 0.0),
+            velocity: dcm_core::Twist::default(),
+            end_effectors: Vec::new(),
+        };
+        let prediction = Plan {
+            format_version: dcm_core::plan::PLAN_FORMAT_VERSION,
+            task: "test".into(),
+            object: String::new(),
+            end_effectors: Vec::new(),
+            knots: vec![knot(0.1), knot(0.2)],
+            phases: Vec::new(),
+            structure: dcm_core::Structure { rows: Vec::new() },
+            segments: Vec::new(),
+        };
+        let outline = [dcm_core::Vec2::new(0.1, 0.0), dcm_core::Vec2::new(0.0, 0.1)];
+        r.mpc(&[prediction.clone(), prediction], &[tick.clone(), tick.clone(), tick], 0, 0.0, &outline).expect("mpc");
+        r.finish().expect("finish");
+        let counts: Vec<(String, u64)> =
+            inspect(&path).expect("inspect").channels.into_iter().map(|c| (c.topic, c.messages)).collect();
+        assert_eq!(counts, [("/dcm/mpc/prediction".to_string(), 2), ("/dcm/mpc/ticks".to_string(), 3)]);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

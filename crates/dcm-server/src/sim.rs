@@ -112,6 +112,9 @@ pub struct SimOptions {
     pub control: crate::control::Control,
     /// The MPC's settings, under `control: mpc`.
     pub mpc: dcm_control::MpcSettings,
+    /// Record the plan and the simulation into this MCAP file (under the MPC also its
+    /// predictions and every tick's solve statistics, `record` module).
+    pub record: Option<std::path::PathBuf>,
 }
 
 /// The option of the first disturbance set (the one a playback refuses).
@@ -262,6 +265,11 @@ pub struct SimSummary {
     pub control: Option<String>,
     /// Under the MPC: its counts and tick times.
     pub mpc: Option<crate::control::MpcSummary>,
+    /// Under the MPC: every tick's report (status, iterations, solve, SQP and QP times, the
+    /// observer's wrench, …).
+    pub ticks: Vec<dcm_control::TickReport>,
+    /// The MCAP recording written, when asked.
+    pub recording: Option<std::path::PathBuf>,
     /// What the simulation ran with that the plan was not made for (a plan of another task
     /// simulated against this scenario's partner, goal and gravity); empty when none.
     pub warnings: Vec<String>,
@@ -361,6 +369,9 @@ fn simulate(
     let mut contacts = Vec::new();
     let mut collider_deviation = None;
     let mut mpc = None;
+    let mut ticks = Vec::new();
+    let mut predictions = Vec::new();
+    let mut executed = None;
     let (motion, peak, kept, force_rmse) = match options.mode {
         Mode::Playback => {
             let settings = PlaybackSettings {
@@ -400,13 +411,18 @@ fn simulate(
                         &settings,
                         &options.disturbances,
                         &options.mpc,
-                        None,
+                        options.record.is_some().then_some(1),
                     )?;
                     mpc = Some(run.summary);
+                    ticks = run.ticks;
+                    predictions = run.predictions;
                     run.trace
                 }
             };
             collider_deviation = Some(trace.collider_deviation);
+            if options.record.is_some() {
+                executed = Some(trace.clone());
+            }
             contacts = trace.contacts;
             (trace.motion, trace.peak_contact_force, Some(trace.contact_kept), Some(trace.force_rmse))
         }
@@ -422,6 +438,21 @@ fn simulate(
         summary.control = Some(options.control.name().into());
     }
     summary.mpc = mpc;
+    if let Some(path) = &options.record {
+        let record = |e: crate::record::RecordError| AppError::option(Field::Record, e.to_string());
+        let outline = task.object.shape.spline().sample(96);
+        let start = crate::record::now_ns();
+        let t0 = plan.span().map_or(0.0, |(s, _)| s);
+        let mut recorder = crate::record::Recorder::create_at(path).map_err(record)?;
+        recorder.plan(&plan, start, &outline).map_err(record)?;
+        match &executed {
+            Some(trace) => recorder.simulation(trace, start, &outline).map_err(record)?,
+            None => recorder.simulated_motion(&motion.trajectory, start, &outline).map_err(record)?,
+        }
+        recorder.mpc(&predictions, &ticks, start, t0, &outline).map_err(record)?;
+        summary.recording = Some(recorder.finish().map_err(record)?);
+    }
+    summary.ticks = ticks;
     Ok(summary)
 }
 
@@ -472,6 +503,8 @@ fn summarise(
         collider_deviation_m: None,
         control: None,
         mpc: None,
+        ticks: Vec::new(),
+        recording: None,
     })
 }
 
@@ -508,7 +541,11 @@ pub fn describe(s: &SimSummary) -> String {
             m.tick_p99_ms
         );
     }
-    out += &format!("\nsimulated in {:.1} ms\n", s.sim_ms);
+    out += &format!("\nsimulated in {:.1} ms", s.sim_ms);
+    if let Some(path) = &s.recording {
+        out += &format!("; recorded to {} (`dcm inspect` it, or open it in Foxglove)", path.display());
+    }
+    out.push('\n');
     out
 }
 
