@@ -292,6 +292,20 @@ fn the_mpc_brings_the_disturbed_execution_back_to_the_plan() {
     assert_eq!((messages("/dcm/mpc/ticks"), messages("/dcm/mpc/prediction")), (Some(ticks), Some(used)), "{inspected}");
     assert!(messages("/dcm/sim/object").is_some() && messages("/dcm/object").is_some(), "{inspected}");
     let _ = std::fs::remove_file(&recording);
+    // A 30 N push for 0.2 s takes the box 15 cm off the plan's path: the plan is lost, and the
+    // planner is asked for a new one from the measured state (measured: replanned at 0.62 s in
+    // 10 ms, ending 1 mm and 0.5° from the goal at 1.02 s; without replanning the MPC ends
+    // 14 cm off at the plan's end).
+    let pushed = ["--control", "mpc", "--push", "30,0.4,0.2"];
+    let replanned = run(&pushed);
+    let replans = replanned["mpc"]["replans"].as_array().expect("replans");
+    assert!(replans.iter().any(|r| r["outcome"] == "replanned"), "{replans:?}");
+    assert!(replans.iter().all(|r| r["cause"]["kind"] == "lost"), "{replans:?}");
+    let mut without = pushed.to_vec();
+    without.push("--no-replan");
+    let kept = run(&without);
+    assert!(kept["mpc"]["replans"].as_array().expect("replans").is_empty());
+    assert!(error(&replanned) < 0.05 && error(&kept) > 0.1, "replanned {} against {}", error(&replanned), error(&kept));
     for (args, expected) in [
         (vec!["--control", "mpc"], "--control: the MPC drives the hands of an execution"),
         (vec!["--mode", "execute", "--control", "mpc", "--control-rate", "0"], "--control-rate: "),

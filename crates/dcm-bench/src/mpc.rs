@@ -432,7 +432,7 @@ fn run_case(
     let started = Instant::now();
     let outcome = match mpc {
         None => execute_plan(plan, task, partner, &execute, disturbances).map(|t| (t, None)),
-        Some(settings) => execute_mpc(plan, task, partner, &execute, disturbances, settings, None)
+        Some(settings) => execute_mpc(plan, task, partner, &execute, disturbances, settings, None, true)
             .map(|r| (r.trace, Some((r.summary, solving_tick_ms(&r.ticks), r.commanded)))),
     };
     let sim_ms = started.elapsed().as_secs_f64() * 1e3;

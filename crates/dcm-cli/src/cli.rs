@@ -229,6 +229,10 @@ enum Command {
         /// Under --control mpc: the control rate (Hz).
         #[arg(long, value_name = "HZ", default_value_t = 100.0)]
         control_rate: f64,
+        /// Under --control mpc: go on with the plan when the MPC finds it lost, instead of
+        /// asking the planner for a new one from the measured state.
+        #[arg(long)]
+        no_replan: bool,
         /// Print JSON instead of a summary.
         #[arg(long)]
         json: bool,
@@ -672,6 +676,7 @@ pub fn run() -> ExitCode {
             sensor_noise,
             control,
             control_rate,
+            no_replan,
             json,
             plot,
             record,
@@ -723,6 +728,7 @@ pub fn run() -> ExitCode {
                     Err(e) => return failure(e),
                 },
                 record,
+                replan: !no_replan,
             };
             sim(&input, &options, json, plot.as_deref())
         }

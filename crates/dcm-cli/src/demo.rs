@@ -239,9 +239,17 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
             let hidden = dcm_server::sim::disturbances_of(errors, &[], None, 1);
             let open =
                 dcm_server::sim::execute_plan(&plan, &task, partner(), &execute, &hidden).map_err(|e| e.to_string())?;
-            let run =
-                dcm_server::control::execute_mpc(&plan, &task, partner(), &execute, &hidden, &mpc_settings, Some(1))
-                    .map_err(|e| e.to_string())?;
+            let run = dcm_server::control::execute_mpc(
+                &plan,
+                &task,
+                partner(),
+                &execute,
+                &hidden,
+                &mpc_settings,
+                Some(1),
+                true,
+            )
+            .map_err(|e| e.to_string())?;
             let figures = |t: &dcm_sim::ExecutionTrace| {
                 format!(
                     "ends {:.1} cm, {:.1}° off; RMSE φ {:.2}°; contact kept {:.0} %",
@@ -261,6 +269,12 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
                 run.summary.tick_p99_ms,
                 run.summary.stats.overruns
             ));
+            for r in &run.summary.replans {
+                say(format!(
+                    "  {:<20} the plan was lost at {:.2} s: {} after {:.0} ms",
+                    "", r.t, r.outcome, r.planning_ms
+                ));
+            }
             recorded.get_or_insert(run);
         }
 

@@ -7,8 +7,10 @@
 //! and updated in place (real-time iteration). Its [`Mpc::reference`] is what the hands track
 //! until the next tick. Given a plan's runs of segments
 //! (`dcm_core::transcription::solved_runs`), its window runs on across the planner's segment
-//! boundaries instead of shrinking at the end of each. It reports a plan it finds lost; asking the planner for another is the
-//! application layer's (dcm-server's) part. See `docs/mpc.md`.
+//! boundaries instead of shrinking at the end of each. It reports a plan it finds lost (the
+//! measured object too far off the plan's path, or its ticks failing in a row); asking the
+//! planner for another is the application layer's part (dcm-server's `control::Replanner`).
+//! See `docs/mpc.md`.
 
 mod mpc;
 #[cfg(test)]

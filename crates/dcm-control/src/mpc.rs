@@ -44,8 +44,11 @@ pub struct MpcSettings {
     pub deadline: f64,
     /// The largest constraint violation (max norm) of an iterate used before it has converged.
     pub max_violation: f64,
-    /// How far (m) the prediction may end from the plan at the end of its window before the
-    /// plan counts as lost.
+    /// How far (m) the measured object may be from the plan's path (`TickReport::plan_error`)
+    /// before the plan counts as lost. Not the prediction's end: on 4 intervals a phase's
+    /// prediction ends up to 22° from the plan on `unsupported_rotation_90` undisturbed, whose
+    /// execution stays within 2° of it. The bench's cases the MPC brings home stray up to
+    /// 12 cm and 11° (a push), and 3 cm and 10.5° (mass +30 %).
     pub lost_position: f64,
     /// How far (rad) in orientation, likewise.
     pub lost_angle: f64,
@@ -98,7 +101,7 @@ pub struct MpcSettings {
 
 impl Default for MpcSettings {
     /// 100 Hz; a horizon of 2 phases of 4 intervals; at most 10 iterations or 4 ms a tick, a
-    /// 5 ms deadline (half the period), a violation of 10⁻² at most; lost beyond 5 cm or 5°, or
+    /// 5 ms deadline (half the period), a violation of 10⁻² at most; lost beyond 15 cm or 15° off the plan's path, or
     /// after 10 ticks in a row that failed or overran; 0.2 s of history; the tracking and
     /// observer weights as measured on the catalogue's tasks (docs/mpc.md).
     fn default() -> Self {
@@ -111,8 +114,8 @@ impl Default for MpcSettings {
             budget: 4e-3,
             deadline: 0.005,
             max_violation: 1e-2,
-            lost_position: 0.05,
-            lost_angle: 5f64.to_radians(),
+            lost_position: 0.15,
+            lost_angle: 15f64.to_radians(),
             lost_after: 10,
             history: 0.2,
             warm_up_iterations: 50,
@@ -282,8 +285,14 @@ pub struct TickReport {
     /// How far the prediction ends from where the plan is at the end of the window solved:
     /// position (m) and angle (rad); zero when nothing was predicted.
     pub end_error: (f64, f64),
-    /// Whether the plan counts as lost after this tick: the prediction ends too far from the
-    /// plan at the window's end, or too many ticks in a row failed or overran.
+    /// How far the measured pose is from the plan's path near this time: the least position
+    /// (m) and, separately, the least angle (rad) distance to the plan's knots within
+    /// [`PLAN_TIME_SLACK`] of the tick (the MPC retimes phases, so the plan at the same instant
+    /// is not where it should be).
+    pub plan_error: (f64, f64),
+    /// Whether the plan counts as lost after this tick: the measured pose is more than
+    /// `lost_position` or `lost_angle` off the plan's path (`plan_error`), or `lost_after`
+    /// ticks in a row failed or overran.
     pub lost: bool,
     /// Whether this tick handed over to the next phase or segment.
     pub handover: bool,
@@ -715,6 +724,7 @@ impl Mpc {
             objective: 0.0,
             violation: 0.0,
             end_error: (0.0, 0.0),
+            plan_error: (0.0, 0.0),
             lost: false,
             handover: false,
             prediction_error: [0.0; 3],
@@ -725,6 +735,7 @@ impl Mpc {
             return Ok(idle_report(self, last_stage, TickStatus::Done));
         }
         let started = Instant::now();
+        let plan_error = off_plan(&self.plan, t, measured.pose);
         if let Some(w) = hands
             && w.iter().any(|v| !v.is_finite())
         {
@@ -810,6 +821,7 @@ impl Mpc {
             objective: r.objective,
             violation: r.kkt.primal,
             end_error: (0.0, 0.0),
+            plan_error,
             lost: false,
             handover: false,
             prediction_error,
@@ -858,14 +870,36 @@ impl Mpc {
             self.failures_in_a_row += 1;
         }
         report.lost = self.failures_in_a_row >= self.settings.lost_after
-            || report.end_error.0 > self.settings.lost_position
-            || report.end_error.1 > self.settings.lost_angle;
+            || report.plan_error.0 > self.settings.lost_position
+            || report.plan_error.1 > self.settings.lost_angle;
         if report.lost {
             self.stats.lost += 1;
         }
         report.solve_ms = started.elapsed().as_secs_f64() * 1e3;
         Ok(report)
     }
+}
+
+/// How far a tick may be from a plan's knot in time for the knot to count in its
+/// `plan_error` (s).
+pub const PLAN_TIME_SLACK: f64 = 0.25;
+
+/// The least position and the least angle distance from `pose` to `plan`'s knots within
+/// [`PLAN_TIME_SLACK`] of `t` (to its first or last knot where none are).
+fn off_plan(plan: &Plan, t: f64, pose: Pose) -> (f64, f64) {
+    let distance = |p: &Pose| ((p.x - pose.x).hypot(p.z - pose.z), (p.phi - pose.phi).abs());
+    let near = plan.knots.iter().filter(|k| (k.t - t).abs() <= PLAN_TIME_SLACK);
+    let (mut position, mut angle) = (f64::INFINITY, f64::INFINITY);
+    for k in near {
+        let (dp, da) = distance(&k.pose);
+        position = position.min(dp);
+        angle = angle.min(da);
+    }
+    if position.is_finite() {
+        return (position, angle);
+    }
+    let nearest = if plan.knots.first().is_some_and(|k| t < k.t) { plan.knots.first() } else { plan.knots.last() };
+    nearest.map_or((0.0, 0.0), |k| distance(&k.pose))
 }
 
 /// The plan's state for each knot but the first of `segment` (a stage whose phases the plan has

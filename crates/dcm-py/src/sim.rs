@@ -136,8 +136,9 @@ impl PySimTrace {
     }
 
     /// Under the MPC: its settings, counts (`ticks`, `solved`, `iterated`, `failed`,
-    /// `overruns`, `handovers`, `lost`) and tick times (`tick_p50_ms`, `tick_p99_ms`, …) as
-    /// `dcm sim --json` has them under `mpc`; `None` otherwise.
+    /// `overruns`, `handovers`, `lost`), tick times (`tick_p50_ms`, `tick_p99_ms`, …) and the
+    /// replans asked for when the plan was lost (`replans`), as `dcm sim --json` has them under
+    /// `mpc`; `None` otherwise.
     #[getter]
     fn mpc<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
         self.mpc.as_ref().map(|text| py.import("json")?.call_method1("loads", (text.as_str(),))).transpose()
@@ -338,10 +339,17 @@ pub fn sim_execute(
             dcm_server::control::Control::OpenLoop => {
                 dcm_server::sim::execute_plan(&plan, &task, partner, &settings, &disturbances).map(|t| (t, None))
             }
-            dcm_server::control::Control::Mpc => {
-                dcm_server::control::execute_mpc(&plan, &task, partner, &settings, &disturbances, &mpc_settings, None)
-                    .map(|run| (run.trace, serde_json::to_string(&run.summary).ok()))
-            }
+            dcm_server::control::Control::Mpc => dcm_server::control::execute_mpc(
+                &plan,
+                &task,
+                partner,
+                &settings,
+                &disturbances,
+                &mpc_settings,
+                None,
+                true,
+            )
+            .map(|run| (run.trace, serde_json::to_string(&run.summary).ok())),
         })
         .map_err(|e| app_error(py, &e))?;
     Ok(PySimTrace {

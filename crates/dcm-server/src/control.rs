@@ -4,8 +4,9 @@
 
 pub use dcm_control::{Mpc, MpcSettings, MpcStats, StageSummary, TickReport, TickStatus};
 use dcm_core::nlp::{Method, Settings};
-use dcm_core::transcription::solved_runs;
+use dcm_core::transcription::{SegmentStart, solved_runs};
 use dcm_core::{Plan, Task};
+use dcm_search::{PlanStatus, Planner, PlannerSettings};
 use dcm_sim::{
     Disturbances, ExecuteSettings, ExecutionTrace, HandCommand, HandController, PlanTracker, Sensors, SimError,
     SimPartner,
@@ -85,6 +86,119 @@ pub struct MpcController<'a> {
     commanded: Vec<CommandedContacts>,
     record_every: f64,
     next_record: f64,
+    /// Who is asked for another plan when the MPC finds its plan lost (none: it goes on).
+    replanner: Option<Box<dyn Replanner + 'a>>,
+    replans: Vec<ReplanRecord>,
+    /// The plan in execution when the controller replanned (the MPC runs over it).
+    replanned: Option<Plan>,
+    /// The counts of the MPCs replaced by a replan.
+    earlier_stats: MpcStats,
+}
+
+/// How long after a replan (or a refused one) the controller waits before asking again (s):
+/// the new plan's first ticks start off it by as much as made the old one lost.
+pub const REPLAN_COOLDOWN: f64 = 0.5;
+/// At most this many replans in one execution (not counting those put off while a hand was
+/// not holding).
+pub const MAX_REPLANS: usize = 5;
+/// A [`ReplanRecord::outcome`]: put off, a hand was not holding the object.
+const NOT_HOLDING: &str = "a hand not holding";
+
+/// Why the robot's side asks the planner for another plan.
+#[derive(Clone, Debug, Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum ReplanCause {
+    /// The MPC found the plan lost (`TickReport::lost`): the object this far off the plan's
+    /// path (m, rad), or its ticks failing in a row.
+    Lost {
+        /// Position (m).
+        position_error: f64,
+        /// Orientation (rad).
+        angle_error: f64,
+    },
+    /// The partner's parameters are believed to have changed, from `at` on (what an intention
+    /// estimator reports).
+    Partner {
+        /// The partner from then on.
+        partner: dcm_core::PartnerParams,
+    },
+}
+
+/// A request for another plan, from where the object and the hands are now.
+#[derive(Clone, Debug)]
+pub struct ReplanRequest {
+    /// Task time (s): the new plan starts then.
+    pub at: f64,
+    /// The measured object and the hands as they hold it.
+    pub start: SegmentStart,
+    /// Why.
+    pub cause: ReplanCause,
+}
+
+/// Who plans again for the robot's side (the application layer asks dcm-search; dcm-control
+/// only reports a lost plan).
+pub trait Replanner {
+    /// A plan from `request.start` at `request.at` (its times from then on) to the task's goal
+    /// then, or `None` where the planner finds none (the caller goes on with the plan it has).
+    fn replan(&mut self, request: &ReplanRequest) -> Result<Option<Plan>, AppError>;
+}
+
+/// The bilevel planner, asked in-process: a new structure from the measured state.
+pub struct PlannerReplanner {
+    task: Task,
+    settings: PlannerSettings,
+}
+
+impl PlannerReplanner {
+    /// The planner for `task` with its own settings (`PlannerSettings::for_task`).
+    pub fn new(task: &Task) -> Self {
+        Self { task: task.clone(), settings: PlannerSettings::for_task(task) }
+    }
+}
+
+impl Replanner for PlannerReplanner {
+    fn replan(&mut self, request: &ReplanRequest) -> Result<Option<Plan>, AppError> {
+        if let ReplanCause::Partner { partner } = &request.cause {
+            match &mut self.task.partner {
+                Some(p) => {
+                    p.switches.retain(|(t, _)| *t < request.at);
+                    p.switches.push((request.at, *partner));
+                }
+                None => self.task.partner = Some(dcm_core::Partner { initial: *partner, switches: Vec::new() }),
+            }
+        }
+        let planner = Planner::new(&self.task, self.settings.clone())
+            .map_err(|e| AppError::Task(format!("{}: cannot replan: {e}", self.task.full_name())))?;
+        let outcome = planner.plan_from(&request.start, request.at, self.task.goal_at(request.at), &mut |_, _| {});
+        // The leg's times start at zero: moved to start at `at`, in the task's time.
+        Ok(match (outcome.status, outcome.plan) {
+            (PlanStatus::Ok, Some(plan)) => {
+                let start = plan.span().map_or(request.at, |(s, _)| s);
+                Some(plan.from_knot(0, request.at - start))
+            }
+            _ => None,
+        })
+    }
+}
+
+/// A replan the controller asked for, and what came of it.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReplanRecord {
+    /// When (s).
+    pub t: f64,
+    /// Why.
+    pub cause: ReplanCause,
+    /// `replanned`, `no plan` (the planner found none: the old plan goes on), `refused: …`
+    /// (the planner or the MPC refused the request, why), or `a hand not holding` (a regrasp
+    /// under way: the planner starts from hands that hold; asked again after the cooldown).
+    pub outcome: String,
+    /// Wall time of the planner and of setting the MPC up on the new plan (ms); the simulation
+    /// waits for it.
+    pub planning_ms: f64,
+    /// The new plan's segments and duration (s), when there is one.
+    pub segments: usize,
+    /// Its duration (s).
+    pub duration: f64,
 }
 
 /// The contacts the hands were told to make at one instant: the reference the tracker had then
@@ -133,7 +247,89 @@ impl<'a> MpcController<'a> {
             commanded: Vec::new(),
             record_every: execute.record_every,
             next_record: next_tick,
+            replanner: None,
+            replans: Vec::new(),
+            replanned: None,
+            earlier_stats: MpcStats::default(),
         })
+    }
+
+    /// Asks `replanner` for another plan whenever the MPC finds its plan lost (at most every
+    /// [`REPLAN_COOLDOWN`], [`MAX_REPLANS`] times).
+    pub fn replan_with(&mut self, replanner: Box<dyn Replanner + 'a>) {
+        self.replanner = Some(replanner);
+    }
+
+    /// The replans asked for so far.
+    pub fn replans(&self) -> &[ReplanRecord] {
+        &self.replans
+    }
+
+    /// Asks the replanner (if any) for a plan from the measured `object` at `t`, the hands as
+    /// the reference holds them; on a plan, the MPC is set up on it and its reference tracked.
+    /// What came of it is recorded ([`MpcController::replans`]).
+    pub fn replan(&mut self, t: f64, object: dcm_core::State, cause: ReplanCause) -> Result<(), SimError> {
+        let Some(replanner) = self.replanner.as_mut() else { return Ok(()) };
+        let started = std::time::Instant::now();
+        let mut record = ReplanRecord {
+            t,
+            cause: cause.clone(),
+            outcome: String::new(),
+            planning_ms: 0.0,
+            segments: 0,
+            duration: 0.0,
+        };
+        let reference = self.tracker.reference();
+        let hands = reference.span().and_then(|(a, b)| reference.at(t.clamp(a, b)).ok());
+        let Some(hands) = hands.filter(|h| h.in_contact.iter().all(|c| *c)) else {
+            record.outcome = NOT_HOLDING.into();
+            self.replans.push(record);
+            return Ok(());
+        };
+        // The hands where the reference holds the object, moved with the measured object.
+        let end_effectors = hands
+            .object_frame_positions
+            .iter()
+            .map(|q| dcm_core::transcription::EndEffectorStart::Contact { beta: q.z.atan2(q.x) })
+            .collect();
+        let request = ReplanRequest { at: t, start: SegmentStart { state: object, end_effectors }, cause };
+        match replanner.replan(&request) {
+            Ok(Some(plan)) => match self.take_plan(plan, t) {
+                Ok((segments, duration)) => {
+                    (record.outcome, record.segments, record.duration) = ("replanned".into(), segments, duration);
+                }
+                Err(e) => record.outcome = format!("refused: {e}"),
+            },
+            Ok(None) => record.outcome = "no plan".into(),
+            Err(e) => record.outcome = format!("refused: {e}"),
+        }
+        record.planning_ms = started.elapsed().as_secs_f64() * 1e3;
+        self.replans.push(record);
+        Ok(())
+    }
+
+    /// Sets the MPC up on `plan` from `t` and tracks its reference; its segments and duration.
+    fn take_plan(&mut self, plan: Plan, t: f64) -> Result<(usize, f64), AppError> {
+        let segments = solved_runs(self.task, &plan).map_err(|e| {
+            AppError::Task(format!("{}: the MPC cannot re-solve the new plan: {e}", self.task.full_name()))
+        })?;
+        if segments.is_empty() {
+            return Err(AppError::Task("the new plan has no solved segment".into()));
+        }
+        let mpc = Mpc::new(&plan, &segments, self.mpc.settings().clone(), &mpc_solver_settings()).map_err(mpc_error)?;
+        let reference = self
+            .tracker
+            .reference()
+            .spliced(t, plan.clone())
+            .map_err(|e| AppError::Simulation(format!("the new plan cannot follow the reference: {e}")))?;
+        self.tracker.set_reference(reference, t).map_err(|e| AppError::Simulation(e.to_string()))?;
+        let stats = self.mpc.stats().clone();
+        self.earlier_stats = add_stats(&self.earlier_stats, &stats);
+        self.mpc = mpc;
+        self.holding = false;
+        let summary = (plan.segments.len(), plan.span().map_or(0.0, |(a, b)| b - a));
+        self.replanned = Some(plan);
+        Ok(summary)
     }
 
     /// Keeps every `every`-th used tick's prediction ([`MpcController::predictions`]).
@@ -151,9 +347,9 @@ impl<'a> MpcController<'a> {
         &self.predictions
     }
 
-    /// The MPC's counts.
-    pub fn stats(&self) -> &MpcStats {
-        self.mpc.stats()
+    /// The MPC's counts (over every plan it ran on, when it replanned).
+    pub fn stats(&self) -> MpcStats {
+        add_stats(&self.earlier_stats, self.mpc.stats())
     }
 
     /// The MPC's stages as they were set up.
@@ -224,8 +420,17 @@ impl HandController for MpcController<'_> {
                 }
                 self.used += 1;
             }
+            let lost = report
+                .lost
+                .then_some(ReplanCause::Lost { position_error: report.plan_error.0, angle_error: report.plan_error.1 });
             self.ticks.push(report);
             self.next_tick += self.mpc.settings().period;
+            if let Some(cause) = lost
+                && self.replans.iter().filter(|r| r.outcome != NOT_HOLDING).count() < MAX_REPLANS
+                && self.replans.last().is_none_or(|r| sensors.t - r.t >= REPLAN_COOLDOWN)
+            {
+                self.replan(sensors.t, sensors.object, cause)?;
+            }
             if self.mpc.is_done() && !self.holding {
                 self.hold_at_end(sensors.t)?;
             }
@@ -240,6 +445,23 @@ impl HandController for MpcController<'_> {
             self.next_record += self.record_every;
         }
         self.tracker.command(sensors)
+    }
+
+    fn end(&self) -> Option<f64> {
+        self.replanned.as_ref().and_then(|p| p.span()).map(|(_, end)| end)
+    }
+}
+
+/// Two runs' counts together.
+fn add_stats(a: &MpcStats, b: &MpcStats) -> MpcStats {
+    MpcStats {
+        ticks: a.ticks + b.ticks,
+        solved: a.solved + b.solved,
+        iterated: a.iterated + b.iterated,
+        failed: a.failed + b.failed,
+        overruns: a.overruns + b.overruns,
+        handovers: a.handovers + b.handovers,
+        lost: a.lost + b.lost,
     }
 }
 
@@ -285,6 +507,8 @@ pub struct MpcSummary {
     pub tick_max_ms: f64,
     /// Median SQP iterations of a tick.
     pub tick_iterations_p50: f64,
+    /// The replans asked for when the plan was lost, and what came of each.
+    pub replans: Vec<ReplanRecord>,
 }
 
 impl MpcSummary {
@@ -302,6 +526,7 @@ impl MpcSummary {
             tick_p99_ms: p99,
             tick_max_ms: ms.last().copied().unwrap_or(0.0),
             tick_iterations_p50: iterations.get(iterations.len() / 2).copied().unwrap_or(0.0),
+            replans: Vec::new(),
         }
     }
 }
@@ -320,11 +545,15 @@ pub struct MpcRun {
     pub stages: Vec<StageSummary>,
     /// What the hands were told to touch, every recording interval.
     pub commanded: Vec<CommandedContacts>,
+    /// The last plan the controller replanned to, when it did (the execution ran to its end).
+    pub replanned: Option<Plan>,
 }
 
 /// Executes `plan` for `task` under the MPC (re-solving the plan's solved segments), in
 /// dcm-sim's closed loop, the world made from the task's model as `disturbances` change it;
-/// `predictions_every` keeps every so many used ticks' predictions.
+/// `predictions_every` keeps every so many used ticks' predictions; with `replan`, the bilevel
+/// planner is asked for a new plan from the measured state when the MPC finds the plan lost
+/// ([`PlannerReplanner`]), and the execution runs on to the new plan's end.
 #[allow(clippy::too_many_arguments)]
 pub fn execute_mpc(
     plan: &Plan,
@@ -334,16 +563,21 @@ pub fn execute_mpc(
     disturbances: &Disturbances,
     settings: &MpcSettings,
     predictions_every: Option<usize>,
+    replan: bool,
 ) -> Result<MpcRun, AppError> {
     crate::sim::check_disturbances(disturbances)?;
     let mut controller = MpcController::new(plan, task, execute, settings.clone())?;
+    if replan {
+        controller.replan_with(Box::new(PlannerReplanner::new(task)));
+    }
     if let Some(every) = predictions_every {
         controller.record_predictions(every);
     }
     let gravity = task.gravity.acceleration();
     let trace = dcm_sim::run_closed_loop(plan, &task.object, gravity, partner, execute, &mut controller, disturbances)
         .map_err(|e| AppError::Simulation(e.to_string()))?;
-    let summary = MpcSummary::of(settings, controller.stats(), controller.ticks());
+    let mut summary = MpcSummary::of(settings, &controller.stats(), controller.ticks());
+    summary.replans = controller.replans.clone();
     let stages = controller.stages();
     Ok(MpcRun {
         trace,
@@ -352,6 +586,7 @@ pub fn execute_mpc(
         predictions: controller.predictions,
         stages,
         commanded: controller.commanded,
+        replanned: controller.replanned,
     })
 }
 

@@ -76,7 +76,7 @@ enum Topic {
 
 /// The fields of a `/dcm/mpc/ticks` message: a `TickReport`'s (a test holds them to it) and
 /// the Foxglove timestamp.
-const TICK_FIELDS: [&str; 18] = [
+const TICK_FIELDS: [&str; 19] = [
     "timestamp",
     "t",
     "segment",
@@ -91,6 +91,7 @@ const TICK_FIELDS: [&str; 18] = [
     "objective",
     "violation",
     "end_error",
+    "plan_error",
     "lost",
     "handover",
     "prediction_error",
@@ -705,6 +706,7 @@ mod tests {
             objective: 1.0,
             violation: 1e-9,
             end_error: (0.0, 0.0),
+            plan_error: (0.0, 0.0),
             lost: false,
             handover: false,
             prediction_error: [0.0; 3],

@@ -112,6 +112,9 @@ pub struct SimOptions {
     pub control: crate::control::Control,
     /// The MPC's settings, under `control: mpc`.
     pub mpc: dcm_control::MpcSettings,
+    /// Under the MPC: ask the bilevel planner for a new plan from the measured state when the
+    /// MPC finds the plan lost (the execution then runs to the new plan's end).
+    pub replan: bool,
     /// Record the plan and the simulation into this MCAP file (under the MPC also its
     /// predictions and every tick's solve statistics, `record` module).
     pub record: Option<std::path::PathBuf>,
@@ -243,7 +246,8 @@ pub struct SimSummary {
     pub peak_contact_force: f64,
     /// Largest planned contact force (N).
     pub planned_peak_contact_force: f64,
-    /// Final pose error.
+    /// Final pose error: against the plan's last pose at its end; under an MPC that replanned,
+    /// against the new plan's last pose where the execution ended (after it).
     pub final_pose_error: PoseError,
     /// Execution only: fraction of the planned contact time with a measured contact.
     pub contact_kept: Option<f64>,
@@ -372,6 +376,8 @@ fn simulate(
     let mut ticks = Vec::new();
     let mut predictions = Vec::new();
     let mut executed = None;
+    let mut replanned_end = None;
+    let mut final_state = None;
     let (motion, peak, kept, force_rmse) = match options.mode {
         Mode::Playback => {
             let settings = PlaybackSettings {
@@ -412,14 +418,18 @@ fn simulate(
                         &options.disturbances,
                         &options.mpc,
                         options.record.is_some().then_some(1),
+                        options.replan,
                     )?;
                     mpc = Some(run.summary);
                     ticks = run.ticks;
                     predictions = run.predictions;
+                    // Replanned: the execution ran to the new plan's end, and is judged there.
+                    replanned_end = run.replanned.as_ref().and_then(|p| p.knots.last()).map(|k| k.pose);
                     run.trace
                 }
             };
             collider_deviation = Some(trace.collider_deviation);
+            final_state = Some(trace.touch.final_state);
             if options.record.is_some() {
                 executed = Some(trace.clone());
             }
@@ -438,6 +448,11 @@ fn simulate(
         summary.control = Some(options.control.name().into());
     }
     summary.mpc = mpc;
+    if let (Some(end), Some(state)) = (replanned_end, final_state) {
+        let p = state.pose;
+        summary.final_pose_error =
+            PoseError { position: (p.x - end.x).hypot(p.z - end.z), angle_deg: (p.phi - end.phi).abs().to_degrees() };
+    }
     if let Some(path) = &options.record {
         let record = |e: crate::record::RecordError| AppError::option(Field::Record, e.to_string());
         let outline = task.object.shape.spline().sample(96);
@@ -540,6 +555,12 @@ pub fn describe(s: &SimSummary) -> String {
             m.tick_p50_ms,
             m.tick_p99_ms
         );
+        for r in &m.replans {
+            out += &format!("\n  the plan was lost at {:.2} s: {} after {:.0} ms", r.t, r.outcome, r.planning_ms);
+            if r.segments > 0 {
+                out += &format!(" ({} segments, {:.2} s)", r.segments, r.duration);
+            }
+        }
     }
     out += &format!("\nsimulated in {:.1} ms", s.sim_ms);
     if let Some(path) = &s.recording {

@@ -28,7 +28,17 @@ pub struct Sensors {
 pub trait HandController {
     /// The hands' commands for the step from `sensors.t` (one per hand, world frame).
     fn command(&mut self, sensors: &Sensors) -> Result<Vec<HandCommand>, SimError>;
+
+    /// When what the controller executes ends (s), if it is no longer the plan it was given: a
+    /// controller that replanned. The loop then runs on to it, and the settling after it (at
+    /// most [`MAX_EXTENSION`] past the plan's end).
+    fn end(&self) -> Option<f64> {
+        None
+    }
 }
+
+/// How far a controller's [`HandController::end`] may take a closed loop past its plan's end (s).
+pub const MAX_EXTENSION: f64 = 600.0;
 
 /// A push on the object at its centre of mass, in the world frame.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -226,12 +236,14 @@ pub fn run_closed_loop(
         vec![std::collections::VecDeque::with_capacity(window + 1); k];
     let mut recent_sum = vec![Vec2::default(); k];
     let mut peak_step = 0.0f64;
-    for step in 0..=steps + settle_steps {
+    let mut last_step = steps + settle_steps;
+    let most_steps = last_step + (MAX_EXTENSION / dt).round() as usize;
+    for step in 0.. {
         let t = t0 + step as f64 * dt;
         // The knots are all observed by the plan's end; the trajectory goes on through the
         // settling.
         recorder.observe(t, dt, world.pose());
-        if step == steps + settle_steps {
+        if step >= last_step {
             break;
         }
         let mut sensors = Sensors {
@@ -244,6 +256,12 @@ pub fn run_closed_loop(
             noise.read(&mut sensors);
         }
         let commands = controller.command(&sensors)?;
+        if let Some(end) = controller.end()
+            && end.is_finite()
+        {
+            let until = (((end - t0) / dt).round().max(0.0) as usize).saturating_add(settle_steps);
+            last_step = last_step.max(until.min(most_steps));
+        }
         if commands.len() != k {
             return Err(SimError::Setting {
                 field: "controller",
