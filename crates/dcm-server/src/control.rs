@@ -597,3 +597,56 @@ fn mpc_error(e: dcm_control::MpcError) -> AppError {
         other => AppError::Simulation(other.to_string()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use dcm_core::Scenario;
+    use dcm_core::transcription::EndEffectorStart;
+
+    use super::*;
+
+    /// The bilevel planner asked from a state in the middle of a task: the plan it gives starts
+    /// there and then (task time), from the state asked, and ends at the goal; a partner who
+    /// changed is the partner from then on (the task's switches replaced after `at`).
+    #[test]
+    fn the_planner_replans_from_the_state_and_time_it_is_asked_at() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../examples/scenarios/dyadic_translate_rotate.toml");
+        let scenario = Scenario::load(&path).expect("scenario");
+        let task = scenario.base().clone();
+        let mut replanner = PlannerReplanner::new(&task);
+        let planner = Planner::new(&task, PlannerSettings::for_task(&task)).expect("planner");
+        let mut start = planner.start();
+        // Displaced and turned a little from where the task starts, the hands where they were.
+        start.state.pose.x += 0.05;
+        start.state.pose.phi += 0.1;
+        assert!(start.end_effectors.iter().all(|e| matches!(e, EndEffectorStart::Contact { .. })));
+        let goal = task.goal_at(0.7);
+        for cause in [
+            ReplanCause::Lost { position_error: 0.2, angle_error: 0.0 },
+            ReplanCause::Partner {
+                partner: dcm_core::PartnerParams {
+                    stiffness: [60.0, 60.0, 6.0],
+                    ..task.partner.as_ref().expect("a partner").initial
+                },
+            },
+        ] {
+            let request = ReplanRequest { at: 0.7, start: start.clone(), cause: cause.clone() };
+            let plan = replanner.replan(&request).expect("no error").expect("a plan");
+            let (first, last) = (plan.knots.first().expect("knots"), plan.knots.last().expect("knots"));
+            assert!((first.t - 0.7).abs() < 1e-9, "{cause:?}: starts at {}", first.t);
+            assert!(
+                (first.pose.x - start.state.pose.x).abs() < 1e-6
+                    && (first.pose.phi - start.state.pose.phi).abs() < 1e-6
+            );
+            assert!(
+                (last.pose.x - goal.x).hypot(last.pose.z - goal.z) < 0.05
+                    && (last.pose.phi - goal.phi).abs() < 5f64.to_radians(),
+                "{cause:?}: ends at {:?}, the goal {goal:?}",
+                last.pose
+            );
+        }
+        let partner = replanner.task.partner.as_ref().expect("a partner");
+        assert_eq!(partner.switches.last().map(|(t, p)| (*t, p.stiffness)), Some((0.7, [60.0, 60.0, 6.0])));
+    }
+}
