@@ -1,17 +1,18 @@
 //! `dcm demo`: the whole service in one run. A daemon starts in this process (recording to
 //! MCAP), catalogue plans are requested from it with their segments shown as they stream in,
-//! then a task whose partner changes their mind: planned, executed in dcm-sim against a
-//! simulated partner whose goal switches mid-run, replanned through the daemon at the switch,
-//! and the plan that results executed; then executed again, open loop and under the hybrid MPC,
-//! as modelled and with the object's mass, friction or the partner's gains other than the
-//! model's (hidden from the controllers), the figures side by side; the plan is drawn and the
-//! simulated motion (with the MPC's predictions and ticks) recorded.
+//! then a task whose partner changes their mind: planned, executed under the hybrid MPC in
+//! dcm-sim against a simulated partner whose goal switches mid-run (hidden from the MPC's
+//! model), replanned through the daemon at the switch, and the plan that results executed
+//! under the MPC; then open loop beside the MPC, as modelled and with the object's mass,
+//! friction or the partner's gains other than the model's (hidden from both controllers), the
+//! figures side by side. The plan is drawn and its execution under the MPC (with the MPC's
+//! predictions and ticks) recorded.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use dcm_core::{Plan, Scenario};
-use dcm_sim::{ExecuteSettings, SimPartner};
+use dcm_sim::SimPartner;
 
 use dcm_server::daemon::protocol::{pb, status_name};
 use dcm_server::daemon::{Client, InProcess, ServeOptions};
@@ -172,20 +173,27 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
         partner.switches.push((at, partner_after));
         say(format!("plan {}, φ = {:.0}°", options.switching.display(), task.goal.pose.phi.to_degrees()));
         let (first, first_plan) = ask(&client, pb::request::Kind::Plan(plan_request(&options.switching)?), say)?;
-        let gravity = task.gravity.acceleration();
-        let settings = ExecuteSettings::default();
-        let before = dcm_sim::execute(
+        // Executed under the hybrid MPC, whose model is the task the plan was made for: the
+        // partner's switch is the simulated partner's, hidden from the robot.
+        let execute = dcm_server::sim::execution_settings_for(&task);
+        let mpc_settings = dcm_server::control::mpc_settings(100.0).map_err(|e| e.to_string())?;
+        let partner = || task.partner.clone().map(SimPartner::new);
+        let before = dcm_server::control::execute_mpc(
             &first_plan.up_to_segment_end_after(at),
-            &task.object,
-            gravity,
-            task.partner.clone().map(SimPartner::new),
-            &settings,
+            scenario.base(),
+            partner(),
+            &execute,
+            &Default::default(),
+            &mpc_settings,
+            None,
+            false,
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| e.to_string())?
+        .trace;
         let at_switch =
             before.motion.trajectory.iter().rev().find(|(t, _)| *t <= at).map(|(_, p)| *p).unwrap_or_default();
         say(format!(
-            "execute in dcm-sim: at t = {at:.1} s the partner switches to φ = {:.0}° (the object at φ = {:.1}°); replan through the daemon",
+            "execute under the hybrid MPC in dcm-sim, the partner's change of mind hidden from it: at t = {at:.1} s the partner switches to φ = {:.0}° (the object at φ = {:.1}°); replan through the daemon",
             new_goal.phi.to_degrees(),
             at_switch.phi.to_degrees()
         ));
@@ -207,29 +215,10 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
             ..Default::default()
         });
         let (_, plan) = ask(&client, replan, say)?;
-        let trace =
-            dcm_sim::execute(&plan, &task.object, gravity, task.partner.clone().map(SimPartner::new), &settings)
-                .map_err(|e| e.to_string())?;
-        let end = trace.motion.trajectory.last().map(|(_, p)| *p).unwrap_or_default();
-        say(format!(
-            "executed the replanned plan ({:.1} s) with impedance hands and real contacts: RMSE x {:.1} mm, z {:.1} mm, φ {:.2}°; contact kept {:.0} %; peak contact force {:.1} N; ends at φ = {:.1}° (goal {:.0}°)",
-            plan.span().map_or(0.0, |(a, b)| b - a),
-            trace.motion.rmse.x * 1e3,
-            trace.motion.rmse.z * 1e3,
-            trace.motion.rmse.phi_deg,
-            trace.contact_kept * 100.0,
-            trace.peak_contact_force,
-            end.phi.to_degrees(),
-            new_goal.phi.to_degrees()
-        ));
 
-        // The same plan under the hybrid MPC beside open loop, in the world as modelled and in
+        // The replanned plan, open loop and under the MPC, in the world as modelled and in
         // worlds the model gets wrong (hidden from both controllers; the plan is not changed).
-        say("execute it again, open loop and under the hybrid MPC at 100 Hz, with the world as modelled and as it is not (hidden from the controllers; the plan unchanged):".into());
-        let execute = dcm_server::sim::execution_settings_for(&task);
-        let mpc_settings = dcm_server::control::mpc_settings(100.0).map_err(|e| e.to_string())?;
-        let partner = || task.partner.clone().map(SimPartner::new);
-        let mut recorded = None;
+        let mut runs = Vec::new();
         for (name, errors) in [
             ("as modelled", [0.0; 4]),
             ("mass +30 %", [0.3, 0.0, 0.0, 0.0]),
@@ -250,16 +239,33 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
                 true,
             )
             .map_err(|e| e.to_string())?;
-            let figures = |t: &dcm_sim::ExecutionTrace| {
-                format!(
-                    "ends {:.1} cm, {:.1}° off; RMSE φ {:.2}°; contact kept {:.0} %",
-                    t.motion.final_error.0 * 1e2,
-                    t.motion.final_error.1.abs(),
-                    t.motion.rmse.phi_deg,
-                    t.contact_kept * 100.0
-                )
-            };
-            say(format!("  {name:<20} open loop: {}", figures(&open)));
+            runs.push((name, open, run));
+        }
+        let trace = &runs[0].2.trace;
+        let end = trace.touch.final_state.pose;
+        say(format!(
+            "executed the replanned plan ({:.1} s) under the hybrid MPC at 100 Hz, with impedance hands and real contacts: RMSE x {:.1} mm, z {:.1} mm, φ {:.2}°; contact kept {:.0} %; peak contact force {:.1} N; ends at φ = {:.1}° (goal {:.0}°)",
+            plan.span().map_or(0.0, |(a, b)| b - a),
+            trace.motion.rmse.x * 1e3,
+            trace.motion.rmse.z * 1e3,
+            trace.motion.rmse.phi_deg,
+            trace.contact_kept * 100.0,
+            trace.peak_contact_force,
+            end.phi.to_degrees(),
+            new_goal.phi.to_degrees()
+        ));
+        say("the same plan open loop and under the MPC, with the world as modelled and as it is not (hidden from the controllers; the plan unchanged):".into());
+        let figures = |t: &dcm_sim::ExecutionTrace| {
+            format!(
+                "ends {:.1} cm, {:.1}° off; RMSE φ {:.2}°; contact kept {:.0} %",
+                t.motion.final_error.0 * 1e2,
+                t.motion.final_error.1.abs(),
+                t.motion.rmse.phi_deg,
+                t.contact_kept * 100.0
+            )
+        };
+        for (name, open, run) in &runs {
+            say(format!("  {name:<20} open loop: {}", figures(open)));
             say(format!(
                 "  {:<20} MPC:       {}; {} ticks, p50 {:.2} ms, p99 {:.2} ms, {} overran",
                 "",
@@ -275,8 +281,8 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
                     "", r.t, r.outcome, r.planning_ms
                 ));
             }
-            recorded.get_or_insert(run);
         }
+        let recorded = runs.first().map(|(_, _, run)| run);
 
         let plot = options.out.join("replanned_plan.png");
         crate::plot::hybrid_plan(&plan, &task.object, &plot)?;
@@ -288,7 +294,7 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
         // The plan, and its execution under the MPC as modelled: the motion, the predictions
         // and the ticks (as `dcm sim --control mpc --record` writes them).
         recorder.plan(&plan, start, &outline).map_err(|e| e.to_string())?;
-        if let Some(run) = &recorded {
+        if let Some(run) = recorded {
             let t0 = plan.span().map_or(0.0, |(s, _)| s);
             recorder.simulation(&run.trace, start, &outline).map_err(|e| e.to_string())?;
             recorder.mpc(&run.predictions, &run.ticks, start, t0, &outline).map_err(|e| e.to_string())?;
