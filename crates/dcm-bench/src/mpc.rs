@@ -365,6 +365,8 @@ fn contact_gaps(
     interval: f64,
 ) -> ContactGaps {
     let Some((start, end)) = plan.span() else { return ContactGaps::default() };
+    // A controller that replanned ran past the plan's end, telling the hands what to touch.
+    let end = commanded.and_then(|c| c.last()).map_or(end, |last| end.max(last.t));
     let hands = plan.end_effectors.len();
     // What the hands were told at t: the controller's reference as last recorded by then (its
     // instants are the trace's), or the plan.
@@ -414,15 +416,11 @@ fn contact_gaps(
     gaps
 }
 
-/// The pose the task ends at: its goal after the last switch.
-fn final_goal(task: &Task) -> dcm_core::Pose {
-    task.goal_switches.last().map_or(task.goal.pose, |(_, pose)| *pose)
-}
-
 /// Runs one case.
 fn run_case(
     task: &Task,
     plan: &Plan,
+    disturbance: Disturbance,
     disturbances: &Disturbances,
     mpc: Option<&MpcSettings>,
     success: &Success,
@@ -436,25 +434,11 @@ fn run_case(
             .map(|r| (r.trace, Some((r.summary, solving_tick_ms(&r.ticks), r.commanded)))),
     };
     let sim_ms = started.elapsed().as_secs_f64() * 1e3;
+    let controller = if mpc.is_some() { "mpc" } else { "open-loop" };
     let mut case = MpcCase {
-        task: task.full_name(),
-        disturbance: String::new(),
-        controller: if mpc.is_some() { "mpc" } else { "open-loop" }.into(),
-        success: false,
-        reason: None,
-        rmse: None,
-        peak_force: None,
         planned_peak_force: dcm_server::sim::plan_peak(plan),
-        final_position_error_m: None,
-        final_angle_error_deg: None,
-        longest_contact_gap_s: None,
-        latest_make_s: None,
-        longest_contact_gap_at: None,
-        tick_p50_ms: None,
-        tick_p99_ms: None,
-        mpc: None,
         sim_ms,
-        tick_ms: Vec::new(),
+        ..MpcCase::failed(task, disturbance.name(), controller, None)
     };
     let (trace, summary) = match outcome {
         Ok(done) => done,
@@ -464,7 +448,8 @@ fn run_case(
         }
     };
     let end = trace.touch.final_state.pose;
-    let goal = final_goal(task);
+    // The goal after the last switch.
+    let goal = task.goal_at(f64::INFINITY);
     let position = ((end.x - goal.x).powi(2) + (end.z - goal.z).powi(2)).sqrt();
     let angle = dcm_sim::wrap_angle(end.phi - goal.phi).abs().to_degrees();
     let commanded = summary.as_ref().map(|(_, _, c)| c.as_slice());
@@ -535,9 +520,7 @@ pub fn run(options: &MpcBenchOptions) -> Result<MpcBenchReport, String> {
             };
             let Some(world) = disturbance.of(task, plan, options.seed) else { continue };
             for mpc in [None, Some(&settings)] {
-                let mut case = run_case(task, plan, &world, mpc, &success);
-                case.disturbance = disturbance.name().into();
-                cases.push(case);
+                cases.push(run_case(task, plan, disturbance, &world, mpc, &success));
             }
         }
     }
@@ -547,25 +530,32 @@ pub fn run(options: &MpcBenchOptions) -> Result<MpcBenchReport, String> {
 
 /// The two cases of a task that has no plan: failures, saying why.
 fn unplanned(task: &Task, disturbance: Disturbance, controller: &str, status: &str) -> MpcCase {
-    MpcCase {
-        task: task.full_name(),
-        disturbance: disturbance.name().into(),
-        controller: controller.into(),
-        success: false,
-        reason: Some(format!("no plan to execute ({status})")),
-        rmse: None,
-        peak_force: None,
-        planned_peak_force: 0.0,
-        final_position_error_m: None,
-        final_angle_error_deg: None,
-        longest_contact_gap_s: None,
-        latest_make_s: None,
-        longest_contact_gap_at: None,
-        tick_p50_ms: None,
-        tick_p99_ms: None,
-        mpc: None,
-        sim_ms: 0.0,
-        tick_ms: Vec::new(),
+    MpcCase::failed(task, disturbance.name(), controller, Some(format!("no plan to execute ({status})")))
+}
+
+impl MpcCase {
+    /// A case of `task` that has not succeeded (nothing measured yet), and why if known.
+    fn failed(task: &Task, disturbance: &str, controller: &str, reason: Option<String>) -> Self {
+        MpcCase {
+            task: task.full_name(),
+            disturbance: disturbance.into(),
+            controller: controller.into(),
+            success: false,
+            reason,
+            rmse: None,
+            peak_force: None,
+            planned_peak_force: 0.0,
+            final_position_error_m: None,
+            final_angle_error_deg: None,
+            longest_contact_gap_s: None,
+            latest_make_s: None,
+            longest_contact_gap_at: None,
+            tick_p50_ms: None,
+            tick_p99_ms: None,
+            mpc: None,
+            sim_ms: 0.0,
+            tick_ms: Vec::new(),
+        }
     }
 }
 

@@ -110,12 +110,7 @@ impl Session {
             return Err(PlannerError::ImpactReplan);
         }
         if let Some(params) = partner {
-            if let Some(p) = &mut self.task.partner {
-                p.switches.retain(|(t, _)| *t < at);
-                p.switches.push((at, params));
-            } else {
-                self.task.partner = Some(dcm_core::Partner { initial: params, switches: Vec::new() });
-            }
+            self.task.switch_partner(at, params);
         }
         // The executed part: up to the end of the segment running at `at`, and on until both
         // hands hold (a regrasp in progress completes).

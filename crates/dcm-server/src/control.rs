@@ -159,13 +159,7 @@ impl PlannerReplanner {
 impl Replanner for PlannerReplanner {
     fn replan(&mut self, request: &ReplanRequest) -> Result<Option<Plan>, AppError> {
         if let ReplanCause::Partner { partner } = &request.cause {
-            match &mut self.task.partner {
-                Some(p) => {
-                    p.switches.retain(|(t, _)| *t < request.at);
-                    p.switches.push((request.at, *partner));
-                }
-                None => self.task.partner = Some(dcm_core::Partner { initial: *partner, switches: Vec::new() }),
-            }
+            self.task.switch_partner(request.at, *partner);
         }
         let planner = Planner::new(&self.task, self.settings.clone())
             .map_err(|e| AppError::Task(format!("{}: cannot replan: {e}", self.task.full_name())))?;
@@ -269,7 +263,9 @@ impl<'a> MpcController<'a> {
     /// the reference holds them; on a plan, the MPC is set up on it and its reference tracked.
     /// What came of it is recorded ([`MpcController::replans`]).
     pub fn replan(&mut self, t: f64, object: dcm_core::State, cause: ReplanCause) -> Result<(), SimError> {
-        let Some(replanner) = self.replanner.as_mut() else { return Ok(()) };
+        if self.replanner.is_none() {
+            return Ok(());
+        }
         let started = std::time::Instant::now();
         let mut record = ReplanRecord {
             t,
@@ -279,9 +275,7 @@ impl<'a> MpcController<'a> {
             segments: 0,
             duration: 0.0,
         };
-        let reference = self.tracker.reference();
-        let hands = reference.span().and_then(|(a, b)| reference.at(t.clamp(a, b)).ok());
-        let Some(hands) = hands.filter(|h| h.in_contact.iter().all(|c| *c)) else {
+        let Some(hands) = self.reference_at(t).filter(|h| h.in_contact.iter().all(|c| *c)) else {
             record.outcome = NOT_HOLDING.into();
             self.replans.push(record);
             return Ok(());
@@ -293,6 +287,7 @@ impl<'a> MpcController<'a> {
             .map(|q| dcm_core::transcription::EndEffectorStart::Contact { beta: q.z.atan2(q.x) })
             .collect();
         let request = ReplanRequest { at: t, start: SegmentStart { state: object, end_effectors }, cause };
+        let Some(replanner) = self.replanner.as_mut() else { return Ok(()) };
         match replanner.replan(&request) {
             Ok(Some(plan)) => match self.take_plan(plan, t) {
                 Ok((segments, duration)) => {
@@ -330,6 +325,12 @@ impl<'a> MpcController<'a> {
         let summary = (plan.segments.len(), plan.span().map_or(0.0, |(a, b)| b - a));
         self.replanned = Some(plan);
         Ok(summary)
+    }
+
+    /// The tracker's reference at `t` (at its ends outside its span).
+    fn reference_at(&self, t: f64) -> Option<dcm_core::plan::PlanSample> {
+        let reference = self.tracker.reference();
+        reference.span().and_then(|(a, b)| reference.at(t.clamp(a, b)).ok())
     }
 
     /// Keeps every `every`-th used tick's prediction ([`MpcController::predictions`]).
@@ -436,10 +437,7 @@ impl HandController for MpcController<'_> {
             }
         }
         if sensors.t + 1e-9 >= self.next_record {
-            let reference = self.tracker.reference();
-            if let Some((a, b)) = reference.span()
-                && let Ok(now) = reference.at(sensors.t.clamp(a, b))
-            {
+            if let Some(now) = self.reference_at(sensors.t) {
                 self.commanded.push(CommandedContacts { t: sensors.t, in_contact: now.in_contact, forces: now.forces });
             }
             self.next_record += self.record_every;

@@ -240,16 +240,7 @@ impl Recorder {
         start_ns: u64,
         outline: &[dcm_core::Vec2],
     ) -> Result<(), RecordError> {
-        let points = outline_points(outline);
-        let t0 = motion.first().map_or(0.0, |(t, _)| *t);
-        for (t, pose) in motion {
-            let time = start_ns + ((t - t0).max(0.0) * 1e9) as u64;
-            let transform = frame_transform(time, pose, "object").to_string();
-            let scene = json!({ "deletions": [], "entities": [outline_entity(time, &points, "object", rgba(0.3, 0.5, 0.9, 1.0))] }).to_string();
-            self.write(Topic::Object, time, transform.as_bytes())?;
-            self.write(Topic::Scene, time, scene.as_bytes())?;
-        }
-        Ok(())
+        self.motion(motion, start_ns, outline, (Topic::Object, Topic::Scene), "object", rgba(0.3, 0.5, 0.9, 1.0))
     }
 
     /// A simulated motion without contacts (a playback): the simulated object's frame and
@@ -260,15 +251,29 @@ impl Recorder {
         start_ns: u64,
         outline: &[dcm_core::Vec2],
     ) -> Result<(), RecordError> {
+        let topics = (Topic::SimObject, Topic::SimScene);
+        self.motion(motion, start_ns, outline, topics, "simulated_object", rgba(0.6, 0.3, 0.8, 1.0))
+    }
+
+    /// A motion as `frame`'s transform and outline on `(frame topic, scene topic)`.
+    fn motion(
+        &mut self,
+        motion: &[(f64, dcm_core::Pose)],
+        start_ns: u64,
+        outline: &[dcm_core::Vec2],
+        (frame_topic, scene_topic): (Topic, Topic),
+        frame: &str,
+        colour: serde_json::Value,
+    ) -> Result<(), RecordError> {
         let points = outline_points(outline);
         let t0 = motion.first().map_or(0.0, |(t, _)| *t);
         for (t, pose) in motion {
             let time = start_ns + ((t - t0).max(0.0) * 1e9) as u64;
-            let transform = frame_transform(time, pose, "simulated_object").to_string();
-            let outline = outline_entity(time, &points, "simulated_object", rgba(0.6, 0.3, 0.8, 1.0));
+            let transform = frame_transform(time, pose, frame).to_string();
+            let outline = outline_entity(time, &points, frame, colour.clone());
             let scene = json!({ "deletions": [], "entities": [outline] }).to_string();
-            self.write(Topic::SimObject, time, transform.as_bytes())?;
-            self.write(Topic::SimScene, time, scene.as_bytes())?;
+            self.write(frame_topic, time, transform.as_bytes())?;
+            self.write(scene_topic, time, scene.as_bytes())?;
         }
         Ok(())
     }

@@ -315,6 +315,18 @@ impl Task {
         self.partner.as_ref().map(|p| p.params_at(t))
     }
 
+    /// The partner is `params` from `at` on: the switches after `at` are dropped (they were
+    /// what was believed before), and a partner is added if the task had none.
+    pub fn switch_partner(&mut self, at: f64, params: PartnerParams) {
+        match &mut self.partner {
+            Some(p) => {
+                p.switches.retain(|(t, _)| *t < at);
+                p.switches.push((at, params));
+            }
+            None => self.partner = Some(Partner { initial: params, switches: Vec::new() }),
+        }
+    }
+
     /// The goal pose in force at time `t`.
     pub fn goal_at(&self, t: f64) -> Pose {
         self.goal_switches.iter().rev().find(|(at, _)| *at <= t).map_or(self.goal.pose, |(_, p)| *p)
