@@ -4,8 +4,18 @@ mod common;
 
 #[test]
 fn the_mpc_bench_reports_every_case_and_the_mpc_holds_the_pushed_box() {
-    let out =
-        common::dcm(&["bench", "mpc", "--only", "box_translate_rotate", "--disturbance", "nominal,push", "--json"]);
+    // Untimed: a debug build's ticks overrun the 5 ms deadline, and how many do depends on the
+    // machine (the MPC ended 10 cm off on a slower one); the algorithm is what is tested here.
+    let out = common::dcm(&[
+        "bench",
+        "mpc",
+        "--only",
+        "box_translate_rotate",
+        "--disturbance",
+        "nominal,push",
+        "--untimed",
+        "--json",
+    ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     let cases = r["cases"].as_array().expect("cases");
@@ -35,6 +45,8 @@ fn the_mpc_bench_reports_every_case_and_the_mpc_holds_the_pushed_box() {
         assert!(summary[field].is_number(), "summary without `{field}`: {summary}");
     }
     assert_eq!(summary["cases"], 2);
+    assert_eq!(summary["untimed"], true);
+    assert_eq!(summary["overruns"], 0, "untimed ticks cannot overrun");
 }
 
 #[test]

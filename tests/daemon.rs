@@ -631,7 +631,7 @@ fn recordings_read_back_with_an_independent_reader_also_after_sigkill() {
 fn dcm_demo_runs_the_whole_service_and_says_where_its_files_are() {
     let out_dir = std::env::temp_dir().join(format!("dcm-demo-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out_dir);
-    let out = dcm(&["demo", "--out", out_dir.to_str().expect("path")]);
+    let out = dcm(&["demo", "--out", out_dir.to_str().expect("path"), "--untimed"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
     assert!(text.lines().filter(|l| l.trim_start().starts_with("segment")).count() >= 8, "{text}");

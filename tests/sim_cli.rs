@@ -198,7 +198,8 @@ fn execution_under_model_errors_and_a_push_strays_and_says_why() {
     let plan = box_plan();
     let plan = plan.to_str().expect("path");
     let run = |extra: &[&str]| {
-        let mut args = vec!["sim", plan, "--scenario", BOX, "--mode", "execute", "--json"];
+        // Untimed: the outcome of the algorithm, not of how fast this machine runs a debug build.
+        let mut args = vec!["sim", plan, "--scenario", BOX, "--mode", "execute", "--untimed", "--json"];
         args.extend_from_slice(extra);
         json(&dcm(&args))
     };
@@ -245,7 +246,8 @@ fn the_mpc_brings_the_disturbed_execution_back_to_the_plan() {
     let plan = box_plan();
     let plan = plan.to_str().expect("path");
     let run = |extra: &[&str]| {
-        let mut args = vec!["sim", plan, "--scenario", BOX, "--mode", "execute", "--json"];
+        // Untimed: the outcome of the algorithm, not of how fast this machine runs a debug build.
+        let mut args = vec!["sim", plan, "--scenario", BOX, "--mode", "execute", "--untimed", "--json"];
         args.extend_from_slice(extra);
         json(&dcm(&args))
     };

@@ -216,6 +216,8 @@ pub struct MpcBenchSummary {
     pub ticks: usize,
     /// The control rate (Hz).
     pub control_rate_hz: f64,
+    /// Whether the ticks ran without a time budget or deadline (`--untimed`).
+    pub untimed: bool,
     /// The bounds a case is held to.
     pub success: Success,
 }
@@ -247,6 +249,9 @@ pub struct MpcBenchOptions {
     /// The MPC's settings, when not those of `control_rate` (`mpc_settings`): for tuning from
     /// code; their period is then the control rate.
     pub settings: Option<MpcSettings>,
+    /// The ticks without a time budget or deadline (`MpcSettings::untimed`): the outcomes
+    /// depend on the iterations alone, not on the machine or the build.
+    pub untimed: bool,
 }
 
 /// The bench's tasks: the catalogue's four, the shapes and the partners (see the module's
@@ -494,6 +499,7 @@ pub fn run(options: &MpcBenchOptions) -> Result<MpcBenchReport, String> {
         Some(settings) => settings.clone(),
         None => mpc_settings(options.control_rate).map_err(|e| e.to_string())?,
     };
+    let settings = if options.untimed { settings.untimed() } else { settings };
     let success = Success::default();
     let mut all = tasks(&options.scenarios)?;
     if !options.only.is_empty() {
@@ -524,7 +530,7 @@ pub fn run(options: &MpcBenchOptions) -> Result<MpcBenchReport, String> {
             }
         }
     }
-    let summary = summarise(&cases, options.control_rate, success);
+    let summary = summarise(&cases, options.control_rate, options.untimed, success);
     Ok(MpcBenchReport { tasks, cases, summary })
 }
 
@@ -559,7 +565,7 @@ impl MpcCase {
     }
 }
 
-fn summarise(cases: &[MpcCase], control_rate_hz: f64, success: Success) -> MpcBenchSummary {
+fn summarise(cases: &[MpcCase], control_rate_hz: f64, untimed: bool, success: Success) -> MpcBenchSummary {
     let rate = |controller: &str, disturbed: bool| {
         let of: Vec<&MpcCase> = cases
             .iter()
@@ -581,6 +587,7 @@ fn summarise(cases: &[MpcCase], control_rate_hz: f64, success: Success) -> MpcBe
         overruns: mpc.iter().map(|s| s.stats.overruns).sum(),
         ticks: mpc.iter().map(|s| s.stats.ticks).sum(),
         control_rate_hz,
+        untimed,
         success,
     }
 }

@@ -109,6 +109,11 @@ enum Command {
         /// Folder for what the demo writes.
         #[arg(long, default_value = "dcm-demo", value_name = "DIR")]
         out: PathBuf,
+        /// The MPC's ticks without a time budget or deadline: each runs its iterations whatever they
+        /// take and its solution is used, so the outcome does not depend on the machine or
+        /// the build (tick times are still measured). For tests and comparisons.
+        #[arg(long)]
+        untimed: bool,
     },
     /// Serve plans: the planner daemon on an iceoryx2 request-response service (Plan, Replan,
     /// Cancel, Health; segments stream as they are solved). Stops on SIGINT or SIGTERM.
@@ -233,6 +238,11 @@ enum Command {
         /// asking the planner for a new one from the measured state.
         #[arg(long)]
         no_replan: bool,
+        /// Under --control mpc: ticks without a time budget or deadline: each runs its iterations whatever they
+        /// take and its solution is used, so the outcome does not depend on the machine or
+        /// the build (tick times are still measured). For tests and comparisons.
+        #[arg(long)]
+        untimed: bool,
         /// Print JSON instead of a summary.
         #[arg(long)]
         json: bool,
@@ -339,6 +349,11 @@ enum BenchCommand {
         /// Seed of the sensor noise.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Ticks without a time budget or deadline: each runs its iterations whatever they
+        /// take and its solution is used, so the outcome does not depend on the machine or
+        /// the build (tick times are still measured). For tests and comparisons.
+        #[arg(long)]
+        untimed: bool,
     },
     /// SPEC §2's accuracy table: box_translate_rotate at 2, 4 and 8 knots per phase, played
     /// back open loop in rapier, RMSE per DoF next to the reference's.
@@ -522,7 +537,9 @@ pub fn run() -> ExitCode {
             let report = dcm_bench::paths::run(&scenarios, &only, repeats as usize, max_iterations as usize);
             print_report(report, json, dcm_bench::paths::table)
         }
-        Command::Bench { command: BenchCommand::Mpc { json, scenarios, only, disturbance, control_rate, seed } } => {
+        Command::Bench {
+            command: BenchCommand::Mpc { json, scenarios, only, disturbance, control_rate, seed, untimed },
+        } => {
             let disturbances: Result<Vec<_>, String> =
                 disturbance.iter().map(|d| dcm_bench::mpc::Disturbance::parse(d)).collect();
             let report = disturbances.and_then(|disturbances| {
@@ -533,6 +550,7 @@ pub fn run() -> ExitCode {
                     control_rate,
                     seed,
                     settings: None,
+                    untimed,
                 })
             });
             print_report(report, json, dcm_bench::mpc::table)
@@ -550,8 +568,8 @@ pub fn run() -> ExitCode {
             let report = dcm_bench::scaling::run(&scenario, iterations as usize, repeats as usize);
             print_report(report, json, dcm_bench::scaling::table)
         }
-        Command::Demo { out } => {
-            let options = crate::demo::DemoOptions { out, ..Default::default() };
+        Command::Demo { out, untimed } => {
+            let options = crate::demo::DemoOptions { out, untimed, ..Default::default() };
             match crate::demo::run(&options, &mut |line| println!("{line}")) {
                 Ok(s) => {
                     println!("written:");
@@ -677,6 +695,7 @@ pub fn run() -> ExitCode {
             control,
             control_rate,
             no_replan,
+            untimed,
             json,
             plot,
             record,
@@ -724,6 +743,7 @@ pub fn run() -> ExitCode {
                     Err(e) => return failure(e),
                 },
                 mpc: match dcm_server::control::mpc_settings(control_rate) {
+                    Ok(m) if untimed => m.untimed(),
                     Ok(m) => m,
                     Err(e) => return failure(e),
                 },

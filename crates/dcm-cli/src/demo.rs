@@ -31,6 +31,8 @@ pub struct DemoOptions {
     pub switch_at: f64,
     /// The orientation it switches to (degrees).
     pub switch_to_deg: f64,
+    /// The MPC's ticks without a time budget or deadline (`MpcSettings::untimed`).
+    pub untimed: bool,
 }
 
 impl Default for DemoOptions {
@@ -46,6 +48,7 @@ impl Default for DemoOptions {
             switching: PathBuf::from("examples/scenarios/unsupported_rotation_90.toml"),
             switch_at: 2.0,
             switch_to_deg: 45.0,
+            untimed: false,
         }
     }
 }
@@ -176,7 +179,10 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
         // Executed under the hybrid MPC, whose model is the task the plan was made for: the
         // partner's switch is the simulated partner's, hidden from the robot.
         let execute = dcm_server::sim::execution_settings_for(&task);
-        let mpc_settings = dcm_server::control::mpc_settings(100.0).map_err(|e| e.to_string())?;
+        let mut mpc_settings = dcm_server::control::mpc_settings(100.0).map_err(|e| e.to_string())?;
+        if options.untimed {
+            mpc_settings = mpc_settings.untimed();
+        }
         let partner = || task.partner.clone().map(SimPartner::new);
         let before = dcm_server::control::execute_mpc(
             &first_plan.up_to_segment_end_after(at),

@@ -132,6 +132,16 @@ impl Default for MpcSettings {
 }
 
 impl MpcSettings {
+    /// These settings with neither a time budget nor a deadline: every tick runs its
+    /// iterations (or to its tolerance) whatever they take, and its solution is used. A run's
+    /// outcome then depends on the iterations alone, not on the machine, its load or the
+    /// build (a debug build's ticks take 10–30 times a release build's, and would overrun);
+    /// the ticks' times are still measured. For tests and reproducible comparisons, not for
+    /// a robot.
+    pub fn untimed(self) -> Self {
+        Self { budget: f64::INFINITY, deadline: f64::INFINITY, ..self }
+    }
+
     /// Refuses a setting out of range, by name.
     pub fn validate(&self) -> Result<(), MpcError> {
         let bad = |field, problem: String| Err(MpcError::Setting { field, problem });
@@ -151,7 +161,7 @@ impl MpcSettings {
         if self.iterations == 0 {
             return bad("mpc.iterations", "must be at least 1".into());
         }
-        if !positive(self.budget) {
+        if self.budget.is_nan() || self.budget <= 0.0 {
             return bad("mpc.budget", format!("must be a positive time (s), got {}", self.budget));
         }
         if self.deadline.is_nan() || self.deadline <= 0.0 {

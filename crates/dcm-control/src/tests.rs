@@ -34,7 +34,7 @@ fn mpc_for(task: &Task, plan: &Plan, settings: MpcSettings) -> Mpc {
 
 /// No deadline: a test's figures do not depend on the machine's load.
 fn untimed() -> MpcSettings {
-    MpcSettings { deadline: f64::INFINITY, budget: 10.0, ..MpcSettings::default() }
+    MpcSettings::default().untimed()
 }
 
 fn state_at(plan: &Plan, t: f64) -> State {

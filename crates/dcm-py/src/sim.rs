@@ -258,9 +258,11 @@ pub fn sim_playback(
 /// impact comparison (0.25 ms, its stiff gains where the plan sets none, 1.5 s simulated after
 /// the plan). `control="mpc"` drives the hands by the hybrid MPC instead of tracking the plan
 /// open loop: the plan's solved segments re-solved every tick (`control_rate` Hz) from the
-/// measured state (docs/mpc.md); the trace's `mpc` says how its ticks went.
+/// measured state (docs/mpc.md); the trace's `mpc` says how its ticks went. `untimed=True`
+/// runs its ticks without a time budget or deadline, so the outcome does not depend on the
+/// machine (`dcm sim --untimed`).
 #[pyfunction]
-#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 1, object_impedance = true, mass_error = 0.0, inertia_error = 0.0, friction_error = 0.0, partner_error = 0.0, push = None, sensor_noise = None, control = "open-loop", control_rate = 100.0))]
+#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 1, object_impedance = true, mass_error = 0.0, inertia_error = 0.0, friction_error = 0.0, partner_error = 0.0, push = None, sensor_noise = None, control = "open-loop", control_rate = 100.0, untimed = false))]
 #[allow(clippy::too_many_arguments)]
 pub fn sim_execute(
     py: Python<'_>,
@@ -280,9 +282,13 @@ pub fn sim_execute(
     sensor_noise: Option<(f64, f64, f64)>,
     control: &str,
     control_rate: f64,
+    untimed: bool,
 ) -> PyResult<PySimTrace> {
     let control = dcm_server::control::Control::parse(control).map_err(|e| app_error(py, &e))?;
-    let mpc_settings = dcm_server::control::mpc_settings(control_rate).map_err(|e| app_error(py, &e))?;
+    let mut mpc_settings = dcm_server::control::mpc_settings(control_rate).map_err(|e| app_error(py, &e))?;
+    if untimed {
+        mpc_settings = mpc_settings.untimed();
+    }
     let pushes = match push {
         None => Vec::new(),
         Some(p) => p

@@ -130,13 +130,15 @@ def test_the_mpc_holds_the_plan_where_open_loop_loses_it(turn: dcm.Plan) -> None
     # (0.3 cm, 0.1°).
     push = (20.0, 1.5, 0.2)
     open_loop = dcm.sim.execute(turn, push=push)
-    mpc = dcm.sim.execute(turn, push=push, control="mpc")
+    # untimed: the MPC's outcome, whatever the machine's speed.
+    mpc = dcm.sim.execute(turn, push=push, control="mpc", untimed=True)
     assert open_loop.control == "open-loop" and open_loop.mpc is None
     assert mpc.control == "mpc"
     assert mpc.rmse["phi_deg"] < 0.2 * open_loop.rmse["phi_deg"], (mpc.rmse, open_loop.rmse)
     stats = mpc.mpc["stats"]
     assert stats["ticks"] > 250 and stats["handovers"] == 5, stats
     assert mpc.mpc["tick_p50_ms"] > 0.0 and mpc.mpc["settings"]["period"] == pytest.approx(0.01)
+    assert stats["overruns"] == 0, stats
     assert dcm.sim.execute(turn, control="mpc", control_rate=50.0).mpc["settings"]["period"] == pytest.approx(0.02)
     with pytest.raises(dcm.InvalidArgument, match="^control: "):
         dcm.sim.execute(turn, control="closed")

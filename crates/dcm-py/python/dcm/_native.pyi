@@ -306,4 +306,5 @@ def sim_execute(
     sensor_noise: Optional[Tuple[float, float, float]] = None,
     control: str = "open-loop",
     control_rate: float = 100.0,
+    untimed: bool = False,
 ) -> SimTrace: ...
