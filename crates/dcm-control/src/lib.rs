@@ -11,9 +11,16 @@
 //! measured object too far off the plan's path, or its ticks failing in a row); asking the
 //! planner for another is the application layer's part (dcm-server's `control::Replanner`).
 //! See `docs/mpc.md`.
+//!
+//! [`PartnerEstimator`] estimates the partner's intention online — their stiffness, damping
+//! and goal per degree of freedom, with what the data identify — from the measured object and
+//! the hands' force sensors alone, and raises a change when the partner changes their mind
+//! (docs/estimate.md).
 
+pub mod estimate;
 mod mpc;
 #[cfg(test)]
 mod tests;
 
+pub use estimate::{EstimatorSettings, PartnerEstimate, PartnerEstimator, PartnerSample};
 pub use mpc::{Mpc, MpcError, MpcSettings, MpcStats, StageSummary, TickReport, TickStatus};

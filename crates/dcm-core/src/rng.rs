@@ -29,4 +29,10 @@ impl SplitMix64 {
     pub fn open_unit(&mut self) -> f64 {
         ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
     }
+
+    /// A standard normal sample: Box–Muller, reproducible across platforms.
+    pub fn gaussian(&mut self) -> f64 {
+        let (u, v) = (self.open_unit(), self.open_unit());
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
 }

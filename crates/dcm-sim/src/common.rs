@@ -343,8 +343,7 @@ impl SimPartner {
     }
 }
 
-/// A standard normal sample: Box–Muller on SplitMix64, reproducible across platforms.
+/// A standard normal sample ([`SplitMix64::gaussian`]).
 pub(crate) fn gaussian(rng: &mut SplitMix64) -> f64 {
-    let (u, v) = (rng.open_unit(), rng.open_unit());
-    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    rng.gaussian()
 }
