@@ -75,6 +75,8 @@ pub fn run(scenario: &Path, backends: &[Backend]) -> Result<AccuracyReport, Stri
                 mpc: Default::default(),
                 record: None,
                 replan: false,
+                estimate: None,
+                oracle: false,
             };
             let summary = sim_task(&super::reference_table_task(pick_task(&loaded, variant.as_deref())?), &options)?;
             let (iterations, ms) = summary.solve.unwrap_or((0, 0.0));

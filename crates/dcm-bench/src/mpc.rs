@@ -23,7 +23,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use dcm_core::{Partner, PartnerParams, Plan, Scenario, Shape, Task, Vec2};
-use dcm_server::control::{CommandedContacts, MpcSettings, MpcSummary, execute_mpc, mpc_settings, solving_tick_ms};
+use dcm_server::control::{
+    CommandedContacts, MpcOptions, MpcSettings, MpcSummary, execute_mpc, mpc_settings, solving_tick_ms,
+};
 use dcm_server::sim::{disturbances_of, execute_plan, execution_settings_for};
 use dcm_sim::{Disturbances, ExecuteSettings, ExecutionTrace, Rmse, SimPartner};
 use serde::Serialize;
@@ -435,7 +437,7 @@ fn run_case(
     let started = Instant::now();
     let outcome = match mpc {
         None => execute_plan(plan, task, partner, &execute, disturbances).map(|t| (t, None)),
-        Some(settings) => execute_mpc(plan, task, partner, &execute, disturbances, settings, None, true)
+        Some(settings) => execute_mpc(plan, task, partner, &execute, disturbances, &MpcOptions::new(settings.clone()))
             .map(|r| (r.trace, Some((r.summary, solving_tick_ms(&r.ticks), r.commanded)))),
     };
     let sim_ms = started.elapsed().as_secs_f64() * 1e3;

@@ -180,9 +180,10 @@ enum Command {
         /// A variant of the scenario.
         #[arg(long)]
         variant: Option<String>,
-        /// `playback` (forces feed-forward) or `execute` (hands, impedance, contacts).
-        #[arg(long, default_value = "playback", value_parser = ["playback", "execute"])]
-        mode: String,
+        /// `playback` (forces feed-forward) or `execute` (hands, impedance, contacts)
+        /// [default: playback; execute with --estimate].
+        #[arg(long, value_parser = ["playback", "execute"])]
+        mode: Option<String>,
         /// `2d` (rapier2d) or `3d` (rapier3d, the object extruded, out-of-plane motion locked).
         #[arg(long, default_value = "2d", value_parser = ["2d", "3d"])]
         backend: String,
@@ -228,9 +229,21 @@ enum Command {
         sensor_noise: Vec<f64>,
         /// Execution: who drives the hands — `open-loop` (the plan tracked, its forces fed
         /// forward, the object's error corrected through the grasp) or `mpc` (the running
-        /// segment re-solved every tick from the measured state, docs/mpc.md).
-        #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "mpc"])]
-        control: String,
+        /// segment re-solved every tick from the measured state, docs/mpc.md)
+        /// [default: open-loop; mpc with --estimate].
+        #[arg(long, value_parser = ["open-loop", "mpc"])]
+        control: Option<String>,
+        /// The loop without an oracle: the robot is told the task without its switches (the
+        /// simulated partner keeps them, hidden), estimates the partner's intention online from
+        /// its sensors, and replans when the partner's goal or role departs from its model
+        /// (docs/estimate.md). Implies --mode execute --control mpc.
+        #[arg(long)]
+        estimate: bool,
+        /// Instead of --estimate, the loop it is measured against: the robot is told the
+        /// task without its switches, and each switch as it happens (an oracle), replanning
+        /// for it then. Implies --mode execute --control mpc.
+        #[arg(long, conflicts_with = "estimate")]
+        oracle: bool,
         /// Under --control mpc: the control rate (Hz).
         #[arg(long, value_name = "HZ", default_value_t = 100.0)]
         control_rate: f64,
@@ -696,6 +709,8 @@ pub fn run() -> ExitCode {
             control_rate,
             no_replan,
             untimed,
+            estimate,
+            oracle,
             json,
             plot,
             record,
@@ -718,7 +733,11 @@ pub fn run() -> ExitCode {
             let options = dcm_server::sim::SimOptions {
                 scenario,
                 variant,
-                mode: if mode == "execute" { dcm_server::sim::Mode::Execute } else { dcm_server::sim::Mode::Playback },
+                mode: match mode.as_deref() {
+                    Some("execute") => dcm_server::sim::Mode::Execute,
+                    None if estimate || oracle => dcm_server::sim::Mode::Execute,
+                    _ => dcm_server::sim::Mode::Playback,
+                },
                 backend: if backend == "3d" { dcm_sim::Backend::ThreeD } else { dcm_sim::Backend::TwoD },
                 step,
                 stiffness,
@@ -738,7 +757,9 @@ pub fn run() -> ExitCode {
                     seed,
                 ),
                 solve: dcm_server::solve::SolveOptions { max_iterations: 300, ..Default::default() },
-                control: match dcm_server::control::Control::parse(&control) {
+                control: match dcm_server::control::Control::parse(
+                    control.as_deref().unwrap_or(if estimate || oracle { "mpc" } else { "open-loop" }),
+                ) {
                     Ok(c) => c,
                     Err(e) => return failure(e),
                 },
@@ -749,6 +770,8 @@ pub fn run() -> ExitCode {
                 },
                 record,
                 replan: !no_replan,
+                estimate: estimate.then(dcm_server::control::EstimatorSettings::default),
+                oracle,
             };
             sim(&input, &options, json, plot.as_deref())
         }

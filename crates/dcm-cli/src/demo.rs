@@ -190,9 +190,10 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
             partner(),
             &execute,
             &Default::default(),
-            &mpc_settings,
-            None,
-            false,
+            &dcm_server::control::MpcOptions {
+                replan: false,
+                ..dcm_server::control::MpcOptions::new(mpc_settings.clone())
+            },
         )
         .map_err(|e| e.to_string())?
         .trace;
@@ -240,9 +241,10 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
                 partner(),
                 &execute,
                 &hidden,
-                &mpc_settings,
-                Some(1),
-                true,
+                &dcm_server::control::MpcOptions {
+                    predictions_every: Some(1),
+                    ..dcm_server::control::MpcOptions::new(mpc_settings.clone())
+                },
             )
             .map_err(|e| e.to_string())?;
             runs.push((name, open, run));

@@ -104,6 +104,10 @@ pub struct EstimatorSettings {
     /// The goal counts as identified when the partner leads and its deviation is at most this
     /// (m, m, rad).
     pub goal_identified: [f64; 3],
+    /// The partner's goal has moved from the one the robot plans for when an identified goal
+    /// lies further than this from it (m, m, rad) plus two deviations
+    /// ([`PartnerEstimate::departure`]).
+    pub goal_moved: [f64; 3],
 }
 
 impl Default for EstimatorSettings {
@@ -136,6 +140,7 @@ impl Default for EstimatorSettings {
             leader_stiffness: [10.0, 10.0, 1.0],
             stiffness_identified: 0.2,
             goal_identified: [0.03, 0.03, 5f64.to_radians()],
+            goal_moved: [0.05, 0.05, 5f64.to_radians()],
         }
     }
 }
@@ -199,6 +204,7 @@ impl EstimatorSettings {
             ("plausible_wrench", self.plausible_wrench),
             ("leader_stiffness", self.leader_stiffness),
             ("goal_identified", self.goal_identified),
+            ("goal_moved", self.goal_moved),
             ("drift[0]", self.drift[0]),
             ("drift[1]", self.drift[1]),
             ("drift[2]", self.drift[2]),
@@ -225,6 +231,10 @@ pub struct PartnerSample {
     /// The robot's hands' wrench on the object, world frame `[f_x, f_z, τ]` about its centre of
     /// mass (N, N, N·m), the mean over the interval since the last sample (the force sensors).
     pub hands_wrench: [f64; 3],
+    /// Whether a hand is making or breaking contact around this sample (the robot knows when
+    /// it does): the impact's impulses and the contact point's uncertainty leave no partner's
+    /// wrench to trust, and the sample only moves the differencing on.
+    pub contact_switching: bool,
 }
 
 /// Why a sample was not used.
@@ -239,6 +249,8 @@ pub enum RejectionKind {
     Gap,
     /// A partner's wrench no person exerts.
     Implausible,
+    /// A hand making or breaking contact ([`PartnerSample::contact_switching`]).
+    ContactSwitch,
     /// Far outside its predicted spread, alone: a spike.
     Outlier,
 }
@@ -352,6 +364,7 @@ impl PartnerEstimate {
         let mut goal = model.goal.to_array();
         for (d, e) in self.dofs.iter().enumerate() {
             if e.stiffness_identified {
+                // K and D are not negative; an estimate below zero is noise about a follower.
                 p.stiffness[d] = e.stiffness.max(0.0);
                 p.damping[d] = e.damping.max(0.0);
             }
@@ -362,6 +375,71 @@ impl PartnerEstimate {
         p.goal = Pose::new(goal[0], goal[1], goal[2]);
         p.goal_velocity = Twist::default();
         p
+    }
+}
+
+/// How the partner departs from the robot's model of them, with confidence: what the robot
+/// replans for.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Departure {
+    /// In words, one per degree of freedom that departs.
+    pub reasons: Vec<String>,
+    /// The partner as now estimated: the estimate's gains where identified, its goal in the
+    /// DoFs whose goal moved (as far as it is known: the deviation is in the reason), the
+    /// model's elsewhere.
+    pub partner: PartnerParams,
+    /// The goal the robot heads for: the partner's in the DoFs whose goal moved, the task's
+    /// elsewhere.
+    pub goal: Pose,
+}
+
+impl PartnerEstimate {
+    /// How the estimate departs from `model` (the partner the robot's plan is for) and the
+    /// task's `goal`, if it does with confidence: a leader's goal further than
+    /// `settings.goal_moved` plus two deviations from the model's, or a role the model's gains
+    /// contradict (a leader the model takes for a follower, or the other way round).
+    pub fn departure(&self, model: &PartnerParams, goal: Pose, settings: &EstimatorSettings) -> Option<Departure> {
+        let mut reasons = Vec::new();
+        let (mut partner_goal, mut task_goal) = (model.goal.to_array(), goal.to_array());
+        for (d, e) in self.dofs.iter().enumerate() {
+            let (name, lead) = (DOFS[d], settings.leader_stiffness[d]);
+            let unit = |v: f64| if d == 2 { format!("{:.1}°", v.to_degrees()) } else { format!("{:.3} m", v) };
+            // A leader's goal that has moved by far more than its deviation is replanned for
+            // at once, before it is identified to `goal_identified`: waiting for that took
+            // 0.38 s on a switch of 205°, while the partner turned the held object out of the
+            // hands' grasp. The goal is then refined by the replans that follow.
+            if let (Role::Leader, Some(g)) = (e.role, e.goal) {
+                let moved = (g - partner_goal[d]).abs();
+                if moved > settings.goal_moved[d] + 2.0 * e.goal_std {
+                    reasons.push(format!(
+                        "the partner's goal in {name} is {} ± {}, not {}",
+                        unit(g),
+                        unit(e.goal_std),
+                        unit(partner_goal[d])
+                    ));
+                    partner_goal[d] = g;
+                    task_goal[d] = g;
+                }
+            }
+            let modelled = model.stiffness[d];
+            match e.role {
+                Role::Leader if modelled < lead => reasons.push(format!(
+                    "the partner leads in {name} (K = {:.1} ± {:.1}), modelled as a follower (K = {modelled})",
+                    e.stiffness, e.stiffness_std
+                )),
+                Role::Follower if modelled >= lead => reasons.push(format!(
+                    "the partner follows in {name} (K = {:.1} ± {:.1}), modelled as a leader (K = {modelled})",
+                    e.stiffness, e.stiffness_std
+                )),
+                _ => {}
+            }
+        }
+        if reasons.is_empty() {
+            return None;
+        }
+        let mut partner = self.params(model);
+        partner.goal = Pose::new(partner_goal[0], partner_goal[1], partner_goal[2]);
+        Some(Departure { reasons, partner, goal: Pose::new(task_goal[0], task_goal[1], task_goal[2]) })
     }
 }
 
@@ -381,6 +459,8 @@ pub struct EstimatorStats {
     pub gaps: usize,
     /// Implausible.
     pub implausible: usize,
+    /// Around a hand's contact switch.
+    pub contact_switches: usize,
     /// Outliers (DoF samples).
     pub outliers: usize,
     /// Changes raised.
@@ -564,6 +644,12 @@ impl PartnerEstimator {
             return (self.reject(sample.t, RejectionKind::Gap, reason), Vec::new());
         }
         let (v0, v1) = (anchor.object.velocity.to_array(), sample.object.velocity.to_array());
+        if sample.contact_switching || anchor.contact_switching {
+            self.stats.contact_switches += 1;
+            self.smoothed = sample.object.pose.to_array();
+            let reason = "contact_switching: a hand is making or breaking contact".to_string();
+            return (self.reject(sample.t, RejectionKind::ContactSwitch, reason), Vec::new());
+        }
         // The pose the regression sees: the measured one smoothed along the measured velocity.
         // The raw pose's noise would pass for motion: held still for minutes, its millimetre
         // told the filter K ≈ 0 with confidence (the regression diluted towards zero).
@@ -909,6 +995,7 @@ mod tests_support {
                 t,
                 object: State { pose: Pose::new(y[0], y[1], y[2]), velocity: Twist::new(v[0], v[1], v[2]) },
                 hands_wrench: hands,
+                contact_switching: false,
             }
         }
     }
@@ -1024,6 +1111,8 @@ mod tests {
         world.switches.push((5.0, after));
         let mut e = estimator();
         assert!(run(&mut e, &mut world, 0.0, 4.99).is_empty());
+        let settings = EstimatorSettings::default();
+        assert_eq!(e.estimate().departure(&before, before.goal, &settings), None);
         let changes = run(&mut e, &mut world, 5.0, 6.0);
         for dof in ["x", "phi"] {
             let first =
@@ -1035,6 +1124,12 @@ mod tests {
         let (x, phi) = (&estimate.dofs[0], &estimate.dofs[2]);
         assert!((x.goal.expect("x goal") + 0.1).abs() < 0.03, "{x:?}");
         assert!((phi.goal.expect("φ goal") + 0.5).abs() < 5f64.to_radians(), "{phi:?}");
+        // The robot's model (the partner before) is departed from in x (φ's goal is not yet
+        // identified to 5°): the goal to replan for is the new one there, the task's elsewhere.
+        let departure = estimate.departure(&before, before.goal, &settings).expect("a departure");
+        assert!(departure.reasons[0].contains("goal in x"), "{departure:?}");
+        assert!((departure.goal.x + 0.1).abs() < 0.03 && departure.goal.z == 0.0, "{departure:?}");
+        assert!((departure.partner.stiffness[0] - 40.0).abs() < 8.0, "{departure:?}");
     }
 
     /// Ten minutes of noise with a partner who does not change raise no change (the CUSUM's

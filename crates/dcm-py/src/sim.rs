@@ -351,9 +351,7 @@ pub fn sim_execute(
                 partner,
                 &settings,
                 &disturbances,
-                &mpc_settings,
-                None,
-                true,
+                &dcm_server::control::MpcOptions::new(mpc_settings.clone()),
             )
             .map(|run| (run.trace, serde_json::to_string(&run.summary).ok())),
         })

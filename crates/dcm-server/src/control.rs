@@ -2,7 +2,11 @@
 //! segment at every tick from what the sensors read, its reference tracked by dcm-sim's
 //! [`PlanTracker`] between ticks, in dcm-sim's step-wise closed loop.
 
-pub use dcm_control::{Mpc, MpcSettings, MpcStats, StageSummary, TickReport, TickStatus};
+use dcm_control::estimate::{ChangeEvent, EstimatorStats, Rejection};
+pub use dcm_control::{
+    EstimatorSettings, Mpc, MpcSettings, MpcStats, PartnerEstimate, PartnerEstimator, PartnerSample, StageSummary,
+    TickReport, TickStatus,
+};
 use dcm_core::nlp::{Method, Settings};
 use dcm_core::transcription::{SegmentStart, solved_runs};
 use dcm_core::{Plan, Task};
@@ -70,7 +74,9 @@ pub fn mpc_solver_settings() -> Settings {
 pub struct MpcController<'a> {
     mpc: Mpc,
     tracker: PlanTracker<'a>,
-    task: &'a Task,
+    /// The robot's model of the task: the one it was given, with the partner and the goal it
+    /// replanned for since.
+    model: Task,
     /// Whether the hands hold the object where the MPC's last prediction left it.
     holding: bool,
     next_tick: f64,
@@ -93,7 +99,51 @@ pub struct MpcController<'a> {
     replanned: Option<Plan>,
     /// The counts of the MPCs replaced by a replan.
     earlier_stats: MpcStats,
+    /// The partner's intention estimator, when it runs.
+    intent: Option<IntentLoop>,
+    /// The model's outline in the object frame, finely sampled: where the hands touch it.
+    outline: Vec<dcm_core::Vec2>,
+    /// The switches the oracle tells ([`MpcOptions::told`]), and how many were replanned for.
+    told: Vec<(f64, dcm_core::PartnerParams, dcm_core::Pose)>,
+    told_done: usize,
 }
+
+/// The estimator in the controller: sampled every its period with the hands' mean wrench
+/// since its last sample; a departure of the partner from the model is replanned for.
+struct IntentLoop {
+    estimator: PartnerEstimator,
+    next_sample: f64,
+    hands_wrench: ([f64; 3], usize),
+    /// Every sample's estimate.
+    trace: Vec<PartnerEstimate>,
+}
+
+/// Samples of the outline the hands' contact points are found on (with the segments between
+/// them: exact on a polygon's faces).
+const OUTLINE_SAMPLES: usize = 720;
+
+/// The point of the closed polyline `outline` nearest `q`.
+fn nearest_on_outline(outline: &[dcm_core::Vec2], q: dcm_core::Vec2) -> dcm_core::Vec2 {
+    let mut best = (f64::INFINITY, q);
+    for (i, &a) in outline.iter().enumerate() {
+        let b = outline[(i + 1) % outline.len()];
+        let ab = b - a;
+        let s = ((q - a).dot(ab) / ab.dot(ab).max(1e-18)).clamp(0.0, 1.0);
+        let p = a + ab.scale(s);
+        let d = (q - p).dot(q - p);
+        if d < best.0 {
+            best = (d, p);
+        }
+    }
+    best.1
+}
+
+/// How often the oracle asks again while a hand is not holding (s).
+pub const TOLD_RETRY: f64 = 0.1;
+
+/// How long before and after a hand's commanded contact switch the estimator's samples count as
+/// switching (s): the make's impact and the contact point's settling.
+const CONTACT_SWITCH_WINDOW: f64 = 0.05;
 
 /// How long after a replan (or a refused one) the controller waits before asking again (s):
 /// the new plan's first ticks start off it by as much as made the old one lost.
@@ -116,11 +166,15 @@ pub enum ReplanCause {
         /// Orientation (rad).
         angle_error: f64,
     },
-    /// The partner's parameters are believed to have changed, from `at` on (what an intention
-    /// estimator reports).
+    /// The partner's parameters are believed to have changed, from `at` on (what the intention
+    /// estimator reports: `dcm_control::estimate::Departure`).
     Partner {
         /// The partner from then on.
         partner: dcm_core::PartnerParams,
+        /// The goal the robot heads for from then on.
+        goal: dcm_core::Pose,
+        /// Why, in words.
+        reasons: Vec<String>,
     },
 }
 
@@ -158,8 +212,9 @@ impl PlannerReplanner {
 
 impl Replanner for PlannerReplanner {
     fn replan(&mut self, request: &ReplanRequest) -> Result<Option<Plan>, AppError> {
-        if let ReplanCause::Partner { partner } = &request.cause {
+        if let ReplanCause::Partner { partner, goal, .. } = &request.cause {
             self.task.switch_partner(request.at, *partner);
+            self.task.switch_goal(request.at, *goal);
         }
         let planner = Planner::new(&self.task, self.settings.clone())
             .map_err(|e| AppError::Task(format!("{}: cannot replan: {e}", self.task.full_name())))?;
@@ -230,7 +285,7 @@ impl<'a> MpcController<'a> {
         Ok(Self {
             mpc,
             tracker,
-            task,
+            model: task.clone(),
             holding: false,
             next_tick,
             ticks: Vec::new(),
@@ -245,7 +300,38 @@ impl<'a> MpcController<'a> {
             replans: Vec::new(),
             replanned: None,
             earlier_stats: MpcStats::default(),
+            intent: None,
+            outline: task.object.shape.spline().sample(OUTLINE_SAMPLES),
+            told: Vec::new(),
+            told_done: 0,
         })
+    }
+
+    /// Runs the partner's intention estimator on the sensors (its model: the task's object and
+    /// gravity), and replans when the partner departs from the model
+    /// ([`dcm_control::PartnerEstimate::departure`]), with the replanner of
+    /// [`MpcController::replan_with`].
+    pub fn estimate_with(&mut self, settings: EstimatorSettings) -> Result<(), AppError> {
+        let estimator = PartnerEstimator::new(&self.model.object, self.model.gravity.acceleration(), settings)
+            .map_err(|e| AppError::option(Field::Estimate, e.to_string()))?;
+        self.intent =
+            Some(IntentLoop { estimator, next_sample: self.next_tick, hands_wrench: ([0.0; 3], 0), trace: Vec::new() });
+        Ok(())
+    }
+
+    /// The robot's model of the task as it stands.
+    pub fn model(&self) -> &Task {
+        &self.model
+    }
+
+    /// The estimator, when it runs.
+    pub fn estimator(&self) -> Option<&PartnerEstimator> {
+        self.intent.as_ref().map(|i| &i.estimator)
+    }
+
+    /// Every estimator sample's estimate.
+    pub fn estimates(&self) -> &[PartnerEstimate] {
+        self.intent.as_ref().map_or(&[], |i| &i.trace)
     }
 
     /// Asks `replanner` for another plan whenever the MPC finds its plan lost (at most every
@@ -288,7 +374,13 @@ impl<'a> MpcController<'a> {
             .collect();
         let request = ReplanRequest { at: t, start: SegmentStart { state: object, end_effectors }, cause };
         let Some(replanner) = self.replanner.as_mut() else { return Ok(()) };
-        match replanner.replan(&request) {
+        let replanned = replanner.replan(&request);
+        // The model the new plan and its MPC are for: the partner and goal it was asked with.
+        if let (Ok(Some(_)), ReplanCause::Partner { partner, goal, .. }) = (&replanned, &request.cause) {
+            self.model.switch_partner(t, *partner);
+            self.model.switch_goal(t, *goal);
+        }
+        match replanned {
             Ok(Some(plan)) => match self.take_plan(plan, t) {
                 Ok((segments, duration)) => {
                     (record.outcome, record.segments, record.duration) = ("replanned".into(), segments, duration);
@@ -305,8 +397,8 @@ impl<'a> MpcController<'a> {
 
     /// Sets the MPC up on `plan` from `t` and tracks its reference; its segments and duration.
     fn take_plan(&mut self, plan: Plan, t: f64) -> Result<(usize, f64), AppError> {
-        let segments = solved_runs(self.task, &plan).map_err(|e| {
-            AppError::Task(format!("{}: the MPC cannot re-solve the new plan: {e}", self.task.full_name()))
+        let segments = solved_runs(&self.model, &plan).map_err(|e| {
+            AppError::Task(format!("{}: the MPC cannot re-solve the new plan: {e}", self.model.full_name()))
         })?;
         if segments.is_empty() {
             return Err(AppError::Task("the new plan has no solved segment".into()));
@@ -363,6 +455,73 @@ impl<'a> MpcController<'a> {
         &self.commanded
     }
 
+    /// The oracle's next switch, once its time has come: replanned for, or asked again after
+    /// [`TOLD_RETRY`] while a hand is not holding.
+    fn tell(&mut self, sensors: &Sensors) -> Result<(), SimError> {
+        let Some(&(at, partner, goal)) = self.told.get(self.told_done) else { return Ok(()) };
+        if sensors.t + 1e-9 < at || self.replans.last().is_some_and(|r| r.t >= at && sensors.t - r.t < TOLD_RETRY) {
+            return Ok(());
+        }
+        let reasons = vec![format!("told: the partner switches at {at:.2} s")];
+        self.replan(sensors.t, sensors.object, ReplanCause::Partner { partner, goal, reasons })?;
+        if self.replans.last().is_some_and(|r| r.outcome != NOT_HOLDING) {
+            self.told_done += 1;
+        }
+        Ok(())
+    }
+
+    /// Whether a replan may be asked at `t`: at most [`MAX_REPLANS`] (not counting those put
+    /// off), and [`REPLAN_COOLDOWN`] after the last request.
+    fn may_replan(&self, t: f64) -> bool {
+        self.replans.iter().filter(|r| r.outcome != NOT_HOLDING).count() < MAX_REPLANS
+            && self.replans.last().is_none_or(|r| t - r.t >= REPLAN_COOLDOWN)
+    }
+
+    /// The estimator's sample at its times, and a replan where the partner departs from the
+    /// model.
+    fn sample_intent(&mut self, sensors: &Sensors) -> Result<(), SimError> {
+        let Some(intent) = &mut self.intent else { return Ok(()) };
+        if sensors.t + 1e-9 < intent.next_sample {
+            return Ok(());
+        }
+        intent.next_sample += intent.estimator.settings().period;
+        let (sum, steps) = std::mem::take(&mut intent.hands_wrench);
+        if steps == 0 {
+            return Ok(());
+        }
+        let contacts = |t: f64| self.reference_at(t).map(|r| r.in_contact);
+        let contact_switching = contacts(sensors.t - CONTACT_SWITCH_WINDOW)
+            != contacts(sensors.t + CONTACT_SWITCH_WINDOW)
+            || contacts(sensors.t) != contacts(sensors.t + CONTACT_SWITCH_WINDOW);
+        let Some(intent) = &mut self.intent else { return Ok(()) };
+        let sample = PartnerSample {
+            t: sensors.t,
+            object: sensors.object,
+            hands_wrench: sum.map(|v| v / steps as f64),
+            contact_switching,
+        };
+        intent.estimator.update(&sample);
+        let estimate = intent.estimator.estimate();
+        // A task without a partner models one who does nothing.
+        let goal = self.model.goal_at(sensors.t);
+        let model = self.model.partner_at(sensors.t).copied().unwrap_or(dcm_core::PartnerParams {
+            goal,
+            goal_velocity: Default::default(),
+            stiffness: [0.0; 3],
+            damping: [0.0; 3],
+        });
+        let departure = estimate.departure(&model, goal, intent.estimator.settings());
+        intent.trace.push(estimate);
+        if let Some(d) = departure
+            && self.replanner.is_some()
+            && self.may_replan(sensors.t)
+        {
+            let cause = ReplanCause::Partner { partner: d.partner, goal: d.goal, reasons: d.reasons };
+            self.replan(sensors.t, sensors.object, cause)?;
+        }
+        Ok(())
+    }
+
     /// Once the MPC is done: the hands hold the object at rest where the last prediction ends,
     /// with the least forces that hold it there against its weight and the partner (the
     /// prediction's last forces need not: nothing after its last knot asks them to). Without
@@ -372,8 +531,8 @@ impl<'a> MpcController<'a> {
         self.holding = true;
         let reference = self.tracker.reference().clone();
         let Some((_, end)) = reference.span() else { return Ok(()) };
-        let margin = dcm_core::transcription::TranscriptionOptions::for_task(self.task).friction_margin;
-        let Some(forces) = dcm_search::holding_forces_at_end(self.task, &reference, end, margin) else {
+        let margin = dcm_core::transcription::TranscriptionOptions::for_task(&self.model).friction_margin;
+        let Some(forces) = dcm_search::holding_forces_at_end(&self.model, &reference, end, margin) else {
             return Ok(());
         };
         // Held for as long as anything may still be simulated after it.
@@ -394,18 +553,27 @@ impl HandController for MpcController<'_> {
     fn command(&mut self, sensors: &Sensors) -> Result<Vec<HandCommand>, SimError> {
         // The wrench the force sensors read over the last step, about the object's centre (each
         // force at the hand's contact point: its centre moved a radius towards the object).
-        let centre = dcm_core::Vec2::new(sensors.object.pose.x, sensors.object.pose.z);
-        let radius = self.tracker.settings().hand_radius;
-        let (sum, steps) = &mut self.hands_wrench;
+        // The wrench the force sensors read over the last step, about the object's centre: each
+        // force at its contact point, the point of the model's outline nearest the hand (the
+        // object as measured). The point on the hand towards the object's centre, as before,
+        // is up to 1.6 cm off on a box's face, 0.3 N·m at 20 N: the estimator took it for the
+        // partner turning the object, 9° of a 2 N·m/rad partner's goal.
+        let pose = sensors.object.pose;
+        let mut wrench = [0.0; 3];
         for (hand, f) in sensors.hands.iter().zip(&sensors.contact_forces) {
-            let towards = centre - hand.position;
-            let point = hand.position + towards.scale(radius / towards.norm().max(1e-9));
-            let torque = (point - centre).cross(*f);
-            sum[0] += f.x;
-            sum[1] += f.z;
-            sum[2] += torque;
+            let point = nearest_on_outline(&self.outline, pose.to_object_frame(hand.position));
+            wrench[0] += f.x;
+            wrench[1] += f.z;
+            wrench[2] += point.cross(pose.direction_to_object_frame(*f));
         }
+        let (sum, steps) = &mut self.hands_wrench;
+        (0..3).for_each(|d| sum[d] += wrench[d]);
         *steps += 1;
+        if let Some(intent) = &mut self.intent {
+            let (sum, steps) = &mut intent.hands_wrench;
+            (0..3).for_each(|d| sum[d] += wrench[d]);
+            *steps += 1;
+        }
         // Within a nanosecond of the tick's time: the loop's steps are sums of floats.
         if sensors.t + 1e-9 >= self.next_tick && !self.mpc.is_done() {
             let (sum, steps) = std::mem::take(&mut self.hands_wrench);
@@ -427,8 +595,7 @@ impl HandController for MpcController<'_> {
             self.ticks.push(report);
             self.next_tick += self.mpc.settings().period;
             if let Some(cause) = lost
-                && self.replans.iter().filter(|r| r.outcome != NOT_HOLDING).count() < MAX_REPLANS
-                && self.replans.last().is_none_or(|r| sensors.t - r.t >= REPLAN_COOLDOWN)
+                && self.may_replan(sensors.t)
             {
                 self.replan(sensors.t, sensors.object, cause)?;
             }
@@ -436,6 +603,8 @@ impl HandController for MpcController<'_> {
                 self.hold_at_end(sensors.t)?;
             }
         }
+        self.sample_intent(sensors)?;
+        self.tell(sensors)?;
         if sensors.t + 1e-9 >= self.next_record {
             if let Some(now) = self.reference_at(sensors.t) {
                 self.commanded.push(CommandedContacts { t: sensors.t, in_contact: now.in_contact, forces: now.forces });
@@ -505,8 +674,39 @@ pub struct MpcSummary {
     pub tick_max_ms: f64,
     /// Median SQP iterations of a tick.
     pub tick_iterations_p50: f64,
-    /// The replans asked for when the plan was lost, and what came of each.
+    /// The replans asked for (the plan lost, the partner departed from the model), and what
+    /// came of each.
     pub replans: Vec<ReplanRecord>,
+    /// What the partner's intention estimator found, when it ran.
+    pub estimate: Option<EstimateSummary>,
+}
+
+/// What the partner's intention estimator found over a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct EstimateSummary {
+    /// The settings it ran with.
+    pub settings: EstimatorSettings,
+    /// Its counts.
+    pub stats: EstimatorStats,
+    /// Every change of the partner it raised.
+    pub changes: Vec<ChangeEvent>,
+    /// The first samples it rejected, with their reasons.
+    pub rejections: Vec<Rejection>,
+    /// The estimate at the end.
+    pub last: PartnerEstimate,
+}
+
+impl EstimateSummary {
+    /// The summary of `estimator`'s run.
+    pub fn of(estimator: &PartnerEstimator) -> Self {
+        Self {
+            settings: estimator.settings().clone(),
+            stats: estimator.stats().clone(),
+            changes: estimator.changes().to_vec(),
+            rejections: estimator.rejections().to_vec(),
+            last: estimator.estimate(),
+        }
+    }
 }
 
 impl MpcSummary {
@@ -525,6 +725,7 @@ impl MpcSummary {
             tick_max_ms: ms.last().copied().unwrap_or(0.0),
             tick_iterations_p50: iterations.get(iterations.len() / 2).copied().unwrap_or(0.0),
             replans: Vec::new(),
+            estimate: None,
         }
     }
 }
@@ -545,37 +746,92 @@ pub struct MpcRun {
     pub commanded: Vec<CommandedContacts>,
     /// The last plan the controller replanned to, when it did (the execution ran to its end).
     pub replanned: Option<Plan>,
+    /// Every estimator sample's estimate, when it ran.
+    pub estimates: Vec<PartnerEstimate>,
+    /// The robot's model of the task at the end (the partner and goal it last replanned for).
+    pub model: Task,
+}
+
+/// How the robot's side runs an execution under the MPC.
+#[derive(Clone, Debug)]
+pub struct MpcOptions {
+    /// The MPC's settings.
+    pub settings: MpcSettings,
+    /// Keep every so many used ticks' predictions (none: keep none).
+    pub predictions_every: Option<usize>,
+    /// Ask the bilevel planner for a new plan from the measured state when the MPC finds the
+    /// plan lost or (with `estimate`) the partner departs from the model
+    /// ([`PlannerReplanner`]); the execution runs on to the new plan's end.
+    pub replan: bool,
+    /// Run the partner's intention estimator with these settings.
+    pub estimate: Option<EstimatorSettings>,
+    /// The oracle: the partner's switches told to the robot as they happen — at each time, the
+    /// partner from then on and the goal to head for — each replanned for (when the hands hold
+    /// the object; until then asked again every [`TOLD_RETRY`]). For comparisons with the
+    /// estimator: a robot is told nothing.
+    pub told: Vec<(f64, dcm_core::PartnerParams, dcm_core::Pose)>,
+}
+
+/// The oracle's switches for `task` ([`MpcOptions::told`]): at each time a partner or goal
+/// switch of the task's happens, the partner and the goal from then on.
+pub fn told_switches(task: &Task) -> Vec<(f64, dcm_core::PartnerParams, dcm_core::Pose)> {
+    let mut times: Vec<f64> = task.partner.iter().flat_map(|p| p.switches.iter().map(|(t, _)| *t)).collect();
+    times.extend(task.goal_switches.iter().map(|(t, _)| *t));
+    times.sort_by(f64::total_cmp);
+    times.dedup();
+    times
+        .into_iter()
+        .map(|t| {
+            let goal = task.goal_at(t);
+            let partner = task.partner_at(t).copied().unwrap_or(dcm_core::PartnerParams {
+                goal,
+                goal_velocity: Default::default(),
+                stiffness: [0.0; 3],
+                damping: [0.0; 3],
+            });
+            (t, partner, goal)
+        })
+        .collect()
+}
+
+impl MpcOptions {
+    /// `settings`, replanning, no estimator, no predictions kept.
+    pub fn new(settings: MpcSettings) -> Self {
+        Self { settings, predictions_every: None, replan: true, estimate: None, told: Vec::new() }
+    }
 }
 
 /// Executes `plan` for `task` under the MPC (re-solving the plan's solved segments), in
-/// dcm-sim's closed loop, the world made from the task's model as `disturbances` change it;
-/// `predictions_every` keeps every so many used ticks' predictions; with `replan`, the bilevel
-/// planner is asked for a new plan from the measured state when the MPC finds the plan lost
-/// ([`PlannerReplanner`]), and the execution runs on to the new plan's end.
-#[allow(clippy::too_many_arguments)]
+/// dcm-sim's closed loop, the world made from the task's model as `disturbances` change it, and
+/// `partner` (the simulated one, which may differ from the task's: its switches hidden) acting
+/// in it; `options` say what else the robot's side does (replanning, the estimator).
 pub fn execute_mpc(
     plan: &Plan,
     task: &Task,
     partner: Option<SimPartner>,
     execute: &ExecuteSettings,
     disturbances: &Disturbances,
-    settings: &MpcSettings,
-    predictions_every: Option<usize>,
-    replan: bool,
+    options: &MpcOptions,
 ) -> Result<MpcRun, AppError> {
     crate::sim::check_disturbances(disturbances)?;
+    let settings = &options.settings;
     let mut controller = MpcController::new(plan, task, execute, settings.clone())?;
-    if replan {
+    if options.replan {
         controller.replan_with(Box::new(PlannerReplanner::new(task)));
     }
-    if let Some(every) = predictions_every {
+    if let Some(every) = options.predictions_every {
         controller.record_predictions(every);
     }
+    if let Some(estimate) = &options.estimate {
+        controller.estimate_with(estimate.clone())?;
+    }
+    controller.told = options.told.clone();
     let gravity = task.gravity.acceleration();
     let trace = dcm_sim::run_closed_loop(plan, &task.object, gravity, partner, execute, &mut controller, disturbances)
         .map_err(|e| AppError::Simulation(e.to_string()))?;
     let mut summary = MpcSummary::of(settings, &controller.stats(), controller.ticks());
     summary.replans = controller.replans.clone();
+    summary.estimate = controller.estimator().map(EstimateSummary::of);
     let stages = controller.stages();
     Ok(MpcRun {
         trace,
@@ -585,6 +841,8 @@ pub fn execute_mpc(
         stages,
         commanded: controller.commanded,
         replanned: controller.replanned,
+        estimates: controller.intent.map(|i| i.trace).unwrap_or_default(),
+        model: controller.model,
     })
 }
 
@@ -627,6 +885,8 @@ mod tests {
                     stiffness: [60.0, 60.0, 6.0],
                     ..task.partner.as_ref().expect("a partner").initial
                 },
+                goal,
+                reasons: vec!["a test".into()],
             },
         ] {
             let request = ReplanRequest { at: 0.7, start: start.clone(), cause: cause.clone() };

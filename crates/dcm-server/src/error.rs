@@ -52,6 +52,10 @@ pub enum Field {
     Control,
     /// The MPC's control rate (Hz).
     ControlRate,
+    /// The partner's intention estimator (`--estimate`, `estimate`).
+    Estimate,
+    /// The oracle that tells the robot the partner's switches (`--oracle`, `oracle`).
+    Oracle,
     /// The MCAP file a simulation is recorded into.
     Record,
 }
@@ -77,6 +81,8 @@ impl Field {
             Field::SensorNoise => ("--sensor-noise", "sensor_noise"),
             Field::Control => ("--control", "control"),
             Field::ControlRate => ("--control-rate", "control_rate"),
+            Field::Estimate => ("--estimate", "estimate"),
+            Field::Oracle => ("--oracle", "oracle"),
             Field::Record => ("--record", "record"),
         };
         match front {

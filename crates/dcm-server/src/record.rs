@@ -18,7 +18,11 @@
 //!   demo`): at every used tick the predicted path of the object's centre and its outline where
 //!   the prediction ends, and every tick's solve statistics (dcm-control's `TickReport`: status,
 //!   iterations, solve, SQP and QP times, objective, violation, the observer's wrench, …), each
-//!   stamped at its tick.
+//!   stamped at its tick;
+//! - `/dcm/estimate` (`dcm.estimate.Estimate`, JSON): with the partner's intention estimator
+//!   (`dcm sim --estimate --record FILE.mcap`, `dcm demo`), its estimate at every sample, per
+//!   DoF (`x`, `z`, `phi`: stiffness, damping, goal with their deviations, the role, what is
+//!   identified), plottable in Foxglove (`/dcm/estimate.phi.goal`).
 //!
 //! A channel is declared when its first message is written: a file lists only the channels it
 //! has messages on.
@@ -72,7 +76,12 @@ enum Topic {
     SimScene,
     MpcPrediction,
     MpcTicks,
+    Estimate,
 }
+
+/// The fields of a `/dcm/estimate` message: a `PartnerEstimate`'s per DoF, its time and the
+/// Foxglove timestamp.
+const ESTIMATE_FIELDS: [&str; 5] = ["timestamp", "t", "x", "z", "phi"];
 
 /// The fields of a `/dcm/mpc/ticks` message: a `TickReport`'s (a test holds them to it) and
 /// the Foxglove timestamp.
@@ -110,6 +119,7 @@ impl Topic {
             Topic::SimScene => "/dcm/sim/scene",
             Topic::MpcPrediction => "/dcm/mpc/prediction",
             Topic::MpcTicks => "/dcm/mpc/ticks",
+            Topic::Estimate => "/dcm/estimate",
         }
     }
 
@@ -122,6 +132,7 @@ impl Topic {
             Topic::Object | Topic::SimObject => ("foxglove.FrameTransform", "jsonschema", "json"),
             Topic::Scene | Topic::SimScene | Topic::MpcPrediction => ("foxglove.SceneUpdate", "jsonschema", "json"),
             Topic::MpcTicks => ("dcm.mpc.Tick", "jsonschema", "json"),
+            Topic::Estimate => ("dcm.estimate.Estimate", "jsonschema", "json"),
         }
     }
 
@@ -133,6 +144,7 @@ impl Topic {
             }
             Topic::Scene | Topic::SimScene | Topic::MpcPrediction => json_schema(&["deletions", "entities"]),
             Topic::MpcTicks => json_schema(&TICK_FIELDS),
+            Topic::Estimate => json_schema(&ESTIMATE_FIELDS),
         }
     }
 }
@@ -367,6 +379,25 @@ impl Recorder {
                 m.insert("timestamp".into(), stamp(time));
             }
             self.write(Topic::MpcTicks, time, message.to_string().as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// The partner estimator's estimates, each stamped at its sample (the clock as for
+    /// [`Recorder::mpc`]).
+    pub fn estimates(
+        &mut self,
+        estimates: &[dcm_control::PartnerEstimate],
+        start_ns: u64,
+        t0: f64,
+    ) -> Result<(), RecordError> {
+        for estimate in estimates {
+            let time = start_ns + ((estimate.t - t0).max(0.0) * 1e9) as u64;
+            let [x, z, phi] = &estimate.dofs;
+            let json = |v| serde_json::to_value(v).map_err(|e| RecordError::Json(self.path.display().to_string(), e));
+            let message =
+                json!({ "timestamp": stamp(time), "t": estimate.t, "x": json(x)?, "z": json(z)?, "phi": json(phi)? });
+            self.write(Topic::Estimate, time, message.to_string().as_bytes())?;
         }
         Ok(())
     }

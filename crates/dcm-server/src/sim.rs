@@ -118,6 +118,14 @@ pub struct SimOptions {
     /// Record the plan and the simulation into this MCAP file (under the MPC also its
     /// predictions and every tick's solve statistics, `record` module).
     pub record: Option<std::path::PathBuf>,
+    /// Under the MPC: estimate the partner's intention online with these settings and replan
+    /// when the partner departs from the model. The robot is then told the task without its
+    /// switches (`Task::without_switches`): the simulated partner has them, hidden.
+    pub estimate: Option<dcm_control::EstimatorSettings>,
+    /// Under the MPC, instead of the estimator: the oracle, telling the robot the task's
+    /// switches as they happen (the robot told the task without them, and each replanned for
+    /// then) — the loop the estimator is measured against.
+    pub oracle: bool,
 }
 
 /// The option of the first disturbance set (the one a playback refuses).
@@ -272,6 +280,12 @@ pub struct SimSummary {
     /// Under the MPC: every tick's report (status, iterations, solve, SQP and QP times, the
     /// observer's wrench, …).
     pub ticks: Vec<dcm_control::TickReport>,
+    /// With the estimator: the partner's switches as simulated, hidden from the robot
+    /// (time, the partner from then on).
+    pub hidden_switches: Vec<(f64, dcm_core::PartnerParams)>,
+    /// Execution: the final pose's error against the task's last goal (after its switches),
+    /// where the robot was to take the object in the end.
+    pub final_goal_error: Option<PoseError>,
     /// The MCAP recording written, when asked.
     pub recording: Option<std::path::PathBuf>,
     /// What the simulation ran with that the plan was not made for (a plan of another task
@@ -337,7 +351,22 @@ pub fn sim_task(task: &Task, options: &SimOptions) -> Result<SimSummary, AppErro
         }
         return simulate(planned.plan, task, options, status, solve);
     }
-    let summary = crate::solve::solve_task(task, &options.solve)?;
+    if (options.estimate.is_some() || options.oracle) && task.structure.is_none() {
+        // The loop without an oracle replans with the bilevel planner: its first plan comes from
+        // it too, for the task as the robot is told it.
+        let told = task.without_switches();
+        let started = Instant::now();
+        let planned = crate::planning::plan_task(&told, &Default::default(), None, &mut |_, _| {})?;
+        let report = planned.report;
+        let status = format!("planned (bilevel): {} in {} segments", report.status.name(), report.segments.len());
+        let plan = report
+            .plan
+            .ok_or_else(|| AppError::Task(format!("{}: the planner found no plan to simulate", task.full_name())))?;
+        let solve = Some((0, started.elapsed().as_secs_f64() * 1e3));
+        return simulate(plan, task, options, status, solve);
+    }
+    let solved_for = if options.estimate.is_some() || options.oracle { task.without_switches() } else { task.clone() };
+    let summary = crate::solve::solve_task(&solved_for, &options.solve)?;
     let status = format!("solved: {} after {} iterations", summary.status, summary.iterations);
     let solve = Some((summary.iterations, summary.solve_ms));
     let plan = summary
@@ -350,6 +379,9 @@ fn simulation(e: impl std::fmt::Display) -> AppError {
     AppError::Simulation(e.to_string())
 }
 
+/// How long the loop without an oracle runs at least after the partner's last hidden switch (s).
+pub const WATCH_AFTER_SWITCH: f64 = 4.0;
+
 /// Simulates `plan` against `task`'s object, gravity and partner.
 fn simulate(
     plan: Plan,
@@ -361,6 +393,20 @@ fn simulate(
     let gravity = task.gravity.acceleration();
     if options.control == crate::control::Control::Mpc && options.mode != Mode::Execute {
         return Err(AppError::option(Field::Control, "the MPC drives the hands of an execution: add --mode execute"));
+    }
+    if options.estimate.is_some() && options.oracle {
+        return Err(AppError::option(
+            Field::Estimate,
+            "the robot either estimates the partner or is told (--oracle), not both",
+        ));
+    }
+    if (options.estimate.is_some() || options.oracle) && options.control != crate::control::Control::Mpc {
+        let (field, who) = if options.oracle {
+            (Field::Oracle, "the oracle tells the MPC's closed loop, which replans on it")
+        } else {
+            (Field::Estimate, "the estimator runs in the MPC's closed loop, which replans on what it finds")
+        };
+        return Err(AppError::option(field, format!("{who}: add --control mpc")));
     }
     let mut partner = task.partner.clone().map(SimPartner::new);
     if let Some((force_std, torque_std)) = options.partner_noise {
@@ -378,6 +424,8 @@ fn simulate(
     let mut executed = None;
     let mut replanned_end = None;
     let mut final_state = None;
+    let mut hidden_switches = Vec::new();
+    let mut estimates = Vec::new();
     let (motion, peak, kept, force_rmse) = match options.mode {
         Mode::Playback => {
             let settings = PlaybackSettings {
@@ -405,21 +453,43 @@ fn simulate(
             if !options.object_impedance {
                 settings.object_impedance = None;
             }
+            // The loop without an oracle runs on past the partner's last hidden switch, the
+            // hands holding the object at the plan's end meanwhile, so that the robot can find
+            // the change out (and the execution runs on to a replanned plan's end).
+            let last_switch = task.partner.as_ref().and_then(|p| p.switches.last()).map(|(t, _)| *t);
+            if let (true, Some(at), Some((_, end))) =
+                (options.estimate.is_some() || options.oracle, last_switch, plan.span())
+            {
+                settings.settle = settings.settle.max(at + WATCH_AFTER_SWITCH - end).min(600.0);
+            }
             let trace = match options.control {
                 crate::control::Control::OpenLoop => {
                     execute_plan(&plan, task, partner, &settings, &options.disturbances)?
                 }
                 crate::control::Control::Mpc => {
+                    let mpc_options = crate::control::MpcOptions {
+                        settings: options.mpc.clone(),
+                        predictions_every: options.record.is_some().then_some(1),
+                        replan: options.replan,
+                        estimate: options.estimate.clone(),
+                        told: if options.oracle { crate::control::told_switches(task) } else { Vec::new() },
+                    };
+                    // With the estimator the robot is told the task without its switches; the
+                    // simulated partner keeps them.
+                    let hidden = options.estimate.is_some() || options.oracle;
+                    let told = if hidden { task.without_switches() } else { task.clone() };
+                    if hidden {
+                        hidden_switches = task.partner.as_ref().map(|p| p.switches.clone()).unwrap_or_default();
+                    }
                     let run = crate::control::execute_mpc(
                         &plan,
-                        task,
+                        &told,
                         partner,
                         &settings,
                         &options.disturbances,
-                        &options.mpc,
-                        options.record.is_some().then_some(1),
-                        options.replan,
+                        &mpc_options,
                     )?;
+                    estimates = run.estimates;
                     mpc = Some(run.summary);
                     ticks = run.ticks;
                     predictions = run.predictions;
@@ -448,11 +518,15 @@ fn simulate(
         summary.control = Some(options.control.name().into());
     }
     summary.mpc = mpc;
+    summary.hidden_switches = hidden_switches;
+    let error = |p: dcm_core::Pose, to: dcm_core::Pose| PoseError {
+        position: (p.x - to.x).hypot(p.z - to.z),
+        angle_deg: (p.phi - to.phi).abs().to_degrees(),
+    };
     if let (Some(end), Some(state)) = (replanned_end, final_state) {
-        let p = state.pose;
-        summary.final_pose_error =
-            PoseError { position: (p.x - end.x).hypot(p.z - end.z), angle_deg: (p.phi - end.phi).abs().to_degrees() };
+        summary.final_pose_error = error(state.pose, end);
     }
+    summary.final_goal_error = final_state.map(|s| error(s.pose, task.goal_at(f64::INFINITY)));
     if let Some(path) = &options.record {
         let record = |e: crate::record::RecordError| AppError::option(Field::Record, e.to_string());
         let outline = task.object.shape.spline().sample(96);
@@ -465,6 +539,7 @@ fn simulate(
             None => recorder.simulated_motion(&motion.trajectory, start, &outline).map_err(record)?,
         }
         recorder.mpc(&predictions, &ticks, start, t0, &outline).map_err(record)?;
+        recorder.estimates(&estimates, start, t0).map_err(record)?;
         summary.recording = Some(recorder.finish().map_err(record)?);
     }
     summary.ticks = ticks;
@@ -519,6 +594,8 @@ fn summarise(
         control: None,
         mpc: None,
         ticks: Vec::new(),
+        hidden_switches: Vec::new(),
+        final_goal_error: None,
         recording: None,
     })
 }
@@ -555,12 +632,63 @@ pub fn describe(s: &SimSummary) -> String {
             m.tick_p50_ms,
             m.tick_p99_ms
         );
+        for (t, p) in &s.hidden_switches {
+            out += &format!(
+                "\n  hidden from the robot: at {t:.2} s the partner switches to goal ({:.3} m, {:.3} m, {:.1}°), K {:?}",
+                p.goal.x,
+                p.goal.z,
+                p.goal.phi.to_degrees(),
+                p.stiffness
+            );
+        }
+        if let Some(e) = &m.estimate {
+            for c in &e.changes {
+                out += &format!("\n  the estimator detected a change in {} at {:.2} s ({:?})", c.dof, c.t, c.cause);
+            }
+        }
         for r in &m.replans {
-            out += &format!("\n  the plan was lost at {:.2} s: {} after {:.0} ms", r.t, r.outcome, r.planning_ms);
+            let why = match &r.cause {
+                crate::control::ReplanCause::Lost { .. } => "the plan was lost".to_string(),
+                crate::control::ReplanCause::Partner { reasons, .. } => reasons.join("; "),
+            };
+            out += &format!("\n  replan at {:.2} s ({why}): {} after {:.0} ms", r.t, r.outcome, r.planning_ms);
             if r.segments > 0 {
                 out += &format!(" ({} segments, {:.2} s)", r.segments, r.duration);
             }
         }
+        if let Some(e) = &m.estimate {
+            let st = &e.stats;
+            out += &format!(
+                "\n  the estimator: {} samples, {} used; rejected {} invalid, {} out of order, {} after gaps, {} implausible, {} at contact switches, {} outliers",
+                st.samples,
+                st.used,
+                st.invalid,
+                st.time_order,
+                st.gaps,
+                st.implausible,
+                st.contact_switches,
+                st.outliers
+            );
+            for (name, d) in dcm_control::estimate::DOFS.iter().zip(&e.last.dofs) {
+                let goal = match d.goal {
+                    Some(g) if *name == "phi" => format!("{:.1}° ± {:.1}°", g.to_degrees(), d.goal_std.to_degrees()),
+                    Some(g) => format!("{g:.3} ± {:.3} m", d.goal_std),
+                    None => "none".into(),
+                };
+                out += &format!(
+                    "\n    {name:<3}: K {:.1} ± {:.1}, D {:.1} ± {:.1}, goal {goal}, {:?}{}",
+                    d.stiffness,
+                    d.stiffness_std,
+                    d.damping,
+                    d.damping_std,
+                    d.role,
+                    d.unidentified.as_ref().map_or(String::new(), |w| format!(" ({w})"))
+                );
+            }
+        }
+    }
+    if let Some(g) = s.final_goal_error.filter(|_| !s.hidden_switches.is_empty()) {
+        out += &format!("\nends {:.4} m, {:.2}° from the task's last goal", g.position, g.angle_deg);
     }
     out += &format!("\nsimulated in {:.1} ms", s.sim_ms);
     if let Some(path) = &s.recording {

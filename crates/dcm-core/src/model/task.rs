@@ -327,6 +327,24 @@ impl Task {
         }
     }
 
+    /// The goal is `pose` from `at` on: the goal switches after `at` are dropped.
+    pub fn switch_goal(&mut self, at: f64, pose: Pose) {
+        self.goal_switches.retain(|(t, _)| *t < at);
+        self.goal_switches.push((at, pose));
+    }
+
+    /// The task as the robot is told it: the partner and the goal it starts with, without the
+    /// switches (a change of mind the partner has not yet had). What the partner does later is
+    /// for the robot to find out (dcm-control's estimator).
+    pub fn without_switches(&self) -> Task {
+        let mut told = self.clone();
+        told.goal_switches.clear();
+        if let Some(p) = &mut told.partner {
+            p.switches.clear();
+        }
+        told
+    }
+
     /// The goal pose in force at time `t`.
     pub fn goal_at(&self, t: f64) -> Pose {
         self.goal_switches.iter().rev().find(|(at, _)| *at <= t).map_or(self.goal.pose, |(_, p)| *p)
