@@ -553,25 +553,36 @@ impl HandController for MpcController<'_> {
     fn command(&mut self, sensors: &Sensors) -> Result<Vec<HandCommand>, SimError> {
         // The wrench the force sensors read over the last step, about the object's centre (each
         // force at the hand's contact point: its centre moved a radius towards the object).
-        // The wrench the force sensors read over the last step, about the object's centre: each
-        // force at its contact point, the point of the model's outline nearest the hand (the
-        // object as measured). The point on the hand towards the object's centre, as before,
-        // is up to 1.6 cm off on a box's face, 0.3 N·m at 20 N: the estimator took it for the
-        // partner turning the object, 9° of a 2 N·m/rad partner's goal.
+        // The wrench the force sensors read over the last step, about the object's centre.
+        // For the estimator each force acts at its contact point, the point of the model's
+        // outline nearest the hand (the object as measured): the point on the hand towards
+        // the object's centre is up to 1.6 cm off on a box's face, 0.3 N·m at 20 N, which the
+        // estimator took for the partner turning the object (9° of a 2 N·m/rad partner's
+        // goal). The MPC's observer keeps that point: with the outline's, `dcm bench mpc` went
+        // from 98.3 to 93.3 % (its partner+50 % half turn failing 101 ticks); its tuning was
+        // measured with the other.
         let pose = sensors.object.pose;
-        let mut wrench = [0.0; 3];
+        let centre = dcm_core::Vec2::new(pose.x, pose.z);
+        let radius = self.tracker.settings().hand_radius;
+        let (mut wrench, mut sensed) = ([0.0; 3], [0.0; 3]);
         for (hand, f) in sensors.hands.iter().zip(&sensors.contact_forces) {
-            let point = nearest_on_outline(&self.outline, pose.to_object_frame(hand.position));
+            let towards = centre - hand.position;
+            let point = hand.position + towards.scale(radius / towards.norm().max(1e-9));
             wrench[0] += f.x;
             wrench[1] += f.z;
-            wrench[2] += point.cross(pose.direction_to_object_frame(*f));
+            wrench[2] += (point - centre).cross(*f);
+            if self.intent.is_some() {
+                let contact = nearest_on_outline(&self.outline, pose.to_object_frame(hand.position));
+                sensed[2] += contact.cross(pose.direction_to_object_frame(*f));
+            }
         }
+        (sensed[0], sensed[1]) = (wrench[0], wrench[1]);
         let (sum, steps) = &mut self.hands_wrench;
         (0..3).for_each(|d| sum[d] += wrench[d]);
         *steps += 1;
         if let Some(intent) = &mut self.intent {
             let (sum, steps) = &mut intent.hands_wrench;
-            (0..3).for_each(|d| sum[d] += wrench[d]);
+            (0..3).for_each(|d| sum[d] += sensed[d]);
             *steps += 1;
         }
         // Within a nanosecond of the tick's time: the loop's steps are sums of floats.
