@@ -320,3 +320,68 @@ fn the_mpc_brings_the_disturbed_execution_back_to_the_plan() {
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
     }
 }
+
+/// `dcm sim SCENARIO --estimate`: the robot is told `goal_change_150_to_m55` without its switch
+/// and finds the partner's change of mind out from its sensors; the JSON says when it was
+/// detected, what was estimated and replanned for, and how far from the task's last goal the
+/// box ended; the recording has the estimate as a channel. The estimator needs the MPC's loop,
+/// and is not run beside the oracle.
+#[test]
+fn the_estimator_finds_a_hidden_switch_out_and_the_robot_replans_for_it() {
+    let recording = std::env::temp_dir().join(format!("dcm-sim-estimate-{}.mcap", std::process::id()));
+    let scenario = "examples/scenarios/goal_change_150_to_m55.toml";
+    let out =
+        dcm(&["sim", scenario, "--estimate", "--untimed", "--json", "--record", recording.to_str().expect("path")]);
+    let r = json(&out);
+    assert_eq!((r["mode"].as_str(), r["control"].as_str()), (Some("execute"), Some("mpc")), "{r}");
+    assert_eq!(r["hidden_switches"].as_array().map(Vec::len), Some(1), "{}", r["hidden_switches"]);
+    let estimate = &r["mpc"]["estimate"];
+    let changes = estimate["changes"].as_array().expect("changes");
+    let detected = changes.iter().find(|c| c["dof"] == "phi").and_then(|c| c["t"].as_f64()).expect("a change in φ");
+    assert!((6.0..=6.3).contains(&detected), "detected at {detected}");
+    let replan = r["mpc"]["replans"]
+        .as_array()
+        .expect("replans")
+        .iter()
+        .find(|p| p["cause"]["kind"] == "partner")
+        .expect("a replan for the partner")
+        .clone();
+    assert_eq!(replan["outcome"], "replanned", "{replan}");
+    assert!(replan["cause"]["reasons"][0].as_str().is_some_and(|w| w.contains("goal in phi")), "{replan}");
+    assert!(
+        estimate["last"]["phi"].is_null() && estimate["last"]["dofs"][2]["role"] == "leader",
+        "{}",
+        estimate["last"]
+    );
+    let end = &r["final_goal_error"];
+    assert!(
+        end["position"].as_f64().is_some_and(|p| p < 0.05) && end["angle_deg"].as_f64().is_some_and(|a| a < 5.0),
+        "{end}"
+    );
+    let inspected = json(&dcm(&["inspect", recording.to_str().expect("path"), "--json"]));
+    let estimates = inspected["channels"]
+        .as_array()
+        .expect("channels")
+        .iter()
+        .find(|c| c["topic"] == "/dcm/estimate")
+        .and_then(|c| c["messages"].as_u64());
+    assert!(estimates.is_some_and(|n| n > 900), "{inspected}");
+    let _ = std::fs::remove_file(&recording);
+    for (args, expected) in [
+        (vec!["--estimate", "--mode", "playback"], "--estimate: "),
+        (
+            vec!["--estimate", "--control", "open-loop", "--mode", "execute"],
+            "--estimate: the estimator runs in the MPC",
+        ),
+        (vec!["--oracle", "--mode", "playback"], "--oracle: "),
+    ] {
+        let mut all = vec!["sim", scenario];
+        all.extend_from_slice(&args);
+        let out = dcm(&all);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    }
+    let out = dcm(&["sim", scenario, "--estimate", "--oracle"]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--oracle"));
+}

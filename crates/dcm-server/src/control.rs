@@ -919,3 +919,58 @@ mod tests {
         assert_eq!(partner.switches.last().map(|(t, p)| (*t, p.stiffness)), Some((0.7, [60.0, 60.0, 6.0])));
     }
 }
+
+#[cfg(test)]
+mod without_an_oracle {
+    use dcm_core::Scenario;
+    use dcm_sim::SimPartner;
+
+    use super::*;
+
+    /// The loop without an oracle on `goal_change_150_to_m55`: the robot is given the task
+    /// without its switch (150°) and nothing but its sensors; the simulated partner changes
+    /// their mind to −55° at 6 s, after the plan's end, while the robot holds the box. The
+    /// estimator raises the change within 0.3 s, the robot replans for the goal it estimated,
+    /// and the box ends at −55° (measured: raised at 6.03 s, replanned then, ending 4 cm and
+    /// 0.2° from the goal).
+    #[test]
+    fn a_hidden_change_of_mind_is_detected_and_the_new_goal_reached() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../examples/scenarios/goal_change_150_to_m55.toml");
+        let truth = Scenario::load(&path).expect("scenario").base().clone();
+        let told = truth.without_switches();
+        assert!(told.partner.as_ref().is_some_and(|p| p.switches.is_empty()) && told.goal_switches.is_empty());
+        let plan = crate::planning::plan_task(&told, &Default::default(), None, &mut |_, _| {})
+            .expect("planned")
+            .report
+            .plan
+            .expect("a plan");
+        let mut execute = crate::sim::execution_settings_for(&told);
+        let end = plan.span().expect("span").1;
+        execute.settle = 6.0 + crate::sim::WATCH_AFTER_SWITCH - end;
+        let options = MpcOptions {
+            estimate: Some(EstimatorSettings::default()),
+            ..MpcOptions::new(mpc_settings(100.0).expect("settings").untimed())
+        };
+        // The switch lives in the simulated partner alone.
+        let partner = truth.partner.clone().map(SimPartner::new);
+        let run = execute_mpc(&plan, &told, partner, &execute, &Default::default(), &options).expect("executed");
+        let estimate = run.summary.estimate.as_ref().expect("the estimator ran");
+        let first = estimate.changes.iter().find(|c| c.dof == "phi").expect("a change in φ");
+        assert!(first.t >= 6.0 && first.t - 6.0 <= 0.3, "raised at {}", first.t);
+        assert!(estimate.changes.iter().all(|c| c.t >= 6.0), "a false alarm: {:?}", estimate.changes);
+        let replans: Vec<&ReplanRecord> =
+            run.summary.replans.iter().filter(|r| matches!(r.cause, ReplanCause::Partner { .. })).collect();
+        assert!(replans.first().is_some_and(|r| r.t >= first.t && r.outcome == "replanned"), "{replans:?}");
+        // The robot's model took the goal it estimated, when it estimated it.
+        let goal = run.model.goal_at(f64::INFINITY);
+        assert!((goal.phi.to_degrees() + 55.0).abs() < 30.0, "{goal:?}");
+        assert!(run.model.goal_switches.iter().all(|(t, _)| *t >= first.t));
+        let end = run.trace.touch.final_state.pose;
+        let target = truth.goal_at(f64::INFINITY);
+        assert!(
+            (end.x - target.x).hypot(end.z - target.z) < 0.05 && (end.phi - target.phi).abs() < 5f64.to_radians(),
+            "ends at {end:?}, the goal {target:?}"
+        );
+    }
+}

@@ -391,20 +391,27 @@ fn simulate(
     solve: Option<(usize, f64)>,
 ) -> Result<SimSummary, AppError> {
     let gravity = task.gravity.acceleration();
-    if options.control == crate::control::Control::Mpc && options.mode != Mode::Execute {
-        return Err(AppError::option(Field::Control, "the MPC drives the hands of an execution: add --mode execute"));
-    }
     if options.estimate.is_some() && options.oracle {
         return Err(AppError::option(
             Field::Estimate,
             "the robot either estimates the partner or is told (--oracle), not both",
         ));
     }
+    let field = if options.oracle { Field::Oracle } else { Field::Estimate };
+    if (options.estimate.is_some() || options.oracle) && options.mode != Mode::Execute {
+        return Err(AppError::option(
+            field,
+            "the robot's side runs in an execution: add --mode execute (or leave --mode out)",
+        ));
+    }
+    if options.control == crate::control::Control::Mpc && options.mode != Mode::Execute {
+        return Err(AppError::option(Field::Control, "the MPC drives the hands of an execution: add --mode execute"));
+    }
     if (options.estimate.is_some() || options.oracle) && options.control != crate::control::Control::Mpc {
-        let (field, who) = if options.oracle {
-            (Field::Oracle, "the oracle tells the MPC's closed loop, which replans on it")
+        let who = if options.oracle {
+            "the oracle tells the MPC's closed loop, which replans on it"
         } else {
-            (Field::Estimate, "the estimator runs in the MPC's closed loop, which replans on what it finds")
+            "the estimator runs in the MPC's closed loop, which replans on what it finds"
         };
         return Err(AppError::option(field, format!("{who}: add --control mpc")));
     }
