@@ -140,6 +140,39 @@ fn plan_replan_cancel_and_health_round_trip() {
     assert!(replanned.reached_goal, "{replanned:?}");
     assert!(replanned.goal.is_some_and(|g| g.phi.abs() < 1e-9));
 
+    // From a measured start: the object 3 cm off the plan at 0.2 s (both hands holding it, in
+    // the first rotation), the hands where they hold it; the new leg starts there and then,
+    // and reaches the goal.
+    let at_then = parsed.at(0.2).expect("the plan at 0.2 s");
+    assert!(at_then.in_contact.iter().all(|c| *c));
+    let angles: Vec<f64> = at_then.object_frame_positions.iter().map(|q| q.z.atan2(q.x)).collect();
+    let measured = pb::ReplanStart {
+        pose: Some(pb::Pose { x: at_then.pose.x + 0.03, z: at_then.pose.z, phi: at_then.pose.phi }),
+        velocity: Some(pb::Pose::default()),
+        contact_angles: angles.clone(),
+    };
+    let from_measured = |start: pb::ReplanStart| {
+        pb::request::Kind::Replan(pb::ReplanRequest {
+            session_id: plan.session_id,
+            at: 0.2,
+            goal: Some(pb::Pose { x: 0.353553, z: 0.353553, phi: 0.0 }),
+            start: Some(start),
+            ..Default::default()
+        })
+    };
+    let reply = client.call(from_measured(measured.clone()), &mut |_| {}).expect("replan from a measured start");
+    assert_eq!(reply.status, Status::Ok as i32, "{}", reply.message);
+    let Some(pb::response::Kind::Plan(replanned)) = reply.kind else { panic!("a plan reply") };
+    let replanned_plan = replanned.plan.as_ref().expect("a plan").to_plan("plan").expect("valid");
+    let leg_start = replanned_plan.knots.iter().find(|k| k.t >= 0.2 - 1e-9).expect("a knot from 0.2 s");
+    assert!((leg_start.t - 0.2).abs() < 1e-9 && (leg_start.pose.x - (at_then.pose.x + 0.03)).abs() < 1e-6);
+    assert!(replanned.reached_goal, "{replanned:?}");
+    let reply = client
+        .call(from_measured(pb::ReplanStart { contact_angles: angles[..1].to_vec(), ..measured }), &mut |_| {})
+        .expect("replan");
+    assert_eq!(reply.status, Status::InvalidArgument as i32);
+    assert!(reply.message.contains("replan.start.contact_angles"), "{}", reply.message);
+
     // Cancel: a long plan (20 segments, the goal switched half-way) cancelled from a second
     // client once its first segment is in; its reply is CANCELLED and keeps what was planned.
     let (tx, rx) = std::sync::mpsc::channel::<u64>();
@@ -636,6 +669,17 @@ fn dcm_demo_runs_the_whole_service_and_says_where_its_files_are() {
     assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
     assert!(text.lines().filter(|l| l.trim_start().starts_with("segment")).count() >= 8, "{text}");
     assert!(text.contains("replan through the daemon"), "{text}");
+    // The partner's change of mind (−55° at 6 s) is detected from the robot's sensors, not told,
+    // and replanned for through the daemon.
+    let detected: f64 = text
+        .split("the estimator detected a change in phi at t = ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .expect("a detected change in φ");
+    assert!((6.0..=6.3).contains(&detected), "{text}");
+    assert!(text.contains("estimated, not told") && text.contains("the daemon replanned session"), "{text}");
+    assert!(text.contains("estimated in phi: K "), "{text}");
     // The replanned plan, executed with a partner who changed their mind, reaches the new goal.
     let end: f64 = text
         .split("ends at φ = ")
@@ -643,14 +687,16 @@ fn dcm_demo_runs_the_whole_service_and_says_where_its_files_are() {
         .and_then(|r| r.split('°').next())
         .and_then(|v| v.trim().parse().ok())
         .expect("the executed end");
-    assert!((end - 45.0).abs() < 2.0, "{text}");
+    // The new leg is planned for the goal as estimated when the robot replanned (measured:
+    // −59.7° ± 8.2° 0.7 s after the switch, the plan ending at −60.3°).
+    assert!((end + 55.0).abs() < 10.0, "{text}");
     for name in ["simulation.mcap", "replanned_plan.png", "replanned_plan.json"] {
         assert!(out_dir.join(name).is_file(), "{name}: {text}");
         assert!(text.contains(name), "{text}");
     }
     // Executed again open loop and under the MPC, as modelled and in three worlds the model
     // gets wrong: the MPC's figures beside open loop's, and the MPC's ticks recorded.
-    // Measured: with the partner's gains 50 % off, open loop ends 14.5° off, the MPC 0.1°.
+    // Measured: with the partner's gains 50 % off, open loop ends 0.5 cm off, the MPC 0.2 cm.
     let rows = |who: &str| text.lines().filter(|l| l.contains(&format!("{who}:")) && l.contains(" ends ")).count();
     assert_eq!((rows("open loop"), rows("MPC")), (4, 4), "{text}");
     let mpc_ends: Vec<f64> = text

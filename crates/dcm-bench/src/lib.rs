@@ -7,6 +7,7 @@
 
 pub mod accuracy;
 pub mod bilevel;
+pub mod estimate;
 pub mod execution;
 pub mod holm;
 pub mod holm_export;

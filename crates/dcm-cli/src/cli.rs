@@ -368,6 +368,35 @@ enum BenchCommand {
         #[arg(long)]
         untimed: bool,
     },
+    /// The partner's intention estimated online with no oracle, against the oracle:
+    /// `goal_change_150_to_m55`, `partner_goal_swing` switching 30° → 60°, seeded random
+    /// partners with hidden switches and noise-only runs, under the MPC with sensor noise
+    /// (detection latency, false alarms, the estimate's errors 1 s after a switch, success
+    /// with the estimator and with the oracle; docs/estimate.md).
+    Estimate {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// The catalogue's directory.
+        #[arg(long, default_value = "examples/scenarios")]
+        scenarios: PathBuf,
+        /// Random partners (K 0–200 N/m, one or two switches each).
+        #[arg(long, default_value_t = 20)]
+        partners: usize,
+        /// Noise-only runs (a minute each, without switches).
+        #[arg(long, default_value_t = 10)]
+        noise_only: usize,
+        /// Seed of the partners, their switches and the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Only these cases, by name (comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// The MPC's ticks without a time budget or deadline: the outcomes do not depend on
+        /// the machine (for tests and comparisons).
+        #[arg(long)]
+        untimed: bool,
+    },
     /// SPEC §2's accuracy table: box_translate_rotate at 2, 4 and 8 knots per phase, played
     /// back open loop in rapier, RMSE per DoF next to the reference's.
     Accuracy {
@@ -567,6 +596,13 @@ pub fn run() -> ExitCode {
                 })
             });
             print_report(report, json, dcm_bench::mpc::table)
+        }
+        Command::Bench {
+            command: BenchCommand::Estimate { json, scenarios, partners, noise_only, seed, only, untimed },
+        } => {
+            let options =
+                dcm_bench::estimate::EstimateBenchOptions { scenarios, partners, noise_only, seed, only, untimed };
+            print_report(dcm_bench::estimate::run(&options), json, dcm_bench::estimate::table)
         }
         Command::Bench { command: BenchCommand::Accuracy { json, scenario, backend } } => {
             let backends = match backend.as_str() {

@@ -1,12 +1,14 @@
 //! `dcm demo`: the whole service in one run. A daemon starts in this process (recording to
 //! MCAP), catalogue plans are requested from it with their segments shown as they stream in,
-//! then a task whose partner changes their mind: planned, executed under the hybrid MPC in
-//! dcm-sim against a simulated partner whose goal switches mid-run (hidden from the MPC's
-//! model), replanned through the daemon at the switch, and the plan that results executed
-//! under the MPC; then open loop beside the MPC, as modelled and with the object's mass,
-//! friction or the partner's gains other than the model's (hidden from both controllers), the
-//! figures side by side. The plan is drawn and its execution under the MPC (with the MPC's
-//! predictions and ticks) recorded.
+//! then a task whose partner changes their mind, and the robot is not told: planned through
+//! the daemon without the switch, executed under the hybrid MPC with the partner's intention
+//! estimator in dcm-sim against a simulated partner who switches their goal mid-run (their
+//! gains and the friction other than the model's, sensor noise on), the change detected from
+//! the sensors and replanned for through the daemon's Replan with what was estimated; then the
+//! replanned plan open loop beside the MPC, as modelled and with the object's mass, friction
+//! or the partner's gains other than the model's (hidden from both controllers), the figures
+//! side by side. The plan is drawn and its execution under the MPC (with the MPC's predictions
+//! and ticks) recorded.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -43,11 +45,12 @@ impl Default for DemoOptions {
                 .iter()
                 .map(|s| PathBuf::from(format!("examples/scenarios/{s}.toml")))
                 .collect(),
-            // Measured: its plans, before and after the switch, execute to millimetres; the
-            // catalogue's goal_change_150_to_m55 plans do not yet (docs/daemon.md).
-            switching: PathBuf::from("examples/scenarios/unsupported_rotation_90.toml"),
-            switch_at: 2.0,
-            switch_to_deg: 45.0,
+            // Its partner turns the box (2 N·m/rad): their change of mind shows in their
+            // torque (unsupported_rotation_90's partner gives no rotational help, and could
+            // change their mind unseen).
+            switching: PathBuf::from("examples/scenarios/goal_change_150_to_m55.toml"),
+            switch_at: 6.0,
+            switch_to_deg: -55.0,
             untimed: false,
         }
     }
@@ -67,9 +70,10 @@ pub struct DemoSummary {
 }
 
 /// The demo's scenarios, built into the binary so that `dcm demo` runs from any folder.
-const BUILT_IN: [(&str, &str); 2] = [
+const BUILT_IN: [(&str, &str); 3] = [
     ("box_translate_rotate.toml", include_str!("../../../examples/scenarios/box_translate_rotate.toml")),
     ("unsupported_rotation_90.toml", include_str!("../../../examples/scenarios/unsupported_rotation_90.toml")),
+    ("goal_change_150_to_m55.toml", include_str!("../../../examples/scenarios/goal_change_150_to_m55.toml")),
 ];
 
 /// A scenario's text, its source name and the folder its relative paths start from: the file
@@ -96,6 +100,86 @@ fn plan_request(path: &Path) -> Result<pb::PlanRequest, String> {
         base_dir: dir.display().to_string(),
         ..Default::default()
     })
+}
+
+/// The estimator's degrees of freedom, by name.
+fn dcm_control_dofs() -> [&'static str; 3] {
+    dcm_server::control::ESTIMATED_DOFS
+}
+
+/// The robot's side asks the daemon for the new plan (`Replan` on its session, from the object
+/// as measured) when its estimator finds the partner departed; a lost plan is replanned in
+/// process.
+struct DaemonReplanner<'c> {
+    client: &'c Client,
+    session: u64,
+    /// A lost plan is replanned in process from the measured object, to the goal as the robot
+    /// now believes it.
+    lost: dcm_server::control::PlannerReplanner,
+    /// What the daemon answered, for the demo to print.
+    asked: &'c std::cell::RefCell<Vec<String>>,
+}
+
+impl dcm_server::control::Replanner for DaemonReplanner<'_> {
+    fn replan(&mut self, request: &dcm_server::control::ReplanRequest) -> Result<Option<Plan>, dcm_server::AppError> {
+        let dcm_server::control::ReplanCause::Partner { partner, goal, .. } = &request.cause else {
+            return self.lost.replan(request);
+        };
+        // The in-process planner keeps the partner and goal the robot now believes in.
+        self.lost.believe(request.at, *partner, *goal);
+        let kind = pb::request::Kind::Replan(pb::ReplanRequest {
+            session_id: self.session,
+            at: request.at,
+            goal: Some((*goal).into()),
+            partner: Some(pb::PartnerParams {
+                goal: Some(partner.goal.into()),
+                goal_velocity: Some(pb::Pose {
+                    x: partner.goal_velocity.x,
+                    z: partner.goal_velocity.z,
+                    phi: partner.goal_velocity.phi,
+                }),
+                stiffness: partner.stiffness.to_vec(),
+                damping: partner.damping.to_vec(),
+            }),
+            // From the object as measured, not where the plan has it.
+            start: Some(pb::ReplanStart {
+                pose: Some(request.start.state.pose.into()),
+                velocity: Some(pb::Pose {
+                    x: request.start.state.velocity.x,
+                    z: request.start.state.velocity.z,
+                    phi: request.start.state.velocity.phi,
+                }),
+                contact_angles: request
+                    .start
+                    .end_effectors
+                    .iter()
+                    .map(|e| match e {
+                        dcm_core::transcription::EndEffectorStart::Contact { beta }
+                        | dcm_core::transcription::EndEffectorStart::Free { beta, .. } => *beta,
+                    })
+                    .collect(),
+            }),
+            ..Default::default()
+        });
+        let reply = self.client.call(kind, &mut |_| {}).map_err(|e| dcm_server::AppError::Task(e.to_string()))?;
+        let Some(pb::response::Kind::Plan(p)) = reply.kind else {
+            self.asked.borrow_mut().push(format!("the daemon: {}: {}", status_name(reply.status), reply.message));
+            return Ok(None);
+        };
+        self.asked.borrow_mut().push(format!(
+            "the daemon replanned session {} at t = {:.2} s: {} segments, planned in {:.1} ms",
+            self.session, request.at, p.segments, p.planning_ms
+        ));
+        if reply.status != pb::Status::Ok as i32 {
+            return Ok(None);
+        }
+        let plan = p.plan.as_ref().ok_or_else(|| dcm_server::AppError::Task("the reply has no plan".into()))?;
+        let plan = plan.to_plan("plan_reply.plan").map_err(dcm_server::AppError::Task)?;
+        // The session's plan runs from the task's start: the robot takes it from the request's
+        // time on (the new leg, from the measured object).
+        let from = plan.knots.iter().position(|k| k.t >= request.at - 1e-9).unwrap_or(0);
+        Ok(Some(plan.from_knot(from, 0.0)))
+    }
 }
 
 /// Sends `kind`, printing each streamed segment; the final reply and its plan.
@@ -161,11 +245,18 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
             ask(&client, pb::request::Kind::Plan(plan_request(path)?), say)?;
         }
 
-        // The partner changes their mind: planned for the scenario's goal, then at `switch_at`
-        // the partner's goal (and the task's) switches.
+        // The partner changes their mind, and the robot is not told. It is given the task
+        // without its switches and plans it through the daemon; the simulated partner switches
+        // at `switch_at`, the friction is 20 % below the model's and the sensors are noisy (no
+        // exact model; with the partner's gains off too, the first plan's fast regrasps were
+        // lost before the switch). The robot's side is the MPC with the
+        // partner's intention estimator on its sensors; on a detected departure it replans
+        // through the daemon's Replan, with the goal and partner it estimated.
         let (text, source, dir) = scenario_text(&options.switching)?;
+        let text = dcm_core::scenario::text_without_switches(&text)?;
         let scenario = Scenario::from_toml(&text, Path::new(&source), &dir).map_err(|e| e.to_string())?;
-        let mut task = scenario.base().clone();
+        let told = scenario.base().clone();
+        let mut task = told.clone();
         let (at, new_goal) =
             (options.switch_at, dcm_core::Pose { phi: options.switch_to_deg.to_radians(), ..task.goal.pose });
         let partner = task
@@ -174,54 +265,106 @@ pub fn run(options: &DemoOptions, say: &mut dyn FnMut(String)) -> Result<DemoSum
             .ok_or_else(|| format!("{}: has no partner to change their mind", options.switching.display()))?;
         let partner_after = dcm_core::PartnerParams { goal: new_goal, ..partner.initial };
         partner.switches.push((at, partner_after));
-        say(format!("plan {}, φ = {:.0}°", options.switching.display(), task.goal.pose.phi.to_degrees()));
-        let (first, first_plan) = ask(&client, pb::request::Kind::Plan(plan_request(&options.switching)?), say)?;
-        // Executed under the hybrid MPC, whose model is the task the plan was made for: the
-        // partner's switch is the simulated partner's, hidden from the robot.
-        let execute = dcm_server::sim::execution_settings_for(&task);
+        task.switch_goal(at, new_goal);
+        say(format!(
+            "plan {}, φ = {:.0}° (the robot told nothing of what follows)",
+            options.switching.display(),
+            told.goal.pose.phi.to_degrees()
+        ));
+        let request = pb::PlanRequest {
+            scenario_toml: text.clone(),
+            stream_segments: true,
+            source,
+            base_dir: dir.display().to_string(),
+            ..Default::default()
+        };
+        let (first, first_plan) = ask(&client, pb::request::Kind::Plan(request), say)?;
+        let mut execute = dcm_server::sim::execution_settings_for(&told);
+        dcm_server::sim::watch_past_switches(&task, &first_plan, &mut execute);
         let mut mpc_settings = dcm_server::control::mpc_settings(100.0).map_err(|e| e.to_string())?;
         if options.untimed {
             mpc_settings = mpc_settings.untimed();
         }
         let partner = || task.partner.clone().map(SimPartner::new);
-        let before = dcm_server::control::execute_mpc(
-            &first_plan.up_to_segment_end_after(at),
-            scenario.base(),
+        let hidden = dcm_server::sim::disturbances_of([0.0, 0.0, -0.2, 0.0], &[], Some((2.0, 1e-3, 0.2)), 1);
+        say(format!(
+            "execute under the hybrid MPC with the partner's intention estimator, in dcm-sim; hidden from the robot: at t = {at:.1} s the partner switches to φ = {:.0}°; the friction is 20 % below the model's; the sensors read with noise (2 N, 1 mm, 0.2°)",
+            new_goal.phi.to_degrees()
+        ));
+        let asked = std::cell::RefCell::new(Vec::new());
+        let replanner = DaemonReplanner {
+            client: &client,
+            session: first.session_id,
+            lost: dcm_server::control::PlannerReplanner::new(&told),
+            asked: &asked,
+        };
+        let options_mpc = dcm_server::control::MpcOptions {
+            estimate: Some(dcm_server::control::EstimatorSettings::default()),
+            ..dcm_server::control::MpcOptions::new(mpc_settings.clone())
+        };
+        let run = dcm_server::control::execute_mpc_with(
+            &first_plan,
+            &told,
             partner(),
             &execute,
-            &Default::default(),
-            &dcm_server::control::MpcOptions {
-                replan: false,
-                ..dcm_server::control::MpcOptions::new(mpc_settings.clone())
-            },
+            &hidden,
+            &options_mpc,
+            Some(Box::new(replanner)),
         )
-        .map_err(|e| e.to_string())?
-        .trace;
-        let at_switch =
-            before.motion.trajectory.iter().rev().find(|(t, _)| *t <= at).map(|(_, p)| *p).unwrap_or_default();
+        .map_err(|e| e.to_string())?;
+        let estimate = run.summary.estimate.as_ref().ok_or("the estimator did not run")?;
+        for c in &estimate.changes {
+            say(format!(
+                "  the estimator detected a change in {} at t = {:.2} s ({:?}), {:.2} s after the switch",
+                c.dof,
+                c.t,
+                c.cause,
+                c.t - at
+            ));
+        }
+        for r in &run.summary.replans {
+            match &r.cause {
+                dcm_server::control::ReplanCause::Partner { reasons, goal, .. } => say(format!(
+                    "  replan through the daemon at t = {:.2} s for φ = {:.1}°: {} (estimated, not told): {} after {:.0} ms",
+                    r.t,
+                    goal.phi.to_degrees(),
+                    reasons.join("; "),
+                    r.outcome,
+                    r.planning_ms
+                )),
+                dcm_server::control::ReplanCause::Lost { .. } => say(format!(
+                    "  the plan was lost at t = {:.2} s, replanned in process from the measured object: {} after {:.0} ms",
+                    r.t, r.outcome, r.planning_ms
+                )),
+            }
+        }
+        for line in asked.borrow().iter() {
+            say(format!("  {line}"));
+        }
+        let truth = task.partner.as_ref().map(|p| p.params_at(f64::INFINITY)).copied().unwrap_or(partner_after);
+        for (d, (name, e)) in dcm_control_dofs().iter().zip(&estimate.last.dofs).enumerate() {
+            let (k, g) = (truth.stiffness[d] * (1.0 + hidden.partner_error), truth.goal.to_array()[d]);
+            let show = |v: f64| if d == 2 { format!("{:.1}°", v.to_degrees()) } else { format!("{v:.3} m") };
+            say(format!(
+                "  estimated in {name:<3}: K {:.1} ± {:.1} (simulated {k:.1}), goal {} (simulated {}), {:?}",
+                e.stiffness,
+                e.stiffness_std,
+                e.goal.map_or("none".into(), show),
+                show(g),
+                e.role
+            ));
+        }
+        let end = run.trace.touch.final_state.pose;
         say(format!(
-            "execute under the hybrid MPC in dcm-sim, the partner's change of mind hidden from it: at t = {at:.1} s the partner switches to φ = {:.0}° (the object at φ = {:.1}°); replan through the daemon",
-            new_goal.phi.to_degrees(),
-            at_switch.phi.to_degrees()
+            "  the object ends at φ = {:.1}°, ({:.3}, {:.3}) m: {:.1} cm and {:.1}° from the partner's new goal",
+            end.phi.to_degrees(),
+            end.x,
+            end.z,
+            100.0 * (end.x - new_goal.x).hypot(end.z - new_goal.z),
+            (end.phi - new_goal.phi).abs().to_degrees()
         ));
-        let replan = pb::request::Kind::Replan(pb::ReplanRequest {
-            session_id: first.session_id,
-            at,
-            goal: Some(new_goal.into()),
-            partner: Some(pb::PartnerParams {
-                goal: Some(partner_after.goal.into()),
-                goal_velocity: Some(pb::Pose {
-                    x: partner_after.goal_velocity.x,
-                    z: partner_after.goal_velocity.z,
-                    phi: partner_after.goal_velocity.phi,
-                }),
-                stiffness: partner_after.stiffness.to_vec(),
-                damping: partner_after.damping.to_vec(),
-            }),
-            stream_segments: true,
-            ..Default::default()
-        });
-        let (_, plan) = ask(&client, replan, say)?;
+        let plan = run.replanned.clone().ok_or("the partner's change of mind was not replanned for")?;
+        let execute = dcm_server::sim::execution_settings_for(&task);
 
         // The replanned plan, open loop and under the MPC, in the world as modelled and in
         // worlds the model gets wrong (hidden from both controllers; the plan is not changed).

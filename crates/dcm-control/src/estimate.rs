@@ -42,7 +42,10 @@ use serde::Serialize;
 pub const DOFS: [&str; 3] = ["x", "z", "phi"];
 
 /// How the estimator runs. Per-DoF arrays are `[x, z, φ]` in N, m, rad (N·m for torques).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+/// Read from JSON (or a Python dict), the fields left out are the defaults' and an unknown one
+/// is refused.
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct EstimatorSettings {
     /// The samples' expected interval (s): the control period.
     pub period: f64,
@@ -108,6 +111,10 @@ pub struct EstimatorSettings {
     /// lies further than this from it (m, m, rad) plus two deviations
     /// ([`PartnerEstimate::departure`]).
     pub goal_moved: [f64; 3],
+    /// The partner's pull where the object is departs from the model's when it differs by more
+    /// than this (N, N, N·m) plus three deviations: a follower's change of goal, which a soft
+    /// spring still shows, or a leader's not yet told from their stiffness.
+    pub pull_moved: [f64; 3],
 }
 
 impl Default for EstimatorSettings {
@@ -141,6 +148,7 @@ impl Default for EstimatorSettings {
             stiffness_identified: 0.2,
             goal_identified: [0.03, 0.03, 5f64.to_radians()],
             goal_moved: [0.05, 0.05, 5f64.to_radians()],
+            pull_moved: [2.0, 2.0, 0.3],
         }
     }
 }
@@ -205,6 +213,7 @@ impl EstimatorSettings {
             ("leader_stiffness", self.leader_stiffness),
             ("goal_identified", self.goal_identified),
             ("goal_moved", self.goal_moved),
+            ("pull_moved", self.pull_moved),
             ("drift[0]", self.drift[0]),
             ("drift[1]", self.drift[1]),
             ("drift[2]", self.drift[2]),
@@ -289,9 +298,9 @@ pub struct ChangeEvent {
     pub before: DofEstimate,
 }
 
-/// What became of one sample.
+/// What became of one sample (as JSON: `{"status": "used" | "anchored" | "rejected", …}`).
 #[derive(Clone, Debug, PartialEq, Serialize)]
-#[serde(rename_all = "snake_case", tag = "kind")]
+#[serde(rename_all = "snake_case", tag = "status")]
 pub enum SampleOutcome {
     /// The first sample after a start or a gap: it anchors the differencing.
     Anchored,
@@ -334,6 +343,8 @@ pub struct DofEstimate {
     /// The partner's wrench were the object at rest where it now is (N; N·m): what is seen
     /// whether or not K and the goal are told apart.
     pub rest_wrench: f64,
+    /// Its deviation.
+    pub rest_wrench_std: f64,
     /// Leader, follower or undetermined.
     pub role: Role,
     /// Whether K is identified ([`EstimatorSettings::stiffness_identified`]).
@@ -352,6 +363,11 @@ pub struct DofEstimate {
 pub struct PartnerEstimate {
     /// Time of the last sample used (s).
     pub t: f64,
+    /// The object's pose the estimate is at (the measured one, smoothed), `[x, z, φ]`.
+    pub pose: [f64; 3],
+    /// Whether the estimator is past its warm-up ([`EstimatorSettings::warm_up`]): before, it
+    /// raises no change and departs from no model.
+    pub warm: bool,
     /// Per degree of freedom, `[x, z, φ]`.
     pub dofs: [DofEstimate; 3],
 }
@@ -378,6 +394,9 @@ impl PartnerEstimate {
     }
 }
 
+/// How many deviations a departure's goal move or role must clear ([`PartnerEstimate::departure`]).
+pub const DEPARTURE_DEVIATIONS: f64 = 3.0;
+
 /// How the partner departs from the robot's model of them, with confidence: what the robot
 /// replans for.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -395,22 +414,35 @@ pub struct Departure {
 
 impl PartnerEstimate {
     /// How the estimate departs from `model` (the partner the robot's plan is for) and the
-    /// task's `goal`, if it does with confidence: a leader's goal further than
-    /// `settings.goal_moved` plus two deviations from the model's, or a role the model's gains
-    /// contradict (a leader the model takes for a follower, or the other way round).
+    /// task's `goal`, if it does with confidence: a leader's goal (K identified) further than
+    /// `settings.goal_moved` plus three deviations from the model's; elsewhere the partner's
+    /// pull where the object is further than `settings.pull_moved` plus three deviations from
+    /// the model's (the partner's goal then set where a spring of the estimated K, or the
+    /// model's, pulls so; the task's goal kept); or a role the model's gains contradict by three
+    /// deviations (a leader the model takes for a follower, or the other way round).
     pub fn departure(&self, model: &PartnerParams, goal: Pose, settings: &EstimatorSettings) -> Option<Departure> {
+        // Before its warm-up the estimate is mostly its prior (measured: a pull of 0 ± 10 N·m
+        // at the first sample, against the model's 43, replanned for).
+        if !self.warm {
+            return None;
+        }
         let mut reasons = Vec::new();
         let (mut partner_goal, mut task_goal) = (model.goal.to_array(), goal.to_array());
         for (d, e) in self.dofs.iter().enumerate() {
             let (name, lead) = (DOFS[d], settings.leader_stiffness[d]);
             let unit = |v: f64| if d == 2 { format!("{:.1}°", v.to_degrees()) } else { format!("{:.3} m", v) };
             // A leader's goal that has moved by far more than its deviation is replanned for
-            // at once, before it is identified to `goal_identified`: waiting for that took
-            // 0.38 s on a switch of 205°, while the partner turned the held object out of the
-            // hands' grasp. The goal is then refined by the replans that follow.
-            if let (Role::Leader, Some(g)) = (e.role, e.goal) {
+            // before it is identified to `goal_identified`: waiting for that took 0.38 s on a
+            // switch of 205°, while the partner turned the held object out of the hands' grasp.
+            // Its K must be identified: the goal's deviation is K's carried through y* = y_ref +
+            // b / K to first order, which a K known to ±50 % does not bear (measured: a goal
+            // 17 cm off claimed to ±3.6 cm, 80 ms into a run).
+            // Its deviation at most twice `goal_identified`: a replan for a goal known to ±30°
+            // was followed by two more as it was refined, each from a moving object.
+            let leads = e.role == Role::Leader && e.stiffness_identified;
+            if let (true, Some(g)) = (leads && e.goal_std <= 2.0 * settings.goal_identified[d], e.goal) {
                 let moved = (g - partner_goal[d]).abs();
-                if moved > settings.goal_moved[d] + 2.0 * e.goal_std {
+                if moved > settings.goal_moved[d] + DEPARTURE_DEVIATIONS * e.goal_std {
                     reasons.push(format!(
                         "the partner's goal in {name} is {} ± {}, not {}",
                         unit(g),
@@ -422,7 +454,37 @@ impl PartnerEstimate {
                 }
             }
             let modelled = model.stiffness[d];
-            match e.role {
+            // The pull where the object is: seen whether or not K is told from the goal.
+            let y = self.pose[d];
+            let modelled_pull = modelled * (model.goal.to_array()[d] - y);
+            let k_used = if e.stiffness_identified { e.stiffness } else { modelled };
+            // Not for a leader whose K is identified: their goal says it (and its pull moves
+            // with every pose the goal's test lets pass).
+            if !leads
+                && partner_goal[d] == model.goal.to_array()[d]
+                && k_used > 1e-6
+                && (e.rest_wrench - modelled_pull).abs()
+                    > settings.pull_moved[d] + DEPARTURE_DEVIATIONS * e.rest_wrench_std
+            {
+                let force = if d == 2 { "N·m" } else { "N" };
+                reasons.push(format!(
+                    "the partner pulls {:.2} ± {:.2} {force} in {name} where the object is, modelled as {modelled_pull:.2}",
+                    e.rest_wrench, e.rest_wrench_std
+                ));
+                // The spring that pulls so from here; the task's goal stays (a leader's moves
+                // once it is told from their stiffness).
+                partner_goal[d] = y + e.rest_wrench / k_used;
+            }
+            // A role is contradicted only with the stricter confidence of a replan.
+            let (k, k_std) = (e.stiffness, e.stiffness_std);
+            let role = if k - DEPARTURE_DEVIATIONS * k_std >= lead {
+                Role::Leader
+            } else if k + DEPARTURE_DEVIATIONS * k_std < lead {
+                Role::Follower
+            } else {
+                Role::Undetermined
+            };
+            match role {
                 Role::Leader if modelled < lead => reasons.push(format!(
                     "the partner leads in {name} (K = {:.1} ± {:.1}), modelled as a follower (K = {modelled})",
                     e.stiffness, e.stiffness_std
@@ -439,6 +501,12 @@ impl PartnerEstimate {
         }
         let mut partner = self.params(model);
         partner.goal = Pose::new(partner_goal[0], partner_goal[1], partner_goal[2]);
+        // Where K was not identified, the model's K pulls towards the goal set from the pull.
+        for (d, e) in self.dofs.iter().enumerate() {
+            if !e.stiffness_identified {
+                partner.stiffness[d] = model.stiffness[d];
+            }
+        }
         Some(Departure { reasons, partner, goal: Pose::new(task_goal[0], task_goal[1], task_goal[2]) })
     }
 }
@@ -521,6 +589,11 @@ struct DofFilter {
     burst: (usize, f64),
     /// When the last change was raised (s).
     last_change: f64,
+    /// K and D, with their variances, at the last sample the detector had no doubt about (both
+    /// CUSUM sides below their drift, the innovation within three deviations): what a change
+    /// restarts from. The samples of a change before it is raised pull K and D along with `b`
+    /// (one sample of a 30° switch took a 3 N·m/rad K to 0.9).
+    settled: Option<[f64; 4]>,
 }
 
 /// The partner's intention estimator: a filter per DoF over its (b, K, D), change detection on
@@ -584,6 +657,7 @@ impl PartnerEstimator {
             cusum: (0.0, 0.0),
             burst: (0, 0.0),
             last_change: f64::NEG_INFINITY,
+            settled: None,
         });
         Ok(Self {
             settings,
@@ -752,9 +826,30 @@ impl PartnerEstimator {
             Ok(posterior) => {
                 f.theta = *posterior.state();
                 f.cov = posterior.covariance().symmetric_part();
+                // K and D are not negative. Where K is not yet told from the goal, a change of
+                // mind fits as well by a K below zero (a 30° switch of a 3 N·m/rad partner, half
+                // a radian from y_ref, took K to −1.3 in five samples, and no change was
+                // raised); held at zero, the innovations it leaves raise the change. Not in the
+                // warm-up: from the prior's K = 0, the estimate converges through negative values.
+                // The estimate is projected onto K ≥ 0 (then D ≥ 0) weighted by its covariance, so
+                // that b moves with K as they are correlated (Simon and Chia's estimate
+                // projection); K alone set to zero left the innovations biased and raised false
+                // changes.
+                if warm {
+                    for i in [1, 2] {
+                        if f.theta[i] < 0.0 && f.cov[(i, i)] > 0.0 {
+                            let column = f.cov.column(i).into_owned();
+                            f.theta -= column * (f.theta[i] / f.cov[(i, i)]);
+                            f.theta[i] = 0.0;
+                        }
+                    }
+                }
             }
             // Not positive definite (it cannot be, R > 0): the prior stands.
             Err(_) => (f.theta, f.cov) = (*prior.state(), *prior.covariance()),
+        }
+        if changed.is_none() && f.cusum.0.max(f.cusum.1) < cusum_drift && normalised.abs() < 3.0 {
+            f.settled = Some([f.theta[1], f.theta[2], f.cov[(1, 1)], f.cov[(2, 2)]]);
         }
         match (changed, before) {
             (Some(cause), Some(before)) => Step::Changed(cause, before),
@@ -783,10 +878,12 @@ impl PartnerEstimator {
             variance.max((share * value).powi(2)).max((s.change_floor * prior_std).powi(2))
         };
         let cov = prior.covariance();
+        let [k, damping, k_var, d_var] = f.settled.unwrap_or([theta[1], theta[2], cov[(1, 1)], cov[(2, 2)]]);
+        (theta[1], theta[2]) = (k, damping);
         let cov = Matrix3::from_diagonal(&Vector3::new(
             s.force_std[d].powi(2),
-            loose(theta[1], cov[(1, 1)], s.stiffness_std[d]),
-            loose(theta[2], cov[(2, 2)], s.damping_std[d]),
+            loose(k, k_var, s.stiffness_std[d]),
+            loose(damping, d_var, s.damping_std[d]),
         ));
         f.cusum = (0.0, 0.0);
         f.burst = (0, 0.0);
@@ -833,6 +930,10 @@ impl PartnerEstimator {
             goal,
             goal_std,
             rest_wrench: b - k * (y - f.reference),
+            rest_wrench_std: {
+                let j = Vector3::new(1.0, -(y - f.reference), 0.0);
+                (j.transpose() * f.cov * j)[(0, 0)].max(0.0).sqrt()
+            },
             role,
             stiffness_identified,
             goal_identified,
@@ -845,8 +946,11 @@ impl PartnerEstimator {
     pub fn estimate(&self) -> PartnerEstimate {
         let pose = if self.anchor.is_some() { self.smoothed } else { [0.0; 3] };
         let velocity = self.anchor.map_or([0.0; 3], |a| a.object.velocity.to_array());
+        let warm = self.started.is_some_and(|s| self.estimate_t - s >= self.settings.warm_up);
         PartnerEstimate {
             t: self.estimate_t,
+            pose,
+            warm,
             dofs: std::array::from_fn(|d| self.dof_estimate(d, pose[d], velocity[d])),
         }
     }

@@ -286,6 +286,8 @@ impl PyClient {
             deadline_s: deadline,
             stream_segments: false,
             simulate,
+            // From the plan's state (a measured start is the protocol's `ReplanRequest.start`).
+            start: None,
         });
         let reply = call(py, &self.client, request)?;
         reply_plan(py, &reply, None)

@@ -6,7 +6,7 @@
 //!
 //! What it binds: scenarios and tasks ([`scenario`]), plans as numpy arrays ([`plan`]), the
 //! bilevel planner and the fixed-structure solve ([`planner`]), the daemon's client
-//! ([`client`]) and dcm-sim ([`sim`]). Planning, solving, simulating and waiting on the daemon
+//! ([`client`]), dcm-sim ([`sim`]) and the partner's intention estimator ([`estimate`]). Planning, solving, simulating and waiting on the daemon
 //! release the GIL. Errors are the package's exceptions (`dcm.InvalidArgument`,
 //! `dcm.Infeasible`, …), carrying the status and message a daemon would send. See
 //! `docs/python.md`.
@@ -16,6 +16,7 @@ use pyo3::prelude::*;
 pub mod client;
 mod convert;
 pub mod errors;
+pub mod estimate;
 pub mod plan;
 pub mod planner;
 pub mod scenario;
@@ -26,6 +27,8 @@ pub mod sim;
 mod native {
     #[pymodule_export]
     use super::client::{PyClient, PySegment, PySegmentStream};
+    #[pymodule_export]
+    use super::estimate::PyPartnerEstimator;
     #[pymodule_export]
     use super::plan::PyPlan;
     #[pymodule_export]

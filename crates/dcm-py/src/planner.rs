@@ -16,7 +16,7 @@ use crate::plan::PyPlan;
 use crate::scenario::resolve;
 
 /// A value as Python sees its JSON: what `json.loads` makes of it.
-fn json_value<'py>(py: Python<'py>, value: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
+pub(crate) fn json_value<'py>(py: Python<'py>, value: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
     let text = serde_json::to_string(value).map_err(|e| internal(py, e.to_string()))?;
     py.import("json")?.call_method1("loads", (text,))
 }

@@ -298,6 +298,25 @@ impl PyTask {
             .map(|s| s.rows.iter().map(|r| (r.end_effector.name().to_string(), r.in_contact.clone())).collect())
     }
 
+    /// The task as a robot is told it: without its switches (the scenario's `[[switches]]`),
+    /// a partner's change of mind being for the robot to find out (plan it, then
+    /// `dcm.sim.execute(plan, task, control="mpc", estimate=True)`).
+    fn without_switches(&self, py: Python<'_>) -> PyResult<PyTask> {
+        let text = dcm_core::scenario::text_without_switches(&self.text)
+            .map_err(|e| invalid(py, format!("the task's scenario text: {e}")))?;
+        Ok(PyTask { task: self.task.without_switches(), text, ..self.clone() })
+    }
+
+    /// The times of the task's switches (s): when the partner, the goal or both change.
+    #[getter]
+    fn switch_times(&self) -> Vec<f64> {
+        let mut times: Vec<f64> = self.task.partner.iter().flat_map(|p| p.switches.iter().map(|(t, _)| *t)).collect();
+        times.extend(self.task.goal_switches.iter().map(|(t, _)| *t));
+        times.sort_by(f64::total_cmp);
+        times.dedup();
+        times
+    }
+
     /// The text of the scenario the task comes from.
     fn to_toml(&self) -> String {
         self.text.clone()

@@ -260,9 +260,13 @@ pub fn sim_playback(
 /// open loop: the plan's solved segments re-solved every tick (`control_rate` Hz) from the
 /// measured state (docs/mpc.md); the trace's `mpc` says how its ticks went. `untimed=True`
 /// runs its ticks without a time budget or deadline, so the outcome does not depend on the
-/// machine (`dcm sim --untimed`).
+/// machine (`dcm sim --untimed`). `estimate=True` (under `control="mpc"`) is the loop
+/// without an oracle: the robot is told the task without its switches (the simulated partner
+/// keeps them, hidden), estimates the partner's intention from its sensors and replans when the
+/// partner departs from its model (`dcm sim --estimate`); the trace's `mpc["estimate"]` says
+/// what it found, and `estimates` holds every sample's estimate.
 #[pyfunction]
-#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 1, object_impedance = true, mass_error = 0.0, inertia_error = 0.0, friction_error = 0.0, partner_error = 0.0, push = None, sensor_noise = None, control = "open-loop", control_rate = 100.0, untimed = false))]
+#[pyo3(signature = (plan, task = None, *, backend = "2d", step = None, stiffness = None, partner_noise = None, seed = 1, object_impedance = true, mass_error = 0.0, inertia_error = 0.0, friction_error = 0.0, partner_error = 0.0, push = None, sensor_noise = None, control = "open-loop", control_rate = 100.0, untimed = false, estimate = false))]
 #[allow(clippy::too_many_arguments)]
 pub fn sim_execute(
     py: Python<'_>,
@@ -283,6 +287,7 @@ pub fn sim_execute(
     control: &str,
     control_rate: f64,
     untimed: bool,
+    estimate: bool,
 ) -> PyResult<PySimTrace> {
     let control = dcm_server::control::Control::parse(control).map_err(|e| app_error(py, &e))?;
     let mut mpc_settings = dcm_server::control::mpc_settings(control_rate).map_err(|e| app_error(py, &e))?;
@@ -339,6 +344,17 @@ pub fn sim_execute(
     if !object_impedance {
         settings.object_impedance = None;
     }
+    // The loop without an oracle: the robot told the task without its switches, run on past them.
+    if estimate && control != dcm_server::control::Control::Mpc {
+        return Err(invalid(
+            py,
+            "estimate: the estimator runs in the MPC's closed loop, which replans on what it finds: add control=\"mpc\"",
+        ));
+    }
+    let told = if estimate { task.without_switches() } else { task.clone() };
+    if estimate {
+        dcm_server::sim::watch_past_switches(&task, &plan, &mut settings);
+    }
     let hands = plan.end_effectors.len();
     let (trace, mpc) = py
         .detach(|| match control {
@@ -347,11 +363,14 @@ pub fn sim_execute(
             }
             dcm_server::control::Control::Mpc => dcm_server::control::execute_mpc(
                 &plan,
-                &task,
+                &told,
                 partner,
                 &settings,
                 &disturbances,
-                &dcm_server::control::MpcOptions::new(mpc_settings.clone()),
+                &dcm_server::control::MpcOptions {
+                    estimate: estimate.then(dcm_server::control::EstimatorSettings::default),
+                    ..dcm_server::control::MpcOptions::new(mpc_settings.clone())
+                },
             )
             .map(|run| (run.trace, serde_json::to_string(&run.summary).ok())),
         })

@@ -99,6 +99,9 @@ pub enum PlannerError {
     /// A replanning of an impact task (its plan is one solve from the arrival of the object).
     #[error("replan: an impact task's session cannot be replanned; plan the task again")]
     ImpactReplan,
+    /// A replan's new leg does not follow the plan kept before it.
+    #[error("replan: {0}")]
+    Replan(String),
 }
 
 /// How planning ended.

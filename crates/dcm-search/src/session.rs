@@ -190,6 +190,57 @@ impl Session {
         Ok(self.replans.last().unwrap_or_else(|| unreachable!()))
     }
 
+    /// Replans at task time `at` from `start` — the object as measured and the hands holding it,
+    /// where a robot's execution has taken it, not where the plan has it — towards `goal`,
+    /// with `partner` from then on if given. The plan is kept up to `at` (the segment holding
+    /// it ends there) and the new leg follows from `at`.
+    pub fn replan_from(
+        &mut self,
+        at: f64,
+        start: &SegmentStart,
+        goal: Pose,
+        partner: Option<PartnerParams>,
+        on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
+    ) -> Result<&Replan, PlannerError> {
+        if self.task.impact.is_some() {
+            return Err(PlannerError::ImpactReplan);
+        }
+        if let Some(params) = partner {
+            self.task.switch_partner(at, params);
+        }
+        let planner = Planner::new(&self.task, self.settings.clone())?;
+        let mut outcome = planner.plan_from(start, at, goal, on_segment);
+        // The leg's times start at zero: moved to start at `at`, in the task's time.
+        let leg = outcome.plan.take().map(|p| {
+            let begins = p.span().map_or(at, |(s, _)| s);
+            p.from_knot(0, at - begins)
+        });
+        let kept = self.plan.as_ref().map_or(0, |p| p.segments.iter().filter(|s| s.start < at - 1e-9).count());
+        self.reports.truncate(kept);
+        self.reports.extend(outcome.segments.iter().cloned().map(|mut r| {
+            r.index += kept;
+            r
+        }));
+        self.plan = match (self.plan.take(), leg.clone()) {
+            (Some(old), Some(leg)) => Some(old.spliced(at, leg).map_err(|e| PlannerError::Replan(e.to_string()))?),
+            (None, leg) => leg,
+            (old, None) => old,
+        };
+        outcome.plan = leg;
+        self.status = outcome.status.clone();
+        self.goal = goal;
+        let replan = Replan {
+            at,
+            from: at,
+            goal,
+            first_segment_ms: outcome.first_segment_ms,
+            rest_ms: (outcome.total_ms - outcome.first_segment_ms).max(0.0),
+            outcome,
+        };
+        self.replans.push(replan);
+        Ok(self.replans.last().unwrap_or_else(|| unreachable!()))
+    }
+
     /// Whether the plan ends within 5 cm and 5° of the goal (the planner's `Ok`); for an impact
     /// task, whether its solve converged (its goal is the object at rest, or pushed to the
     /// target, wherever the solve puts it).

@@ -92,19 +92,22 @@ pub fn plan_task(
 }
 
 /// Replans `session` at task time `at` towards `goal` (with the partner's new parameters from
-/// then on, if given): the session's whole new plan, its report timed for this replanning.
+/// then on, if given), from the plan's state at the end of the segment running at `at`, or
+/// `from` (the object as measured) at `at`: the session's whole new plan, its report timed for
+/// this replanning.
 pub fn replan(
     session: &mut Session,
     at: f64,
     goal: dcm_core::Pose,
     partner: Option<dcm_core::model::PartnerParams>,
+    from: Option<&dcm_core::transcription::SegmentStart>,
     on_segment: &mut dyn FnMut(&SegmentReport, &dcm_core::Plan),
 ) -> Result<PlanReport, AppError> {
-    let first = session
-        .replan(at, goal, partner, on_segment)
-        .map_err(|e| AppError::Task(format!("replan: {e}")))?
-        .outcome
-        .clone();
+    let replanned = match from {
+        Some(start) => session.replan_from(at, start, goal, partner, on_segment),
+        None => session.replan(at, goal, partner, on_segment),
+    };
+    let first = replanned.map_err(|e| AppError::Task(format!("replan: {e}")))?.outcome.clone();
     let task = session.task().clone();
     let mut report = PlanReport::of_session(&task, session, &first);
     report.first_segment_ms = first.first_segment_ms;

@@ -81,7 +81,7 @@ enum Topic {
 
 /// The fields of a `/dcm/estimate` message: a `PartnerEstimate`'s per DoF, its time and the
 /// Foxglove timestamp.
-const ESTIMATE_FIELDS: [&str; 5] = ["timestamp", "t", "x", "z", "phi"];
+const ESTIMATE_FIELDS: [&str; 6] = ["timestamp", "t", "pose", "x", "z", "phi"];
 
 /// The fields of a `/dcm/mpc/ticks` message: a `TickReport`'s (a test holds them to it) and
 /// the Foxglove timestamp.

@@ -382,6 +382,16 @@ fn simulation(e: impl std::fmt::Display) -> AppError {
 /// How long the loop without an oracle runs at least after the partner's last hidden switch (s).
 pub const WATCH_AFTER_SWITCH: f64 = 4.0;
 
+/// The loop without an oracle runs on past the partner's last (hidden) switch in `task`, by
+/// [`WATCH_AFTER_SWITCH`], the hands holding the object at `plan`'s end meanwhile, so that the
+/// robot can find the change out (and the execution runs on to a replanned plan's end).
+pub fn watch_past_switches(task: &Task, plan: &Plan, settings: &mut ExecuteSettings) {
+    let last_switch = task.partner.as_ref().and_then(|p| p.switches.last()).map(|(t, _)| *t);
+    if let (Some(at), Some((_, end))) = (last_switch, plan.span()) {
+        settings.settle = settings.settle.max(at + WATCH_AFTER_SWITCH - end).min(600.0);
+    }
+}
+
 /// Simulates `plan` against `task`'s object, gravity and partner.
 fn simulate(
     plan: Plan,
@@ -460,14 +470,8 @@ fn simulate(
             if !options.object_impedance {
                 settings.object_impedance = None;
             }
-            // The loop without an oracle runs on past the partner's last hidden switch, the
-            // hands holding the object at the plan's end meanwhile, so that the robot can find
-            // the change out (and the execution runs on to a replanned plan's end).
-            let last_switch = task.partner.as_ref().and_then(|p| p.switches.last()).map(|(t, _)| *t);
-            if let (true, Some(at), Some((_, end))) =
-                (options.estimate.is_some() || options.oracle, last_switch, plan.span())
-            {
-                settings.settle = settings.settle.max(at + WATCH_AFTER_SWITCH - end).min(600.0);
+            if options.estimate.is_some() || options.oracle {
+                watch_past_switches(task, &plan, &mut settings);
             }
             let trace = match options.control {
                 crate::control::Control::OpenLoop => {

@@ -283,3 +283,11 @@ impl LineIndex {
         self.locate(field).or_else(|| self.exact(&floor))
     }
 }
+
+/// A scenario's text without its `[[switches]]`: the task as a robot is told it (the partner's
+/// change of mind being for the robot to find out; `Task::without_switches`).
+pub fn text_without_switches(text: &str) -> Result<String, String> {
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+    table.remove("switches");
+    toml::to_string(&table).map_err(|e| e.to_string())
+}

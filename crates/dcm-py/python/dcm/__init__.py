@@ -11,7 +11,9 @@ robot changes its grip, what forces it applies and how stiff it is. From Python:
 - ``dcm.Client(service="dcm/planner")`` for a ``dcm serve`` daemon;
 - plans as numpy arrays (``plan.time``, ``plan.pose``, ``plan.forces``, …), ``plan.plot()``,
   ``plan.to_json()``, ``dcm.Plan.from_json()``, ``plan.to_mcap(path)``;
-- ``dcm.sim.playback(plan)`` and ``dcm.sim.execute(plan)``.
+- ``dcm.sim.playback(plan)`` and ``dcm.sim.execute(plan)`` (``control="mpc"``, and
+  ``estimate=True`` for the loop without an oracle);
+- ``dcm.PartnerEstimator(task)``: the partner's intention estimated from what a robot measures.
 
 Errors are ``dcm.InvalidArgument``, ``dcm.Infeasible``, ``dcm.DeadlineExceeded``,
 ``dcm.Cancelled``, ``dcm.Unavailable`` and ``dcm.Internal`` (all ``dcm.DcmError``), with the
@@ -24,6 +26,7 @@ from ._native import (
     DEFAULT_SERVICE,
     PROTOCOL_VERSION,
     Client,
+    PartnerEstimator,
     Plan,
     Scenario,
     Segment,
@@ -45,6 +48,7 @@ __all__ = [
     "Segment",
     "SegmentStream",
     "Client",
+    "PartnerEstimator",
     "plan",
     "solve",
     "sim",

@@ -79,7 +79,39 @@ class Task:
     def has_partner(self) -> bool: ...
     @property
     def structure(self) -> Optional[List[Tuple[str, List[bool]]]]: ...
+    @property
+    def switch_times(self) -> List[float]:
+        """When the partner, the goal or both switch (s)."""
+    def without_switches(self) -> "Task":
+        """The task as a robot is told it: without its switches."""
     def to_toml(self) -> str: ...
+
+class PartnerEstimator:
+    """The partner's intention estimator: their stiffness, damping and goal per DoF from the
+    measured object and the hands' force sensors, with what the data identify, and the changes
+    of mind it detects."""
+
+    def __init__(self, task: Task, settings: Optional[Dict[str, Any]] = None) -> None: ...
+    def update(
+        self,
+        t: float,
+        pose: Tuple[float, float, float],
+        velocity: Tuple[float, float, float],
+        hands_wrench: Tuple[float, float, float],
+        contact_switching: bool = False,
+    ) -> Dict[str, Any]:
+        """One sample: ``{"outcome": {...}, "changes": [...]}``."""
+    def estimate(self) -> Dict[str, Any]:
+        """``{"t", "pose", "dofs": [x, z, phi]}`` with stiffness, damping, goal, their
+        deviations, the role and what is identified."""
+    @property
+    def stats(self) -> Dict[str, int]: ...
+    @property
+    def changes(self) -> List[Dict[str, Any]]: ...
+    @property
+    def rejections(self) -> List[Dict[str, Any]]: ...
+    @property
+    def settings(self) -> Dict[str, Any]: ...
 
 class Plan:
     """A hybrid plan: N knots, K end-effectors."""
@@ -307,4 +339,5 @@ def sim_execute(
     control: str = "open-loop",
     control_rate: float = 100.0,
     untimed: bool = False,
+    estimate: bool = False,
 ) -> SimTrace: ...

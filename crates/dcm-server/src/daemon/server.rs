@@ -12,6 +12,7 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use dcm_core::model::PartnerParams;
+use dcm_core::transcription::SegmentStart;
 use dcm_core::{Plan, Scenario, Task};
 use dcm_search::{GridSettings, PlannerSettings, SegmentReport, Session, Stop};
 use iceoryx2::active_request::ActiveRequest;
@@ -107,6 +108,8 @@ enum Work {
         at: f64,
         goal: dcm_core::Pose,
         partner: Option<PartnerParams>,
+        /// Where to replan from (the object as measured), else the plan's state.
+        start: Option<SegmentStart>,
         stream: bool,
         simulate: bool,
     },
@@ -277,18 +280,19 @@ impl Shared {
                 }
             },
             Some(pb::request::Kind::Replan(r)) => {
-                let checked = check_replan(self, &r).and_then(|(session, goal, partner)| {
+                let checked = check_replan(self, &r).and_then(|(session, goal, partner, start)| {
                     let deadline =
                         deadline(r.deadline_s, "replan.deadline_s").map_err(|m| (pb::Status::InvalidArgument, m))?;
-                    Ok((session, goal, partner, deadline))
+                    Ok((session, goal, partner, start, deadline))
                 });
                 match checked {
-                    Ok((session, goal, partner, d)) => {
+                    Ok((session, goal, partner, start, d)) => {
                         let work = Work::Replan {
                             session,
                             at: r.at,
                             goal,
                             partner,
+                            start,
                             stream: r.stream_segments,
                             simulate: r.simulate,
                         };
@@ -633,7 +637,7 @@ pub fn serve(
 }
 
 /// A replan's session, its new goal and its partner's new parameters.
-type ReplanTarget = (Arc<Mutex<Session>>, dcm_core::Pose, Option<PartnerParams>);
+type ReplanTarget = (Arc<Mutex<Session>>, dcm_core::Pose, Option<PartnerParams>, Option<SegmentStart>);
 
 /// What a replan asks for, or why not.
 fn check_replan(shared: &Shared, r: &pb::ReplanRequest) -> Result<ReplanTarget, (pb::Status, String)> {
@@ -647,7 +651,27 @@ fn check_replan(shared: &Shared, r: &pb::ReplanRequest) -> Result<ReplanTarget, 
     let goal = r.goal.as_ref().ok_or_else(|| invalid("replan.goal: missing".into()))?;
     let goal = goal.to_pose("replan.goal").map_err(invalid)?;
     let partner = r.partner.as_ref().map(|p| partner_params(p, "replan.partner")).transpose().map_err(invalid)?;
-    Ok((session, goal, partner))
+    // The session is not locked here (a worker may be planning it): the angles' count is
+    // checked against its end-effectors by the worker.
+    let start = r.start.as_ref().map(replan_start).transpose().map_err(invalid)?;
+    Ok((session, goal, partner, start))
+}
+
+/// A replan's measured start, checked: a finite pose and velocity, finite contact angles.
+fn replan_start(s: &pb::ReplanStart) -> Result<SegmentStart, String> {
+    let pose = s.pose.as_ref().ok_or("replan.start.pose: missing")?.to_pose("replan.start.pose")?;
+    let v = s.velocity.as_ref().map_or(Ok(dcm_core::Pose::default()), |v| v.to_pose("replan.start.velocity"))?;
+    if let Some(bad) = s.contact_angles.iter().find(|a| !a.is_finite()) {
+        return Err(format!("replan.start.contact_angles: must be finite, got {bad}"));
+    }
+    Ok(SegmentStart {
+        state: dcm_core::State { pose, velocity: dcm_core::Twist { x: v.x, z: v.z, phi: v.phi } },
+        end_effectors: s
+            .contact_angles
+            .iter()
+            .map(|&beta| dcm_core::transcription::EndEffectorStart::Contact { beta })
+            .collect(),
+    })
 }
 
 fn partner_params(p: &pb::PartnerParams, field: &str) -> Result<PartnerParams, String> {
@@ -820,17 +844,25 @@ fn run(job: Job, shared: &Shared) -> (pb::Response, Option<Scene>) {
                 }
             }
         }
-        Work::Replan { session, at, goal, partner, stream, simulate } => {
+        Work::Replan { session, at, goal, partner, start, stream, simulate } => {
             let Ok(mut session) = session.lock() else {
                 return (response(id, pb::Status::Internal, format!("session {session_id} is poisoned"), true), None);
             };
+            let hands = session.task().agent.end_effectors.len();
+            if let Some(s) = start.as_ref().filter(|s| s.end_effectors.len() != hands) {
+                let message = format!(
+                    "replan.start.contact_angles: needs one per end-effector ({hands}), got {}",
+                    s.end_effectors.len()
+                );
+                return (response(id, pb::Status::InvalidArgument, message, true), None);
+            }
             session.set_stop(stop);
             let mut on_segment = |r: &SegmentReport, p: &Plan| {
                 if stream {
                     segment(r, p)
                 }
             };
-            match crate::planning::replan(&mut session, at, goal, partner, &mut on_segment) {
+            match crate::planning::replan(&mut session, at, goal, partner, start.as_ref(), &mut on_segment) {
                 Err(e) => (response(id, pb::Status::InvalidArgument, e.message(FrontEnd::Protocol), true), None),
                 Ok(report) => finish(id, session_id, session.task(), report, simulate),
             }
