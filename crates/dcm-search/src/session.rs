@@ -106,12 +106,7 @@ impl Session {
         partner: Option<PartnerParams>,
         on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
     ) -> Result<&Replan, PlannerError> {
-        if self.task.impact.is_some() {
-            return Err(PlannerError::ImpactReplan);
-        }
-        if let Some(params) = partner {
-            self.task.switch_partner(at, params);
-        }
+        self.take_partner(at, partner)?;
         // The executed part: up to the end of the segment running at `at`, and on until both
         // hands hold (a regrasp in progress completes).
         let (prefix, start, from) = match &self.plan {
@@ -161,11 +156,6 @@ impl Session {
         let start = start.unwrap_or_else(|| planner.start());
         let outcome = planner.plan_from(&start, from, goal, on_segment);
         let kept = prefix.as_ref().map_or(0, |p| p.segments.len());
-        self.reports.truncate(kept);
-        self.reports.extend(outcome.segments.iter().cloned().map(|mut r| {
-            r.index += kept;
-            r
-        }));
         let mut plan = prefix;
         if let Some(leg) = outcome.plan.clone() {
             match &mut plan {
@@ -175,6 +165,36 @@ impl Session {
                 None => plan = Some(leg),
             }
         }
+        Ok(self.record(at, from, goal, plan, outcome, kept))
+    }
+
+    /// A replan's partner from `at` on, if given (an impact task's session is refused).
+    fn take_partner(&mut self, at: f64, partner: Option<PartnerParams>) -> Result<(), PlannerError> {
+        if self.task.impact.is_some() {
+            return Err(PlannerError::ImpactReplan);
+        }
+        if let Some(params) = partner {
+            self.task.switch_partner(at, params);
+        }
+        Ok(())
+    }
+
+    /// Takes a replan's new `plan` and its leg's `outcome` (from `from`, towards `goal`): the
+    /// reports of the first `kept` segments stay, the leg's follow; the replan is recorded.
+    fn record(
+        &mut self,
+        at: f64,
+        from: f64,
+        goal: Pose,
+        plan: Option<Plan>,
+        outcome: PlanOutcome,
+        kept: usize,
+    ) -> &Replan {
+        self.reports.truncate(kept);
+        self.reports.extend(outcome.segments.iter().cloned().map(|mut r| {
+            r.index += kept;
+            r
+        }));
         self.plan = plan;
         self.status = outcome.status.clone();
         self.goal = goal;
@@ -187,7 +207,7 @@ impl Session {
             outcome,
         };
         self.replans.push(replan);
-        Ok(self.replans.last().unwrap_or_else(|| unreachable!()))
+        self.replans.last().unwrap_or_else(|| unreachable!())
     }
 
     /// Replans at task time `at` from `start` — the object as measured and the hands holding it,
@@ -202,12 +222,7 @@ impl Session {
         partner: Option<PartnerParams>,
         on_segment: &mut dyn FnMut(&SegmentReport, &Plan),
     ) -> Result<&Replan, PlannerError> {
-        if self.task.impact.is_some() {
-            return Err(PlannerError::ImpactReplan);
-        }
-        if let Some(params) = partner {
-            self.task.switch_partner(at, params);
-        }
+        self.take_partner(at, partner)?;
         let planner = Planner::new(&self.task, self.settings.clone())?;
         let mut outcome = planner.plan_from(start, at, goal, on_segment);
         // The leg's times start at zero: moved to start at `at`, in the task's time.
@@ -216,29 +231,13 @@ impl Session {
             p.from_knot(0, at - begins)
         });
         let kept = self.plan.as_ref().map_or(0, |p| p.segments.iter().filter(|s| s.start < at - 1e-9).count());
-        self.reports.truncate(kept);
-        self.reports.extend(outcome.segments.iter().cloned().map(|mut r| {
-            r.index += kept;
-            r
-        }));
-        self.plan = match (self.plan.take(), leg.clone()) {
+        let plan = match (self.plan.clone(), leg.clone()) {
             (Some(old), Some(leg)) => Some(old.spliced(at, leg).map_err(|e| PlannerError::Replan(e.to_string()))?),
             (None, leg) => leg,
             (old, None) => old,
         };
         outcome.plan = leg;
-        self.status = outcome.status.clone();
-        self.goal = goal;
-        let replan = Replan {
-            at,
-            from: at,
-            goal,
-            first_segment_ms: outcome.first_segment_ms,
-            rest_ms: (outcome.total_ms - outcome.first_segment_ms).max(0.0),
-            outcome,
-        };
-        self.replans.push(replan);
-        Ok(self.replans.last().unwrap_or_else(|| unreachable!()))
+        Ok(self.record(at, at, goal, plan, outcome, kept))
     }
 
     /// Whether the plan ends within 5 cm and 5° of the goal (the planner's `Ok`); for an impact
